@@ -1,0 +1,189 @@
+# motonav workflow: raw logs -> canonical tables -> conditioned signals -> paths -> scores -> reports.
+# Rules only; every numeric step is one `motonav <stage>` call (see pipeline/cli.py).
+import copy
+
+from snakemake.utils import validate
+
+from pipeline.workflow import SIMULATED_DIR, check_runs, params_json, run_input
+
+
+if not config:
+
+    configfile: "config/config.yaml"
+
+
+validate(config, f"{workflow.basedir}/config/schema.yaml")
+config.update(copy.deepcopy(config))  # defaults from the schema are shared objects; own them
+check_runs(config)
+
+RUNS = list(config["runs"])
+SIM_RUNS = [r for r in RUNS if "simulate" in config["runs"][r]]
+ALGORITHMS = ["basic", "noroll"]
+
+
+wildcard_constraints:
+    run="[A-Za-z0-9_-]+",
+
+
+rule all:
+    input:
+        expand("results/{run}/metrics.json", run=RUNS),
+        "results/sweep_lambda.parquet",
+        "reports/index.html",
+
+
+rule sweep:
+    input:
+        "results/sweep_lambda.parquet",
+        "reports/sweep_lambda.png",
+
+
+rule simulate:
+    output:
+        f"{SIMULATED_DIR}/{{run}}.mcap",
+    params:
+        p=params_json(config, "simulate"),
+    log:
+        "results/logs/simulate/{run}.log",
+    shell:
+        "motonav simulate --params {params.p:q} --out {output} 2> {log}"
+
+
+rule ingest:
+    input:
+        lambda wc: run_input(config, wc.run),
+    output:
+        imu="results/{run}/imu.parquet",
+        speed="results/{run}/speed.parquet",
+        reference="results/{run}/reference.parquet",
+    params:
+        p=params_json(config, "ingest"),
+    log:
+        "results/logs/ingest/{run}.log",
+    shell:
+        "motonav ingest --params {params.p:q} --input {input} --out-dir results/{wildcards.run} 2> {log}"
+
+
+rule condition:
+    input:
+        imu="results/{run}/imu.parquet",
+        speed="results/{run}/speed.parquet",
+    output:
+        signals="results/{run}/signals.parquet",
+        summary="results/{run}/condition.json",
+    params:
+        p=params_json(config, "condition"),
+    log:
+        "results/logs/condition/{run}.log",
+    shell:
+        "motonav condition --params {params.p:q} --imu {input.imu} --speed {input.speed}"
+        " --out {output.signals} --summary {output.summary} 2> {log}"
+
+
+rule navigate:
+    input:
+        signals="results/{run}/signals.parquet",
+        reference="results/{run}/reference.parquet",
+    output:
+        basic="results/{run}/path_basic.parquet",
+        noroll="results/{run}/path_noroll.parquet",
+    params:
+        p=params_json(config, "navigate"),
+    log:
+        "results/logs/navigate/{run}.log",
+    shell:
+        "motonav navigate --params {params.p:q} --signals {input.signals} --reference {input.reference}"
+        " --out basic={output.basic} --out noroll={output.noroll} 2> {log}"
+
+
+rule score:
+    input:
+        basic="results/{run}/path_basic.parquet",
+        noroll="results/{run}/path_noroll.parquet",
+        reference="results/{run}/reference.parquet",
+    output:
+        "results/{run}/metrics.json",
+    params:
+        p=params_json(config, "score"),
+    log:
+        "results/logs/score/{run}.log",
+    shell:
+        "motonav score --params {params.p:q} --path basic={input.basic} --path noroll={input.noroll}"
+        " --reference {input.reference} --out {output} 2> {log}"
+
+
+rule sweep_run:
+    input:
+        signals="results/{run}/signals.parquet",
+        reference="results/{run}/reference.parquet",
+    output:
+        "results/{run}/sweep_lambda.parquet",
+    params:
+        p=params_json(config, "sweep"),
+    log:
+        "results/logs/sweep/{run}.log",
+    shell:
+        "motonav sweep --params {params.p:q} --signals {input.signals} --reference {input.reference}"
+        " --out {output} 2> {log}"
+
+
+rule sweep_campaign:
+    input:
+        expand("results/{run}/sweep_lambda.parquet", run=RUNS),
+    output:
+        table="results/sweep_lambda.parquet",
+        figure=report(
+            "reports/sweep_lambda.png",
+            category="λ sweep",
+            labels={"figure": "metrics against λ"},
+        ),
+    params:
+        p=params_json(config, "report-sweep"),
+        sweeps=lambda wc, input: " ".join(f"--sweep {s}" for s in input),
+    log:
+        "results/logs/sweep_campaign.log",
+    shell:
+        "motonav report-sweep --params {params.p:q} {params.sweeps} --out-table {output.table}"
+        " --out-figure {output.figure} 2> {log}"
+
+
+rule report_run:
+    input:
+        basic="results/{run}/path_basic.parquet",
+        noroll="results/{run}/path_noroll.parquet",
+        reference="results/{run}/reference.parquet",
+        signals="results/{run}/signals.parquet",
+    output:
+        report(
+            "reports/{run}/paths.png",
+            category="Runs",
+            labels={"run": "{run}", "figure": "paths over the survey"},
+        ),
+    params:
+        p=params_json(config, "report-run"),
+    log:
+        "results/logs/report_run/{run}.log",
+    shell:
+        "motonav report-run --params {params.p:q} --path basic={input.basic} --path noroll={input.noroll}"
+        " --reference {input.reference} --signals {input.signals} --out {output} 2> {log}"
+
+
+rule report_campaign:
+    input:
+        metrics=expand("results/{run}/metrics.json", run=RUNS),
+        figures=expand("reports/{run}/paths.png", run=RUNS),
+        sweep_table="results/sweep_lambda.parquet",
+        sweep_figure="reports/sweep_lambda.png",
+    output:
+        html=report("reports/index.html", category="Campaign", labels={"figure": "campaign report"}),
+        table="results/metrics.csv",
+    params:
+        p=params_json(config, "report-campaign"),
+        metrics=lambda wc, input: " ".join(f"--metrics {m}" for m in input.metrics),
+        figures=lambda wc, input: " ".join(f"--figure {f}" for f in input.figures),
+    log:
+        "results/logs/report_campaign.log",
+    shell:
+        "motonav report-campaign --params {params.p:q} {params.metrics} {params.figures}"
+        " --sweep-table {input.sweep_table} --sweep-figure {input.sweep_figure} --out-dir reports"
+        " --out-table {output.table} 2> {log}"

@@ -1,0 +1,144 @@
+"""Benchmark: ingest of a zstd-chunked ROS 2 MCAP of noisy sensor_msgs/Imu, ours vs peers.
+
+Why: ingest speed decides whether a campaign reprocesses in seconds or in tens of minutes
+(reference doc §1.2: ≈37 k msg/s with ``mcap_ros2``). All three are timed in the same run on the
+same file/payloads so the ratios are meaningful on any machine:
+
+* ours   — :func:`pipeline.io.mcap_ros2.read_topic` end to end (open, index, decompress, CRC check,
+  record walk, decode, sort) into numpy columns;
+* mcap_ros2 — ``make_reader(...).iter_decoded_messages(log_time_order=False)`` with its
+  ``DecoderFactory``, end to end, copying stamp + gyro + accel out of each message;
+* rosbags — ``Typestore.deserialize_cdr`` on the already-extracted payloads (decode only; file
+  reading not included, which flatters rosbags).
+
+Usage: ``python benchmarks/bench_mcap_ingest.py [--n 200000] [--repeat 3]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pipeline.io import cdr
+from pipeline.io.mcap_ros2 import Channel, read_topic, write_ros2_mcap
+
+TOPIC = "/imu/data"
+SCHEMA = "sensor_msgs/msg/Imu"
+
+
+def make_imu(n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """400 Hz IMU with clock jitter, a slowly weaving yaw, white noise on gyro and accel."""
+    rng = np.random.default_rng(seed)
+    t0 = 1_718_000_000_000_000_000
+    stamp = t0 + np.arange(n, dtype=np.int64) * 2_500_000 + rng.integers(-20_000, 20_000, n)
+    tt = (stamp - t0) * 1e-9
+    yaw = 0.3 * np.sin(2 * np.pi * 0.05 * tt)
+    quat = np.stack([np.zeros(n), np.zeros(n), np.sin(yaw / 2), np.cos(yaw / 2)], axis=1)
+    gyro = np.stack(
+        [
+            rng.normal(0, 0.01, n),
+            rng.normal(0, 0.01, n),
+            0.3 * 2 * np.pi * 0.05 * np.cos(2 * np.pi * 0.05 * tt) + rng.normal(0, 0.005, n),
+        ],
+        axis=1,
+    )
+    acc = np.stack(
+        [rng.normal(0, 0.2, n), rng.normal(0, 0.2, n), 9.80665 + rng.normal(0, 0.2, n)], axis=1
+    )
+    cov = np.tile(np.diag([1e-4, 1e-4, 1e-4]).ravel(), (n, 1))
+    return {
+        "stamp_ns": stamp,
+        "orientation": quat,
+        "orientation_covariance": cov,
+        "angular_velocity": gyro,
+        "angular_velocity_covariance": cov,
+        "linear_acceleration": acc,
+        "linear_acceleration_covariance": cov,
+    }
+
+
+def best_of(fn, repeat: int) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=200_000, help="number of Imu messages")
+    ap.add_argument("--repeat", type=int, default=3, help="best of this many runs (ours)")
+    ap.add_argument("--peer-repeat", type=int, default=1, help="best of this many runs (peers)")
+    args = ap.parse_args(argv)
+
+    cols = make_imu(args.n)
+    rows = cdr.encode(SCHEMA, frame_id="imu_link", **cols)
+    log_time = cols["stamp_ns"] + 150_000  # recorder receives 150 µs later
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "imu.mcap"
+        write_ros2_mcap(path, [Channel(TOPIC, SCHEMA, rows, log_time)], compression="zstd")
+        size_mb = path.stat().st_size / 1e6
+        print(f"file: {args.n} Imu msgs, {rows.shape[1]} B payloads, {size_mb:.1f} MB zstd")
+
+        # ours
+        res = read_topic(path, TOPIC)
+        assert res.stats.messages_read == args.n and res.stats.fast_path and res.stats.crc_checked
+        assert np.array_equal(res.columns["angular_velocity"], cols["angular_velocity"])
+        t_ours = best_of(lambda: read_topic(path, TOPIC), args.repeat)
+
+        # mcap_ros2, end to end
+        from mcap.reader import make_reader
+        from mcap_ros2.decoder import DecoderFactory
+
+        def run_mcap_ros2() -> int:
+            stamps, gyro, accel = [], [], []
+            with open(path, "rb") as fh:
+                reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+                for m in reader.iter_decoded_messages(topics=[TOPIC], log_time_order=False):
+                    d = m.decoded_message
+                    stamps.append(d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec)
+                    w, a = d.angular_velocity, d.linear_acceleration
+                    gyro.append((w.x, w.y, w.z))
+                    accel.append((a.x, a.y, a.z))
+            return len(stamps)
+
+        t_peer = best_of(run_mcap_ros2, args.peer_repeat)
+
+        # rosbags, decode only over the same payloads
+        from rosbags.typesys import Stores, get_typestore
+
+        store = get_typestore(Stores.ROS2_HUMBLE)
+        payloads = cdr.rows_to_payloads(rows)
+
+        def run_rosbags() -> int:
+            out = []
+            for p in payloads:
+                m = store.deserialize_cdr(p, SCHEMA)
+                out.append(m.angular_velocity.z)
+            return len(out)
+
+        t_rb = best_of(run_rosbags, args.peer_repeat)
+
+    rows_out = [
+        ("ours (read_topic, end to end)", t_ours),
+        ("mcap_ros2 iter_decoded_messages (e2e)", t_peer),
+        ("rosbags deserialize_cdr (decode only)", t_rb),
+    ]
+    for label, secs in rows_out:
+        print(f"{label:<40} {args.n / secs:>12,.0f} msg/s  {secs:.3f} s")
+    print(f"ratio ours/mcap_ros2: {t_peer / t_ours:.1f}x")
+    print(f"ratio ours/rosbags:   {t_rb / t_ours:.1f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

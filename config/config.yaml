@@ -1,0 +1,33 @@
+# motonav campaign configuration. Every key is documented, typed and defaulted in config/schema.yaml;
+# snakemake validates this file against it before any job runs.
+#
+# The default campaign: six simulated runs of the Richmond Field Station block (thesis Fig. 15),
+# three clockwise and three counter-clockwise, generated from fixed seeds into raw/simulated/.
+
+campaign:
+  name: richmond-field-station-sim
+  description: >-
+    Simulated re-run of Kessler (2004) Fig. 15: a 167 m x 124 m block with a 7.3 m road,
+    driven three times each way at about 7 m/s.
+
+survey:
+  length_m: 167.0          # first side (from the origin corner along heading_deg)
+  width_m: 124.0           # second side (turning right from the first)
+  road_width_m: 7.3
+  corner_radius_m: 10.0    # centreline fillet at the four street corners; 0 = sharp rectangle
+  origin_en_m: [0.0, 0.0]  # east, north of the first corner [m]
+  heading_deg: 90.0        # direction of the first side, clockwise from north (90 = due east)
+
+runs:
+  cw1: {direction: cw, start: {along_m: 40.0}, simulate: {seed: 101, laps: 1.70, cruise_speed_mps: 7.8}}
+  cw2: {direction: cw, start: {along_m: 60.0}, simulate: {seed: 102, laps: 1.75, cruise_speed_mps: 8.2}}
+  cw3: {direction: cw, start: {along_m: 50.0}, simulate: {seed: 103, laps: 1.65, cruise_speed_mps: 7.5}}
+  ccw1: {direction: ccw, start: {along_m: 40.0}, simulate: {seed: 201, laps: 1.70, cruise_speed_mps: 7.8}}
+  ccw2: {direction: ccw, start: {along_m: 55.0}, simulate: {seed: 202, laps: 1.75, cruise_speed_mps: 8.0}}
+  ccw3: {direction: ccw, start: {along_m: 45.0}, simulate: {seed: 203, laps: 1.65, cruise_speed_mps: 7.6}}
+
+navigate:
+  lambda: 1.1
+
+sweep:
+  lambda: {start: 0.80, stop: 1.60, step: 0.02}

@@ -1,0 +1,152 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: motonav campaign configuration
+description: >-
+  Validated by snakemake.utils.validate at start-up; defaults below are filled into the config.
+  Units are SI unless the key says otherwise (_deg, _hz, _g).
+type: object
+additionalProperties: false
+required: [runs]
+$defs:
+  rotation:
+    description: 3x3 rotation matrix (row-major rows) mapping IMU-message vectors into the vehicle's REP-103 FLU frame.
+    type: array
+    minItems: 3
+    maxItems: 3
+    items: {type: array, minItems: 3, maxItems: 3, items: {type: number}}
+  run:
+    type: object
+    additionalProperties: false
+    required: [direction]
+    properties:
+      direction:
+        description: Direction the block is driven, seen from above (sets the sign of the cross-track error).
+        enum: [cw, ccw]
+      input:
+        description: Path of the run's MCAP log (relative to the working directory). Omit when `simulate` is given.
+        type: string
+      start:
+        description: Initial pose for the `survey` policy. Either a distance along the survey's first side, or an explicit pose.
+        type: object
+        additionalProperties: false
+        properties:
+          along_m: {type: number, minimum: 0, description: "Start on the centreline of the first side, this far from the corner where travel along it begins."}
+          east_m: {type: number}
+          north_m: {type: number}
+          heading_deg: {type: number, description: "Heading clockwise from north."}
+      simulate:
+        description: Generate this run with the built-in simulator into raw/simulated/<run>.mcap.
+        type: object
+        additionalProperties: false
+        required: [seed]
+        properties:
+          seed: {type: integer, minimum: 0}
+          laps: {type: number, exclusiveMinimum: 0, default: 1.7}
+          cruise_speed_mps: {type: number, exclusiveMinimum: 0, default: 8.0}
+          rest_start_s: {type: number, minimum: 0, default: 15.0}
+          rest_end_s: {type: number, minimum: 0, default: 15.0}
+properties:
+  campaign:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      name: {type: string, default: campaign}
+      description: {type: string, default: ""}
+  survey:
+    description: The surveyed block (thesis Sect. 5.3); positions in local east/north metres.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      length_m: {type: number, exclusiveMinimum: 0, default: 167.0}
+      width_m: {type: number, exclusiveMinimum: 0, default: 124.0}
+      road_width_m: {type: number, exclusiveMinimum: 0, default: 7.3}
+      corner_radius_m: {type: number, minimum: 0, default: 0.0}
+      origin_en_m: {type: array, items: {type: number}, minItems: 2, maxItems: 2, default: [0.0, 0.0]}
+      heading_deg: {type: number, default: 90.0}
+  runs:
+    description: Runs of the campaign, keyed by a run id (letters, digits, - and _).
+    type: object
+    minProperties: 1
+    propertyNames: {pattern: "^[A-Za-z0-9_-]+$"}
+    additionalProperties: {$ref: "#/$defs/run"}
+  ingest:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      topics:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          imu: {type: string, default: /imu/data, description: "sensor_msgs/msg/Imu topic"}
+          speed: {type: string, default: /vehicle/speed, description: "geometry_msgs/msg/TwistStamped topic (twist.linear.x is the forward speed)"}
+          reference: {type: [string, "null"], default: /truth/odom, description: "nav_msgs/msg/Odometry truth topic, or null for none"}
+      time_source: {enum: [header, log], default: header, description: "Time stamp to use: the message header stamp or the MCAP log time."}
+      imu_mounting_rotation:
+        $ref: "#/$defs/rotation"
+        default: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+      validate_crcs: {type: boolean, default: true}
+  condition:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      lowpass:
+        description: Zero-phase Butterworth low-pass applied to gyro, accelerometer and speed (Figs. 9, 10).
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          order: {type: integer, minimum: 1, maximum: 10, default: 4}
+          cutoff_hz: {type: number, exclusiveMinimum: 0, default: 3.0}
+      stationary:
+        description: Automatic detection of rest intervals; the gyro bias is the mean over the initial one.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          speed_threshold_mps: {type: number, minimum: 0, default: 0.05}
+          gyro_threshold_rad_s: {type: number, exclusiveMinimum: 0, default: 0.05, description: "on |ω − median at rest| after low-pass"}
+          min_duration_s: {type: number, exclusiveMinimum: 0, default: 3.0}
+          trim_s: {type: number, minimum: 0, default: 0.5}
+          max_start_s: {type: number, minimum: 0, default: 5.0, description: "The initial rest interval must begin this soon after the first sample."}
+  navigate:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      lambda: {type: number, exclusiveMinimum: 0, default: 1.1, description: "λ of eq. 2"}
+      max_roll_deg: {type: number, exclusiveMinimum: 0, maximum: 89, default: 60.0, description: "sin φ is clipped here (counted in the path metadata)"}
+      initial_pose: {enum: [survey, reference], default: survey, description: "survey: the run's configured start; reference: the reference trajectory's first pose"}
+  sweep:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      lambda:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          start: {type: number, exclusiveMinimum: 0, default: 0.8}
+          stop: {type: number, exclusiveMinimum: 0, default: 1.6}
+          step: {type: number, exclusiveMinimum: 0, default: 0.02}
+  simulation:
+    description: Parameters of the built-in simulator shared by all simulated runs.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      imu_rate_hz: {type: number, exclusiveMinimum: 0, default: 100.0}
+      lane_offset_m: {type: number, default: 0.5, description: "rider's line to the right of the centreline"}
+      wander_m: {type: number, minimum: 0, default: 0.25}
+      corner_transition_m: {type: number, exclusiveMinimum: 0, default: 4.0}
+      max_lateral_accel_g: {type: number, exclusiveMinimum: 0, default: 0.35}
+      com_height_m: {type: number, exclusiveMinimum: 0, default: 0.55}
+      crown_radius_front_m: {type: number, minimum: 0, default: 0.06}
+      crown_radius_rear_m: {type: number, minimum: 0, default: 0.09}
+      wheel_radius_rear_m: {type: number, exclusiveMinimum: 0, default: 0.32}
+      roll_natural_freq_rad_s: {type: number, exclusiveMinimum: 0, default: 5.0}
+      epoch_ns: {type: integer, default: 1066212000000000000, description: "start time of the first run (2003-10-15 10:00 UTC)"}

@@ -1,0 +1,213 @@
+"""``motonav``: one subcommand per workflow stage, so each runs and tests outside Snakemake.
+
+Stage parameters arrive as JSON (the validated config section), which is what the Snakefile
+passes; ``--config`` with a YAML file and a run id works by hand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+
+def _load_config(path: str) -> dict[str, Any]:
+    from pipeline.config import load_config
+
+    return load_config(path)
+
+
+def _params(args: argparse.Namespace) -> dict[str, Any]:
+    if args.params:
+        return json.loads(args.params)
+    cfg = _load_config(args.config)
+    return cfg
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="motonav", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    def add(name: str, help_: str) -> argparse.ArgumentParser:
+        sp = sub.add_parser(name, help=help_)
+        sp.add_argument("--params", help="stage parameters as JSON (what the Snakefile passes)")
+        sp.add_argument(
+            "--config",
+            default="config/config.yaml",
+            help="campaign config (when --params is not given)",
+        )
+        sp.add_argument("--run", help="run id (with --config)")
+        return sp
+
+    sp = add("simulate", "write a simulated run as ROS 2 MCAP")
+    sp.add_argument("--out", required=True)
+    sp = add("ingest", "MCAP log -> imu, speed, reference tables")
+    sp.add_argument("--input", required=True)
+    sp.add_argument("--out-dir", required=True)
+    sp = add("condition", "filter, rest intervals, gyro bias -> signals table")
+    sp.add_argument("--imu", required=True)
+    sp.add_argument("--speed", required=True)
+    sp.add_argument("--out", required=True)
+    sp.add_argument("--summary", required=True)
+    sp = add("navigate", "signals -> path tables (Basic, No-roll)")
+    sp.add_argument("--signals", required=True)
+    sp.add_argument("--reference", required=True)
+    sp.add_argument("--out", action="append", required=True, metavar="ALGO=PATH")
+    sp = add("score", "paths -> metrics against the survey")
+    sp.add_argument("--path", action="append", required=True, metavar="ALGO=PATH")
+    sp.add_argument("--reference", required=True)
+    sp.add_argument("--out", required=True)
+    sp = add("sweep", "Basic Algorithm over the λ grid, scored")
+    sp.add_argument("--signals", required=True)
+    sp.add_argument("--reference", required=True)
+    sp.add_argument("--out", required=True)
+    sp = add("report-run", "figure of one run's paths over the survey")
+    sp.add_argument("--path", action="append", required=True, metavar="ALGO=PATH")
+    sp.add_argument("--reference", required=True)
+    sp.add_argument("--signals", required=True)
+    sp.add_argument("--out", required=True)
+    sp = add("report-sweep", "figure of metrics against λ")
+    sp.add_argument("--sweep", action="append", required=True)
+    sp.add_argument("--out-table", required=True)
+    sp.add_argument("--out-figure", required=True)
+    sp = add("report-campaign", "campaign HTML page")
+    sp.add_argument("--metrics", action="append", required=True)
+    sp.add_argument("--figure", action="append", default=[])
+    sp.add_argument("--sweep-table", required=True)
+    sp.add_argument("--sweep-figure", required=True)
+    sp.add_argument("--out-dir", required=True)
+    sp.add_argument("--out-table", required=True, help="CSV of every metric row")
+    sp = sub.add_parser(
+        "inspect", help="topics, types, counts, rates and time span of an MCAP file"
+    )
+    sp.add_argument("file")
+
+    args = p.parse_args(argv)
+    try:
+        return _dispatch(args)
+    except (ValueError, OSError) as e:
+        print(f"motonav {args.cmd}: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _pairs(items: list[str]) -> dict[str, str]:
+    out = {}
+    for it in items:
+        k, sep, v = it.partition("=")
+        if not sep:
+            raise ValueError(f"expected ALGO=PATH, got {it!r}")
+        out[k] = v
+    return out
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.cmd == "inspect":
+        from pipeline.io.mcap_ros2 import inspect
+
+        rows = inspect(args.file)
+        print(f"{'topic':<28} {'schema':<40} {'count':>9} {'rate_hz':>9} {'span_s':>9}")
+        for r in rows:
+            span = (
+                (r["t_end_ns"] - r["t_start_ns"]) * 1e-9
+                if r["t_start_ns"] is not None
+                else float("nan")
+            )
+            print(
+                f"{r['topic']:<28} {r['schema']:<40} {r['message_count']:>9} {r['rate_hz'] or 0:>9.2f} {span:>9.2f}"
+            )
+        return 0
+    prm = _params(args)
+    if not args.params:  # a full config by hand: select the run's pieces like the Snakefile does
+        from pipeline.config import stage_params
+
+        prm = stage_params(prm, args.cmd, args.run)
+    if args.cmd == "simulate":
+        from pipeline.stages.simulate import simulate_run
+
+        simulate_run(
+            args.out,
+            prm["run_id"],
+            prm["run"],
+            prm["survey"],
+            prm["simulation"],
+            prm["topics"],
+            prm["t0_ns"],
+        )
+    elif args.cmd == "ingest":
+        from pipeline.stages.ingest import ingest_mcap
+
+        ingest_mcap(args.input, args.out_dir, prm)
+    elif args.cmd == "condition":
+        from pipeline.stages.condition import condition_run
+
+        condition_run(args.imu, args.speed, args.out, args.summary, prm)
+    elif args.cmd == "navigate":
+        from pipeline.stages.navigate import navigate_run
+
+        navigate_run(
+            args.signals,
+            args.reference,
+            _pairs(args.out),
+            prm["run"],
+            prm["survey"],
+            prm["navigate"],
+        )
+    elif args.cmd == "score":
+        from pipeline.stages.score import score_paths
+
+        score_paths(
+            _pairs(args.path),
+            args.reference,
+            args.out,
+            prm["run_id"],
+            prm["run"],
+            prm["survey"],
+            prm["navigate"],
+        )
+    elif args.cmd == "sweep":
+        from pipeline.stages.sweep import sweep_run
+
+        sweep_run(
+            args.signals,
+            args.reference,
+            args.out,
+            prm["run_id"],
+            prm["run"],
+            prm["survey"],
+            prm["navigate"],
+            prm["sweep"],
+        )
+    elif args.cmd == "report-run":
+        from pipeline.report.figures import figure_run_paths
+
+        figure_run_paths(
+            _pairs(args.path),
+            args.reference,
+            args.signals,
+            args.out,
+            prm["run_id"],
+            prm["run"],
+            prm["survey"],
+        )
+    elif args.cmd == "report-sweep":
+        from pipeline.report.figures import sweep_table_and_figure
+
+        sweep_table_and_figure(args.sweep, args.out_table, args.out_figure, prm)
+    elif args.cmd == "report-campaign":
+        from pipeline.report.html import campaign_report
+
+        campaign_report(
+            args.metrics,
+            args.figure,
+            args.sweep_table,
+            args.sweep_figure,
+            args.out_dir,
+            prm,
+            args.out_table,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""Campaign config outside Snakemake: load, validate against ``config/schema.yaml``, select the
+parameters each stage needs (the same selection the Snakefile makes)."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+def default_schema_path(config_path: str | Path) -> Path:
+    return Path(config_path).resolve().parent / "schema.yaml"
+
+
+def load_config(path: str | Path, schema: str | Path | None = None) -> dict[str, Any]:
+    """Read and validate a config, filling the schema's defaults (as snakemake.utils.validate)."""
+    from snakemake.utils import validate
+
+    cfg = yaml.safe_load(Path(path).read_text())
+    validate(cfg, str(schema or default_schema_path(path)))
+    return copy.deepcopy(cfg)
+
+
+def run_index(cfg: dict[str, Any], run_id: str) -> int:
+    return list(cfg["runs"]).index(run_id)
+
+
+def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
+    """The JSON-able parameters of ``stage`` for ``run_id`` (what the Snakefile's rules pass)."""
+    if stage == "ingest":
+        return cfg["ingest"]
+    if stage == "condition":
+        return cfg["condition"]
+    if stage == "report-sweep":
+        return {
+            "campaign": cfg["campaign"],
+            "navigate": cfg["navigate"],
+            "simulation": cfg["simulation"],
+            "tyre_lambda": _tyre_lambda(cfg),
+        }
+    if stage == "report-campaign":
+        return {
+            "campaign": cfg["campaign"],
+            "survey": cfg["survey"],
+            "navigate": cfg["navigate"],
+            "runs": cfg["runs"],
+            "sweep": cfg["sweep"],
+            "tyre_lambda": _tyre_lambda(cfg),
+        }
+    if run_id is None or run_id not in cfg["runs"]:
+        raise ValueError(f"stage {stage}: give --run, one of {sorted(cfg['runs'])}")
+    run = cfg["runs"][run_id]
+    base = {"run_id": run_id, "run": run, "survey": cfg["survey"], "navigate": cfg["navigate"]}
+    if stage == "simulate":
+        return {
+            **base,
+            "simulation": cfg["simulation"],
+            "topics": cfg["ingest"]["topics"],
+            "t0_ns": cfg["simulation"]["epoch_ns"] + run_index(cfg, run_id) * 3_600_000_000_000,
+        }
+    if stage == "sweep":
+        return {**base, "sweep": cfg["sweep"]}
+    return base
+
+
+def _tyre_lambda(cfg: dict[str, Any]) -> float | None:
+    from pipeline.campaign import tyre_lambda
+
+    if not any("simulate" in r for r in cfg["runs"].values()):
+        return None
+    return tyre_lambda(cfg["simulation"])

@@ -1,0 +1,108 @@
+"""Navigation algorithms: from forward speed u and the yaw-axis gyro ω₃ to a planar path.
+
+Basic (Flowchart 1): sin φ = λuω/g (eq. 2), ψ̇ = ω/cos φ (eqs. 1, 3), x, y = ∫u(cos ψ, sin ψ).
+No-roll: ψ̇ = ω, the roll-blind baseline that wanders off the road (Fig. 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.core.roll import roll_pendulum
+
+
+@dataclass(frozen=True)
+class Pose2D:
+    """Initial pose in the navigation frame: x north [m], y east [m], yaw ψ [rad] (NED)."""
+
+    x: float
+    y: float
+    psi: float
+
+
+@dataclass
+class NavPath:
+    """A navigated path, one row per input sample (the canonical ``path`` table)."""
+
+    t_ns: NDArray[np.int64]
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    psi: NDArray[np.float64]
+    phi: NDArray[np.float64]
+    u: NDArray[np.float64]
+    info: dict = field(default_factory=dict)
+
+
+def integrate_yaw(t_ns: NDArray[np.int64], psi_dot: NDArray, psi0: float) -> NDArray:
+    """ψ(t) = ψ₀ + ∫ψ̇ dt by the trapezoidal rule along the last axis."""
+    dt = np.diff(np.asarray(t_ns, dtype=np.int64)) * 1e-9
+    inc = 0.5 * (psi_dot[..., 1:] + psi_dot[..., :-1]) * dt
+    out = np.empty(np.shape(psi_dot), dtype=np.float64)
+    out[..., 0] = 0.0
+    np.cumsum(inc, axis=-1, out=out[..., 1:])
+    return out + psi0
+
+
+def integrate_position(
+    t_ns: NDArray[np.int64], u: NDArray, psi: NDArray, x0: float, y0: float
+) -> tuple[NDArray, NDArray]:
+    """x, y = x₀, y₀ + ∫u (cos ψ, sin ψ) dt, integrating each step as a circular arc.
+
+    Within a step the speed is the mean of its ends and ψ changes linearly, so the displacement is
+    d·sinc(Δψ/2)·(cos ψ̄, sin ψ̄): exact on a steady circle, second order in general.
+    """
+    dt = np.diff(np.asarray(t_ns, dtype=np.int64)) * 1e-9
+    d = 0.5 * (u[..., 1:] + u[..., :-1]) * dt
+    dpsi = np.diff(psi, axis=-1)
+    psi_mid = psi[..., :-1] + 0.5 * dpsi
+    chord = d * np.sinc(dpsi / (2 * np.pi))  # np.sinc(x) = sin(πx)/(πx)
+    x = np.empty(np.shape(psi), dtype=np.float64)
+    y = np.empty(np.shape(psi), dtype=np.float64)
+    x[..., 0] = 0.0
+    y[..., 0] = 0.0
+    np.cumsum(chord * np.cos(psi_mid), axis=-1, out=x[..., 1:])
+    np.cumsum(chord * np.sin(psi_mid), axis=-1, out=y[..., 1:])
+    return x + x0, y + y0
+
+
+def yaw_rate_basic(u: NDArray, omega: NDArray, lam: float | NDArray, max_roll: float | None):
+    """Roll φ (eq. 2) and yaw rate ψ̇ = ω / cos φ (eq. 1 solved for ψ̇, i.e. eq. 3)."""
+    phi, n_clipped = roll_pendulum(u, omega, lam, max_roll=max_roll)
+    return phi, omega / np.cos(phi), n_clipped
+
+
+def navigate_basic(
+    t_ns: NDArray[np.int64],
+    u: NDArray,
+    omega: NDArray,
+    pose0: Pose2D,
+    *,
+    lam: float = 1.1,
+    max_roll: float | None = np.deg2rad(60.0),
+) -> NavPath:
+    """Kessler's Basic Algorithm (Flowchart 1) from speed ``u`` [m/s] and yaw gyro ``omega`` [rad/s]."""
+    u = np.asarray(u, dtype=np.float64)
+    omega = np.asarray(omega, dtype=np.float64)
+    phi, psi_dot, n_clipped = yaw_rate_basic(u, omega, lam, max_roll)
+    psi = integrate_yaw(t_ns, psi_dot, pose0.psi)
+    x, y = integrate_position(t_ns, u, psi, pose0.x, pose0.y)
+    info = {
+        "algorithm": "basic",
+        "roll_model": "pendulum",
+        "lambda": float(lam),
+        "roll_clipped": n_clipped,
+    }
+    return NavPath(np.asarray(t_ns, dtype=np.int64), x, y, psi, phi, u, info)
+
+
+def navigate_noroll(t_ns: NDArray[np.int64], u: NDArray, omega: NDArray, pose0: Pose2D) -> NavPath:
+    """The roll-blind baseline ψ̇ = ω (Fig. 1): the path that wanders off the road."""
+    u = np.asarray(u, dtype=np.float64)
+    omega = np.asarray(omega, dtype=np.float64)
+    psi = integrate_yaw(t_ns, omega, pose0.psi)
+    x, y = integrate_position(t_ns, u, psi, pose0.x, pose0.y)
+    info = {"algorithm": "noroll", "roll_model": "none", "lambda": float("nan"), "roll_clipped": 0}
+    return NavPath(np.asarray(t_ns, dtype=np.int64), x, y, psi, np.zeros_like(u), u, info)

@@ -1,0 +1,1 @@
+"""ROS 2 / MCAP ingest: message definitions, vectorised CDR codecs, MCAP reader and writer."""

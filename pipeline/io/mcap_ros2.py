@@ -1,0 +1,1062 @@
+"""Read and write ROS 2 MCAP logs as numpy columns — fast, honest about damage, reproducible.
+
+Why not just ``mcap.reader``: its per-record Python objects cap ingest at ≈150 k msg/s raw and
+≈40 k msg/s decoded, and on index-less files its fallback reader silently skips CRC checks and
+(with ``log_time_order=True``) loads the whole file into a list. Here we walk the file ourselves:
+
+* **Indexed files** (footer + summary with chunk indexes): only chunks holding the wanted channel
+  are read; the chunk's MessageIndex gives every message offset, so decompress → CRC → a
+  strided numpy view over the decompressed buffer → :func:`pipeline.io.cdr.decode_rows`. No
+  Python work per message.
+* **Anything else** (no summary, no chunk index, unchunked, truncated): a single linear pass over
+  the top-level records. Chunks are buffered until their trailing MessageIndex records (if any)
+  have been read; without them, the chunk's record sequence is walked with a run-length walker
+  that jumps over runs of equal-length message records with vectorised checks.
+
+Every chunk we decode has its ``uncompressed_crc`` checked (0 = "not computed", recorded as
+such), on indexed *and* index-less files; unchunked files get the DataEnd data-section CRC. A
+chunk that fails (CRC mismatch, undecompressable, malformed records) is dropped and counted, and
+reading goes on. A file cut short is salvaged up to the last complete top-level record, and the
+stats say where reading stopped. Memory is proportional to the output plus one chunk.
+
+Byte layout references: MCAP spec (``foxglove/mcap`` ``docs/specification/README.md``) and
+``shared/reference/mcap-snakemake-metrics.md`` §1.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import struct
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.lib.stride_tricks import as_strided, sliding_window_view
+
+from pipeline import __version__
+from pipeline.io import cdr
+from pipeline.io.ros2_msgs import SCHEMAS
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = (
+    0x01,
+    0x02,
+    0x03,
+    0x04,
+    0x05,
+    0x06,
+)
+OP_MESSAGE_INDEX, OP_DATA_END = 0x07, 0x0F
+FOOTER_RECORD_SIZE = 1 + 8 + 20
+MESSAGE_PREFIX = 2 + 4 + 8 + 8  # channel_id, sequence, log_time, publish_time
+GAP_FACTOR = 5.0
+
+_REC = struct.Struct("<BQ")
+_U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
+_MSG = struct.Struct("<HIQQ")
+_CHUNK_HEAD = struct.Struct("<QQQII")
+
+_READ_ERRORS: tuple[type[BaseException], ...]
+
+
+def _read_errors() -> tuple[type[BaseException], ...]:
+    from mcap.exceptions import McapError
+
+    return (McapError, struct.error, ValueError, EOFError, KeyError, IndexError)
+
+
+_READ_ERRORS = _read_errors()
+
+
+class McapIngestError(ValueError):
+    """An MCAP file cannot be ingested as asked; the message names file, topic and offset."""
+
+
+# ============================================================================================
+# Writer
+# ============================================================================================
+@dataclass
+class Channel:
+    """One topic to write: ``payloads`` as an (n, L) uint8 array or n ``bytes``.
+
+    ``schema_text`` defaults to :data:`pipeline.io.ros2_msgs.SCHEMAS` ``[schema_name]``.
+    """
+
+    topic: str
+    schema_name: str
+    payloads: np.ndarray | Sequence[bytes]
+    log_time_ns: np.ndarray
+    schema_text: str | None = None
+
+
+def _payload_list(payloads: np.ndarray | Sequence[bytes]) -> list[bytes]:
+    if isinstance(payloads, np.ndarray):
+        if payloads.ndim != 2 or payloads.dtype != np.uint8:
+            raise ValueError("array payloads must be (n, L) uint8")
+        return cdr.rows_to_payloads(payloads)
+    return [bytes(p) for p in payloads]
+
+
+def write_ros2_mcap(
+    path: str | os.PathLike[str],
+    channels: list[Channel],
+    *,
+    chunk_size: int = 1 << 20,
+    compression: Literal["zstd", "lz4", "none"] = "zstd",
+    metadata: dict[str, str] | None = None,
+    **writer_options: Any,
+) -> None:
+    """Write ``channels`` to a ROS 2 profile MCAP, messages interleaved in log-time order.
+
+    Ties in log time keep channel order, then message order (stable sort), so the output is a
+    pure function of the inputs: no wall clock, no random ids, the library string is fixed per
+    motonav/mcap version, and metadata keys are sorted. ``writer_options`` go to
+    :class:`mcap.writer.Writer` (``use_chunking``, ``index_types``, ``use_summary_offsets``,
+    ``use_statistics``, ``repeat_channels``, ``repeat_schemas``, ``enable_crcs``, ...) so tests can
+    produce the index-less and unchunked variants that real recorders emit.
+    """
+    from mcap.writer import CompressionType, Writer
+    from mcap.writer import __version__ as mcap_version
+
+    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+    if compression not in comp:
+        raise ValueError(f"compression must be one of {sorted(comp)}, got {compression!r}")
+    payload_lists = [_payload_list(ch.payloads) for ch in channels]
+    times = [np.asarray(ch.log_time_ns, dtype=np.int64) for ch in channels]
+    for ch, pl, t in zip(channels, payload_lists, times, strict=True):
+        if t.ndim != 1 or len(t) != len(pl):
+            raise ValueError(f"{ch.topic}: {len(pl)} payloads but log_time_ns has shape {t.shape}")
+        if len(t) and t.min() < 0:
+            raise ValueError(f"{ch.topic}: log times must be non-negative (MCAP uses uint64)")
+    with open(path, "wb") as fh:
+        writer = Writer(fh, chunk_size=chunk_size, compression=comp[compression], **writer_options)
+        writer.start(profile="ros2", library=f"motonav/{__version__} mcap-python/{mcap_version}")
+        schema_ids: dict[tuple[str, str], int] = {}
+        channel_ids: list[int] = []
+        for ch in channels:
+            text = ch.schema_text if ch.schema_text is not None else SCHEMAS[ch.schema_name]
+            key = (ch.schema_name, text)
+            if key not in schema_ids:
+                schema_ids[key] = writer.register_schema(ch.schema_name, "ros2msg", text.encode())
+            channel_ids.append(
+                writer.register_channel(ch.topic, "cdr", schema_ids[key], metadata={})
+            )
+        if channels:
+            all_t = np.concatenate(times)
+            which = np.concatenate([np.full(len(t), i, np.int64) for i, t in enumerate(times)])
+            index = np.concatenate([np.arange(len(t)) for t in times])
+            order = np.argsort(all_t, kind="stable")
+            for t_ns, c, j in zip(
+                all_t[order].tolist(), which[order].tolist(), index[order].tolist(), strict=True
+            ):
+                writer.add_message(
+                    channel_ids[c],
+                    log_time=t_ns,
+                    data=payload_lists[c][j],
+                    publish_time=t_ns,
+                    sequence=j & 0xFFFFFFFF,
+                )
+        if metadata:
+            writer.add_metadata("motonav", {k: metadata[k] for k in sorted(metadata)})
+        writer.finish()
+
+
+# ============================================================================================
+# Reader data classes
+# ============================================================================================
+@dataclass
+class ReadStats:
+    """What happened while reading one topic — so downstream can refuse damaged inputs.
+
+    ``out_of_order`` counts messages whose time is earlier than a message before them in file
+    order (they were moved by the sort); ``duplicates`` counts messages with the same time as
+    their predecessor after sorting (kept, not removed); ``gaps`` lists (start, duration) of
+    spacings above 5× the median spacing. ``crc_failures`` counts chunks that failed integrity
+    checks (CRC mismatch, undecompressable, malformed records inside); their messages are
+    dropped: ``messages_dropped`` counts those of the topic when a MessageIndex says how many,
+    ``chunks_dropped`` counts the chunks either way. ``crc_checked`` is True only if every chunk
+    (or, unchunked, the data section) the rows came from carried a CRC that was verified.
+    """
+
+    messages_read: int = 0
+    messages_dropped: int = 0
+    chunks_dropped: int = 0
+    out_of_order: int = 0
+    duplicates: int = 0
+    gaps: list[tuple[int, int]] = field(default_factory=list)
+    truncated: bool = False
+    stopped_at_offset: int | None = None
+    crc_checked: bool = False
+    crc_failures: int = 0
+    fast_path: bool = True
+    indexed: bool = False
+
+
+@dataclass
+class TopicData:
+    """Decoded columns of one topic, sorted by ``t_ns`` (stable: file order breaks ties).
+
+    ``columns`` holds the :mod:`pipeline.io.cdr` fields plus ``log_time_ns``.
+    """
+
+    columns: dict[str, np.ndarray]
+    t_ns: np.ndarray
+    schema_name: str
+    topic: str
+    stats: ReadStats
+
+
+# ============================================================================================
+# Low-level helpers
+# ============================================================================================
+class _BadChunk(Exception):
+    """A chunk failed integrity checks; drop it and go on."""
+
+    def __init__(self, reason: str, crc: bool = False) -> None:
+        super().__init__(reason)
+        self.crc = crc
+
+
+def _u64_at(w8: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    return w8[pos].view("<u8")[:, 0]
+
+
+def _headers(u8: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """(n, 31) copy of the Message record headers at ``pos`` (opcode, length, channel, sequence,
+    log_time, publish_time): one gather instead of one per field. A zero-copy view when the
+    records are equally spaced (one channel, one payload length)."""
+    n = len(pos)
+    if n > 1:
+        stride = int(pos[1] - pos[0])
+        if stride >= 31 and (pos[1:] - pos[:-1] == stride).all():
+            return as_strided(
+                u8[int(pos[0]) :], shape=(n, 31), strides=(stride, 1), writeable=False
+            )
+    return sliding_window_view(u8, 31)[pos]
+
+
+def _parse_chunk(body: bytes | memoryview) -> tuple[str, int, int, memoryview]:
+    """Chunk record body → (compression, uncompressed_size, uncompressed_crc, records)."""
+    mv = memoryview(body)
+    if len(mv) < 32:
+        raise _BadChunk("chunk record too short")
+    _, _, usize, crc, clen = _CHUNK_HEAD.unpack_from(mv, 0)
+    if 32 + clen + 8 > len(mv):
+        raise _BadChunk("chunk compression field overruns record")
+    compression = bytes(mv[32 : 32 + clen]).decode("ascii", "replace")
+    (rlen,) = struct.unpack_from("<Q", mv, 32 + clen)
+    start = 40 + clen
+    if start + rlen > len(mv):
+        raise _BadChunk("chunk records overrun record")
+    return compression, usize, crc, mv[start : start + rlen]
+
+
+_ZSTD: Any = None
+
+
+def _decompress(compression: str, data: memoryview, usize: int) -> bytes:
+    global _ZSTD
+    try:
+        if compression == "zstd":
+            if _ZSTD is None:
+                import zstandard
+
+                _ZSTD = zstandard.ZstdDecompressor()
+            out = _ZSTD.decompress(data, max_output_size=usize)
+        elif compression == "lz4":
+            import lz4.frame
+
+            out = lz4.frame.decompress(bytes(data))
+        elif compression == "":
+            out = bytes(data)
+        else:
+            raise McapIngestError(f"unsupported chunk compression {compression!r}")
+    except McapIngestError:
+        raise
+    except Exception as exc:  # zstandard.ZstdError, lz4 RuntimeError, ...
+        raise _BadChunk(f"decompression failed: {exc}") from exc
+    if len(out) != usize:
+        raise _BadChunk(f"decompressed {len(out)} bytes, header says {usize}")
+    return out
+
+
+def _walk(buf: bytes, u8: np.ndarray, w8: np.ndarray, on_meta: Any) -> np.ndarray:
+    """Positions of all Message records in a chunk's record buffer, in order.
+
+    Sequential by nature (each record's length locates the next), but message records of one
+    channel usually have one length, so after two equal-length messages the walker checks the
+    following candidates in vectorised, doubling blocks and jumps over the whole run. Schema
+    and Channel records go to ``on_meta(opcode, body)``. Malformed lengths raise _BadChunk.
+    """
+    end = len(buf)
+    p = 0
+    singles: list[int] = []
+    runs: list[np.ndarray] = []
+    while p < end:
+        if end - p < 9:
+            raise _BadChunk(f"record header cut off at chunk offset {p}")
+        op, ln = _REC.unpack_from(buf, p)
+        nxt = p + 9 + ln
+        if nxt > end:
+            raise _BadChunk(f"record at chunk offset {p} overruns chunk")
+        if op == OP_MESSAGE:
+            if ln < MESSAGE_PREFIX:
+                raise _BadChunk(f"message record at chunk offset {p} too short")
+            stride = 9 + ln
+            # Short runs (interleaved channels) are cheaper to follow one record at a time.
+            k = 1
+            q = nxt
+            while (
+                k < 16
+                and q + 9 <= end
+                and buf[q] == OP_MESSAGE
+                and _REC.unpack_from(buf, q)[1] == ln
+                and q + stride <= end
+            ):
+                k += 1
+                q += stride
+            if k == 16:
+                block = 32
+                while True:
+                    base = p + k * stride
+                    avail = (end - base) // stride
+                    if avail == 0:
+                        break
+                    b = min(block, avail)
+                    cand = base + stride * np.arange(b)
+                    good = (u8[cand] == OP_MESSAGE) & (_u64_at(w8, cand + 1) == ln)
+                    if not good.all():
+                        k += int(np.argmin(good))
+                        break
+                    k += b
+                    block *= 2
+            if k > 1:
+                runs.append(p + stride * np.arange(k, dtype=np.int64))
+                p += k * stride
+                continue
+            singles.append(p)
+        elif op in (OP_SCHEMA, OP_CHANNEL):
+            on_meta(op, buf[p + 9 : nxt])
+        p = nxt
+    if singles:
+        runs.append(np.asarray(singles, np.int64))
+    if not runs:
+        return np.empty(0, np.int64)
+    pos = np.concatenate(runs)
+    return np.sort(pos) if len(runs) > 1 else pos
+
+
+def _parse_schema(body: bytes) -> Any:
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Schema
+
+    return Schema.read(ReadDataStream(io.BytesIO(body)))
+
+
+def _parse_channel(body: bytes) -> Any:
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel as McapChannel
+
+    return McapChannel.read(ReadDataStream(io.BytesIO(body)))
+
+
+def _parse_message_index(body: bytes | memoryview) -> tuple[int, np.ndarray]:
+    """MessageIndex body → (channel_id, (k, 2) uint64 array of (log_time, offset))."""
+    (cid,) = _U16.unpack_from(body, 0)
+    (nbytes,) = _U32.unpack_from(body, 2)
+    if 6 + nbytes > len(body) or nbytes % 16:
+        raise ValueError("malformed message index")
+    arr = np.frombuffer(body, dtype="<u8", count=nbytes // 8, offset=6).reshape(-1, 2)
+    return cid, arr
+
+
+# ============================================================================================
+# Collecting messages per channel
+# ============================================================================================
+class _Acc:
+    """Per-channel accumulation into growable column buffers (decoded in place, no concat).
+
+    Capacity is reserved from the summary's statistics when known, else doubled on demand, so
+    memory stays proportional to the output.
+    """
+
+    def __init__(self) -> None:
+        self.cols: dict[str, np.ndarray] = {}
+        self.fill = 0
+        self.count = 0  # messages seen in file order (order numbers handed out)
+        self.generic = 0
+        self.validated = False
+        self.crc_all_checked = True
+        self.loose: list[tuple[int, bytes]] = []  # unchunked messages, decoded at the end
+
+    def reserve(self, spec: dict[str, tuple[np.dtype, tuple[int, ...]]], n: int) -> None:
+        need = self.fill + n
+        cap = len(self.cols["_log"]) if self.cols else 0
+        if need <= cap:
+            return
+        new_cap = max(need, 2 * cap, 1024)
+        full = {**spec, "_log": (np.dtype(np.int64), ()), "_order": (np.dtype(np.int64), ())}
+        grown = {k: np.empty((new_cap, *shape), dt) for k, (dt, shape) in full.items()}
+        for k, v in self.cols.items():
+            grown[k][: self.fill] = v[: self.fill]
+        self.cols = grown
+
+    def window(self, n: int) -> dict[str, np.ndarray]:
+        return {k: v[self.fill : self.fill + n] for k, v in self.cols.items()}
+
+    def result(self) -> dict[str, np.ndarray]:
+        return {k: v[: self.fill] for k, v in self.cols.items()}
+
+
+class _Collector:
+    """Decides which channels are wanted and decodes their messages chunk by chunk."""
+
+    def __init__(self, path: str, want: Any, times_only: bool = False) -> None:
+        self.path = path
+        self.want = want  # callable(channel, schema) -> bool
+        self.times_only = times_only
+        self.schemas: dict[int, Any] = {}
+        self.channels: dict[int, Any] = {}
+        self.acc: dict[int, _Acc] = {}
+        self.chunks_dropped = 0
+        self.crc_failures = 0
+        self.dropped: dict[int, int] = {}
+
+    # -- metadata ------------------------------------------------------------------------
+    def on_meta(self, op: int, body: bytes) -> None:
+        if op == OP_SCHEMA:
+            s = _parse_schema(body)
+            self.schemas[s.id] = s
+        else:
+            c = _parse_channel(body)
+            self.channels[c.id] = c
+
+    def wanted(self, cid: int) -> bool:
+        ch = self.channels.get(cid)
+        if ch is None:
+            return False
+        if cid not in self.acc:
+            if not self.want(ch, self.schemas.get(ch.schema_id)):
+                return False
+            self.acc[cid] = _Acc()
+        return True
+
+    def validate(self, cid: int) -> None:
+        """Refuse channels we cannot decode before touching their payloads."""
+        ch = self.channels[cid]
+        if ch.message_encoding != "cdr":
+            raise McapIngestError(
+                f"{self.path}: topic {ch.topic!r}: message encoding {ch.message_encoding!r} "
+                "is not supported (only 'cdr')"
+            )
+        schema = self.schemas.get(ch.schema_id)
+        if schema is None:
+            raise McapIngestError(
+                f"{self.path}: topic {ch.topic!r}: schema not found (schema id {ch.schema_id})"
+            )
+        if schema.encoding != "ros2msg":
+            raise McapIngestError(
+                f"{self.path}: topic {ch.topic!r}: schema encoding {schema.encoding!r} is not "
+                "supported (only 'ros2msg')"
+            )
+
+    def _schema_name(self, cid: int) -> str:
+        ch = self.channels[cid]
+        schema = self.schemas.get(ch.schema_id)
+        if schema is None:
+            raise McapIngestError(
+                f"{self.path}: topic {ch.topic!r}: schema id {ch.schema_id} not found in file"
+            )
+        return schema.name
+
+    # -- decoding ------------------------------------------------------------------------
+    def add_rows(
+        self, cid: int, rows: np.ndarray, log: np.ndarray, order: np.ndarray, crc_ok: bool
+    ) -> None:
+        """``rows``: (n, L) uint8 payloads (possibly a strided view) of channel ``cid``;
+        ``order``: their message numbers within the channel in file order."""
+        acc = self.acc[cid]
+        n = len(rows)
+        acc.crc_all_checked &= crc_ok
+        if not self.times_only and not acc.validated:
+            self.validate(cid)
+            acc.validated = True
+        name = self._schema_name(cid) if not self.times_only else None
+        try:
+            spec = cdr.columns_of(name) if name is not None else {}
+        except cdr.CdrEncodingError as exc:
+            raise McapIngestError(
+                f"{self.path}: topic {self.channels[cid].topic!r}: {exc}"
+            ) from exc
+        acc.reserve(spec, n)
+        win = acc.window(n)
+        win["_log"][:] = log
+        win["_order"][:] = order
+        acc.fill += n
+        if name is None:
+            return
+        try:
+            cdr.decode_rows(name, rows, out=win)
+        except cdr.CdrLayoutError:
+            schema = self.schemas[self.channels[cid].schema_id]
+            payloads = cdr.rows_to_payloads(np.ascontiguousarray(rows))
+            try:
+                cdr.decode_generic(name, schema.data.decode(), payloads, out=win)
+            except cdr.CdrEncodingError as exc:
+                raise McapIngestError(
+                    f"{self.path}: topic {self.channels[cid].topic!r}: {exc}"
+                ) from exc
+            acc.generic += n
+
+    def add_buffer(
+        self, buf: bytes, pos: np.ndarray | None, crc_ok: bool, index: dict[int, np.ndarray]
+    ) -> None:
+        """Messages of wanted channels from one decompressed chunk (or unchunked block).
+
+        ``pos`` are record offsets from the chunk's MessageIndex records (``index``), or None to
+        walk the buffer. Index offsets are verified (opcode, channel, bounds); a mismatch makes
+        us distrust the index and walk instead.
+        """
+        u8 = np.frombuffer(buf, np.uint8)
+        if len(u8) < 8:
+            if len(u8) and pos is None:
+                raise _BadChunk("chunk records too short")
+            return
+        w8 = sliding_window_view(u8, 8)
+        if pos is not None and len(pos):
+            if (pos >= 0).all() and (pos + 9 + MESSAGE_PREFIX <= len(u8)).all():
+                head = _headers(u8, pos)
+                lens = head[:, 1:9].view("<u8")[:, 0].astype(np.int64)
+                ok = (
+                    (head[:, 0] == OP_MESSAGE).all()
+                    and (lens >= MESSAGE_PREFIX).all()
+                    and (pos + 9 + lens <= len(u8)).all()
+                )
+            else:
+                ok = False
+            if not ok:
+                pos = None
+        if pos is None:
+            pos = _walk(buf, u8, w8, self.on_meta)
+            if len(pos) == 0:
+                return
+            head = _headers(u8, pos)
+        if len(pos) == 0:
+            return
+        cids = head[:, 9:11].view("<u2")[:, 0]
+        uniq_cids = [int(cids[0])] if (cids == cids[0]).all() else np.unique(cids).tolist()
+        for cid in uniq_cids:
+            if not self.wanted(cid):
+                continue
+            if len(uniq_cids) == 1:
+                p, h = pos, head
+            else:
+                sel = cids == cid
+                p, h = pos[sel], head[sel]
+            lens = h[:, 1:9].view("<u8")[:, 0].astype(np.int64)
+            log = h[:, 15:23].view("<u8")[:, 0].astype(np.int64)
+            dlen = lens - MESSAGE_PREFIX
+            acc = self.acc[cid]
+            groups = [int(dlen[0])] if (dlen == dlen[0]).all() else np.unique(dlen).tolist()
+            for d in groups:
+                if len(groups) == 1:
+                    ps, lg, rank = p, log, np.arange(len(p))
+                else:
+                    rank = np.flatnonzero(dlen == d)
+                    ps, lg = p[rank], log[rank]
+                start = ps + 9 + MESSAGE_PREFIX
+                if d == 0:
+                    rows = np.zeros((len(ps), 0), np.uint8)
+                elif len(ps) > 1 and (np.diff(ps) == ps[1] - ps[0]).all():
+                    # One run of equal strides: a zero-copy strided view over the buffer.
+                    stride = int(ps[1] - ps[0])
+                    rows = as_strided(
+                        u8[int(start[0]) :],
+                        shape=(len(ps), d),
+                        strides=(stride, 1),
+                        writeable=False,
+                    )
+                else:
+                    rows = sliding_window_view(u8, d)[start]
+                self.add_rows(cid, rows, lg, acc.count + rank, crc_ok)
+            acc.count += len(p)
+
+    def add_loose(self, cid: int, log_time: int, data: bytes) -> None:
+        """An unchunked (top-level) Message record."""
+        self.acc[cid].loose.append((log_time, data))
+
+    def flush_loose(self, crc_ok: bool) -> None:
+        for cid, acc in self.acc.items():
+            if not acc.loose:
+                continue
+            loose, acc.loose = acc.loose, []
+            by_len: dict[int, list[int]] = {}
+            for i, (_, d) in enumerate(loose):
+                by_len.setdefault(len(d), []).append(i)
+            for d, idx in by_len.items():
+                rows = np.frombuffer(b"".join(loose[i][1] for i in idx), np.uint8)
+                log = np.array([loose[i][0] for i in idx], np.int64)
+                order = acc.count + np.asarray(idx, np.int64)
+                self.add_rows(cid, rows.reshape(len(idx), d), log, order, crc_ok)
+            acc.count += len(loose)
+
+    def drop_chunk(self, exc: _BadChunk, index: dict[int, np.ndarray]) -> None:
+        self.chunks_dropped += 1
+        self.crc_failures += 1
+        for cid, entries in index.items():
+            self.dropped[cid] = self.dropped.get(cid, 0) + len(entries)
+
+
+# ============================================================================================
+# File-level passes
+# ============================================================================================
+def _check_file(path: str) -> int:
+    try:
+        size = os.path.getsize(path)
+    except OSError as exc:
+        raise McapIngestError(f"{path}: cannot open: {exc}") from exc
+    if size == 0:
+        raise McapIngestError(f"{path}: empty file (0 bytes), not an MCAP log")
+    with open(path, "rb") as fh:
+        head = fh.read(8)
+    if head != MAGIC:
+        short = len(head) < 8 and head == MAGIC[: len(head)]
+        kind = "truncated inside the MCAP magic" if short else "not an MCAP file (bad magic)"
+        raise McapIngestError(f"{path}: {kind} (first bytes {head[:8].hex()})")
+    return size
+
+
+def _summary(path: str, size: int) -> Any:
+    """The summary section if the file ends in a valid footer + magic, else None."""
+    from mcap.reader import SeekingReader
+
+    if size < 8 + FOOTER_RECORD_SIZE + 8:
+        return None
+    with open(path, "rb") as fh:
+        fh.seek(size - 8)
+        if fh.read(8) != MAGIC:
+            return None
+        fh.seek(0)
+        try:
+            return SeekingReader(fh).get_summary()
+        except _READ_ERRORS:
+            return None
+
+
+class _ScanResult:
+    truncated = False
+    stopped_at: int | None = None
+    data_crc_checked = False
+    data_crc_failed = False
+
+
+def _linear_scan(path: str, size: int, col: _Collector, validate_crcs: bool) -> _ScanResult:
+    """One pass over the data section; salvages everything up to the first damaged record."""
+    res = _ScanResult()
+    crc = zlib.crc32(MAGIC)
+    pending: tuple[int, bytes] | None = None
+    index: dict[int, np.ndarray] = {}
+    saw_loose = False
+
+    def flush_chunk(index_complete: bool) -> None:
+        """Decode the pending chunk. Its MessageIndex records are trusted only if the record
+        after them was read (a cut inside them may have lost the wanted channel's index)."""
+        nonlocal pending, index
+        if pending is None:
+            return
+        _, body = pending
+        idx, pending, index = (index if index_complete else {}), None, {}
+        # Skip chunks whose MessageIndex shows only known, unwanted channels.
+        if idx and all(c in col.channels for c in idx) and not any(col.wanted(c) for c in idx):
+            return
+        try:
+            compression, usize, ccrc, records = _parse_chunk(body)
+            buf = _decompress(compression, records, usize)
+            crc_ok = False
+            if ccrc != 0 and validate_crcs:
+                if zlib.crc32(buf) != ccrc:
+                    raise _BadChunk("chunk CRC mismatch", crc=True)
+                crc_ok = True
+            pos = None
+            if idx:
+                wanted = [c for c in idx if col.wanted(c)]
+                if wanted and all(c in col.channels for c in idx):
+                    pos = np.sort(np.concatenate([idx[c][:, 1] for c in wanted]).astype(np.int64))
+            col.add_buffer(buf, pos, crc_ok, idx)
+        except _BadChunk as exc:
+            col.drop_chunk(exc, {c: e for c, e in idx.items() if col.wanted(c)})
+
+    with open(path, "rb", buffering=1 << 20) as fh:
+        fh.seek(8)
+        p = 8
+        while True:
+            head = fh.read(9)
+            if len(head) < 9:
+                res.truncated, res.stopped_at = True, p
+                break
+            op, ln = _REC.unpack(head)
+            if ln > size - p - 9:
+                res.truncated, res.stopped_at = True, p
+                break
+            body = fh.read(ln)
+            if op != OP_MESSAGE_INDEX:
+                flush_chunk(True)
+            if op == OP_DATA_END:
+                if validate_crcs and len(body) >= 4:
+                    (dcrc,) = _U32.unpack_from(body, 0)
+                    if dcrc != 0:
+                        res.data_crc_checked = True
+                        res.data_crc_failed = dcrc != crc
+                p += 9 + ln
+                break
+            if validate_crcs:
+                crc = zlib.crc32(body, zlib.crc32(head, crc))
+            try:
+                if op == OP_CHUNK:
+                    pending = (p, body)
+                elif op == OP_MESSAGE_INDEX:
+                    if pending is not None:
+                        cid, entries = _parse_message_index(body)
+                        index[cid] = entries
+                elif op in (OP_SCHEMA, OP_CHANNEL):
+                    col.on_meta(op, body)
+                elif op == OP_MESSAGE:
+                    cid, _, log_time, _ = _MSG.unpack_from(body, 0)
+                    if col.wanted(cid):
+                        col.add_loose(cid, log_time, body[MESSAGE_PREFIX:])
+                        saw_loose = True
+                elif op == OP_FOOTER:
+                    p += 9 + ln
+                    break
+            except _READ_ERRORS:
+                res.truncated, res.stopped_at = True, p
+                break
+            p += 9 + ln
+        flush_chunk(False)
+        if not res.truncated:
+            fh.seek(max(size - 8, 0))
+            if size - p < FOOTER_RECORD_SIZE + 8 or fh.read(8) != MAGIC:
+                # Data section complete but the summary/footer is missing or cut.
+                res.truncated, res.stopped_at = True, p
+    if saw_loose:
+        col.flush_loose(res.data_crc_checked and not res.data_crc_failed)
+    return res
+
+
+def _indexed_read(path: str, summary: Any, col: _Collector, validate_crcs: bool) -> bool:
+    """Read only the chunks holding wanted channels. Returns False if the index is unusable."""
+    wanted = [cid for cid in summary.channels if col.wanted(cid)]
+    if not wanted:
+        return True
+    with open(path, "rb") as fh:
+        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            offsets = ci.message_index_offsets
+            if offsets and not any(c in offsets for c in wanted):
+                continue
+            fh.seek(ci.chunk_start_offset)
+            raw = fh.read(ci.chunk_length + ci.message_index_length)
+            index: dict[int, np.ndarray] = {}
+            try:
+                for c in wanted:
+                    if c in offsets:
+                        rel = offsets[c] - ci.chunk_start_offset
+                        op, ln = _REC.unpack_from(raw, rel)
+                        if op != OP_MESSAGE_INDEX:
+                            raise ValueError("message index offset does not point at one")
+                        cidx, entries = _parse_message_index(raw[rel + 9 : rel + 9 + ln])
+                        if cidx != c:
+                            raise ValueError("message index for another channel")
+                        index[c] = entries
+            except (struct.error, ValueError):
+                index = {}
+            try:
+                if len(raw) < 9 or raw[0] != OP_CHUNK:
+                    raise _BadChunk(f"no chunk record at offset {ci.chunk_start_offset}")
+                (ln,) = struct.unpack_from("<Q", raw, 1)
+                compression, usize, ccrc, records = _parse_chunk(memoryview(raw)[9 : 9 + ln])
+                buf = _decompress(compression, records, usize)
+                crc_ok = False
+                if ccrc != 0 and validate_crcs:
+                    if zlib.crc32(buf) != ccrc:
+                        raise _BadChunk("chunk CRC mismatch", crc=True)
+                    crc_ok = True
+                pos = None
+                if offsets and index and all(c in index for c in wanted if c in offsets):
+                    pos = np.sort(
+                        np.concatenate([e[:, 1] for e in index.values()]).astype(np.int64)
+                    )
+                col.add_buffer(buf, pos, crc_ok, index)
+            except _BadChunk as exc:
+                col.drop_chunk(exc, index)
+    return True
+
+
+# ============================================================================================
+# Public reader API
+# ============================================================================================
+def _topics_listing(col: _Collector) -> str:
+    pairs = []
+    for ch in col.channels.values():
+        s = col.schemas.get(ch.schema_id)
+        pairs.append(f"{ch.topic} [{s.name if s else '?'}]")
+    return ", ".join(sorted(set(pairs))) or "(none)"
+
+
+def _finish_stats(t_file_order: np.ndarray | None, t_sorted: np.ndarray, stats: ReadStats) -> None:
+    """out_of_order from file order (None = it was sorted), duplicates and gaps after sorting."""
+    if t_file_order is not None and len(t_file_order) > 1:
+        running = np.maximum.accumulate(t_file_order)
+        stats.out_of_order = int((t_file_order[1:] < running[:-1]).sum())
+    if len(t_sorted) > 1:
+        dt = np.diff(t_sorted)
+        stats.duplicates = int((dt == 0).sum())
+        pos = dt[dt > 0]
+        if len(pos):
+            med = float(np.median(pos))
+            big = np.flatnonzero(dt > GAP_FACTOR * med)
+            stats.gaps = [(int(t_sorted[i]), int(dt[i])) for i in big]
+
+
+def read_topic(
+    path: str | os.PathLike[str],
+    topic: str | None = None,
+    schema_name: str | None = None,
+    *,
+    validate_crcs: bool = True,
+    time_source: Literal["header", "log"] = "header",
+) -> TopicData:
+    """Read one topic of a ROS 2 MCAP into numpy columns sorted by time, with damage stats.
+
+    Select by ``topic``, or (``topic=None``) by ``schema_name`` — which must then match exactly
+    one topic. ``time_source="header"`` sorts by ``header.stamp`` (the sensor clock, which is what
+    the estimator integrates); ``"log"`` by the recorder's log time (needed for header-less types
+    such as ``std_msgs/Float64``). Raises :class:`McapIngestError` (naming file/topic/offset) for an
+    empty file, a non-MCAP, an absent or ambiguous topic, a missing schema or a non-CDR encoding.
+    """
+    spath = os.fspath(path)
+    if topic is None and schema_name is None:
+        raise McapIngestError(f"{spath}: give a topic or a schema_name")
+    if time_source not in ("header", "log"):
+        raise ValueError(f"time_source must be 'header' or 'log', got {time_source!r}")
+    size = _check_file(spath)
+
+    def want(ch: Any, schema: Any) -> bool:
+        if topic is not None:
+            if ch.topic != topic:
+                return False
+            return schema_name is None or (
+                schema is not None and cdr_name_equal(schema.name, schema_name)
+            )
+        return schema is not None and cdr_name_equal(schema.name, schema_name)
+
+    col = _Collector(spath, want)
+    stats = ReadStats()
+    summary = _summary(spath, size)
+    scan: _ScanResult | None = None
+    if summary is not None and summary.chunk_indexes and summary.channels:
+        col.schemas.update(summary.schemas)
+        col.channels.update(summary.channels)
+        _check_selection(spath, topic, schema_name, col, truncated=None)
+        stats.indexed = True
+        if summary.statistics is not None:
+            for cid, acc in col.acc.items():
+                n_expected = summary.statistics.channel_message_counts.get(cid, 0)
+                if n_expected and cid in col.channels:
+                    acc.reserve(cdr.columns_of(col._schema_name(cid)), n_expected)
+        _indexed_read(spath, summary, col, validate_crcs)
+    else:
+        scan = _linear_scan(spath, size, col, validate_crcs)
+        stats.truncated = scan.truncated
+        stats.stopped_at_offset = scan.stopped_at
+        _check_selection(spath, topic, schema_name, col, truncated=scan)
+
+    cids = sorted(c for c in col.acc)
+    names = {col._schema_name(c) for c in cids}
+    if len(names) > 1:
+        raise McapIngestError(f"{spath}: topic {topic!r} carries several schemas {sorted(names)}")
+    cid0 = cids[0]
+    ch0 = col.channels[cid0]
+    name = names.pop()
+    for c in cids:
+        enc = col.channels[c].message_encoding
+        if enc != "cdr":
+            raise McapIngestError(
+                f"{spath}: topic {ch0.topic!r}: message encoding {enc!r} is not supported "
+                "(only 'cdr')"
+            )
+        sch = col.schemas[col.channels[c].schema_id]
+        if sch.encoding != "ros2msg":
+            raise McapIngestError(
+                f"{spath}: topic {ch0.topic!r}: schema encoding {sch.encoding!r} is not supported "
+                "(only 'ros2msg')"
+            )
+    try:
+        cname = cdr.canonical_name(name)
+    except cdr.CdrEncodingError as exc:
+        raise McapIngestError(f"{spath}: topic {ch0.topic!r}: {exc}") from exc
+    if time_source == "header" and not cdr.has_header(cname):
+        raise McapIngestError(
+            f"{spath}: topic {ch0.topic!r}: {name} has no header stamp; use time_source='log'"
+        )
+
+    spec = cdr.columns_of(cname)
+    parts = [col.acc[c].result() for c in cids if col.acc[c].fill]
+    for c in cids:
+        stats.messages_dropped += col.dropped.get(c, 0)
+    crc_all = all(col.acc[c].crc_all_checked for c in cids)
+    generic = sum(col.acc[c].generic for c in cids)
+    if len(parts) == 1:
+        merged = parts[0]
+    elif parts:  # one topic on several channel ids: file order is only known per channel
+        merged = {k: np.concatenate([p_[k] for p_ in parts]) for k in parts[0]}
+    else:
+        empty = {**spec, "_log": (np.dtype(np.int64), ()), "_order": (np.dtype(np.int64), ())}
+        merged = {k: np.empty((0, *shape), dt) for k, (dt, shape) in empty.items()}
+    order = merged.pop("_order")
+    columns = {k: merged[k] for k in spec}
+    columns["log_time_ns"] = merged["_log"]
+    # File order first (a chunk's messages may have been split by payload length), then time.
+    if len(parts) == 1 and len(order) > 1 and not (order[1:] > order[:-1]).all():
+        perm = np.argsort(order, kind="stable")
+        columns = {k: v[perm] for k, v in columns.items()}
+    t = columns["stamp_ns"] if time_source == "header" else columns["log_time_ns"]
+    t_file = t
+    if len(t) > 1 and not (t[1:] >= t[:-1]).all():
+        perm = np.argsort(t, kind="stable")
+        columns = {k: v[perm] for k, v in columns.items()}
+        t = t[perm]
+    else:
+        t_file = None  # already sorted: nothing was out of order
+    stats.messages_read = len(t)
+    stats.chunks_dropped = col.chunks_dropped
+    stats.crc_failures = col.crc_failures
+    stats.fast_path = generic == 0
+    if scan is not None and scan.data_crc_failed:
+        stats.crc_failures += 1
+    stats.crc_checked = bool(validate_crcs and crc_all and len(t) > 0)
+    _finish_stats(t_file, t, stats)
+    return TopicData(
+        columns=columns,
+        t_ns=np.ascontiguousarray(t, np.int64),
+        schema_name=name,
+        topic=ch0.topic,
+        stats=stats,
+    )
+
+
+def cdr_name_equal(a: str, b: str | None) -> bool:
+    """Schema names match ignoring the optional ``/msg/`` (``sensor_msgs/Imu`` ≡ ``…/msg/Imu``)."""
+    if b is None:
+        return False
+
+    def short(s: str) -> str:
+        parts = s.split("/")
+        return f"{parts[0]}/{parts[-1]}"
+
+    return short(a) == short(b)
+
+
+def _check_selection(
+    path: str,
+    topic: str | None,
+    schema_name: str | None,
+    col: _Collector,
+    truncated: _ScanResult | None,
+) -> None:
+    for cid in col.channels:
+        col.wanted(cid)
+    note = ""
+    if truncated is not None and truncated.truncated:
+        note = f" (file truncated; reading stopped at byte offset {truncated.stopped_at})"
+    if not col.acc:
+        what = f"topic {topic!r}" if topic is not None else f"no topic with schema {schema_name!r}"
+        if topic is not None and schema_name is not None:
+            what += f" with schema {schema_name!r}"
+        prefix = "topic not present: " if topic is not None else ""
+        raise McapIngestError(
+            f"{path}: {prefix}{what}{note}; topics in file: {_topics_listing(col)}"
+        )
+    topics = sorted({col.channels[c].topic for c in col.acc})
+    if len(topics) > 1:
+        raise McapIngestError(
+            f"{path}: schema {schema_name!r} is carried by several topics {topics}; "
+            "pass topic= to choose one"
+        )
+    for cid in col.acc:
+        ch = col.channels[cid]
+        if ch.schema_id not in col.schemas:
+            raise McapIngestError(
+                f"{path}: topic {ch.topic!r}: schema not found (schema id {ch.schema_id}){note}"
+            )
+
+
+def inspect(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """Per-topic overview: topic, schema, message_count, rate_hz, t_start_ns, t_end_ns (log time).
+
+    Uses the summary's MessageIndex records when present (no decompression), else a full scan.
+    """
+    spath = os.fspath(path)
+    size = _check_file(spath)
+    summary = _summary(spath, size)
+    times: dict[int, list[np.ndarray]] = {}
+    channels: dict[int, Any]
+    schemas: dict[int, Any]
+    use_index = (
+        summary is not None
+        and summary.chunk_indexes
+        and summary.channels
+        and all(ci.message_index_offsets for ci in summary.chunk_indexes)
+    )
+    if use_index:
+        channels, schemas = dict(summary.channels), dict(summary.schemas)
+        with open(spath, "rb") as fh:
+            for ci in summary.chunk_indexes:
+                fh.seek(ci.chunk_start_offset + ci.chunk_length)
+                raw = fh.read(ci.message_index_length)
+                p = 0
+                while p + 9 <= len(raw):
+                    op, ln = _REC.unpack_from(raw, p)
+                    if op == OP_MESSAGE_INDEX:
+                        cid, entries = _parse_message_index(raw[p + 9 : p + 9 + ln])
+                        times.setdefault(cid, []).append(entries[:, 0].astype(np.int64))
+                    p += 9 + ln
+    else:
+        col = _Collector(spath, lambda ch, s: True, times_only=True)
+        _linear_scan(spath, size, col, validate_crcs=False)
+        channels, schemas = col.channels, col.schemas
+        for cid, acc in col.acc.items():
+            times[cid] = [acc.result()["_log"]] if acc.fill else []
+    out = []
+    for cid, ch in sorted(channels.items()):
+        t = np.concatenate(times[cid]) if times.get(cid) else np.empty(0, np.int64)
+        n = len(t)
+        t0 = int(t.min()) if n else None
+        t1 = int(t.max()) if n else None
+        rate = (n - 1) / ((t1 - t0) * 1e-9) if n > 1 and t1 != t0 else None
+        s = schemas.get(ch.schema_id)
+        out.append(
+            {
+                "topic": ch.topic,
+                "schema": s.name if s is not None else None,
+                "message_count": n,
+                "rate_hz": rate,
+                "t_start_ns": t0,
+                "t_end_ns": t1,
+            }
+        )
+    return out
+
+
+__all__ = [
+    "Channel",
+    "McapIngestError",
+    "ReadStats",
+    "TopicData",
+    "inspect",
+    "read_topic",
+    "write_ros2_mcap",
+]

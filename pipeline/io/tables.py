@@ -1,0 +1,155 @@
+"""Canonical tables: fixed Arrow schemas with units and frames, written as Parquet with provenance.
+
+Every stage reads and writes these tables only. Field metadata carries ``unit``, ``frame`` and a
+``description``; the file metadata key ``motonav`` holds JSON with the table name, the schema
+version and the provenance of the data (source file and sha256, reader, messages read/dropped,
+and whatever the producing stage adds). Writing is deterministic: the same columns and
+provenance give the same bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+SCHEMA_VERSION = "1"
+
+_NED = "navigation NED (x north, y east, z down)"
+_FRD = "body FRD (x forward, y right, z down)"
+
+
+def _f(
+    name: str, typ: pa.DataType, unit: str, frame: str, description: str, nullable: bool = False
+) -> pa.Field:
+    meta = {"unit": unit, "frame": frame, "description": description}
+    return pa.field(name, typ, nullable=nullable, metadata={k: v.encode() for k, v in meta.items()})
+
+
+_T = _f("t_ns", pa.int64(), "ns", "-", "time stamp on the run's single clock")
+
+SCHEMAS: dict[str, pa.Schema] = {
+    "imu": pa.schema(
+        [_T]
+        + [
+            _f(f"gyro_{a}", pa.float64(), "rad/s", _FRD, f"angular rate about body {a}")
+            for a in "xyz"
+        ]
+        + [
+            _f(
+                f"accel_{a}",
+                pa.float64(),
+                "m/s^2",
+                _FRD,
+                f"specific force f = a - g along body {a}",
+            )
+            for a in "xyz"
+        ]
+    ),
+    "speed": pa.schema([_T, _f("speed_mps", pa.float64(), "m/s", "body x", "forward speed u")]),
+    "reference": pa.schema(
+        [
+            _T,
+            _f("x_m", pa.float64(), "m", _NED, "north position"),
+            _f("y_m", pa.float64(), "m", _NED, "east position"),
+            _f("yaw_rad", pa.float64(), "rad", _NED, "yaw ψ about z-down, from north towards east"),
+            _f(
+                "roll_rad",
+                pa.float64(),
+                "rad",
+                _FRD,
+                "roll φ, right side down positive (NaN if unknown)",
+            ),
+            _f(
+                "pitch_rad", pa.float64(), "rad", _FRD, "pitch θ, nose up positive (NaN if unknown)"
+            ),
+        ]
+    ),
+    "signals": pa.schema(
+        [
+            _T,
+            _f(
+                "speed_mps", pa.float64(), "m/s", "body x", "forward speed u at the IMU time stamps"
+            ),
+        ]
+        + [
+            _f(f"gyro_{a}", pa.float64(), "rad/s", _FRD, f"filtered, de-biased rate about body {a}")
+            for a in "xyz"
+        ]
+        + [
+            _f(f"accel_{a}", pa.float64(), "m/s^2", _FRD, f"filtered specific force along body {a}")
+            for a in "xyz"
+        ]
+        + [_f("stationary", pa.bool_(), "-", "-", "sample lies in a detected rest interval")]
+    ),
+    "path": pa.schema(
+        [
+            _T,
+            _f("x_m", pa.float64(), "m", _NED, "north position"),
+            _f("y_m", pa.float64(), "m", _NED, "east position"),
+            _f("yaw_rad", pa.float64(), "rad", _NED, "yaw ψ (unwrapped)"),
+            _f("roll_rad", pa.float64(), "rad", _FRD, "estimated roll φ"),
+            _f("speed_mps", pa.float64(), "m/s", "body x", "forward speed u used"),
+        ]
+    ),
+}
+
+
+class TableError(ValueError):
+    """A table does not match its canonical schema."""
+
+
+def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def write_table(
+    path: str | Path, name: str, columns: dict[str, np.ndarray], provenance: dict[str, Any]
+) -> None:
+    """Write ``columns`` as the canonical table ``name`` with ``provenance`` in the file metadata."""
+    schema = SCHEMAS[name]
+    missing = [f.name for f in schema if f.name not in columns]
+    extra = sorted(set(columns) - set(schema.names))
+    if missing or extra:
+        raise TableError(f"table {name!r}: missing columns {missing}, unexpected columns {extra}")
+    arrays = [pa.array(np.asarray(columns[f.name]), type=f.type) for f in schema]
+    meta = {"table": name, "schema_version": SCHEMA_VERSION, "provenance": _jsonable(provenance)}
+    schema = schema.with_metadata({"motonav": json.dumps(meta, sort_keys=True)})
+    table = pa.Table.from_arrays(arrays, schema=schema)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(table, path, compression="zstd")
+
+
+def read_table(path: str | Path, name: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read a canonical table: (columns as numpy arrays, the ``motonav`` metadata)."""
+    table = pq.read_table(path)
+    raw = (table.schema.metadata or {}).get(b"motonav")
+    if raw is None:
+        raise TableError(f"{path}: not a motonav table (no 'motonav' file metadata)")
+    meta = json.loads(raw)
+    if meta.get("table") != name:
+        raise TableError(f"{path}: expected table {name!r}, found {meta.get('table')!r}")
+    if table.schema.names != SCHEMAS[name].names:
+        raise TableError(f"{path}: columns {table.schema.names} differ from the {name!r} schema")
+    return {c: table.column(c).to_numpy() for c in table.schema.names}, meta

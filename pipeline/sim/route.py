@@ -1,0 +1,158 @@
+"""Routes over the plane: the surveyed block driven clockwise or counter-clockwise.
+
+A route is a curvature profile κ(s) (straights, clothoid entries and exits, circular arcs)
+integrated into a path in the survey's frame, plus a smooth lateral wander of the rider.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.core.geometry import RoundedRectangle, _direction_sign
+
+
+@dataclass(frozen=True)
+class RoutePath:
+    """A path sampled every ``ds`` metres of arc length, in the navigation frame (x north, y east)."""
+
+    s: NDArray[np.float64]
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    psi: NDArray[np.float64]
+    kappa: NDArray[np.float64]  # curvature [1/m], positive for right turns
+
+
+def _corner_kappa(s: NDArray, radius: float, transition: float) -> NDArray:
+    """Curvature of a 90° corner: clothoid up, arc, clothoid down (s from the corner's start)."""
+    arc = np.pi / 2 * radius - transition  # arc length so that the total turn is π/2
+    if arc < 0:
+        raise ValueError("corner transition too long for its radius")
+    k = np.zeros_like(s)
+    up = (s >= 0) & (s < transition)
+    k[up] = s[up] / (transition * radius)
+    mid = (s >= transition) & (s < transition + arc)
+    k[mid] = 1.0 / radius
+    dn = (s >= transition + arc) & (s < 2 * transition + arc)
+    k[dn] = (2 * transition + arc - s[dn]) / (transition * radius)
+    return k
+
+
+def _corner_length(radius: float, transition: float) -> float:
+    return np.pi / 2 * radius + transition
+
+
+def _corner_geometry(radius: float, transition: float, ds: float = 0.01) -> tuple[float, float]:
+    """Tangent length and apex-to-vertex distance of a 90° right corner.
+
+    The corner starts at the origin heading +a and ends heading +b, so its entry and exit tangents
+    meet at the vertex (T, 0), T being the end point's a coordinate (and, by symmetry, its b).
+    """
+    s = np.arange(0.0, _corner_length(radius, transition) + ds / 2, ds)
+    k = _corner_kappa(s, radius, transition)
+    psi = np.concatenate([[0.0], np.cumsum(0.5 * (k[1:] + k[:-1]) * ds)])
+    mid = 0.5 * (psi[1:] + psi[:-1])
+    a = np.concatenate([[0.0], np.cumsum(np.cos(mid) * ds)])
+    b = np.concatenate([[0.0], np.cumsum(np.sin(mid) * ds)])
+    t = 0.5 * (a[-1] + b[-1])  # averaging halves the quadrature error
+    j = s.size // 2
+    return t, float(np.hypot(a[j] - t, b[j]))
+
+
+def block_route(
+    survey: RoundedRectangle,
+    direction: str,
+    *,
+    laps: float,
+    start_along_m: float,
+    lane_offset_m: float,
+    corner_radius_m: float,
+    transition_m: float,
+    ds: float = 0.05,
+) -> RoutePath:
+    """The rider's line around the block: ``lane_offset_m`` right of the centreline.
+
+    Starts on the first side of the survey, ``start_along_m`` from its first corner (in the
+    direction of travel), and covers ``laps`` laps of the rider's own line.
+    """
+    sign = _direction_sign(direction)
+    off_in = sign * lane_offset_m  # towards the block interior
+    lp, wp = survey.length_m - 2 * off_in, survey.width_m - 2 * off_in
+    # Choose the arc radius so that the corner's apex lies on the line's fillet, a circle of radius
+    # corner_radius_m − off_in concentric with the survey's (apex (√2 − 1)·r from the vertex).
+    target = (np.sqrt(2.0) - 1.0) * max(corner_radius_m - off_in, 1.0)
+    lo, hi = 2.0 * transition_m / np.pi + 1e-6, 200.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if _corner_geometry(mid, transition_m, ds=0.05)[1] < target:
+            lo = mid
+        else:
+            hi = mid
+    radius = hi
+    tl = _corner_geometry(radius, transition_m)[0]
+    sides = [lp, wp, lp, wp]
+    seq: list[tuple[str, float]] = []
+    for side in sides:
+        seq += [("straight", side - 2 * tl), ("corner", _corner_length(radius, transition_m))]
+    lap_len = sum(length for _, length in seq)
+    total = laps * lap_len
+    s = np.arange(0.0, total + ds / 2, ds)
+    # Start position within the lap: the rider's line is the survey rectangle moved off_in inwards,
+    # so its first straight begins off_in + tl from the survey's first corner.
+    s_lap0 = start_along_m - off_in - tl
+    if not 0 <= s_lap0 <= sides[0] - 2 * tl:
+        raise ValueError("start_along_m must lie on the straight part of the first side")
+    sl = (s + s_lap0) % lap_len
+    kappa = np.zeros_like(s)
+    acc = 0.0
+    for kind, length in seq:
+        if kind == "corner":
+            m = (sl >= acc) & (sl < acc + length)
+            kappa[m] = _corner_kappa(sl[m] - acc, radius, transition_m)
+        acc += length
+    kappa *= sign
+    psi_local = np.concatenate([[0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]) * ds)])
+    mid = 0.5 * (psi_local[1:] + psi_local[:-1])
+    # Local frame: a along the first side, b to its right. Clockwise runs leave along +a on the
+    # near side (b = off_in); counter-clockwise runs run along −a on the same side.
+    a0 = start_along_m if sign > 0 else survey.length_m - start_along_m
+    heading_a = 0.0 if sign > 0 else np.pi
+    ca = np.cos(heading_a + mid) * ds
+    cb = np.sin(heading_a + mid) * ds
+    a = a0 + np.concatenate([[0.0], np.cumsum(ca)])
+    b = off_in + np.concatenate([[0.0], np.cumsum(cb)])
+    x, y = survey.from_local(a, b)
+    psi = survey.heading + heading_a + psi_local
+    return RoutePath(s, x, y, psi, kappa)
+
+
+def add_wander(
+    route: RoutePath, rng: np.random.Generator, amplitude_m: float, min_wavelength_m: float
+) -> RoutePath:
+    """Displace the line sideways by a smooth random wander and recompute heading and curvature.
+
+    The wander is a sum of sinusoids with random phases (wavelengths ≥ ``min_wavelength_m``),
+    faded in over the first 30 m so the run starts exactly on the rider's line.
+    """
+    if amplitude_m == 0:
+        return route
+    s = route.s
+    n_modes = 6
+    wl = rng.uniform(min_wavelength_m, 4 * min_wavelength_m, n_modes)
+    ph = rng.uniform(0, 2 * np.pi, n_modes)
+    w = (
+        np.sum(np.sin(2 * np.pi * s[:, None] / wl + ph), axis=1)
+        * amplitude_m
+        / np.sqrt(n_modes / 2)
+    )
+    w *= np.clip(s / 30.0, 0.0, 1.0) ** 2
+    nx, ny = -np.sin(route.psi), np.cos(route.psi)  # right-hand normal in (north, east)
+    x, y = route.x + w * nx, route.y + w * ny
+    dx, dy = np.gradient(x), np.gradient(y)
+    psi = np.unwrap(np.arctan2(dy, dx))
+    seg = np.hypot(dx, dy)
+    kappa = np.gradient(psi) / seg
+    s_new = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+    return RoutePath(s_new, x, y, psi, kappa)

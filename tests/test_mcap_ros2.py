@@ -1,0 +1,399 @@
+"""MCAP writer/reader: layouts real recorders produce, damaged files, and error messages."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import SeekingReader, make_reader
+from mcap.writer import IndexType, Writer
+from mcap_ros2.decoder import DecoderFactory
+
+from pipeline.io import cdr
+from pipeline.io.mcap_ros2 import (
+    Channel,
+    McapIngestError,
+    inspect,
+    read_topic,
+    write_ros2_mcap,
+)
+
+IMU = "sensor_msgs/msg/Imu"
+WHEEL = "motonav_msgs/msg/WheelTicks"
+T0 = 1_700_000_000_000_000_000
+
+VARIANTS = {
+    "indexed": {},
+    "lz4": {"compression": "lz4"},
+    "uncompressed_chunks": {"compression": "none"},
+    "unchunked": {"use_chunking": False},
+    "no_index": {"index_types": IndexType.NONE, "use_summary_offsets": False},
+    "no_summary": {
+        "index_types": IndexType.NONE,
+        "use_summary_offsets": False,
+        "use_statistics": False,
+        "repeat_channels": False,
+        "repeat_schemas": False,
+    },
+    "msg_index_only": {
+        "index_types": IndexType.MESSAGE,
+        "use_summary_offsets": False,
+        "use_statistics": False,
+        "repeat_channels": False,
+        "repeat_schemas": False,
+    },
+    "no_crc": {"enable_crcs": False},
+}
+
+
+def imu_columns(n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return {
+        "stamp_ns": T0 + np.arange(n, dtype=np.int64) * 2_500_000,
+        "orientation": rng.normal(size=(n, 4)),
+        "orientation_covariance": rng.normal(size=(n, 9)),
+        "angular_velocity": rng.normal(size=(n, 3)),
+        "angular_velocity_covariance": rng.normal(size=(n, 9)),
+        "linear_acceleration": rng.normal(size=(n, 3)),
+        "linear_acceleration_covariance": rng.normal(size=(n, 9)),
+    }
+
+
+def wheel_columns(n: int) -> dict[str, np.ndarray]:
+    return {
+        "stamp_ns": T0 + np.arange(n, dtype=np.int64) * 10_000_000 + 1_000,
+        "count": (np.arange(n) * 3).astype(np.uint32),
+        "increment_rad": np.full(n, 2 * np.pi / 48),
+    }
+
+
+def make_file(
+    path: Path, n: int = 3000, *, chunk_size: int = 32 * 1024, imu_stamps=None, **opts
+) -> tuple[dict, dict]:
+    imu = imu_columns(n)
+    log_t = imu["stamp_ns"].copy()
+    if imu_stamps is not None:
+        imu["stamp_ns"] = imu_stamps
+    wheel = wheel_columns(n // 4)
+    chans = [
+        Channel("/imu", IMU, cdr.encode(IMU, frame_id="imu_link", **imu), log_t + 100),
+        Channel("/wheel", WHEEL, cdr.encode(WHEEL, frame_id="wheel", **wheel), wheel["stamp_ns"]),
+    ]
+    write_ros2_mcap(path, chans, chunk_size=chunk_size, metadata={"run": "t"}, **opts)
+    return imu, wheel
+
+
+def assert_columns_equal(got: dict, want: dict) -> None:
+    for k, v in want.items():
+        np.testing.assert_array_equal(got[k], v, err_msg=k)
+
+
+# ----------------------------------------------------------------------------- writer
+def test_writer_is_byte_reproducible(tmp_path: Path) -> None:
+    a, b = tmp_path / "a.mcap", tmp_path / "sub" / "b.mcap"
+    b.parent.mkdir()
+    make_file(a)
+    make_file(b)
+    assert a.read_bytes() == b.read_bytes()
+    # nothing time- or host-dependent in the bytes
+    assert str(tmp_path).encode() not in a.read_bytes()
+
+
+def test_writer_interleaves_in_log_time_order(tmp_path: Path) -> None:
+    p = tmp_path / "x.mcap"
+    make_file(p, n=400)
+    with open(p, "rb") as fh:
+        reader = make_reader(fh)
+        assert reader.get_header().profile == "ros2"
+        msgs = list(reader.iter_messages(log_time_order=False))
+        schemas = {s.name: s.encoding for s, _, _ in msgs}
+        assert schemas == {IMU: "ros2msg", WHEEL: "ros2msg"}
+        assert {c.message_encoding for _, c, _ in msgs} == {"cdr"}
+        t = [m.log_time for _, _, m in msgs]
+        assert t == sorted(t)
+        assert next(iter(reader.iter_metadata())).metadata == {"run": "t"}
+
+
+def test_writer_ties_keep_channel_order(tmp_path: Path) -> None:
+    p = tmp_path / "tie.mcap"
+    t = np.array([5, 5, 6], np.int64)
+    rows = cdr.encode("std_msgs/msg/Float64", data=np.array([1.0, 2.0, 3.0]))
+    write_ros2_mcap(
+        p,
+        [
+            Channel("/b", "std_msgs/msg/Float64", rows, t),
+            Channel("/a", "std_msgs/msg/Float64", rows, t),
+        ],
+    )
+    with open(p, "rb") as fh:
+        order = [
+            (c.topic, m.sequence) for _, c, m in make_reader(fh).iter_messages(log_time_order=False)
+        ]
+    assert order == [("/b", 0), ("/b", 1), ("/a", 0), ("/a", 1), ("/b", 2), ("/a", 2)]
+
+
+# ----------------------------------------------------------------------------- reading
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_read_variants(tmp_path: Path, variant: str) -> None:
+    p = tmp_path / f"{variant}.mcap"
+    imu, wheel = make_file(p, **VARIANTS[variant])
+    d = read_topic(p, "/imu")
+    assert_columns_equal(d.columns, imu)
+    np.testing.assert_array_equal(d.t_ns, imu["stamp_ns"])
+    np.testing.assert_array_equal(d.columns["log_time_ns"], imu["stamp_ns"] + 100)
+    s = d.stats
+    assert (s.messages_read, s.messages_dropped, s.out_of_order, s.duplicates) == (3000, 0, 0, 0)
+    assert s.gaps == [] and not s.truncated and s.stopped_at_offset is None and s.fast_path
+    assert s.crc_failures == 0
+    chunked_crc = variant not in ("unchunked", "no_crc")
+    assert s.crc_checked is chunked_crc  # unchunked files carry no chunk CRC, data CRC is off
+    w = read_topic(p, "/wheel", time_source="log")
+    assert_columns_equal(w.columns, wheel)
+    assert d.schema_name == IMU and d.topic == "/imu"
+
+
+def test_read_equals_mcap_ros2_decoder(tmp_path: Path) -> None:
+    p = tmp_path / "x.mcap"
+    make_file(p, n=500)
+    d = read_topic(p, "/imu")
+    with open(p, "rb") as fh:
+        ref = [
+            m.decoded_message
+            for m in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/imu"]
+            )
+        ]
+    gyro = np.array(
+        [[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z] for m in ref]
+    )
+    np.testing.assert_array_equal(d.columns["angular_velocity"], gyro)
+    cov = np.array([m.linear_acceleration_covariance for m in ref])
+    np.testing.assert_array_equal(d.columns["linear_acceleration_covariance"], cov)
+
+
+def test_select_by_schema_and_ambiguity(tmp_path: Path) -> None:
+    p = tmp_path / "x.mcap"
+    make_file(p, n=100)
+    assert read_topic(p, schema_name=IMU).topic == "/imu"
+    assert read_topic(p, schema_name="sensor_msgs/Imu").topic == "/imu"
+    q = tmp_path / "two.mcap"
+    rows = cdr.encode(IMU, stamp_ns=np.arange(3))
+    t = np.arange(3)
+    write_ros2_mcap(q, [Channel("/imu_a", IMU, rows, t), Channel("/imu_b", IMU, rows, t)])
+    for opts in ({}, {"index_types": IndexType.NONE}):
+        write_ros2_mcap(
+            q, [Channel("/imu_a", IMU, rows, t), Channel("/imu_b", IMU, rows, t)], **opts
+        )
+        with pytest.raises(McapIngestError, match=r"several topics \['/imu_a', '/imu_b'\]"):
+            read_topic(q, schema_name=IMU)
+        assert read_topic(q, "/imu_b").stats.messages_read == 3
+
+
+def test_out_of_order_stamps_sorted_and_counted(tmp_path: Path) -> None:
+    n = 1000
+    rng = np.random.default_rng(3)
+    stamps = T0 + np.arange(n, dtype=np.int64) * 2_500_000
+    swap = rng.choice(n - 1, 20, replace=False)
+    for i in swap:
+        stamps[i], stamps[i + 1] = stamps[i + 1], stamps[i]
+    stamps[500] = stamps[499]  # a duplicate stamp
+    stamps[700:] += 1_000_000_000  # a 1 s gap
+    p = tmp_path / "ooo.mcap"
+    imu, _ = make_file(p, n=n, imu_stamps=stamps.copy())
+    for ts, variant in (("header", {}), ("header", {"index_types": IndexType.NONE})):
+        make_file(p, n=n, imu_stamps=stamps.copy(), **variant)
+        d = read_topic(p, "/imu", time_source=ts)
+        assert (np.diff(d.t_ns) >= 0).all()
+        running = np.maximum.accumulate(stamps)
+        assert d.stats.out_of_order == int((stamps[1:] < running[:-1]).sum()) > 0
+        assert d.stats.duplicates == int((np.diff(np.sort(stamps)) == 0).sum()) >= 1
+        assert [g[1] for g in d.stats.gaps] == [1_002_500_000]
+        order = np.argsort(stamps, kind="stable")
+        np.testing.assert_array_equal(d.columns["angular_velocity"], imu["angular_velocity"][order])
+        np.testing.assert_array_equal(d.columns["stamp_ns"], stamps[order])
+    # log time is in order in the file
+    d = read_topic(p, "/imu", time_source="log")
+    assert d.stats.out_of_order == 0
+
+
+def _complete_chunk_counts(path: Path, channel_topic: str) -> list[tuple[int, int]]:
+    """(end offset of each Chunk record, messages of the topic in it), by the mcap library."""
+    from mcap.records import Channel as McapChannel
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    out = []
+    with open(path, "rb") as fh:
+        reader = StreamReader(fh, emit_chunks=True)
+        cid = None
+        for rec in reader.records:
+            if isinstance(rec, Chunk):
+                inner = breakup_chunk(rec)
+                for r in inner:
+                    if isinstance(r, McapChannel) and r.topic == channel_topic:
+                        cid = r.id
+                n = sum(1 for r in inner if isinstance(r, Message) and r.channel_id == cid)
+                out.append((reader._stream.count, n))
+    return out
+
+
+@pytest.mark.parametrize("index", ["indexed", "no_index"])
+def test_truncation_at_every_tenth(tmp_path: Path, index: str) -> None:
+    src = tmp_path / "src.mcap"
+    imu, _ = make_file(src, n=3000, **({} if index == "indexed" else VARIANTS["no_index"]))
+    chunks = _complete_chunk_counts(src, "/imu")
+    assert len(chunks) > 5 and sum(n for _, n in chunks) == 3000
+    data = src.read_bytes()
+    cut_file = tmp_path / "cut.mcap"
+    for tenth in range(10):
+        cut = len(data) * tenth // 10
+        cut_file.write_bytes(data[:cut])
+        try:
+            d = read_topic(cut_file, "/imu")
+        except McapIngestError as exc:
+            assert str(cut_file) in str(exc)
+            assert cut < chunks[0][0], f"chunks were complete at cut {cut} but nothing salvaged"
+            continue
+        expected = sum(n for end, n in chunks if end <= cut)
+        assert d.stats.messages_read == expected, (tenth, cut)
+        assert d.stats.truncated and d.stats.stopped_at_offset is not None
+        assert d.stats.stopped_at_offset <= cut
+        idx = np.searchsorted(imu["stamp_ns"], d.t_ns)
+        np.testing.assert_array_equal(imu["stamp_ns"][idx], d.t_ns)  # no invented rows
+        for k in imu:
+            np.testing.assert_array_equal(d.columns[k], imu[k][idx], err_msg=k)
+
+
+def test_truncation_unchunked_and_random_cuts(tmp_path: Path) -> None:
+    src = tmp_path / "u.mcap"
+    imu, _ = make_file(src, n=500, use_chunking=False)
+    data = src.read_bytes()
+    cut_file = tmp_path / "cut.mcap"
+    rng = np.random.default_rng(0)
+    last = -1
+    for cut in [*sorted(rng.integers(0, len(data), 25).tolist()), len(data) - 3]:
+        cut_file.write_bytes(data[:cut])
+        try:
+            d = read_topic(cut_file, "/imu")
+        except McapIngestError:
+            continue
+        assert d.stats.truncated
+        assert d.stats.messages_read >= last  # more file, never fewer messages
+        last = d.stats.messages_read
+        np.testing.assert_array_equal(
+            d.columns["orientation"], imu["orientation"][: d.stats.messages_read]
+        )
+    assert last == 500  # cutting the footer only loses nothing
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd"])
+@pytest.mark.parametrize("index", ["indexed", "msg_index_only", "no_index"])
+def test_flipped_byte_in_chunk(tmp_path: Path, compression: str, index: str) -> None:
+    p = tmp_path / "bad.mcap"
+    imu, _ = make_file(p, compression=compression, **VARIANTS[index])
+    counts = _complete_chunk_counts(p, "/imu")
+    start, (end, n_bad) = counts[0][0], counts[1]
+    data = bytearray(p.read_bytes())
+    data[(start + end) // 2] ^= 0x20  # middle of chunk 1's record
+    p.write_bytes(bytes(data))
+    d = read_topic(p, "/imu")
+    assert d.stats.crc_failures == 1 and d.stats.chunks_dropped == 1
+    assert d.stats.messages_read == 3000 - n_bad
+    if index == "no_index":
+        assert d.stats.messages_dropped == 0  # not countable without a MessageIndex
+    else:
+        assert d.stats.messages_dropped == n_bad
+    assert not d.stats.truncated
+    idx = np.searchsorted(imu["stamp_ns"], d.t_ns)
+    np.testing.assert_array_equal(d.columns["orientation"], imu["orientation"][idx])
+    assert d.stats.gaps  # the hole shows up as a gap
+
+
+def test_crc_not_validated_when_disabled(tmp_path: Path) -> None:
+    p = tmp_path / "x.mcap"
+    make_file(p, compression="none")
+    with open(p, "rb") as fh:
+        ci = SeekingReader(fh).get_summary().chunk_indexes[0]
+    data = bytearray(p.read_bytes())
+    data[ci.chunk_start_offset + ci.chunk_length - 20] ^= 0x01  # inside a float of the last msg
+    p.write_bytes(bytes(data))
+    d = read_topic(p, "/imu", validate_crcs=False)
+    assert d.stats.crc_failures == 0 and not d.stats.crc_checked
+    assert read_topic(p, "/imu").stats.crc_failures == 1
+
+
+# ----------------------------------------------------------------------------- errors
+def test_empty_file(tmp_path: Path) -> None:
+    p = tmp_path / "empty.mcap"
+    p.write_bytes(b"")
+    with pytest.raises(McapIngestError, match=r"empty\.mcap: empty file"):
+        read_topic(p, "/imu")
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_random_bytes(tmp_path: Path, seed: int) -> None:
+    p = tmp_path / "noise.mcap"
+    p.write_bytes(np.random.default_rng(seed).integers(0, 256, 5000, dtype=np.uint8).tobytes())
+    with pytest.raises(McapIngestError, match="not an MCAP"):
+        read_topic(p, "/imu")
+
+
+def test_random_bytes_after_magic(tmp_path: Path) -> None:
+    p = tmp_path / "noise.mcap"
+    noise = np.random.default_rng(1).integers(0, 256, 5000, dtype=np.uint8).tobytes()
+    p.write_bytes(b"\x89MCAP0\r\n" + noise)
+    with pytest.raises(McapIngestError, match="topic not present"):
+        read_topic(p, "/imu")
+
+
+def test_missing_topic_lists_topics(tmp_path: Path) -> None:
+    p = tmp_path / "x.mcap"
+    make_file(p, n=100)
+    with pytest.raises(McapIngestError, match=r"'/gps'.*/imu \[sensor_msgs/msg/Imu\].*/wheel"):
+        read_topic(p, "/gps")
+    with pytest.raises(McapIngestError, match="no topic with schema"):
+        read_topic(p, schema_name="sensor_msgs/msg/NavSatFix")
+
+
+def test_unknown_encoding_and_missing_schema(tmp_path: Path) -> None:
+    p = tmp_path / "json.mcap"
+    with open(p, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="test")
+        sid = w.register_schema("sensor_msgs/msg/Imu", "jsonschema", b"{}")
+        cid = w.register_channel("/imu", "json", sid)
+        w.add_message(cid, log_time=1, data=b"{}", publish_time=1)
+        cid2 = w.register_channel("/noschema", "cdr", 0)
+        w.add_message(cid2, log_time=1, data=b"\x00\x01\x00\x00", publish_time=1)
+        w.finish()
+    with pytest.raises(McapIngestError, match="message encoding 'json' is not supported"):
+        read_topic(p, "/imu")
+    with pytest.raises(McapIngestError, match="schema not found"):
+        read_topic(p, "/noschema")
+
+
+def test_header_time_needs_header(tmp_path: Path) -> None:
+    p = tmp_path / "f.mcap"
+    rows = cdr.encode("std_msgs/msg/Float64", data=np.array([1.0, 2.0]))
+    write_ros2_mcap(p, [Channel("/speed", "std_msgs/msg/Float64", rows, np.array([10, 20]))])
+    with pytest.raises(McapIngestError, match="time_source='log'"):
+        read_topic(p, "/speed")
+    d = read_topic(p, "/speed", time_source="log")
+    np.testing.assert_array_equal(d.t_ns, [10, 20])
+    np.testing.assert_array_equal(d.columns["data"], [1.0, 2.0])
+
+
+# ----------------------------------------------------------------------------- inspect
+@pytest.mark.parametrize("variant", ["indexed", "no_summary", "unchunked"])
+def test_inspect(tmp_path: Path, variant: str) -> None:
+    p = tmp_path / "x.mcap"
+    make_file(p, n=2000, **VARIANTS[variant])
+    info = {r["topic"]: r for r in inspect(p)}
+    assert info["/imu"]["message_count"] == 2000 and info["/wheel"]["message_count"] == 500
+    assert info["/imu"]["schema"] == IMU
+    assert info["/imu"]["rate_hz"] == pytest.approx(400.0)
+    assert info["/wheel"]["rate_hz"] == pytest.approx(100.0)
+    assert info["/imu"]["t_start_ns"] == T0 + 100
+    assert os.path.getsize(p) > 0
