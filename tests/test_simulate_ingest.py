@@ -1,0 +1,125 @@
+"""The simulated campaign and its ingest: determinism, physics of the lean, signs, mounting."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from pipeline.config import stage_params
+from pipeline.frames import G
+from pipeline.io import cdr
+from pipeline.io.mcap_ros2 import Channel, read_topic, write_ros2_mcap
+from pipeline.io.tables import SCHEMAS, read_table
+from pipeline.sim.vehicle import roll_steady_toroidal
+from pipeline.stages.ingest import ingest_mcap
+from pipeline.stages.simulate import simulate_run
+
+
+@pytest.fixture(scope="module")
+def sim_cw(tmp_path_factory, default_config):
+    p = stage_params(default_config, "simulate", "cw1")
+    p["run"] = {**p["run"], "simulate": {**p["run"]["simulate"], "laps": 0.4}}
+    out = tmp_path_factory.mktemp("sim") / "cw.mcap"
+    simulate_run(out, "cw1", p["run"], p["survey"], p["simulation"], p["topics"], p["t0_ns"])
+    return out, p
+
+
+def test_simulation_is_byte_reproducible(sim_cw, tmp_path):
+    out, p = sim_cw
+    again = tmp_path / "again.mcap"
+    simulate_run(again, "cw1", p["run"], p["survey"], p["simulation"], p["topics"], p["t0_ns"])
+    assert again.read_bytes() == out.read_bytes()
+
+
+def test_clockwise_run_turns_right_with_positive_roll(sim_cw):
+    out, _ = sim_cw
+    imu = read_topic(out, "/imu/data")
+    ref = read_topic(out, "/truth/odom")
+    w_flu_z = imu.columns["angular_velocity"][:, 2]
+    turning = np.abs(w_flu_z) > 0.2
+    assert turning.sum() > 100
+    # ROS z is up: a right turn is a negative rate about it.
+    assert np.all(w_flu_z[turning] < 0)
+    from pipeline.frames import quat_enu_flu_to_euler_ned
+
+    _, phi, _ = quat_enu_flu_to_euler_ned(ref.columns["orientation"])
+    assert np.rad2deg(phi.max()) > 15 and np.rad2deg(phi.min()) > -3
+
+
+def test_toroidal_lean_matches_contact_geometry():
+    """φ = φ₀ + asin(t sin φ₀/(h − t)) against the balance it comes from: the line from the shifted
+    contact point to the mass centre must lean by φ₀ = atan(a_y/g)."""
+    h, t = 0.55, 0.075
+    for ay in (0.1 * G, 0.3 * G, 0.5 * G):
+        phi0 = np.arctan(ay / G)
+
+        def balance(phi):
+            # Crown centre t above the road, mass centre h − t further along the leaned wheel plane.
+            return (h - t) * np.sin(phi) / (t + (h - t) * np.cos(phi)) - np.tan(phi0)
+
+        exact = brentq(balance, 0.0, 1.4)
+        assert roll_steady_toroidal(np.array(ay), h, t) == pytest.approx(exact, abs=1e-12)
+    assert roll_steady_toroidal(np.array(0.3 * G), h, 0.0) == pytest.approx(np.arctan(0.3))
+
+
+def test_ingest_writes_canonical_tables_with_provenance(sim_cw, tmp_path, default_config):
+    out, _ = sim_cw
+    ingest_mcap(out, tmp_path, default_config["ingest"])
+    imu, meta = read_table(tmp_path / "imu.parquet", "imu")
+    assert meta["provenance"]["messages_read"] == imu["t_ns"].size > 0
+    assert meta["provenance"]["messages_dropped"] == 0
+    assert len(meta["provenance"]["source_sha256"]) == 64
+    assert SCHEMAS["imu"].field("gyro_z").metadata[b"unit"] == b"rad/s"
+    # At rest the specific force of a level vehicle is (0, 0, -g) in FRD.
+    np.testing.assert_allclose(np.median(imu["accel_z"][:500]), -G, atol=0.2)
+    ref, _ = read_table(tmp_path / "reference.parquet", "reference")
+    assert np.all(np.diff(ref["t_ns"]) > 0)
+
+
+def test_mounting_rotation_recovers_the_body_frame(sim_cw, tmp_path, default_config):
+    """An IMU mounted upside down (sensor = FLU rotated 180° about x) gives the same body signals
+    once its mounting rotation is configured."""
+    out, p = sim_cw
+    imu = read_topic(out, "/imu/data")
+    spd = read_topic(out, "/vehicle/speed")
+    r = np.diag([1.0, -1.0, -1.0])  # sensor -> FLU (its own inverse)
+    rows = cdr.encode(
+        "sensor_msgs/msg/Imu",
+        frame_id="imu_flipped",
+        stamp_ns=imu.t_ns,
+        orientation=imu.columns["orientation"],
+        angular_velocity=imu.columns["angular_velocity"] @ r,
+        linear_acceleration=imu.columns["linear_acceleration"] @ r,
+    )
+    srows = cdr.encode(
+        "geometry_msgs/msg/TwistStamped",
+        stamp_ns=spd.t_ns,
+        linear=spd.columns["linear"],
+        angular=spd.columns["angular"],
+    )
+    flipped = tmp_path / "flipped.mcap"
+    write_ros2_mcap(
+        flipped,
+        [
+            Channel("/imu/data", "sensor_msgs/msg/Imu", rows, imu.columns["log_time_ns"]),
+            Channel(
+                "/vehicle/speed",
+                "geometry_msgs/msg/TwistStamped",
+                srows,
+                spd.columns["log_time_ns"],
+            ),
+        ],
+    )
+    params = {
+        **default_config["ingest"],
+        "topics": {**default_config["ingest"]["topics"], "reference": None},
+    }
+    ingest_mcap(out, tmp_path / "plain", params)
+    ingest_mcap(flipped, tmp_path / "flip", {**params, "imu_mounting_rotation": r.tolist()})
+    a, _ = read_table(tmp_path / "plain" / "imu.parquet", "imu")
+    b, _ = read_table(tmp_path / "flip" / "imu.parquet", "imu")
+    for k in a:
+        np.testing.assert_allclose(b[k], a[k], atol=1e-12)
+    ref, meta = read_table(tmp_path / "flip" / "reference.parquet", "reference")
+    assert ref["t_ns"].size == 0 and meta["provenance"]["reference"] == "none configured"

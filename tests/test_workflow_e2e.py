@@ -1,0 +1,171 @@
+"""End to end: the Snakemake workflow on a tiny simulated campaign in a temporary folder."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from pipeline.io.tables import read_table
+
+ROOT = Path(__file__).resolve().parents[1]
+SNAKEFILE = str(ROOT / "Snakefile")
+
+TINY = {
+    "campaign": {"name": "tiny"},
+    "survey": {"corner_radius_m": 10.0},
+    "runs": {
+        "a": {
+            "direction": "cw",
+            "start": {"along_m": 40.0},
+            "simulate": {"seed": 7, "laps": 1.1, "rest_start_s": 10.0, "rest_end_s": 8.0},
+        },
+        "b": {
+            "direction": "ccw",
+            "start": {"along_m": 50.0},
+            "simulate": {"seed": 8, "laps": 1.1, "rest_start_s": 10.0, "rest_end_s": 8.0},
+        },
+    },
+    "sweep": {"lambda": {"start": 0.9, "stop": 1.3, "step": 0.1}},
+}
+
+
+def snakemake(workdir: Path, *args: str) -> subprocess.CompletedProcess:
+    cmd = [
+        sys.executable,
+        "-m",
+        "snakemake",
+        "-s",
+        SNAKEFILE,
+        "--directory",
+        str(workdir),
+        "--cores",
+        "2",
+        *args,
+    ]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=workdir)
+
+
+@pytest.fixture(scope="module")
+def tiny_campaign(tmp_path_factory) -> Path:
+    wd = tmp_path_factory.mktemp("tiny")
+    (wd / "tiny.yaml").write_text(yaml.safe_dump(TINY))
+    res = snakemake(wd, "--configfile", "tiny.yaml")
+    assert res.returncode == 0, res.stderr[-3000:]
+    return wd
+
+
+def test_outputs_exist_and_rerun_is_a_no_op(tiny_campaign: Path):
+    for run in TINY["runs"]:
+        for f in ("imu", "speed", "reference", "signals", "path_basic", "path_noroll"):
+            assert (tiny_campaign / "results" / run / f"{f}.parquet").is_file()
+        assert (tiny_campaign / "reports" / run / "paths.png").stat().st_size > 10_000
+    assert "<table>" in (tiny_campaign / "reports" / "index.html").read_text()
+    res = snakemake(tiny_campaign, "--configfile", "tiny.yaml", "-n")
+    assert res.returncode == 0 and "Nothing to be done" in res.stdout + res.stderr
+
+
+def test_basic_beats_noroll_and_stays_on_the_road(tiny_campaign: Path):
+    for run in TINY["runs"]:
+        m = json.loads((tiny_campaign / "results" / run / "metrics.json").read_text())
+        assert m["initial_pose_policy"] == "survey"
+        rows = {r["algorithm"]: r for r in m["metrics"]}
+        assert rows["basic"]["on_road_first_lap"] is True
+        assert rows["noroll"]["on_road_first_lap"] is False
+        assert rows["noroll"]["time_to_leave_road_s"] < rows["basic"]["first_lap_time_s"]
+        assert (
+            rows["basic"]["position_error_final_m"]
+            < 0.25 * rows["noroll"]["position_error_final_m"]
+        )
+        # The simulated rider keeps a 0.5 m lane offset with ~0.25 m wander: truth is near the centreline.
+        assert 0.3 < rows["reference"]["xte_rms_m"] < 1.0
+        # A lap of the 167 m x 124 m block with 10 m fillets is 564.8 m of centreline.
+        assert 1.0 < rows["basic"]["distance_m"] / 564.83 < 1.2
+
+
+def test_paths_start_at_the_surveyed_pose(tiny_campaign: Path):
+    # Survey first side due east from the origin: cw starts at east = along_m, heading east;
+    # ccw travels the same side westwards from the far corner.
+    expect = {"a": (0.0, 40.0, np.pi / 2), "b": (0.0, 167.0 - 50.0, -np.pi / 2)}
+    for run, (x0, y0, psi0) in expect.items():
+        cols, meta = read_table(tiny_campaign / "results" / run / "path_basic.parquet", "path")
+        assert cols["x_m"][0] == pytest.approx(x0, abs=1e-9)
+        assert cols["y_m"][0] == pytest.approx(y0, abs=1e-9)
+        assert np.cos(cols["yaw_rad"][0] - psi0) == pytest.approx(1.0)
+        assert meta["provenance"]["initial_pose_policy"] == "survey"
+
+
+def test_sweep_table_is_tidy(tiny_campaign: Path):
+    t = pq.read_table(tiny_campaign / "results" / "sweep_lambda.parquet").to_pydict()
+    assert len(t["run"]) == 2 * 5
+    np.testing.assert_allclose(sorted(set(t["lambda"])), [0.9, 1.0, 1.1, 1.2, 1.3])
+    assert set(t["direction"]) == {"cw", "ccw"}
+    # The sweep's λ = 1.1 row scores the same path as the navigate stage's Basic run.
+    for run in TINY["runs"]:
+        m = json.loads((tiny_campaign / "results" / run / "metrics.json").read_text())
+        basic = next(r for r in m["metrics"] if r["algorithm"] == "basic")
+        i = next(
+            i
+            for i, (r, lam) in enumerate(zip(t["run"], t["lambda"], strict=True))
+            if r == run and abs(lam - 1.1) < 1e-9
+        )
+        assert t["xte_rms_m"][i] == pytest.approx(basic["xte_rms_m"], rel=1e-9)
+
+
+def test_results_are_byte_identical_on_a_second_run(tiny_campaign: Path, tmp_path: Path):
+    (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(TINY))
+    res = snakemake(
+        tmp_path,
+        "results/a/metrics.json",
+        "results/a/path_basic.parquet",
+        "--configfile",
+        "tiny.yaml",
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    for f in (
+        "raw/simulated/a.mcap",
+        "results/a/path_basic.parquet",
+        "results/a/metrics.json",
+        "results/a/signals.parquet",
+    ):
+        assert (tmp_path / f).read_bytes() == (tiny_campaign / f).read_bytes(), f
+
+
+@pytest.mark.parametrize(
+    ("patch", "expected"),
+    [
+        ({"runs": {"a": {"bogus": 1}}}, "bogus"),
+        ({"navigate": {"lambda": "big"}}, "lambda"),
+        (
+            {
+                "runs": {
+                    "c": {"direction": "cw", "input": "nowhere/run.mcap", "start": {"along_m": 1.0}}
+                }
+            },
+            "nowhere/run.mcap",
+        ),
+        ({"runs": {"c": {"direction": "sideways", "input": "x.mcap"}}}, "sideways"),
+    ],
+)
+def test_bad_config_stops_before_any_job(tmp_path: Path, patch: dict, expected: str):
+    cfg = json.loads(json.dumps(TINY))
+    for k, v in patch.items():
+        if isinstance(v, dict) and isinstance(cfg.get(k), dict):
+            for kk, vv in v.items():
+                if isinstance(vv, dict) and kk in cfg[k]:
+                    cfg[k][kk].update(vv)
+                else:
+                    cfg[k][kk] = vv
+        else:
+            cfg[k] = v
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(cfg))
+    res = snakemake(tmp_path, "--configfile", "bad.yaml")
+    assert res.returncode != 0
+    assert expected in res.stdout + res.stderr
+    assert not (tmp_path / "results").exists() and not (tmp_path / "raw").exists()
