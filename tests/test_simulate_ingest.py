@@ -54,7 +54,7 @@ def test_toroidal_lean_matches_contact_geometry():
     for ay in (0.1 * G, 0.3 * G, 0.5 * G):
         phi0 = np.arctan(ay / G)
 
-        def balance(phi):
+        def balance(phi, phi0=phi0):
             # Crown centre t above the road, mass centre h − t further along the leaned wheel plane.
             return (h - t) * np.sin(phi) / (t + (h - t) * np.cos(phi)) - np.tan(phi0)
 
@@ -80,7 +80,7 @@ def test_ingest_writes_canonical_tables_with_provenance(sim_cw, tmp_path, defaul
 def test_mounting_rotation_recovers_the_body_frame(sim_cw, tmp_path, default_config):
     """An IMU mounted upside down (sensor = FLU rotated 180° about x) gives the same body signals
     once its mounting rotation is configured."""
-    out, p = sim_cw
+    out, _ = sim_cw
     imu = read_topic(out, "/imu/data")
     spd = read_topic(out, "/vehicle/speed")
     r = np.diag([1.0, -1.0, -1.0])  # sensor -> FLU (its own inverse)
