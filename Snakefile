@@ -45,6 +45,12 @@ rule simulate:
         p=params_json(config, "simulate"),
     log:
         "results/logs/simulate/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=5,
+    benchmark:
+        "results/benchmarks/simulate/{run}.tsv"
     shell:
         "motonav simulate --params {params.p:q} --out {output} 2> {log}"
 
@@ -60,6 +66,12 @@ rule ingest:
         p=params_json(config, "ingest"),
     log:
         "results/logs/ingest/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    benchmark:
+        "results/benchmarks/ingest/{run}.tsv"
     shell:
         "motonav ingest --params {params.p:q} --input {input} --out-dir results/{wildcards.run} 2> {log}"
 
@@ -75,6 +87,12 @@ rule condition:
         p=params_json(config, "condition"),
     log:
         "results/logs/condition/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=10,
+    benchmark:
+        "results/benchmarks/condition/{run}.tsv"
     shell:
         "motonav condition --params {params.p:q} --imu {input.imu} --speed {input.speed}"
         " --out {output.signals} --summary {output.summary} 2> {log}"
@@ -91,6 +109,12 @@ rule navigate:
         p=params_json(config, "navigate"),
     log:
         "results/logs/navigate/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=10,
+    benchmark:
+        "results/benchmarks/navigate/{run}.tsv"
     shell:
         "motonav navigate --params {params.p:q} --signals {input.signals} --reference {input.reference}"
         " --out basic={output.basic} --out noroll={output.noroll} 2> {log}"
@@ -107,6 +131,10 @@ rule score:
         p=params_json(config, "score"),
     log:
         "results/logs/score/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
     shell:
         "motonav score --params {params.p:q} --path basic={input.basic} --path noroll={input.noroll}"
         " --reference {input.reference} --out {output} 2> {log}"
@@ -122,6 +150,12 @@ rule sweep_run:
         p=params_json(config, "sweep"),
     log:
         "results/logs/sweep/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=2500,
+        runtime=15,
+    benchmark:
+        "results/benchmarks/sweep_run/{run}.tsv"
     shell:
         "motonav sweep --params {params.p:q} --signals {input.signals} --reference {input.reference}"
         " --out {output} 2> {log}"
@@ -142,6 +176,10 @@ rule sweep_campaign:
         sweeps=lambda wc, input: " ".join(f"--sweep {s}" for s in input),
     log:
         "results/logs/sweep_campaign.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
     shell:
         "motonav report-sweep --params {params.p:q} {params.sweeps} --out-table {output.table}"
         " --out-figure {output.figure} 2> {log}"
@@ -163,6 +201,10 @@ rule report_run:
         p=params_json(config, "report-run"),
     log:
         "results/logs/report_run/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
     shell:
         "motonav report-run --params {params.p:q} --path basic={input.basic} --path noroll={input.noroll}"
         " --reference {input.reference} --signals {input.signals} --out {output} 2> {log}"
@@ -183,6 +225,10 @@ rule report_campaign:
         figures=lambda wc, input: " ".join(f"--figure {f}" for f in input.figures),
     log:
         "results/logs/report_campaign.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
     shell:
         "motonav report-campaign --params {params.p:q} {params.metrics} {params.figures}"
         " --sweep-table {input.sweep_table} --sweep-figure {input.sweep_figure} --out-dir reports"
