@@ -4,7 +4,7 @@ import copy
 
 from snakemake.utils import validate
 
-from pipeline.workflow import SIMULATED_DIR, check_runs, params_json, run_input
+from pipeline.workflow import SIMULATED_DIR, check_runs, params_json, run_inputs
 
 
 if not config:
@@ -57,11 +57,12 @@ rule simulate:
 
 rule ingest:
     input:
-        lambda wc: run_input(config, wc.run),
+        unpack(run_inputs(config)),
     output:
         imu="results/{run}/imu.parquet",
         speed="results/{run}/speed.parquet",
         reference="results/{run}/reference.parquet",
+        qa="results/{run}/qa.json",
     params:
         p=params_json(config, "ingest"),
     log:
@@ -73,7 +74,7 @@ rule ingest:
     benchmark:
         "results/benchmarks/ingest/{run}.tsv"
     shell:
-        "motonav ingest --params {params.p:q} --input {input} --out-dir results/{wildcards.run} 2> {log}"
+        "motonav ingest --params {params.p:q} --input {input.log} --out-dir results/{wildcards.run} 2> {log}"
 
 
 rule condition:
@@ -210,9 +211,35 @@ rule report_run:
         " --reference {input.reference} --signals {input.signals} --out {output} 2> {log}"
 
 
+rule report_montage:
+    input:
+        basic=expand("results/{run}/path_basic.parquet", run=RUNS),
+        noroll=expand("results/{run}/path_noroll.parquet", run=RUNS),
+        reference=expand("results/{run}/reference.parquet", run=RUNS),
+    output:
+        report("reports/campaign_paths.png", category="Campaign", labels={"figure": "all runs (Fig. 15)"}),
+    params:
+        p=params_json(config, "report-montage"),
+        paths=lambda wc, input: " ".join(
+            f"--run-paths {run}:{algo}={path}"
+            for algo in ("reference", "noroll", "basic")
+            for run, path in zip(RUNS, input[algo])
+        ),
+    log:
+        "results/logs/report_montage.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    shell:
+        "motonav report-montage --params {params.p:q} {params.paths} --out {output} 2> {log}"
+
+
 rule report_campaign:
     input:
         metrics=expand("results/{run}/metrics.json", run=RUNS),
+        qa=expand("results/{run}/qa.json", run=RUNS),
+        montage="reports/campaign_paths.png",
         figures=expand("reports/{run}/paths.png", run=RUNS),
         sweep_table="results/sweep_lambda.parquet",
         sweep_figure="reports/sweep_lambda.png",
@@ -223,6 +250,7 @@ rule report_campaign:
         p=params_json(config, "report-campaign"),
         metrics=lambda wc, input: " ".join(f"--metrics {m}" for m in input.metrics),
         figures=lambda wc, input: " ".join(f"--figure {f}" for f in input.figures),
+        qa=lambda wc, input: " ".join(f"--qa {f}" for f in input.qa),
     log:
         "results/logs/report_campaign.log",
     threads: 1
@@ -230,6 +258,7 @@ rule report_campaign:
         mem_mb=1000,
         runtime=5,
     shell:
-        "motonav report-campaign --params {params.p:q} {params.metrics} {params.figures}"
+        "motonav report-campaign --params {params.p:q} {params.metrics} {params.figures} {params.qa}"
+        " --montage {input.montage}"
         " --sweep-table {input.sweep_table} --sweep-figure {input.sweep_figure} --out-dir reports"
         " --out-table {output.table} 2> {log}"

@@ -22,8 +22,19 @@ $defs:
         description: Direction the block is driven, seen from above (sets the sign of the cross-track error).
         enum: [cw, ccw]
       input:
-        description: Path of the run's MCAP log (relative to the working directory). Omit when `simulate` is given.
+        description: Path of the run's raw log (relative to the working directory) - an MCAP file, or a Crossbow serial capture when format is crossbow. Omit when `simulate` is given.
         type: string
+      format:
+        description: Kind of raw log.
+        enum: [mcap, crossbow]
+        default: mcap
+      companion_log:
+        description: For format crossbow - the companion speed / wheel-tick log (pipeline/io/companion_log.py gives the format).
+        type: string
+      clock_offset_ns:
+        description: For format crossbow - host-clock time of the capture's first packet (t_host = t_imu + offset), or "estimate" to find it by cross-correlating motion onset.
+        anyOf: [{type: integer}, {const: estimate}]
+        default: estimate
       start:
         description: Initial pose for the `survey` policy. Either a distance along the survey's first side, or an explicit pose.
         type: object
@@ -88,6 +99,21 @@ properties:
         $ref: "#/$defs/rotation"
         default: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
       validate_crcs: {type: boolean, default: true}
+      wheel_radius_m: {type: number, exclusiveMinimum: 0, default: 0.32, description: "rear rolling radius used to turn wheel ticks into speed (E.2)"}
+      crossbow:
+        description: Crossbow IMU300CC serial captures (scaled mode); the sources disagree on the divisor (2^15 or 2^15 - 1).
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          gyro_range_dps: {type: number, exclusiveMinimum: 0, default: 100.0}
+          accel_range_g: {type: number, exclusiveMinimum: 0, default: 2.0}
+          divisor: {enum: [32768, 32767], default: 32768}
+          tick_s: {type: number, exclusiveMinimum: 0, default: 7.9e-7, description: "timer tick (counts down)"}
+          mounting_rotation:
+            $ref: "#/$defs/rotation"
+            description: IMU axes -> vehicle FLU; the default assumes the Crossbow's axes are x forward, y right, z down.
+            default: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]
   condition:
     type: object
     additionalProperties: false

@@ -67,6 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--reference", required=True)
     sp.add_argument("--signals", required=True)
     sp.add_argument("--out", required=True)
+    sp = add("report-montage", "every run's paths over the survey (thesis Fig. 15)")
+    sp.add_argument("--run-paths", action="append", required=True, metavar="RUN:ALGO=PATH")
+    sp.add_argument("--out", required=True)
     sp = add("report-sweep", "figure of metrics against λ")
     sp.add_argument("--sweep", action="append", required=True)
     sp.add_argument("--out-table", required=True)
@@ -76,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--figure", action="append", default=[])
     sp.add_argument("--sweep-table", required=True)
     sp.add_argument("--sweep-figure", required=True)
+    sp.add_argument("--qa", action="append", default=[])
+    sp.add_argument("--montage")
     sp.add_argument("--out-dir", required=True)
     sp.add_argument("--out-table", required=True, help="CSV of every metric row")
     sp = sub.add_parser(
@@ -135,9 +140,9 @@ def _dispatch(args: argparse.Namespace) -> int:
             prm["t0_ns"],
         )
     elif args.cmd == "ingest":
-        from pipeline.stages.ingest import ingest_mcap
+        from pipeline.stages.ingest import ingest
 
-        ingest_mcap(args.input, args.out_dir, prm)
+        ingest(args.input, args.out_dir, prm["ingest"], prm["run"])
     elif args.cmd == "condition":
         from pipeline.stages.condition import condition_run
 
@@ -190,6 +195,16 @@ def _dispatch(args: argparse.Namespace) -> int:
             prm["run"],
             prm["survey"],
         )
+    elif args.cmd == "report-montage":
+        from pipeline.report.figures import figure_campaign_montage
+
+        paths: dict[str, dict[str, str]] = {}
+        for item in args.run_paths:
+            run, sep, rest = item.partition(":")
+            if not sep:
+                raise ValueError(f"expected RUN:ALGO=PATH, got {item!r}")
+            paths.setdefault(run, {}).update(_pairs([rest]))
+        figure_campaign_montage(prm["runs"], paths, args.out, prm["survey"])
     elif args.cmd == "report-sweep":
         from pipeline.report.figures import sweep_table_and_figure
 

@@ -29,8 +29,6 @@ def run_index(cfg: dict[str, Any], run_id: str) -> int:
 
 def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
     """The JSON-able parameters of ``stage`` for ``run_id`` (what the Snakefile's rules pass)."""
-    if stage == "ingest":
-        return cfg["ingest"]
     if stage == "condition":
         return cfg["condition"]
     if stage == "report-sweep":
@@ -40,6 +38,8 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
             "simulation": cfg["simulation"],
             "tyre_lambda": _tyre_lambda(cfg),
         }
+    if stage == "report-montage":
+        return {"runs": cfg["runs"], "survey": cfg["survey"]}
     if stage == "report-campaign":
         return {
             "campaign": cfg["campaign"],
@@ -53,6 +53,8 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
         raise ValueError(f"stage {stage}: give --run, one of {sorted(cfg['runs'])}")
     run = cfg["runs"][run_id]
     base = {"run_id": run_id, "run": run, "survey": cfg["survey"], "navigate": cfg["navigate"]}
+    if stage == "ingest":
+        return {"ingest": cfg["ingest"], "run": run}
     if stage == "simulate":
         return {
             **base,

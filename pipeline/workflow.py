@@ -43,6 +43,19 @@ def run_input(config: dict[str, Any], run_id: str) -> str:
     return run["input"] if "input" in run else f"{SIMULATED_DIR}/{run_id}.mcap"
 
 
+def run_inputs(config: dict[str, Any]) -> Callable[[Any], dict[str, str]]:
+    """Input function of the ingest rule: the raw log, plus the companion log of a capture."""
+
+    def f(wildcards: Any) -> dict[str, str]:
+        run = config["runs"][wildcards.run]
+        files = {"log": run_input(config, wildcards.run)}
+        if run.get("format") == "crossbow":
+            files["companion"] = run["companion_log"]
+        return files
+
+    return f
+
+
 def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
     """A params function for ``stage``: the JSON the CLI's ``--params`` takes, for the job's run."""
 

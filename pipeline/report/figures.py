@@ -180,3 +180,34 @@ def sweep_table_and_figure(
 
 def _dir(d: dict[str, list], run: str) -> str:
     return d["direction"][d["run"].index(run)]
+
+
+def figure_campaign_montage(
+    runs: dict[str, dict[str, Any]],
+    paths: dict[str, dict[str, str]],
+    out: str,
+    survey_cfg: dict[str, Any],
+) -> None:
+    """Thesis Fig. 15: every run's paths over the survey, clockwise runs left, counter-clockwise right."""
+    survey = survey_from_config(survey_cfg)
+    cw = [r for r in runs if runs[r]["direction"] == "cw"]
+    ccw = [r for r in runs if runs[r]["direction"] == "ccw"]
+    nrow = max(len(cw), len(ccw), 1)
+    fig, axes = plt.subplots(nrow, 2, figsize=(9, 3.3 * nrow), layout="constrained", squeeze=False)
+    for col, group in enumerate((cw, ccw)):
+        for row in range(nrow):
+            ax = axes[row, col]
+            if row >= len(group):
+                ax.axis("off")
+                continue
+            run = group[row]
+            draw_survey(ax, survey, runs[run]["direction"])
+            for algo, p in paths[run].items():
+                cols, _ = read_table(p, "path" if algo != "reference" else "reference")
+                if cols["t_ns"].size:
+                    st = dict(STYLE.get(algo, {"label": algo}))
+                    ax.plot(cols["y_m"], cols["x_m"], **st)
+            ax.set_title(f"{run} ({'clockwise' if col == 0 else 'counter-clockwise'})", fontsize=10)
+    h, lab = axes[0, 0].get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncol=3, frameon=False)
+    _save(fig, out)

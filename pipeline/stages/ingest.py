@@ -1,11 +1,15 @@
-"""Stage ``ingest``: a ROS 2 MCAP log → canonical ``imu``, ``speed`` and ``reference`` tables.
+"""Stage ``ingest``: a raw log → canonical ``imu``, ``speed`` and ``reference`` tables + QA.
 
-IMU vectors are rotated by the configured mounting rotation (message frame → vehicle FLU) and
-then into body FRD; the truth/reference pose goes from ENU to NED (:mod:`pipeline.frames`).
+Two kinds of raw log: a ROS 2 MCAP (:func:`ingest_mcap`), or a Crossbow IMU300CC serial capture
+with its companion speed / wheel-tick log (:func:`ingest_crossbow`). IMU vectors are rotated by
+the configured mounting rotation (sensor frame → vehicle FLU) and then into body FRD; reference
+poses go from ENU to NED (:mod:`pipeline.frames`). Both write ``qa.json``: sample rates, gaps,
+dropped or invalid packets and messages, salvage, time span and clock offset, per stream.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +53,40 @@ def _provenance(
     }
     prov.update(extra or {})
     return prov
+
+
+def stream_qa(t_ns: np.ndarray, **extra: Any) -> dict[str, Any]:
+    """Rate, span and gaps (spacing > 5× the median) of one time-stamped stream."""
+    t = np.asarray(t_ns, dtype=np.int64)
+    qa: dict[str, Any] = {"samples": int(t.size)}
+    if t.size >= 2:
+        dt = np.diff(t)
+        med = float(np.median(dt))
+        big = dt > 5 * med
+        qa.update(
+            rate_hz=1e9 / med if med > 0 else None,
+            span_s=(int(t[-1]) - int(t[0])) * 1e-9,
+            gaps=int(big.sum()),
+            gap_total_s=float(dt[big].sum() * 1e-9),
+            largest_gap_s=float(dt.max() * 1e-9) if big.any() else 0.0,
+            non_increasing_stamps=int((dt <= 0).sum()),
+        )
+    qa.update(extra)
+    return qa
+
+
+def _write_qa(path: Path, qa: dict[str, Any]) -> None:
+    path.write_text(json.dumps(qa, indent=1, sort_keys=True, default=float) + "\n")
+
+
+def ingest(
+    src: str | Path, out_dir: str | Path, params: dict[str, Any], run: dict[str, Any]
+) -> None:
+    """Ingest one run's raw log, dispatching on ``run['format']`` (``mcap`` or ``crossbow``)."""
+    if run.get("format", "mcap") == "crossbow":
+        ingest_crossbow(src, run["companion_log"], out_dir, params, run)
+    else:
+        ingest_mcap(src, out_dir, params)
 
 
 def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) -> None:
@@ -127,3 +165,148 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         }
         ref_prov = _provenance(src, sha, ref)
     write_table(out / "reference.parquet", "reference", ref_cols, ref_prov)
+
+    def qa_of(d: TopicData) -> dict[str, Any]:
+        s = d.stats
+        return stream_qa(
+            d.t_ns,
+            topic=d.topic,
+            schema=d.schema_name,
+            dropped=s.messages_dropped,
+            chunks_dropped=s.chunks_dropped,
+            crc_failures=s.crc_failures,
+            crc_checked=s.crc_checked,
+            out_of_order_sorted=s.out_of_order,
+            truncated=s.truncated,
+            salvaged_to_offset=s.stopped_at_offset,
+        )
+
+    qa = {
+        "source": src,
+        "format": "mcap",
+        "imu": qa_of(imu),
+        "speed": qa_of(spd),
+        "clock_offset": "single clock (MCAP)",
+    }
+    if topics.get("reference"):
+        qa["reference"] = qa_of(ref)
+    _write_qa(out / "qa.json", qa)
+
+
+def ingest_crossbow(
+    capture: str | Path,
+    companion: str | Path,
+    out_dir: str | Path,
+    params: dict[str, Any],
+    run: dict[str, Any],
+) -> None:
+    """A Crossbow serial capture plus its companion log → ``imu`` and ``speed`` tables.
+
+    The capture's own time base (the unwrapped count-down timer) starts at 0 at its first packet;
+    IMU times are put on the companion log's host clock as t_host = t_imu + offset, with the offset
+    from ``run['clock_offset_ns']`` or, when that is ``"estimate"``, by cross-correlating motion
+    onset in |ω| and speed (:func:`pipeline.io.companion_log.estimate_clock_offset`).
+    """
+    from pipeline.io.companion_log import estimate_clock_offset, read_companion_log
+    from pipeline.io.crossbow import read_crossbow
+
+    out = Path(out_dir)
+    xb = params["crossbow"]
+    cap = read_crossbow(
+        capture,
+        mode="scaled",
+        gyro_range_dps=xb["gyro_range_dps"],
+        accel_range_g=xb["accel_range_g"],
+        divisor=xb["divisor"],
+        tick_s=xb["tick_s"],
+    )
+    log = read_companion_log(companion)
+    if log.kind == "speed":
+        t_speed, speed = log.t_ns, log.values.astype(np.float64)
+    else:
+        from pipeline.core.velocity import speed_from_ticks
+
+        t_speed, speed = speed_from_ticks(
+            log.t_ns, log.increment_rad, params["wheel_radius_m"], formula="E.2"
+        )
+    rot = xb["mounting_rotation"]
+    gyro = sensor_to_body_frd(cap.gyro, rot)
+    accel = sensor_to_body_frd(cap.accel, rot)
+    offset = run.get("clock_offset_ns", "estimate")
+    quality = None
+    if offset == "estimate":
+        offset, quality = estimate_clock_offset(
+            cap.t_ns, np.linalg.norm(gyro, axis=1), t_speed, speed
+        )
+    t_imu = cap.t_ns + int(offset)
+    st = cap.stats
+    cap_sha, log_sha = sha256_file(capture), sha256_file(companion)
+    clock = {
+        "clock_offset_ns": int(offset),
+        "estimated": quality is not None,
+        "estimate_quality": quality,
+    }
+    prov = {
+        "source_path": str(capture),
+        "source_sha256": cap_sha,
+        "reader": "pipeline.io.crossbow (18-byte scaled-mode packets)",
+        "messages_read": st.packets_ok,
+        "messages_dropped": st.checksum_failures,
+        "bytes_skipped": st.bytes_skipped,
+        "resyncs": st.resyncs,
+        "gaps": [list(g) for g in st.gaps],
+        "trailing_partial_bytes": st.trailing_partial_bytes,
+        "scale": {k: xb[k] for k in ("gyro_range_dps", "accel_range_g", "divisor", "tick_s")},
+        "mounting_rotation_flu_from_sensor": rot,
+        "clock": clock,
+    }
+    write_table(
+        out / "imu.parquet",
+        "imu",
+        {
+            "t_ns": t_imu,
+            **{f"gyro_{a}": gyro[:, i] for i, a in enumerate("xyz")},
+            **{f"accel_{a}": accel[:, i] for i, a in enumerate("xyz")},
+        },
+        prov,
+    )
+    sprov = {
+        "source_path": str(companion),
+        "source_sha256": log_sha,
+        "reader": f"pipeline.io.companion_log ({log.kind})",
+        "messages_read": int(log.t_ns.size),
+        "messages_dropped": log.n_malformed,
+        "malformed_lines": [list(m) for m in log.malformed],
+    }
+    write_table(out / "speed.parquet", "speed", {"t_ns": t_speed, "speed_mps": speed}, sprov)
+    ref_cols = {k: np.zeros(0) for k in ("x_m", "y_m", "yaw_rad", "roll_rad", "pitch_rad")}
+    ref_cols["t_ns"] = np.zeros(0, np.int64)
+    write_table(
+        out / "reference.parquet",
+        "reference",
+        ref_cols,
+        {
+            "source_path": str(capture),
+            "source_sha256": cap_sha,
+            "reference": "none in a Crossbow capture",
+        },
+    )
+    qa = {
+        "source": str(capture),
+        "format": "crossbow",
+        "imu": stream_qa(
+            t_imu,
+            packets=st.packets_ok,
+            checksum_failures=st.checksum_failures,
+            bytes_skipped=st.bytes_skipped,
+            resyncs=st.resyncs,
+            packet_gaps=len(st.gaps),
+            trailing_partial_bytes=st.trailing_partial_bytes,
+            ascii_runs=len(st.ascii_runs),
+        ),
+        "speed": stream_qa(
+            t_speed, source=str(companion), kind=log.kind, malformed_lines=log.n_malformed
+        ),
+        "clock_offset": clock,
+    }
+    _write_qa(out / "qa.json", qa)
