@@ -4,7 +4,7 @@ import copy
 
 from snakemake.utils import validate
 
-from pipeline.workflow import SIMULATED_DIR, check_runs, params_json, run_inputs
+from pipeline.workflow import SIMULATED_DIR, check_runs, params_json, path_variants, run_inputs, variant_args
 
 
 if not config:
@@ -18,7 +18,9 @@ check_runs(config)
 
 RUNS = list(config["runs"])
 SIM_RUNS = [r for r in RUNS if "simulate" in config["runs"][r]]
-ALGORITHMS = ["basic", "noroll"]
+VARIANTS = path_variants(config)
+# The map figures show the thesis's contrast: Basic against the roll-blind path (Figs. 1, 15).
+MAP_VARIANTS = [v for v in ("noroll", "basic") if v in VARIANTS] or VARIANTS[:1]
 
 
 wildcard_constraints:
@@ -62,6 +64,7 @@ rule ingest:
         imu="results/{run}/imu.parquet",
         speed="results/{run}/speed.parquet",
         reference="results/{run}/reference.parquet",
+        wheel_ticks="results/{run}/wheel_ticks.parquet",
         qa="results/{run}/qa.json",
     params:
         p=params_json(config, "ingest"),
@@ -81,6 +84,7 @@ rule condition:
     input:
         imu="results/{run}/imu.parquet",
         speed="results/{run}/speed.parquet",
+        wheel_ticks="results/{run}/wheel_ticks.parquet",
     output:
         signals="results/{run}/signals.parquet",
         summary="results/{run}/condition.json",
@@ -96,18 +100,19 @@ rule condition:
         "results/benchmarks/condition/{run}.tsv"
     shell:
         "motonav condition --params {params.p:q} --imu {input.imu} --speed {input.speed}"
-        " --out {output.signals} --summary {output.summary} 2> {log}"
+        " --wheel-ticks {input.wheel_ticks} --out {output.signals} --summary {output.summary} 2> {log}"
 
 
 rule navigate:
     input:
         signals="results/{run}/signals.parquet",
         reference="results/{run}/reference.parquet",
+        wheel_ticks="results/{run}/wheel_ticks.parquet",
     output:
-        basic="results/{run}/path_basic.parquet",
-        noroll="results/{run}/path_noroll.parquet",
+        expand("results/{{run}}/path_{variant}.parquet", variant=VARIANTS),
     params:
         p=params_json(config, "navigate"),
+        out=lambda wc, output: variant_args("--out", output, VARIANTS),
     log:
         "results/logs/navigate/{run}.log",
     threads: 1
@@ -118,18 +123,18 @@ rule navigate:
         "results/benchmarks/navigate/{run}.tsv"
     shell:
         "motonav navigate --params {params.p:q} --signals {input.signals} --reference {input.reference}"
-        " --out basic={output.basic} --out noroll={output.noroll} 2> {log}"
+        " --wheel-ticks {input.wheel_ticks} {params.out} 2> {log}"
 
 
 rule score:
     input:
-        basic="results/{run}/path_basic.parquet",
-        noroll="results/{run}/path_noroll.parquet",
+        paths=expand("results/{{run}}/path_{variant}.parquet", variant=VARIANTS),
         reference="results/{run}/reference.parquet",
     output:
         "results/{run}/metrics.json",
     params:
         p=params_json(config, "score"),
+        paths=lambda wc, input: variant_args("--path", input.paths, VARIANTS),
     log:
         "results/logs/score/{run}.log",
     threads: 1
@@ -137,8 +142,7 @@ rule score:
         mem_mb=1000,
         runtime=5,
     shell:
-        "motonav score --params {params.p:q} --path basic={input.basic} --path noroll={input.noroll}"
-        " --reference {input.reference} --out {output} 2> {log}"
+        "motonav score --params {params.p:q} {params.paths} --reference {input.reference} --out {output} 2> {log}"
 
 
 rule sweep_run:
@@ -188,8 +192,7 @@ rule sweep_campaign:
 
 rule report_run:
     input:
-        basic="results/{run}/path_basic.parquet",
-        noroll="results/{run}/path_noroll.parquet",
+        paths=expand("results/{{run}}/path_{variant}.parquet", variant=MAP_VARIANTS),
         reference="results/{run}/reference.parquet",
         signals="results/{run}/signals.parquet",
     output:
@@ -200,6 +203,7 @@ rule report_run:
         ),
     params:
         p=params_json(config, "report-run"),
+        paths=lambda wc, input: variant_args("--path", input.paths, MAP_VARIANTS),
     log:
         "results/logs/report_run/{run}.log",
     threads: 1
@@ -207,14 +211,13 @@ rule report_run:
         mem_mb=1000,
         runtime=5,
     shell:
-        "motonav report-run --params {params.p:q} --path basic={input.basic} --path noroll={input.noroll}"
+        "motonav report-run --params {params.p:q} {params.paths}"
         " --reference {input.reference} --signals {input.signals} --out {output} 2> {log}"
 
 
 rule report_montage:
     input:
-        basic=expand("results/{run}/path_basic.parquet", run=RUNS),
-        noroll=expand("results/{run}/path_noroll.parquet", run=RUNS),
+        **{v: expand(f"results/{{run}}/path_{v}.parquet", run=RUNS) for v in MAP_VARIANTS},
         reference=expand("results/{run}/reference.parquet", run=RUNS),
     output:
         report("reports/campaign_paths.png", category="Campaign", labels={"figure": "all runs (Fig. 15)"}),
@@ -222,7 +225,7 @@ rule report_montage:
         p=params_json(config, "report-montage"),
         paths=lambda wc, input: " ".join(
             f"--run-paths {run}:{algo}={path}"
-            for algo in ("reference", "noroll", "basic")
+            for algo in ["reference", *MAP_VARIANTS]
             for run, path in zip(RUNS, input[algo])
         ),
     log:

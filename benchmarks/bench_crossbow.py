@@ -130,14 +130,17 @@ def reference_parse(data: bytes, accept_isolated: bool = False) -> list[int]:
     return out
 
 
-def _time(data: bytes, repeats: int = 5) -> tuple[float, float, object]:
+def _time(data: bytes, repeats: int = 7) -> tuple[float, float, float, object]:
+    """(best wall s, median wall s, best CPU s, capture). CPU time is the one-core figure on a
+    shared machine (wall time there includes waiting for a core)."""
     decode_crossbow(data[: 18 * 1000])  # warm-up (imports, allocator)
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         cap = decode_crossbow(data)
         times.append(time.perf_counter() - t0)
-    return min(times), float(np.median(times)), cap
+        cpu.append(time.process_time() - c0)
+    return min(times), float(np.median(times)), min(cpu), cap
 
 
 def main() -> None:
@@ -145,15 +148,22 @@ def main() -> None:
     for frac in (0.03, 0.001):
         data, _ = make_capture(n, noise_frac=frac)
         print(f"capture: {n:,} packets, {frac:.1%} of them disturbed, {len(data):,} bytes")
-        best, med, cap = _time(data)
+        best, med, cpu, cap = _time(data)
         pps = len(cap) / best
+        pps_cpu = len(cap) / cpu
         st = cap.stats
         print(
             f"  decoded {len(cap):,} packets; resyncs {st.resyncs:,}, checksum failures "
             f"{st.checksum_failures:,}, bytes skipped {st.bytes_skipped:,}, gaps {len(st.gaps):,}"
         )
         print(f"  numpy decoder: best {best * 1e3:.1f} ms, median {med * 1e3:.1f} ms")
-        print(f"  {pps / 1e6:.2f} M packets/s = {pps / TARGET_PPS:.2f} x the 10 M packets/s target")
+        print(
+            f"  wall: {pps / 1e6:.2f} M packets/s = {pps / TARGET_PPS:.2f} x the 10 M packets/s target"
+        )
+        print(
+            f"  CPU:  {pps_cpu / 1e6:.2f} M packets/s = {pps_cpu / TARGET_PPS:.2f} x the target "
+            f"(best {cpu * 1e3:.1f} ms CPU)"
+        )
         sl = data[: 18 * 20_000]
         t0 = time.perf_counter()
         ref = reference_parse(sl)

@@ -1,17 +1,25 @@
 """Benchmark: ingest of a zstd-chunked ROS 2 MCAP of noisy sensor_msgs/Imu, ours vs peers.
 
 Why: ingest speed decides whether a campaign reprocesses in seconds or in tens of minutes
-(reference doc §1.2: ≈37 k msg/s with ``mcap_ros2``). All three are timed in the same run on the
+(reference doc §1.2: ≈37 k msg/s with ``mcap_ros2``). All are timed in the same run on the
 same file/payloads so the ratios are meaningful on any machine:
 
 * ours   — :func:`pipeline.io.mcap_ros2.read_topic` end to end (open, index, decompress, CRC check,
-  record walk, decode, sort) into numpy columns;
+  record walk, decode, sort) into numpy columns; once with all 37 Imu floats, once with
+  ``fields=("stamp_ns", "angular_velocity", "linear_acceleration")`` (what ingest needs);
 * mcap_ros2 — ``make_reader(...).iter_decoded_messages(log_time_order=False)`` with its
   ``DecoderFactory``, end to end, copying stamp + gyro + accel out of each message;
 * rosbags — ``Typestore.deserialize_cdr`` on the already-extracted payloads (decode only; file
-  reading not included, which flatters rosbags).
+  reading not included, which flatters rosbags);
+* bounds — zstd decompression alone, and decompression + the chunk CRC32, over the same chunks:
+  no reader that decompresses and verifies can be faster than that on one core.
 
-Usage: ``python benchmarks/bench_mcap_ingest.py [--n 200000] [--repeat 3]``
+Each is the best of several repeats. Both wall time and process CPU time are measured; the
+ratios use CPU time (single-threaded code, so CPU time = one core's work) because this machine is
+shared and wall time includes waiting for a core. Targets (issue 4): ≥ 2 M msg/s, ≥ 50× mcap_ros2,
+≥ 20× rosbags.
+
+Usage: ``python benchmarks/bench_mcap_ingest.py [--n 200000] [--repeat 7] [--peer-repeat 3]``
 """
 
 from __future__ import annotations
@@ -64,21 +72,57 @@ def make_imu(n: int, seed: int = 0) -> dict[str, np.ndarray]:
     }
 
 
-def best_of(fn, repeat: int) -> float:
-    best = float("inf")
+def best_of(fn, repeat: int) -> tuple[float, float]:
+    """(best wall seconds, best CPU seconds) over ``repeat`` runs."""
+    wall = cpu = float("inf")
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t)
-    return best
+        wall = min(wall, time.perf_counter() - t)
+        cpu = min(cpu, time.process_time() - c)
+    return wall, cpu
+
+
+TARGET_RATE = 2_000_000
+TARGET_VS_MCAP_ROS2 = 50.0
+TARGET_VS_ROSBAGS = 20.0
+FIELDS = ("stamp_ns", "angular_velocity", "linear_acceleration")
+
+
+def _chunk_bounds(path: Path, repeat: int) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Timings of zstd alone and zstd + CRC32 over the file's chunks (same code path as ours)."""
+    import os
+    import zlib
+
+    from pipeline.io.mcap_ros2 import _Inflater, _parse_chunk, _summary
+
+    summary = _summary(str(path), os.path.getsize(path))
+    raws = []
+    with open(path, "rb") as fh:
+        for ci in summary.chunk_indexes:
+            fh.seek(ci.chunk_start_offset)
+            raws.append(fh.read(ci.chunk_length))
+    parts = [_parse_chunk(memoryview(r)[9:]) for r in raws]
+    inflate = _Inflater()
+
+    def zstd_only() -> None:
+        for comp, usize, _, rec in parts:
+            inflate(comp, rec, usize)
+
+    def zstd_crc() -> None:
+        for comp, usize, _, rec in parts:
+            zlib.crc32(inflate(comp, rec, usize))
+
+    return best_of(zstd_only, repeat), best_of(zstd_crc, repeat)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=200_000, help="number of Imu messages")
-    ap.add_argument("--repeat", type=int, default=3, help="best of this many runs (ours)")
-    ap.add_argument("--peer-repeat", type=int, default=1, help="best of this many runs (peers)")
+    ap.add_argument("--repeat", type=int, default=7, help="best of this many runs (ours)")
+    ap.add_argument("--peer-repeat", type=int, default=3, help="best of this many runs (peers)")
     args = ap.parse_args(argv)
+    t_start = time.perf_counter()
 
     cols = make_imu(args.n)
     rows = cdr.encode(SCHEMA, frame_id="imu_link", **cols)
@@ -93,7 +137,13 @@ def main(argv: list[str] | None = None) -> int:
         res = read_topic(path, TOPIC)
         assert res.stats.messages_read == args.n and res.stats.fast_path and res.stats.crc_checked
         assert np.array_equal(res.columns["angular_velocity"], cols["angular_velocity"])
-        t_ours = best_of(lambda: read_topic(path, TOPIC), args.repeat)
+        sub = read_topic(path, TOPIC, fields=FIELDS)
+        assert set(sub.columns) == set(FIELDS)
+        assert np.array_equal(sub.columns["linear_acceleration"], cols["linear_acceleration"])
+        del res, sub
+        t_all = best_of(lambda: read_topic(path, TOPIC), args.repeat)
+        t_sel = best_of(lambda: read_topic(path, TOPIC, fields=FIELDS), args.repeat)
+        t_zstd, t_zcrc = _chunk_bounds(path, args.repeat)
 
         # mcap_ros2, end to end
         from mcap.reader import make_reader
@@ -128,15 +178,30 @@ def main(argv: list[str] | None = None) -> int:
 
         t_rb = best_of(run_rosbags, args.peer_repeat)
 
-    rows_out = [
-        ("ours (read_topic, end to end)", t_ours),
+    n = args.n
+    table = [
+        ("ours, all columns (e2e)", t_all),
+        ("ours, fields=stamp+gyro+accel (e2e)", t_sel),
+        ("bound: zstd decompression only", t_zstd),
+        ("bound: zstd + chunk CRC32", t_zcrc),
         ("mcap_ros2 iter_decoded_messages (e2e)", t_peer),
         ("rosbags deserialize_cdr (decode only)", t_rb),
     ]
-    for label, secs in rows_out:
-        print(f"{label:<40} {args.n / secs:>12,.0f} msg/s  {secs:.3f} s")
-    print(f"ratio ours/mcap_ros2: {t_peer / t_ours:.1f}x")
-    print(f"ratio ours/rosbags:   {t_rb / t_ours:.1f}x")
+    print(f"{'':<40} {'msg/s (CPU)':>14} {'msg/s (wall)':>14}")
+    for label, (wall, cpu) in table:
+        print(f"{label:<40} {n / cpu:>14,.0f} {n / wall:>14,.0f}")
+    for label, (_, cpu) in (("all columns", t_all), ("fields", t_sel)):
+        rate = n / cpu
+        print(
+            f"ours ({label}): {rate / TARGET_RATE:.2f}x the 2 M msg/s target; "
+            f"{t_peer[1] / cpu:.1f}x mcap_ros2 (target {TARGET_VS_MCAP_ROS2:.0f}x → "
+            f"{t_peer[1] / cpu / TARGET_VS_MCAP_ROS2:.2f}); "
+            f"{t_rb[1] / cpu:.1f}x rosbags (target {TARGET_VS_ROSBAGS:.0f}x → "
+            f"{t_rb[1] / cpu / TARGET_VS_ROSBAGS:.2f})"
+        )
+    share = t_zcrc[1] / t_sel[1]
+    print(f"zstd + CRC are {share:.0%} of ours (fields); ceiling {n / t_zcrc[1]:,.0f} msg/s")
+    print(f"benchmark wall time {time.perf_counter() - t_start:.0f} s")
     return 0
 
 

@@ -26,8 +26,15 @@ runs:
   ccw2: {direction: ccw, start: {along_m: 55.0}, simulate: {seed: 202, laps: 1.75, cruise_speed_mps: 8.0}}
   ccw3: {direction: ccw, start: {along_m: 45.0}, simulate: {seed: 203, laps: 1.65, cruise_speed_mps: 7.6}}
 
+ingest:
+  topics: {imu: /imu/data, speed: /vehicle/speed, wheel_ticks: /vehicle/wheel_ticks, reference: /truth/odom}
+
 navigate:
   lambda: 1.1
+  # Every algorithm of the thesis side by side (Flowcharts 1-4 and the roll-blind baseline);
+  # Basic runs once per roll model ("basic" is the pendulum of eq. 2 with lambda).
+  algorithms: [basic, noroll, simplified, complete, refined]
+  roll_models: [pendulum, toroidal, avery, slab, arctan]
 
 sweep:
   lambda: {start: 0.80, stop: 1.60, step: 0.02}

@@ -94,6 +94,7 @@ properties:
           imu: {type: string, default: /imu/data, description: "sensor_msgs/msg/Imu topic"}
           speed: {type: string, default: /vehicle/speed, description: "geometry_msgs/msg/TwistStamped topic (twist.linear.x is the forward speed)"}
           reference: {type: [string, "null"], default: /truth/odom, description: "nav_msgs/msg/Odometry truth topic, or null for none"}
+          wheel_ticks: {type: [string, "null"], default: null, description: "motonav_msgs/msg/WheelTicks topic (rear-wheel tick times, for the Refined Algorithm), or null"}
       time_source: {enum: [header, log], default: header, description: "Time stamp to use: the message header stamp or the MCAP log time."}
       imu_mounting_rotation:
         $ref: "#/$defs/rotation"
@@ -127,6 +128,14 @@ properties:
         properties:
           order: {type: integer, minimum: 1, maximum: 10, default: 4}
           cutoff_hz: {type: number, exclusiveMinimum: 0, default: 3.0}
+      bias:
+        description: "Gyro bias: initial = mean over the initial rest interval (the thesis); interpolated = mean over every rest interval, interpolated in time between them."
+        enum: [initial, interpolated]
+        default: interpolated
+      speed_source:
+        description: "Forward speed the navigation uses: circuit = the logged speed, residual at rest suppressed (Fig. 16); accel = integrated forward accelerometer with the rest adjustment (Fig. 11); ticks = wheel ticks (E.3)."
+        enum: [circuit, accel, ticks]
+        default: circuit
       stationary:
         description: Automatic detection of rest intervals; the gyro bias is the mean over the initial one.
         type: object
@@ -146,6 +155,57 @@ properties:
       lambda: {type: number, exclusiveMinimum: 0, default: 1.1, description: "λ of eq. 2"}
       max_roll_deg: {type: number, exclusiveMinimum: 0, maximum: 89, default: 60.0, description: "sin φ is clipped here (counted in the path metadata)"}
       initial_pose: {enum: [survey, reference], default: survey, description: "survey: the run's configured start; reference: the reference trajectory's first pose"}
+      algorithms:
+        description: Algorithms to run on every run (thesis Flowcharts 1-4 and the roll-blind baseline).
+        type: array
+        uniqueItems: true
+        minItems: 1
+        items: {enum: [basic, noroll, simplified, complete, refined]}
+        default: [basic, noroll]
+      roll_models:
+        description: Roll models the Basic Algorithm runs with (pendulum is eq. 2 with lambda; the others have no lambda).
+        type: array
+        uniqueItems: true
+        minItems: 1
+        items: {enum: [pendulum, slab, avery, arctan, toroidal]}
+        default: [pendulum]
+      roll_params:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          slab:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              k: {type: number, default: -0.01, description: "(lambda1 - lambda3)/(m g l) of eq. C.8 [s^2]"}
+          avery:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              r: {type: number, minimum: 0, default: 0.075, description: "tyre minor radius [m] (C.10)"}
+              l: {type: number, exclusiveMinimum: 0, default: 0.55, description: "pendulum length [m] (C.10)"}
+          toroidal:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              h: {type: number, exclusiveMinimum: 0, default: 0.55, description: "centre-of-mass height [m]"}
+              t: {type: number, minimum: 0, default: 0.075, description: "tyre crown radius [m]"}
+          arctan: {type: object, additionalProperties: false, default: {}}
+          pendulum: {type: object, additionalProperties: false, default: {}}
+      simplified_speed: {enum: [accel, signals], default: accel, description: "speed for the Simplified Algorithm: the adjusted accelerometer integral (as the thesis) or the conditioned speed signal"}
+      refined:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          formula: {enum: [E.2, E.3], default: E.3}
+          r1_m: {type: number, exclusiveMinimum: 0, default: 0.23, description: "torus major radius r1 (E.1) [m]"}
+          r2_m: {type: number, minimum: 0, default: 0.09, description: "torus minor radius r2 (E.1) [m]"}
+          roll_model: {enum: [pendulum, slab, avery, arctan, toroidal], default: pendulum}
   sweep:
     type: object
     additionalProperties: false

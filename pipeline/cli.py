@@ -50,9 +50,11 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--speed", required=True)
     sp.add_argument("--out", required=True)
     sp.add_argument("--summary", required=True)
-    sp = add("navigate", "signals -> path tables (Basic, No-roll)")
+    sp.add_argument("--wheel-ticks")
+    sp = add("navigate", "signals -> path tables (Basic, No-roll, Simplified, Complete, Refined)")
     sp.add_argument("--signals", required=True)
     sp.add_argument("--reference", required=True)
+    sp.add_argument("--wheel-ticks")
     sp.add_argument("--out", action="append", required=True, metavar="ALGO=PATH")
     sp = add("score", "paths -> metrics against the survey")
     sp.add_argument("--path", action="append", required=True, metavar="ALGO=PATH")
@@ -146,7 +148,15 @@ def _dispatch(args: argparse.Namespace) -> int:
     elif args.cmd == "condition":
         from pipeline.stages.condition import condition_run
 
-        condition_run(args.imu, args.speed, args.out, args.summary, prm)
+        condition_run(
+            args.imu,
+            args.speed,
+            args.out,
+            args.summary,
+            prm["condition"],
+            args.wheel_ticks,
+            prm["wheel_radius_m"],
+        )
     elif args.cmd == "navigate":
         from pipeline.stages.navigate import navigate_run
 
@@ -157,6 +167,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             prm["run"],
             prm["survey"],
             prm["navigate"],
+            args.wheel_ticks,
         )
     elif args.cmd == "score":
         from pipeline.stages.score import score_paths

@@ -30,7 +30,7 @@ def run_index(cfg: dict[str, Any], run_id: str) -> int:
 def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
     """The JSON-able parameters of ``stage`` for ``run_id`` (what the Snakefile's rules pass)."""
     if stage == "condition":
-        return cfg["condition"]
+        return {"condition": cfg["condition"], "wheel_radius_m": cfg["ingest"]["wheel_radius_m"]}
     if stage == "report-sweep":
         return {
             "campaign": cfg["campaign"],

@@ -37,6 +37,18 @@ def check_runs(config: dict[str, Any]) -> None:
             )
 
 
+def path_variants(config: dict[str, Any]) -> list[str]:
+    """Names of the path variants every run gets (see :mod:`pipeline.stages.navigate`)."""
+    from pipeline.stages.navigate import variants
+
+    return variants(config["navigate"])
+
+
+def variant_args(flag: str, paths: Any, names: list[str]) -> str:
+    """``--flag name=path`` for every variant (the CLI's ALGO=PATH pairs)."""
+    return " ".join(f"{flag} {n}={p}" for n, p in zip(names, paths, strict=True))
+
+
 def run_input(config: dict[str, Any], run_id: str) -> str:
     """The raw log of a run: the configured file, or the simulator's output."""
     run = config["runs"][run_id]

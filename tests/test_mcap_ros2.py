@@ -362,16 +362,21 @@ def test_unknown_encoding_and_missing_schema(tmp_path: Path) -> None:
     with open(p, "wb") as fh:
         w = Writer(fh)
         w.start(profile="", library="test")
-        sid = w.register_schema("sensor_msgs/msg/Imu", "jsonschema", b"{}")
-        cid = w.register_channel("/imu", "json", sid)
+        sid = w.register_schema("sensor_msgs/msg/Imu", "protobuf", b"")
+        cid = w.register_channel("/imu", "protobuf", sid)
         w.add_message(cid, log_time=1, data=b"{}", publish_time=1)
         cid2 = w.register_channel("/noschema", "cdr", 0)
         w.add_message(cid2, log_time=1, data=b"\x00\x01\x00\x00", publish_time=1)
+        sid3 = w.register_schema("sensor_msgs/msg/Imu", "ros2msg", b"")
+        cid3 = w.register_channel("/json_ros2msg", "json", sid3)
+        w.add_message(cid3, log_time=1, data=b"{}", publish_time=1)
         w.finish()
-    with pytest.raises(McapIngestError, match="message encoding 'json' is not supported"):
+    with pytest.raises(McapIngestError, match="message encoding 'protobuf' is not supported"):
         read_topic(p, "/imu")
     with pytest.raises(McapIngestError, match="schema not found"):
         read_topic(p, "/noschema")
+    with pytest.raises(McapIngestError, match="schema encoding 'ros2msg' is not supported"):
+        read_topic(p, "/json_ros2msg")
 
 
 def test_header_time_needs_header(tmp_path: Path) -> None:
@@ -397,3 +402,205 @@ def test_inspect(tmp_path: Path, variant: str) -> None:
     assert info["/wheel"]["rate_hz"] == pytest.approx(100.0)
     assert info["/imu"]["t_start_ns"] == T0 + 100
     assert os.path.getsize(p) > 0
+
+
+# ----------------------------------------------------------------------------- fields / memory
+IMU_FIELDS = ["stamp_ns", "angular_velocity", "linear_acceleration"]
+
+
+def _capacity(a: np.ndarray) -> int:
+    """Rows of the allocation behind ``a`` (catches over-reserved, doubled buffers)."""
+    while isinstance(a.base, np.ndarray):
+        a = a.base
+    return a.shape[0]
+
+
+@pytest.mark.parametrize(
+    "variant", ["indexed", "no_stats", "no_index", "unchunked", "msg_index_only", "lz4"]
+)
+def test_fields_selects_columns(tmp_path: Path, variant: str) -> None:
+    opts = {"no_stats": {"use_statistics": False}}.get(variant, VARIANTS.get(variant, {}))
+    p = tmp_path / f"{variant}.mcap"
+    imu, _ = make_file(p, n=3000, **opts)
+    full = read_topic(p, "/imu")
+    d = read_topic(p, "/imu", fields=IMU_FIELDS)
+    assert list(d.columns) == IMU_FIELDS
+    assert_columns_equal(d.columns, {k: imu[k] for k in IMU_FIELDS})
+    np.testing.assert_array_equal(d.t_ns, imu["stamp_ns"])
+    assert d.stats == full.stats
+    # log time and the time source column are added as needed
+    d2 = read_topic(p, "/imu", fields=["angular_velocity"], time_source="log")
+    assert set(d2.columns) == {"angular_velocity", "log_time_ns"}
+    np.testing.assert_array_equal(d2.t_ns, imu["stamp_ns"] + 100)
+    d3 = read_topic(p, "/imu", fields=["log_time_ns", "orientation"])
+    assert set(d3.columns) == {"stamp_ns", "log_time_ns", "orientation"}
+    assert_columns_equal(d3.columns, {"orientation": imu["orientation"]})
+    if variant in ("indexed", "no_stats", "lz4"):
+        # count known (statistics or MessageIndex records): allocated once, exactly
+        for k in IMU_FIELDS:
+            assert _capacity(d.columns[k]) == 3000, k
+    with pytest.raises(McapIngestError, match="no column"):
+        read_topic(p, "/imu", fields=["angular_velocity", "nope"])
+
+
+def test_fields_generic_fallback(tmp_path: Path) -> None:
+    """Big-endian payloads go through the generic decoder; fields still select."""
+    n = 50
+    imu = imu_columns(n)
+    rows = cdr.encode(IMU, frame_id="imu", **imu)
+    be = []
+    for i in range(n):  # byte-swap every field by hand: CDR_BE encapsulation 00 00
+        r = bytearray(rows[i].tobytes())
+        r[1] = 0
+        r[4:8] = r[4:8][::-1]
+        r[8:12] = r[8:12][::-1]
+        r[12:16] = r[12:16][::-1]
+        for o in range(20, len(r), 8):  # frame "imu": L = 4, floats at 4 + align8(16)
+            r[o : o + 8] = r[o : o + 8][::-1]
+        be.append(bytes(r))
+    p = tmp_path / "g.mcap"
+    write_ros2_mcap(p, [Channel("/imu", IMU, be, imu["stamp_ns"])])
+    d = read_topic(p, "/imu", fields=["angular_velocity"])
+    assert set(d.columns) == {"angular_velocity", "stamp_ns"} and not d.stats.fast_path
+    np.testing.assert_array_equal(d.columns["angular_velocity"], imu["angular_velocity"])
+    np.testing.assert_array_equal(d.t_ns, imu["stamp_ns"])
+
+
+def test_gap_of_two_seconds_reported(tmp_path: Path) -> None:
+    t = T0 + np.arange(3000, dtype=np.int64) * 10_000_000  # 100 Hz, 30 s
+    hole = (t > T0 + 5_000_000_000) & (t < T0 + 7_000_000_000)  # drop (5 s, 7 s)
+    t = t[~hole]
+    rows = cdr.encode(WHEEL, frame_id="w", stamp_ns=t, count=np.arange(len(t), dtype=np.uint32))
+    for opts in ({}, {"index_types": IndexType.NONE}):
+        p = tmp_path / "gap.mcap"
+        write_ros2_mcap(p, [Channel("/w", WHEEL, rows, t)], chunk_size=4096, **opts)
+        d = read_topic(p, "/w", fields=["count"])
+        assert d.stats.gaps == [(T0 + 5_000_000_000, 2_000_000_000)]
+        assert d.stats.messages_read == 3000 - 199 and d.stats.out_of_order == 0
+        assert d.stats.duplicates == 0
+
+
+def test_navsatfix_status_exposed(tmp_path: Path) -> None:
+    from pipeline.io.geodesy import fixes_to_enu
+
+    n = 20
+    status = np.zeros(n, np.int8)
+    status[[0, 7]] = -1  # STATUS_NO_FIX
+    status[10:] = 2  # GBAS
+    lat = 37.8719 + np.arange(n) * 1e-5
+    cols = {
+        "stamp_ns": T0 + np.arange(n, dtype=np.int64) * 100_000_000,
+        "status": status,
+        "service": np.full(n, 1, np.uint16),
+        "latitude": lat,
+        "longitude": np.full(n, -122.2585),
+        "altitude": np.full(n, 50.0),
+    }
+    name = "sensor_msgs/msg/NavSatFix"
+    p = tmp_path / "gps.mcap"
+    write_ros2_mcap(
+        p, [Channel("/fix", name, cdr.encode(name, frame_id="gps", **cols), cols["stamp_ns"])]
+    )
+    d = read_topic(p, "/fix", fields=["status", "latitude", "longitude", "altitude"])
+    np.testing.assert_array_equal(d.columns["status"], status)
+    assert d.columns["status"].dtype == np.int8
+    c = d.columns
+    enu, ok, origin = fixes_to_enu(c["latitude"], c["longitude"], c["altitude"], c["status"])
+    assert ok.sum() == n - 2 and origin[0] == lat[1]
+    assert enu[-1, 1] == pytest.approx((lat[-1] - lat[1]) * 111_000, rel=0.01)
+
+
+# ----------------------------------------------------------------------------- JSON channels
+def _write_json_mcap(path: Path, topics: dict[str, tuple[str, list[dict], np.ndarray]]) -> None:
+    import json
+
+    with open(path, "wb") as fh:
+        w = Writer(fh, chunk_size=2048)
+        w.start(profile="", library="test")
+        for topic, (schema, msgs, log) in topics.items():
+            sid = w.register_schema(schema, "jsonschema", json.dumps({"type": "object"}).encode())
+            cid = w.register_channel(topic, "json", sid)
+            for m, t in zip(msgs, log.tolist(), strict=True):
+                w.add_message(cid, log_time=t, data=json.dumps(m).encode(), publish_time=t)
+        w.finish()
+
+
+@pytest.mark.parametrize("nsec_key", ["nanosec", "nsec"])
+def test_json_imu_and_speed(tmp_path: Path, nsec_key: str) -> None:
+    n = 300
+    imu = imu_columns(n)
+    stamps = imu["stamp_ns"].copy()
+    stamps[[10, 11]] = stamps[[11, 10]]  # one swap: out of order
+    stamps[200:] += 1_000_000_000  # a 1 s gap
+    imu["stamp_ns"] = stamps
+    msgs = []
+    for i in range(n):
+        sec, ns = divmod(int(stamps[i]), 10**9)
+        av, la = imu["angular_velocity"][i], imu["linear_acceleration"][i]
+        msgs.append(
+            {
+                "header": {"stamp": {"sec": sec, nsec_key: ns}, "frame_id": "imu_link"},
+                "orientation": dict(zip("xyzw", imu["orientation"][i].tolist(), strict=True)),
+                "angular_velocity": dict(zip("xyz", av.tolist(), strict=True)),
+                "linear_acceleration": dict(zip("xyz", la.tolist(), strict=True)),
+                "orientation_covariance": imu["orientation_covariance"][i].tolist(),
+            }
+        )
+    log_imu = np.sort(stamps) + 100  # recorder order; the header stamps are out of order
+    speed = np.linspace(0, 12, 100)
+    log_s = T0 + np.arange(100, dtype=np.int64) * 10_000_000
+    p = tmp_path / "json.mcap"
+    _write_json_mcap(
+        p,
+        {
+            "/imu": ("sensor_msgs/msg/Imu", msgs, log_imu),
+            "/speed": ("motonav/Speed", [{"speed": float(v)} for v in speed], log_s),
+        },
+    )
+    d = read_topic(p, "/imu")
+    order = np.argsort(stamps, kind="stable")
+    for k in ("stamp_ns", "orientation", "angular_velocity", "linear_acceleration"):
+        np.testing.assert_array_equal(d.columns[k], imu[k][order], err_msg=k)
+    np.testing.assert_array_equal(
+        d.columns["orientation_covariance"], imu["orientation_covariance"][order]
+    )
+    assert np.isnan(d.columns["angular_velocity_covariance"]).all()  # absent in the JSON
+    assert d.columns["angular_velocity"].dtype == np.float64
+    # stats counted exactly as for the CDR version of the same stream
+    q = tmp_path / "cdr.mcap"
+    write_ros2_mcap(q, [Channel("/imu", IMU, cdr.encode(IMU, **imu), log_imu)])
+    ref = read_topic(q, "/imu")
+    for attr in ("messages_read", "out_of_order", "duplicates", "gaps", "crc_checked"):
+        assert getattr(d.stats, attr) == getattr(ref.stats, attr), attr
+    assert d.stats.out_of_order == 1 and len(d.stats.gaps) == 1
+    assert not d.stats.fast_path
+    sub = read_topic(p, "/imu", fields=["angular_velocity"])
+    assert set(sub.columns) == {"angular_velocity", "stamp_ns"}
+    # speed: a lone number field, exposed as "data" (like std_msgs/Float64) and as "speed"
+    s = read_topic(p, "/speed", time_source="log")
+    np.testing.assert_array_equal(s.columns["data"], speed)
+    np.testing.assert_array_equal(s.columns["speed"], speed)
+    np.testing.assert_array_equal(s.t_ns, log_s)
+    with pytest.raises(McapIngestError, match="no header stamp"):
+        read_topic(p, "/speed")
+    with pytest.raises(McapIngestError, match="no column"):
+        read_topic(p, "/speed", time_source="log", fields=["velocity"])
+
+
+def test_json_float64_with_data_and_bad_json(tmp_path: Path) -> None:
+    p = tmp_path / "f.mcap"
+    log = np.array([1, 2, 3], np.int64)
+    _write_json_mcap(
+        p, {"/v": ("std_msgs/msg/Float64", [{"data": 1.5}, {"data": 2}, {"data": -3.0}], log)}
+    )
+    d = read_topic(p, "/v", time_source="log")
+    np.testing.assert_array_equal(d.columns["data"], [1.5, 2.0, -3.0])
+    with open(p, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="test")
+        sid = w.register_schema("std_msgs/msg/Float64", "jsonschema", b"{}")
+        cid = w.register_channel("/v", "json", sid)
+        w.add_message(cid, log_time=1, data=b"{not json", publish_time=1)
+        w.finish()
+    with pytest.raises(McapIngestError, match="not valid JSON"):
+        read_topic(p, "/v", time_source="log")

@@ -113,7 +113,7 @@ def test_mounting_rotation_recovers_the_body_frame(sim_cw, tmp_path, default_con
     )
     params = {
         **default_config["ingest"],
-        "topics": {**default_config["ingest"]["topics"], "reference": None},
+        "topics": {**default_config["ingest"]["topics"], "reference": None, "wheel_ticks": None},
     }
     ingest_mcap(out, tmp_path / "plain", params)
     ingest_mcap(flipped, tmp_path / "flip", {**params, "imu_mounting_rotation": r.tolist()})

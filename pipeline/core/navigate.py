@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from pipeline.core.roll import roll_pendulum
+from pipeline.core.roll import roll_model, roll_pendulum
 
 
 @dataclass(frozen=True)
@@ -82,17 +82,27 @@ def navigate_basic(
     *,
     lam: float = 1.1,
     max_roll: float | None = np.deg2rad(60.0),
+    roll: str = "pendulum",
+    roll_params: dict | None = None,
 ) -> NavPath:
-    """Kessler's Basic Algorithm (Flowchart 1) from speed ``u`` [m/s] and yaw gyro ``omega`` [rad/s]."""
+    """Kessler's Basic Algorithm (Flowchart 1) from speed ``u`` [m/s] and yaw gyro ``omega`` [rad/s].
+
+    ``roll`` picks the roll model φ(u, ω) (:data:`pipeline.core.roll.ROLL_MODELS`); the thesis's
+    is the pendulum of eq. 2 with λ = ``lam``; other models take ``roll_params`` and no λ.
+    """
     u = np.asarray(u, dtype=np.float64)
     omega = np.asarray(omega, dtype=np.float64)
-    phi, psi_dot, n_clipped = yaw_rate_basic(u, omega, lam, max_roll)
+    if roll == "pendulum":
+        phi, psi_dot, n_clipped = yaw_rate_basic(u, omega, lam, max_roll)
+    else:
+        phi, n_clipped = roll_model(roll, u, omega, roll_params or {}, max_roll=max_roll)
+        psi_dot = omega / np.cos(phi)  # eq. 1 solved for ψ̇
     psi = integrate_yaw(t_ns, psi_dot, pose0.psi)
     x, y = integrate_position(t_ns, u, psi, pose0.x, pose0.y)
     info = {
         "algorithm": "basic",
-        "roll_model": "pendulum",
-        "lambda": float(lam),
+        "roll_model": roll,
+        "lambda": float(lam) if roll == "pendulum" else float("nan"),
         "roll_clipped": n_clipped,
     }
     return NavPath(np.asarray(t_ns, dtype=np.int64), x, y, psi, phi, u, info)

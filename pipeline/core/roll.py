@@ -1,10 +1,14 @@
 """Roll models φ(u, ω): roll from forward speed and the frame-fixed yaw gyro.
 
-Only the point-mass pendulum of eq. 2 / C.3 lives here for now; the other models of Appendix C
-follow the same signature.
+The point-mass pendulum of eq. 2 / C.3, the inverted slab C.8, Avery's minor-radius model C.10,
+the arctan form E.18 and a toroidal-tyre model without λ, all with the signature
+``model(u, omega, *params, g=, max_roll=) -> (φ, n_clipped)``; plus roll integrated from the
+roll-rate gyro (Simplified Algorithm) and the registry :data:`ROLL_MODELS`.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,3 +47,297 @@ def roll_pendulum(
     lim = np.sin(max_roll)
     n_clipped = int(np.count_nonzero(np.abs(s) > lim))
     return np.arcsin(np.clip(s, -lim, lim)), n_clipped
+
+
+# ---------------------------------------------------------------------------------------------
+# The other roll models of Appendix C (and E.18, and the tyre-geometry model of the simulator).
+#
+# Every model is an implicit equation in φ. Each is odd in (φ, ω) (u ≥ 0), so it is solved for
+# |uω/g| on φ ∈ [0, π/2) and the sign of ω is restored: φ(−ω) = −φ(ω) holds exactly. On
+# [0, π/2) each equation can be written P(φ) = |uω/g| with P(0) = 0 and P increasing up to a
+# branch peak φ_peak (π/2 for the pendulum): the physical root is the one on that increasing
+# branch (it is the branch continuous with φ = 0 at ω = 0), found by vectorised bisection, which
+# converges to adjacent floating-point numbers in 64 halvings. |uω/g| ≥ P(φ_peak) means the model
+# has no real roll there.
+#
+# Domain / clip policy (that of roll_pendulum): with ``max_roll`` None a sample without a solution
+# raises RollDomainError naming the first such sample; otherwise such samples get
+# ±min(max_roll, φ_peak), roots beyond ±max_roll are clipped to ±max_roll, and the number of
+# samples so treated is returned. NaN inputs give NaN roll and are neither errors nor clipped.
+# ---------------------------------------------------------------------------------------------
+
+_N_BISECT = 64
+
+
+def _bisect_increasing(fun, target: NDArray, lo: NDArray, hi: NDArray) -> NDArray:
+    """φ in [lo, hi] with fun(φ) = target, fun increasing there (vectorised bisection)."""
+    lo = np.array(lo, dtype=np.float64, copy=True)
+    hi = np.array(hi, dtype=np.float64, copy=True)
+    for _ in range(_N_BISECT):
+        mid = 0.5 * (lo + hi)
+        below = fun(mid) < target
+        lo = np.where(below, mid, lo)
+        hi = np.where(below, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def _bisect_sign_change(fun, lo: NDArray, hi: NDArray) -> NDArray:
+    """The point in [lo, hi] where fun changes from positive to non-positive (fun(lo) > 0)."""
+    lo = np.array(lo, dtype=np.float64, copy=True)
+    hi = np.array(hi, dtype=np.float64, copy=True)
+    for _ in range(_N_BISECT):
+        mid = 0.5 * (lo + hi)
+        pos = fun(mid) > 0
+        lo = np.where(pos, mid, lo)
+        hi = np.where(pos, hi, mid)
+    return lo  # the side where fun > 0: never the excluded end point π/2
+
+
+def _finish(
+    model: str,
+    phi_abs: NDArray,
+    ok: NDArray,
+    phi_peak: NDArray,
+    sign: NDArray,
+    c: NDArray,
+    max_roll: float | None,
+) -> tuple[NDArray, int]:
+    """Apply the domain/clip policy shared with :func:`roll_pendulum` and restore the sign."""
+    if max_roll is None:
+        bad = np.flatnonzero(~ok)
+        if bad.size:
+            i = int(bad[0])
+            raise RollDomainError(
+                f"{model} roll model: uω/g = {c.flat[i]:.4f} at sample {i} has no real roll angle "
+                f"in (−π/2, π/2) (the model's largest attainable |uω/g| there is exceeded)"
+            )
+        return sign * phi_abs, 0
+    phi_abs = np.where(ok, phi_abs, np.minimum(max_roll, phi_peak))
+    over = ok & (phi_abs > max_roll)
+    n_clipped = int(np.count_nonzero(~ok | over))
+    return sign * np.minimum(phi_abs, max_roll), n_clipped
+
+
+def _prepare(u: NDArray, omega: NDArray, g: float, *params: NDArray):
+    """Broadcast inputs; return c = uω/g, |c|, sign(ω·u) (+1 at 0), a NaN mask and the params."""
+    arrays = np.broadcast_arrays(
+        np.asarray(u, dtype=np.float64),
+        np.asarray(omega, dtype=np.float64),
+        *map(np.asarray, params),
+    )
+    u_b, w_b = arrays[0], arrays[1]
+    c = u_b * w_b / g
+    sign = np.where(c < 0, -1.0, 1.0)
+    nan = np.isnan(c)
+    return (
+        c,
+        np.where(nan, 0.0, np.abs(c)),
+        sign,
+        nan,
+        w_b,
+        [a.astype(np.float64) for a in arrays[2:]],
+    )
+
+
+def roll_slab(
+    u: NDArray,
+    omega: NDArray,
+    k: float | NDArray,
+    *,
+    g: float = G,
+    max_roll: float | None = None,
+) -> tuple[NDArray, int]:
+    """Roll of the inverted rectangular slab, sin φ = uω/g + ω² k tan φ (eq. C.8).
+
+    ``k = (λ₁ − λ₃)/(m g l)`` [s²] (principal inertias of the plate about its centre of mass, λ₁
+    about the plate's long in-plane axis, eqs. C.5–C.8). With a = ω²k the equation is
+    P(φ) = sin φ − a tan φ = uω/g:
+
+    * a ≤ 0 (λ₁ ≤ λ₃): P increases monotonically on [0, π/2) (to +∞ if a < 0, to 1 if a = 0);
+    * 0 < a < 1: P increases up to φ_peak = arccos(a^{1/3}) (P′ = cos φ − a sec²φ = 0), after which
+      a second, unphysical root lies on the falling branch; only the rising branch is used;
+    * a ≥ 1: P ≤ 0 on [0, π/2): only uω = 0 (φ = 0) has a solution.
+
+    k → 0 recovers the pendulum sin φ = uω/g (eq. C.3). Returns (φ, n_clipped).
+    """
+    c, ca, sign, nan, w, (kk,) = _prepare(u, omega, g, k)
+    a = w**2 * kk
+    a_pos = np.clip(a, 0.0, 1.0)
+    phi_peak = np.where(a > 0, np.arccos(np.cbrt(a_pos)), np.pi / 2)
+    p_peak = np.where(a > 0, np.sin(phi_peak) - a * np.tan(phi_peak), np.where(a < 0, np.inf, 1.0))
+    ok = (ca < p_peak) | (ca == 0) | nan
+    hi = np.where(ok, phi_peak, 0.0)
+    phi_abs = _bisect_increasing(lambda p: np.sin(p) - a * np.tan(p), ca, np.zeros_like(ca), hi)
+    phi_abs = np.where(ca == 0, 0.0, phi_abs)
+    phi, n = _finish("slab (C.8)", phi_abs, ok, phi_peak, sign, c, max_roll)
+    return np.where(nan, np.nan, phi), n
+
+
+def roll_avery(
+    u: NDArray,
+    omega: NDArray,
+    r: float | NDArray,
+    l: float | NDArray,  # noqa: E741  (the thesis's symbol)
+    *,
+    g: float = G,
+    max_roll: float | None = None,
+) -> tuple[NDArray, int]:
+    """Roll of Avery's minor-radius model, sin φ = (uω/g)(1 + r/(l cos φ)) (eq. C.10).
+
+    ``r`` is the radius of the rolling disk (the tyre's minor radius) and ``l`` the pendulum length
+    [m], r ≥ 0, l > 0. Dividing by 1 + ρ sec φ (ρ = r/l) gives
+    P(φ) = sin φ cos φ / (cos φ + ρ) = uω/g, with P(0) = 0 = P(π/2) for ρ > 0 and a single peak
+    where P′ ∝ cos 2φ (cos φ + ρ) + sin²φ cos φ = 0. r → 0 recovers eq. C.3. Returns (φ, n_clipped).
+    """
+    c, ca, sign, nan, _, (rr, ll) = _prepare(u, omega, g, r, l)
+    if np.any(rr < 0) or np.any(ll <= 0):
+        raise ValueError("roll_avery needs r >= 0 and l > 0")
+    rho = rr / ll
+
+    def p_fun(p: NDArray) -> NDArray:
+        return np.sin(p) * np.cos(p) / (np.cos(p) + rho)
+
+    def dp_num(p: NDArray) -> NDArray:  # numerator of P′(φ)
+        return np.cos(2 * p) * (np.cos(p) + rho) + np.sin(p) ** 2 * np.cos(p)
+
+    zero = np.zeros_like(ca)
+    phi_peak = _bisect_sign_change(dp_num, zero, np.full_like(ca, np.pi / 2))
+    p_peak = p_fun(phi_peak)
+    ok = (ca < p_peak) | (ca == 0) | nan
+    phi_abs = _bisect_increasing(p_fun, ca, zero, np.where(ok, phi_peak, 0.0))
+    phi_abs = np.where(ca == 0, 0.0, phi_abs)
+    phi, n = _finish("avery (C.10)", phi_abs, ok, phi_peak, sign, c, max_roll)
+    return np.where(nan, np.nan, phi), n
+
+
+def roll_arctan(
+    u: NDArray,
+    omega: NDArray,
+    *,
+    g: float = G,
+    max_roll: float | None = None,
+) -> tuple[NDArray, int]:
+    """Roll of eq. E.18, φ = arctan(vψ̇/g), written with the signals actually measured.
+
+    Derivation. E.18 needs the yaw rate ψ̇, but the frame-fixed gyro measures ω = ω₃ = ψ̇ cos φ
+    (eq. 1; D.6 with θ = 0), so ψ̇ = ω sec φ (E.5) and E.18 becomes the implicit equation
+
+        tan φ = u ω sec φ / g.
+
+    Multiplying by cos φ (> 0 on (−π/2, π/2), so no root is gained or lost) gives
+    sin φ = uω/g: E.18 with the measured ω is *exactly* the point-mass pendulum C.3 / eq. 2 with
+    λ = 1 (the arctan form is the thin-tyre steady-turn balance in ψ̇, the pendulum form the same
+    balance in ω). The unique root in (−π/2, π/2) is φ = arcsin(uω/g) for |uω/g| < 1 and there is
+    none otherwise, so this solves the implicit equation in closed form with the pendulum's
+    domain/clip policy. Returns (φ, n_clipped).
+    """
+    return roll_pendulum(u, omega, 1.0, g=g, max_roll=max_roll)
+
+
+def roll_toroidal(
+    u: NDArray,
+    omega: NDArray,
+    h: float | NDArray,
+    t: float | NDArray,
+    *,
+    g: float = G,
+    max_roll: float | None = None,
+) -> tuple[NDArray, int]:
+    """Roll of a machine with toroidal tyres, no λ: the inverse of ``roll_steady_toroidal``.
+
+    The machine leans φ = φ₀ + asin(k sin φ₀), k = t/(h − t), tan φ₀ = uψ̇/g (reference doc §3:
+    centre-of-mass height h, crown radius t; :func:`pipeline.sim.vehicle.roll_steady_toroidal`),
+    and the gyro reads ω = ψ̇ cos φ. Eliminating ψ̇: tan φ₀ = uω/(g cos φ), so with
+    φ(φ₀) = φ₀ + asin(k sin φ₀) the unknown φ₀ solves
+
+        H(φ₀) = tan φ₀ · cos(φ₀ + asin(k sin φ₀)) = uω/g.
+
+    H(0) = 0, H rises to a peak and falls back to 0 where φ(φ₀) = π/2 (for k > 0), so the physical
+    root lies on the rising branch (bisection on H′ for the peak, then on H). φ is then
+    φ₀ + asin(k sin φ₀). t → 0 gives H = sin φ₀ = sin φ: the pendulum C.3. Needs 0 ≤ t < h/2 (so
+    k < 1). Returns (φ, n_clipped).
+    """
+    c, ca, sign, nan, _, (hh, tt) = _prepare(u, omega, g, h, t)
+    if np.any(tt < 0) or np.any(2 * tt >= hh):
+        raise ValueError(
+            "roll_toroidal needs 0 <= t < h/2 (crown radius below half the CoM height)"
+        )
+    k = tt / (hh - tt)
+
+    def lean(p0: NDArray) -> NDArray:
+        return p0 + np.arcsin(k * np.sin(p0))
+
+    def h_fun(p0: NDArray) -> NDArray:
+        return np.tan(p0) * np.cos(lean(p0))
+
+    def dh(p0: NDArray) -> NDArray:
+        beta = np.arcsin(k * np.sin(p0))
+        dbeta = k * np.cos(p0) / np.cos(beta)
+        return np.cos(p0 + beta) / np.cos(p0) ** 2 - np.tan(p0) * np.sin(p0 + beta) * (1 + dbeta)
+
+    zero = np.zeros_like(ca)
+    # φ₀ where the lean reaches π/2 (lean is increasing in φ₀ for k < 1).
+    p0_lim = _bisect_sign_change(lambda p0: np.pi / 2 - lean(p0), zero, np.full_like(ca, np.pi / 2))
+    p0_peak = _bisect_sign_change(dh, zero, p0_lim)
+    h_peak = h_fun(p0_peak)
+    ok = (ca < h_peak) | (ca == 0) | nan
+    p0 = _bisect_increasing(h_fun, ca, zero, np.where(ok, p0_peak, 0.0))
+    phi_abs = np.where(ca == 0, 0.0, lean(p0))
+    phi, n = _finish("toroidal", phi_abs, ok, lean(p0_peak), sign, c, max_roll)
+    return np.where(nan, np.nan, phi), n
+
+
+def roll_integrated(
+    t_ns: NDArray[np.int64], roll_rate: NDArray, phi0: float = 0.0
+) -> tuple[NDArray, int]:
+    """Roll from integrating the roll-rate gyro (the Simplified Algorithm, Flowchart 3).
+
+    D.7, second row: φ̇ = ω₁ cos θ + ω₃ sin θ; with θ = 0 (a motorcycle pitches very little) this
+    is φ̇ = ω₁, integrated by the trapezoidal rule from φ(t₀) = ``phi0``. There is no domain to
+    leave, so n_clipped is always 0 (kept for the (φ, n_clipped) convention). Errors in ω₁ grow
+    as O(t) in φ (D.27: δφ̇ = δω₁), the wander of Fig. 13.
+    """
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    w1 = np.asarray(roll_rate, dtype=np.float64)
+    if w1.shape[-1] != t_ns.shape[0]:
+        raise ValueError(f"roll_rate has {w1.shape[-1]} samples, t_ns {t_ns.shape[0]}")
+    dt = np.diff(t_ns) * 1e-9
+    phi = np.empty_like(w1)
+    phi[..., 0] = 0.0
+    np.cumsum(0.5 * (w1[..., 1:] + w1[..., :-1]) * dt, axis=-1, out=phi[..., 1:])
+    return phi + phi0, 0
+
+
+#: The (u, ω) roll models, by name. Each takes (u, omega, *params, g=, max_roll=) and returns
+#: (φ, n_clipped). ``roll_integrated`` is not a (u, ω) model and is not listed.
+ROLL_MODELS: dict[str, Callable[..., tuple[NDArray, int]]] = {
+    "pendulum": roll_pendulum,  # params: lam
+    "slab": roll_slab,  # params: k
+    "avery": roll_avery,  # params: r, l
+    "arctan": roll_arctan,  # params: none
+    "toroidal": roll_toroidal,  # params: h, t
+}
+
+
+def roll_model(
+    name: str,
+    u: NDArray,
+    omega: NDArray,
+    params: dict | None = None,
+    *,
+    max_roll: float | None,
+) -> tuple[NDArray, int]:
+    """Uniform entry: ``ROLL_MODELS[name](u, omega, **params, max_roll=max_roll)``.
+
+    ``params`` holds the model's keyword parameters (``{"lam": 1.1}``, ``{"k": …}``,
+    ``{"r": …, "l": …}``, ``{}``, ``{"h": …, "t": …}``; ``g`` may be given too).
+    Returns (φ, n_clipped).
+    """
+    try:
+        fun = ROLL_MODELS[name]
+    except KeyError:
+        raise ValueError(f"unknown roll model {name!r}; known: {sorted(ROLL_MODELS)}") from None
+    try:
+        return fun(u, omega, **(params or {}), max_roll=max_roll)
+    except TypeError as exc:
+        raise ValueError(f"roll model {name!r}: bad parameters {params!r} ({exc})") from exc

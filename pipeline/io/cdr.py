@@ -171,8 +171,14 @@ def has_header(schema_name: str) -> bool:
     return any(isinstance(it, _Stamp) for it in LAYOUTS[canonical_name(schema_name)])
 
 
-def columns_of(schema_name: str) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
-    """Column name → (dtype, per-row shape) that the decoders return for ``schema_name``."""
+def columns_of(
+    schema_name: str, fields: Sequence[str] | None = None
+) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
+    """Column name → (dtype, per-row shape) that the decoders return for ``schema_name``.
+
+    ``fields`` restricts (and validates) the selection; layout order is kept. An unknown name
+    raises :class:`CdrEncodingError` listing the available columns.
+    """
     cols: dict[str, tuple[np.dtype, tuple[int, ...]]] = {}
     for it in LAYOUTS[canonical_name(schema_name)]:
         if isinstance(it, _Stamp):
@@ -180,11 +186,20 @@ def columns_of(schema_name: str) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
         elif isinstance(it, _Field):
             shape = (it.count,) if it.count else ()
             cols[it.key] = (np.dtype(it.dtype).newbyteorder("="), shape)
-    return cols
+    if fields is None:
+        return cols
+    unknown = [f for f in fields if f not in cols]
+    if unknown:
+        raise CdrEncodingError(f"{schema_name} has no column(s) {unknown}; columns: {list(cols)}")
+    keep = set(fields)
+    return {k: v for k, v in cols.items() if k in keep}
 
 
-def _empty_columns(schema_name: str, n: int) -> dict[str, np.ndarray]:
-    return {k: np.empty((n, *shape), dt) for k, (dt, shape) in columns_of(schema_name).items()}
+def _empty_columns(
+    schema_name: str, n: int, fields: Sequence[str] | None = None
+) -> dict[str, np.ndarray]:
+    spec = columns_of(schema_name, fields)
+    return {k: np.empty((n, *shape), dt) for k, (dt, shape) in spec.items()}
 
 
 def _align(offset: int, size: int) -> int:
@@ -196,10 +211,11 @@ def _align(offset: int, size: int) -> int:
 # Fast path
 # --------------------------------------------------------------------------------------------
 def _check_encapsulation(rows: np.ndarray) -> None:
-    kinds = rows[:, 0].astype(np.uint16) << 8 | rows[:, 1]
-    bad = kinds != 1
+    # bytes 0-1 read as one little-endian u16: CDR_LE ``00 01`` is 0x0100 (one pass, no temps)
+    bad = rows[:, 0:2].view("<u2")[:, 0] != 0x0100
     if bad.any():
-        kind = int(kinds[np.argmax(bad)])
+        i = int(np.argmax(bad))
+        kind = int(rows[i, 0]) << 8 | int(rows[i, 1])
         names = {0: "CDR_BE (big-endian)", 2: "PL_CDR_BE", 3: "PL_CDR_LE"}
         label = names.get(kind, "XCDR2" if kind >= 6 else "unknown")
         raise CdrLayoutError(f"encapsulation kind 0x{kind:04x} ({label}) is not CDR_LE")
@@ -210,7 +226,10 @@ def _u32_at(rows: np.ndarray, off: int) -> np.ndarray:
 
 
 def decode_rows(
-    schema_name: str, rows: np.ndarray, out: dict[str, np.ndarray] | None = None
+    schema_name: str,
+    rows: np.ndarray,
+    out: dict[str, np.ndarray] | None = None,
+    fields: Sequence[str] | None = None,
 ) -> dict[str, np.ndarray]:
     """Fast-path decode of ``rows`` (n, L) uint8 — n payloads of one common length L.
 
@@ -219,19 +238,22 @@ def decode_rows(
     frame ids of swapped lengths); they are split into sub-groups by string length. Raises
     :class:`CdrLayoutError` if any row does not fit the XCDR1-LE layout exactly. ``out``, if
     given, receives the columns in place (arrays of length n, e.g. slices of a bigger buffer).
+    ``fields`` (default: all, or the keys of ``out``) selects the columns: only their byte
+    ranges are read; the layout (string lengths, total length) is still checked in full.
     """
     items = LAYOUTS[canonical_name(schema_name)]
     if rows.ndim != 2 or rows.dtype != np.uint8:
         raise CdrLayoutError("rows must be a 2-D uint8 array")
     n, length = rows.shape
     if out is None:
-        out = _empty_columns(schema_name, n)
+        out = _empty_columns(schema_name, n, fields)
+    keep = frozenset(out) if fields is None else frozenset(fields)
     if n == 0:
         return out
     if length < 4:
         raise CdrLayoutError(f"payload of {length} bytes has no encapsulation header")
     _check_encapsulation(rows)
-    _decode_group(items, 0, rows, slice(None), 4, out)
+    _decode_group(items, 0, rows, slice(None), 4, out, keep)
     return out
 
 
@@ -242,6 +264,7 @@ def _decode_group(
     where: slice | np.ndarray,
     off: int,
     out: dict[str, np.ndarray],
+    keep: frozenset[str],
 ) -> None:
     length = rows.shape[1]
     for pos in range(start, len(items)):
@@ -250,17 +273,24 @@ def _decode_group(
             off = _align(off, 4)
             if off + 8 > length:
                 raise CdrLayoutError("payload too short for header.stamp")
-            sec = rows[:, off : off + 4].view("<i4")[:, 0].astype(np.int64)
-            nsec = rows[:, off + 4 : off + 8].view("<u4")[:, 0].astype(np.int64)
-            out["stamp_ns"][where] = sec * NS_PER_S + nsec
+            if "stamp_ns" in keep:
+                sec = rows[:, off : off + 4].view("<i4")[:, 0]
+                nsec = rows[:, off + 4 : off + 8].view("<u4")[:, 0]
+                if isinstance(where, slice) and where == slice(None):
+                    dst = out["stamp_ns"]
+                    np.multiply(sec, NS_PER_S, out=dst, dtype=np.int64)
+                    np.add(dst, nsec, out=dst, dtype=np.int64)
+                else:
+                    out["stamp_ns"][where] = sec.astype(np.int64) * NS_PER_S + nsec
             off += 8
         elif isinstance(it, _Str):
             off = _align(off, 4)
             if off + 4 > length:
                 raise CdrLayoutError(f"payload too short for length of {it.name}")
-            lens = _u32_at(rows, off).astype(np.int64)
+            lens = _u32_at(rows, off)
             first = int(lens[0])
             if not (lens == first).all():
+                lens = lens.astype(np.int64)
                 # Same total length, different string split: decode each split on its own.
                 for value in np.unique(lens):
                     sel = np.flatnonzero(lens == value)
@@ -268,7 +298,7 @@ def _decode_group(
                     end = off + 4 + int(value)
                     if end > length:
                         raise CdrLayoutError(f"{it.name} length {int(value)} overruns payload")
-                    _decode_group(items, pos + 1, rows[sel], sub_where, end, out)
+                    _decode_group(items, pos + 1, rows[sel], sub_where, end, out, keep)
                 return
             off += 4 + first
             if off > length:
@@ -278,8 +308,9 @@ def _decode_group(
             nbytes = it.size * it.width
             if off + nbytes > length:
                 raise CdrLayoutError(f"payload too short for field {it.key}")
-            vals = rows[:, off : off + nbytes].view(it.dtype)
-            out[it.key][where] = vals if it.count else vals[:, 0]
+            if it.key in keep:
+                vals = rows[:, off : off + nbytes].view(it.dtype)
+                out[it.key][where] = vals if it.count else vals[:, 0]
             off += nbytes
     if not 0 <= length - off <= 3:
         raise CdrLayoutError(f"payload is {length} bytes but the layout ends at {off}")
@@ -312,6 +343,7 @@ def decode_generic(
     schema_text: str,
     payloads: Sequence[bytes],
     out: dict[str, np.ndarray] | None = None,
+    fields: Sequence[str] | None = None,
 ) -> dict[str, np.ndarray]:
     """Decode with ``mcap_ros2``'s interpreted decoder; same dict-of-arrays shape as :func:`decode`.
 
@@ -324,7 +356,14 @@ def decode_generic(
     decoder = _generic_decoder(schema_name, schema_text)
     n = len(payloads)
     if out is None:
-        out = _empty_columns(name, n)
+        out = _empty_columns(name, n, fields)
+    keep = frozenset(out) if fields is None else frozenset(fields)
+    items = tuple(
+        it
+        for it in items
+        if (isinstance(it, _Stamp) and "stamp_ns" in keep)
+        or (isinstance(it, _Field) and it.key in keep)
+    )
     for i, data in enumerate(payloads):
         if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
             kind = data[:2].hex() if len(data) >= 2 else "<short>"
@@ -359,12 +398,14 @@ def decode(
     payloads: Sequence[bytes],
     *,
     stats: dict[str, int] | None = None,
+    fields: Sequence[str] | None = None,
 ) -> dict[str, np.ndarray]:
     """Decode ``payloads`` (in order) into columns; fast path where possible.
 
     Payloads are grouped by length, each group is decoded with :func:`decode_rows`, and a group
     that raises :class:`CdrLayoutError` is handed to :func:`decode_generic`. If ``stats`` is
-    given, ``stats["fast"]`` / ``stats["generic"]`` count messages per path.
+    given, ``stats["fast"]`` / ``stats["generic"]`` count messages per path. ``fields`` selects
+    columns (default all).
     """
     name = canonical_name(schema_name)
     n = len(payloads)
@@ -373,7 +414,7 @@ def decode(
     keys = np.fromiter(
         (len(p) * 2 + (p[:2] == b"\x00\x01") for p in payloads), dtype=np.int64, count=n
     )
-    out = _empty_columns(name, n)
+    out = _empty_columns(name, n, fields)
     if stats is not None:
         stats.setdefault("fast", 0)
         stats.setdefault("generic", 0)
@@ -391,10 +432,10 @@ def decode(
             if not key & 1:
                 raise CdrLayoutError("not CDR_LE")
             rows = np.frombuffer(b"".join(group), np.uint8).reshape(len(group), int(key) // 2)
-            res = decode_rows(name, rows)
+            res = decode_rows(name, rows, fields=fields)
             path = "fast"
         except CdrLayoutError:
-            res = decode_generic(schema_name, schema_text, group)
+            res = decode_generic(schema_name, schema_text, group, fields=fields)
             path = "generic"
         if stats is not None:
             stats[path] += len(group)

@@ -244,7 +244,6 @@ def _select_packets(
         z = np.zeros(0, np.int64)
         return z, z, z
     has_next = vm[V + PACKET_LEN]
-    has_prev = vm[V - PACKET_LEN]  # V < 18 indexes the False padding at the end
     # End-of-buffer support only concerns the last couple of packets; check those explicitly.
     end_sup = np.zeros(V.size, bool)
     for k in np.flatnonzero(V + 2 * PACKET_LEN > n).tolist():
@@ -261,30 +260,46 @@ def _select_packets(
     med = 0.0
     if chained.size:
         steps = _timer_step(bi, chained, chained + PACKET_LEN)
-        med = float(np.median(steps))
+        med = _median_u16(steps)
         # Fallback: if the unit's packet spacing is irregular (fewer than 90 % of chained steps
         # within tolerance) the timer is no evidence at all; links then need only checksums.
         if np.mean(np.abs(steps - med) <= _LINK_TOL * med) < 0.9:
             med = 0.0
 
-    def link_ok(x: np.ndarray) -> np.ndarray:
-        """Timer step from the packet at x to the one at x + 18 is within ±25 % of the median."""
-        if med <= 0:
-            return np.ones(x.size, bool)
-        return np.abs(_timer_step(bi, x, x + PACKET_LEN) - med) <= _LINK_TOL * med
-
     # A link joins consecutive packets of a run only if its timer step is plausible too: a
     # packet that lost a byte still checksums 1 time in 256, but then its "timer" field is
     # shifted data and the link fails, so the damaged packet does not extend the run.
+    # One timer read for all candidates, reused for every link. The successor c + 18 of a
+    # linked candidate is almost always the next valid candidate (index + 1), so links are
+    # evaluated on neighbouring pairs with contiguous array operations; the few with a false
+    # positive in between are located by search.
+    nv = V.size
+    adj = np.zeros(nv, bool)  # adj[i]: V[i + 1] == V[i] + 18
+    np.equal(np.diff(V), PACKET_LEN, out=adj[:-1])
+    far = np.flatnonzero(has_next & ~adj)
+    far_succ = np.searchsorted(V, V[far] + PACKET_LEN)
     link = has_next.copy()
-    link[has_next] = link_ok(V[has_next])
+    if med > 0:
+        # timer word of every candidate: two uint8 gathers beat one unaligned big-endian gather
+        tv = b[V + 15].astype(np.int32)
+        tv <<= 8
+        tv |= b[V + 16]
+        step = np.empty(nv, np.int32)
+        np.subtract(tv[:-1], tv[1:], out=step[:-1])
+        step[:-1] &= TIMER_MOD - 1
+        if far.size:
+            step[far] = (tv[far] - tv[far_succ]) & (TIMER_MOD - 1)
+        step[-1] = 0
+        ok = np.abs(step - med) <= _LINK_TOL * med
+        link &= ok
+    # link_from[j]: the candidate 18 bytes before V[j] exists and links to it (backward support;
+    # identical to checking the timer of c - 18 → c again).
+    link_from = np.zeros(nv, bool)
+    link_from[1:] = link[:-1] & adj[:-1]
+    link_from[far_succ] = link[far]
 
     def supported(ci: np.ndarray) -> np.ndarray:
-        c = V[ci]
-        fwd = link[ci]
-        bwd = has_prev[ci]
-        bwd[bwd] = link_ok(c[bwd] - PACKET_LEN)
-        return fwd | bwd | end_sup[ci]
+        return link[ci] | link_from[ci] | end_sup[ci]
 
     # Runs: maximal chains of valid candidates spaced exactly 18 apart (same residue mod 18)
     # joined by plausible links.
@@ -450,9 +465,22 @@ def _ascii_runs(b: np.ndarray, idx: np.ndarray, min_len: int = 3) -> list[tuple[
     st = np.flatnonzero(start)
     lens = np.bincount(sid[pr], minlength=st.size)
     keep = np.flatnonzero(lens >= min_len)
+    xb = x.tobytes()  # one copy; slicing Python bytes is far cheaper than one array per run
+    starts = st[keep].tolist()
     return [
-        (int(idx[st[k]]), bytes(x[st[k] : st[k] + lens[k]]).decode("ascii")) for k in keep.tolist()
+        (o, xb[a : a + k].decode("ascii"))
+        for o, a, k in zip(idx[st[keep]].tolist(), starts, lens[keep].tolist(), strict=True)
     ]
+
+
+def _median_u16(x: np.ndarray) -> float:
+    """``float(np.median(x))`` for integers in [0, 65536), exactly, by counting (O(n), no sort)."""
+    counts = np.bincount(x, minlength=TIMER_MOD)
+    cum = np.cumsum(counts)
+    n = int(cum[-1])
+    lo = int(np.searchsorted(cum, (n - 1) // 2, side="right"))  # value of rank (n-1)//2
+    hi = int(np.searchsorted(cum, n // 2, side="right"))  # value of rank n//2
+    return (lo + hi) / 2.0
 
 
 def _empty_capture(source: str, mode: str, stats: CrossbowStats) -> CrossbowCapture:
@@ -571,13 +599,13 @@ def decode_crossbow(
         volts = np.multiply(words[0:6].view(np.uint16), 5.0 / 4096.0).T
 
     # ---- time base ----
-    ti = timer.astype(np.int64)
-    d = (ti[:-1] - ti[1:]) & (TIMER_MOD - 1)
+    d = np.subtract(timer[:-1], timer[1:], dtype=np.int64)
+    d &= TIMER_MOD - 1
     contiguous = hole == 0
     pool = d[contiguous & (d > 0)]
     if pool.size == 0:
         pool = d[d > 0]
-    med = float(np.median(pool)) if pool.size else 0.0
+    med = _median_u16(pool) if pool.size else 0.0
     if med > 0:
         hk = np.flatnonzero(hole > 0)
         if hk.size:

@@ -26,6 +26,7 @@ Byte layout references: MCAP spec (``foxglove/mcap`` ``docs/specification/README
 from __future__ import annotations
 
 import io
+import json
 import os
 import struct
 import zlib
@@ -34,7 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
-from numpy.lib.stride_tricks import as_strided, sliding_window_view
+from numpy.lib.stride_tricks import sliding_window_view
 
 from pipeline import __version__
 from pipeline.io import cdr
@@ -225,18 +226,21 @@ def _u64_at(w8: np.ndarray, pos: np.ndarray) -> np.ndarray:
     return w8[pos].view("<u8")[:, 0]
 
 
-def _headers(u8: np.ndarray, pos: np.ndarray) -> np.ndarray:
-    """(n, 31) copy of the Message record headers at ``pos`` (opcode, length, channel, sequence,
-    log_time, publish_time): one gather instead of one per field. A zero-copy view when the
-    records are equally spaced (one channel, one payload length)."""
+def _strided(u8: np.ndarray, start: int, n: int, width: int, stride: int) -> np.ndarray:
+    """(n, width) zero-copy view of ``u8`` rows ``stride`` bytes apart (bounds are checked)."""
+    return np.ndarray((n, width), np.uint8, buffer=u8, offset=start, strides=(stride, 1))
+
+
+def _headers(u8: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, int]:
+    """(n, 31) Message record headers at ``pos`` (opcode, length, channel, sequence, log_time,
+    publish_time) and their common stride (0 if not equally spaced). A zero-copy view when the
+    records are equally spaced (one channel, one payload length), else one gather."""
     n = len(pos)
     if n > 1:
         stride = int(pos[1] - pos[0])
-        if stride >= 31 and (pos[1:] - pos[:-1] == stride).all():
-            return as_strided(
-                u8[int(pos[0]) :], shape=(n, 31), strides=(stride, 1), writeable=False
-            )
-    return sliding_window_view(u8, 31)[pos]
+        if stride >= 31 and int(pos[-1]) + 31 <= len(u8) and (np.diff(pos) == stride).all():
+            return _strided(u8, int(pos[0]), n, 31, stride), stride
+    return sliding_window_view(u8, 31)[pos], 0
 
 
 def _parse_chunk(body: bytes | memoryview) -> tuple[str, int, int, memoryview]:
@@ -255,33 +259,57 @@ def _parse_chunk(body: bytes | memoryview) -> tuple[str, int, int, memoryview]:
     return compression, usize, crc, mv[start : start + rlen]
 
 
-_ZSTD: Any = None
+class _Inflater:
+    """Decompresses chunk records into one reused, growing buffer.
+
+    Why: a fresh ``bytes`` per 1 MiB chunk costs page faults and evicts the data from cache;
+    decompressing into the same buffer keeps it cache-hot for the CRC and the decode that follow
+    (measured here: zstd 2x faster, crc32 2x faster). The returned memoryview is only valid
+    until the next call — callers copy what they keep (the decoders always do).
+    """
+
+    def __init__(self) -> None:
+        self._zstd: Any = None
+        self._buf = bytearray()
+
+    def __call__(self, compression: str, data: memoryview, usize: int) -> memoryview | bytes:
+        try:
+            if compression == "zstd":
+                if self._zstd is None:
+                    import zstandard
+
+                    self._zstd = zstandard.ZstdDecompressor()
+                if len(self._buf) < usize + 1:
+                    self._buf = bytearray(max(usize + 1, len(self._buf) * 5 // 4))
+                mv = memoryview(self._buf)[: usize + 1]  # one spare byte detects overlong output
+                got = 0
+                with self._zstd.stream_reader(data, read_across_frames=True) as reader:
+                    while got <= usize:
+                        k = reader.readinto(mv[got:])
+                        if k == 0:
+                            break
+                        got += k
+                out: memoryview | bytes = mv[:got]
+            elif compression == "lz4":
+                import lz4.frame
+
+                out = lz4.frame.decompress(data)
+            elif compression == "":
+                out = data
+            else:
+                raise McapIngestError(f"unsupported chunk compression {compression!r}")
+        except McapIngestError:
+            raise
+        except Exception as exc:  # zstandard.ZstdError, lz4 RuntimeError, ...
+            raise _BadChunk(f"decompression failed: {exc}") from exc
+        if len(out) != usize:
+            raise _BadChunk(f"decompressed {len(out)} bytes, header says {usize}")
+        return out
 
 
 def _decompress(compression: str, data: memoryview, usize: int) -> bytes:
-    global _ZSTD
-    try:
-        if compression == "zstd":
-            if _ZSTD is None:
-                import zstandard
-
-                _ZSTD = zstandard.ZstdDecompressor()
-            out = _ZSTD.decompress(data, max_output_size=usize)
-        elif compression == "lz4":
-            import lz4.frame
-
-            out = lz4.frame.decompress(bytes(data))
-        elif compression == "":
-            out = bytes(data)
-        else:
-            raise McapIngestError(f"unsupported chunk compression {compression!r}")
-    except McapIngestError:
-        raise
-    except Exception as exc:  # zstandard.ZstdError, lz4 RuntimeError, ...
-        raise _BadChunk(f"decompression failed: {exc}") from exc
-    if len(out) != usize:
-        raise _BadChunk(f"decompressed {len(out)} bytes, header says {usize}")
-    return out
+    """One chunk's records as an independent ``bytes`` (see :class:`_Inflater` for the fast way)."""
+    return bytes(_Inflater()(compression, data, usize))
 
 
 def _walk(buf: bytes, u8: np.ndarray, w8: np.ndarray, on_meta: Any) -> np.ndarray:
@@ -378,61 +406,304 @@ def _parse_message_index(body: bytes | memoryview) -> tuple[int, np.ndarray]:
 # Collecting messages per channel
 # ============================================================================================
 class _Acc:
-    """Per-channel accumulation into growable column buffers (decoded in place, no concat).
+    """Per-channel accumulation of decoded columns.
 
-    Capacity is reserved from the summary's statistics when known, else doubled on demand, so
-    memory stays proportional to the output.
+    When the channel's message count is known up front (summary statistics or MessageIndex
+    records) the columns are allocated once at exactly that size and every chunk decodes in
+    place, so peak memory is the output itself. Otherwise (or if the count was too low) each
+    chunk decodes into its own small arrays, joined column by column at the end, so peak memory
+    is the output plus its largest column. File-order numbers are stored only for the rare
+    chunks whose messages arrive out of file order (split by payload length).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, expected: int | None = None) -> None:
+        self.expected = expected
+        self.spec: dict[str, tuple[np.dtype, tuple[int, ...]]] | None = None
         self.cols: dict[str, np.ndarray] = {}
+        self.cap = 0
+        self.pre_fill = 0  # rows in the preallocated ``cols``
+        self.pieces: list[dict[str, np.ndarray]] = []
         self.fill = 0
         self.count = 0  # messages seen in file order (order numbers handed out)
+        self.order_parts: list[tuple[int, np.ndarray]] = []
         self.generic = 0
         self.validated = False
         self.crc_all_checked = True
         self.loose: list[tuple[int, bytes]] = []  # unchunked messages, decoded at the end
+        self.codec: Any = None
 
-    def reserve(self, spec: dict[str, tuple[np.dtype, tuple[int, ...]]], n: int) -> None:
-        need = self.fill + n
-        cap = len(self.cols["_log"]) if self.cols else 0
-        if need <= cap:
-            return
-        new_cap = max(need, 2 * cap, 1024)
-        full = {**spec, "_log": (np.dtype(np.int64), ()), "_order": (np.dtype(np.int64), ())}
-        grown = {k: np.empty((new_cap, *shape), dt) for k, (dt, shape) in full.items()}
-        for k, v in self.cols.items():
-            grown[k][: self.fill] = v[: self.fill]
-        self.cols = grown
+    def window(self, spec: dict[str, tuple[np.dtype, tuple[int, ...]]], n: int) -> dict:
+        """Storage for the next ``n`` rows: views into the preallocated columns, or a piece."""
+        if self.spec is None:
+            self.spec = dict(spec)
+            if self.expected:
+                self.cap = int(self.expected)
+                self.cols = {
+                    k: np.empty((self.cap, *shape), dt) for k, (dt, shape) in self.spec.items()
+                }
+        if not self.pieces and self.pre_fill + n <= self.cap:
+            a = self.pre_fill
+            win = {k: v[a : a + n] for k, v in self.cols.items()}
+            self.pre_fill += n
+        else:
+            win = {k: np.empty((n, *shape), dt) for k, (dt, shape) in self.spec.items()}
+            self.pieces.append(win)
+        return win
 
-    def window(self, n: int) -> dict[str, np.ndarray]:
-        return {k: v[self.fill : self.fill + n] for k, v in self.cols.items()}
+    def note_order(self, order: np.ndarray | None, n: int) -> None:
+        """Record file-order numbers of the next ``n`` rows (None: ``count``, ``count + 1`` …)."""
+        if order is None:
+            if self.count != self.fill:
+                self.order_parts.append((self.fill, self.count + np.arange(n, dtype=np.int64)))
+        elif n and (int(order[0]) != self.fill or int(order[-1]) != self.fill + n - 1):
+            self.order_parts.append((self.fill, np.array(order, np.int64)))
 
-    def result(self) -> dict[str, np.ndarray]:
-        return {k: v[: self.fill] for k, v in self.cols.items()}
+    def result(self) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+        """(columns, file-order numbers or None when rows are already in file order)."""
+        keys = list(self.spec or {})
+        if not self.pieces:
+            cols = {k: v[: self.pre_fill] for k, v in self.cols.items()}
+        else:
+            cols = {}
+            for k in keys:  # join column by column, freeing each column's parts as we go
+                parts = ([self.cols[k][: self.pre_fill]] if self.pre_fill else []) + [
+                    p[k] for p in self.pieces
+                ]
+                for p in self.pieces:
+                    del p[k]
+                self.cols.pop(k, None)
+                cols[k] = np.concatenate(parts) if len(parts) > 1 else parts[0]
+                del parts
+            self.pieces = []
+        order = None
+        if self.order_parts:
+            order = np.arange(self.fill, dtype=np.int64)
+            for a, o in self.order_parts:
+                order[a : a + len(o)] = o
+        return cols, order
+
+
+# --------------------------------------------------------------------------------------------
+# Per-channel codecs: what to keep and how to decode it
+# --------------------------------------------------------------------------------------------
+_COLS = dict[str, tuple[np.dtype, tuple[int, ...]]]
+
+
+class _CdrCodec:
+    """ros2msg/CDR channel: vectorised :mod:`pipeline.io.cdr` decode of the selected columns."""
+
+    kind = "cdr"
+
+    def __init__(self, schema_name: str, schema_text: str, fields: Sequence[str] | None) -> None:
+        self.name = schema_name
+        self.text = schema_text
+        self.all_spec = cdr.columns_of(schema_name)
+        self.spec = cdr.columns_of(schema_name, fields)
+        self.aliases: dict[str, str] = {}
+
+    def has_stamp(self) -> bool:
+        return "stamp_ns" in self.all_spec
+
+    def decode(self, rows: np.ndarray, out: dict[str, np.ndarray]) -> bool:
+        """Decode into ``out`` (its keys are the wanted columns); True if the generic path ran."""
+        cols = {k: out[k] for k in self.spec}
+        try:
+            cdr.decode_rows(self.name, rows, out=cols)
+            return False
+        except cdr.CdrLayoutError:
+            payloads = cdr.rows_to_payloads(np.ascontiguousarray(rows))
+            cdr.decode_generic(self.name, self.text, payloads, out=cols)
+            return True
+
+
+def _jget(obj: Any, path: str) -> Any:
+    for part in path.split("."):
+        if not isinstance(obj, dict) or part not in obj:
+            return None
+        obj = obj[part]
+    return obj
+
+
+def _jstamp(msg: Any) -> int | None:
+    st = _jget(msg, "header.stamp")
+    if not isinstance(st, dict) or "sec" not in st:
+        return None
+    ns = st.get("nanosec", st.get("nsec", 0))
+    return int(st["sec"]) * cdr.NS_PER_S + int(ns)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+class _JsonCodec:
+    """json/jsonschema channel: ``json.loads`` per message, mapped onto column names.
+
+    A schema named like a ROS type motonav knows (``sensor_msgs/msg/Imu`` …) gets exactly the
+    CDR decoder's columns, read from the same field paths (``header.stamp.sec`` +
+    ``nanosec``/``nsec``, ``angular_velocity.x`` …; absent floats are NaN). Any other schema is
+    flattened from its first message: numeric leaves and numeric arrays become columns named by
+    their dotted path, ``header.stamp`` becomes ``stamp_ns``; a lone ``speed`` number is also
+    exposed as ``data`` (as ``std_msgs/Float64``).
+    """
+
+    kind = "json"
+
+    def __init__(self, schema_name: str, fields: Sequence[str] | None, where: str) -> None:
+        self.fields = fields
+        self.where = where
+        self.aliases: dict[str, str] = {}
+        try:
+            self.cname: str | None = cdr.canonical_name(schema_name)
+        except cdr.CdrEncodingError:
+            self.cname = None
+        self.paths: dict[str, tuple[str, ...] | str] = {}
+        self.all_spec: _COLS | None = None
+        self.spec: _COLS | None = None
+        if self.cname is not None:
+            self.all_spec = cdr.columns_of(self.cname)
+            for it in cdr.LAYOUTS[self.cname]:
+                if isinstance(it, cdr._Field):
+                    self.paths[it.key] = it.paths if len(it.paths) > 1 else it.paths[0]
+            self._select()
+
+    def _select(self) -> None:
+        assert self.all_spec is not None
+        spec = dict(self.all_spec)
+        names = list(spec) + list(self.aliases)
+        if self.fields is not None:
+            unknown = [f for f in self.fields if f not in names]
+            if unknown:
+                raise McapIngestError(f"{self.where}: no column(s) {unknown}; columns: {names}")
+            want = {self.aliases.get(f, f) for f in self.fields}
+            spec = {k: v for k, v in spec.items() if k in want}
+        self.spec = spec
+
+    def _learn(self, msg: Any) -> None:
+        """Columns of an unknown type, from its first message."""
+        spec: _COLS = {}
+        if _jstamp(msg) is not None:
+            spec["stamp_ns"] = (np.dtype(np.int64), ())
+
+        def visit(obj: Any, prefix: str) -> None:
+            for k, v in obj.items():
+                path = f"{prefix}{k}"
+                if path == "header.stamp":
+                    continue
+                if isinstance(v, dict):
+                    visit(v, path + ".")
+                elif _is_num(v):
+                    spec[path] = (np.dtype(np.float64), ())
+                    self.paths[path] = path
+                elif isinstance(v, list) and v and all(_is_num(x) for x in v):
+                    spec[path] = (np.dtype(np.float64), (len(v),))
+                    self.paths[path] = path
+
+        if not isinstance(msg, dict):
+            raise McapIngestError(f"{self.where}: JSON message is not an object")
+        visit(msg, "")
+        data_like = [k for k in spec if k != "stamp_ns"]
+        if data_like == ["speed"]:
+            spec["data"] = spec.pop("speed")
+            self.paths["data"] = "speed"
+            self.aliases["speed"] = "data"
+        self.all_spec = spec
+        self._select()
+
+    def has_stamp(self) -> bool:
+        return self.all_spec is not None and "stamp_ns" in self.all_spec
+
+    def parse(self, payloads: Sequence[bytes]) -> list[Any]:
+        out = []
+        for i, p in enumerate(payloads):
+            try:
+                out.append(json.loads(p))
+            except (ValueError, UnicodeDecodeError) as exc:
+                raise McapIngestError(
+                    f"{self.where}: message {i} is not valid JSON: {exc}"
+                ) from exc
+        if self.all_spec is None and out:
+            self._learn(out[0])
+        return out
+
+    def decode_msgs(self, msgs: list[Any], out: dict[str, np.ndarray]) -> None:
+        assert self.spec is not None
+        for k, (dt, shape) in self.spec.items():
+            col = out[k]
+            if k == "stamp_ns":
+                st = [_jstamp(m) for m in msgs]
+                if any(s is None for s in st):
+                    raise McapIngestError(f"{self.where}: a JSON message has no header.stamp")
+                col[:] = st
+                continue
+            path = self.paths[k]
+            if dt.kind != "f":
+                fill: Any = 0
+            else:
+                fill = np.nan
+            if isinstance(path, tuple):  # struct members x, y, z(, w)
+                vals = [[_num(_jget(m, p), fill) for p in path] for m in msgs]
+            elif shape:
+                vals = [_arr(_jget(m, path), shape[0], fill) for m in msgs]
+                if k == "data" and path == "speed":
+                    vals = [_arr(_jget(m, "speed"), shape[0], fill) for m in msgs]
+            else:
+                if k == "data":
+                    vals = [
+                        _num(_jget(m, "data") if "data" in m else _jget(m, "speed"), fill)
+                        for m in msgs
+                    ]
+                else:
+                    vals = [_num(_jget(m, path), fill) for m in msgs]
+            col[:] = np.asarray(vals, dtype=dt).reshape(col.shape)
+
+
+def _num(v: Any, fill: Any) -> Any:
+    return v if _is_num(v) else fill
+
+
+def _arr(v: Any, k: int, fill: Any) -> list[Any]:
+    if isinstance(v, list) and len(v) == k:
+        return [_num(x, fill) for x in v]
+    return [fill] * k
 
 
 class _Collector:
-    """Decides which channels are wanted and decodes their messages chunk by chunk."""
+    """Decides which channels are wanted and decodes their messages chunk by chunk.
 
-    def __init__(self, path: str, want: Any, times_only: bool = False) -> None:
+    ``fields`` (None = all) are the columns to keep; ``keep_log`` whether to keep log times
+    (``times_only`` keeps nothing else: :func:`inspect`).
+    """
+
+    def __init__(
+        self,
+        path: str,
+        want: Any,
+        times_only: bool = False,
+        fields: Sequence[str] | None = None,
+        keep_log: bool = True,
+    ) -> None:
         self.path = path
         self.want = want  # callable(channel, schema) -> bool
         self.times_only = times_only
+        self.fields = fields
+        self.keep_log = keep_log or times_only
         self.schemas: dict[int, Any] = {}
         self.channels: dict[int, Any] = {}
         self.acc: dict[int, _Acc] = {}
+        self.expected: dict[int, int] = {}
         self.chunks_dropped = 0
         self.crc_failures = 0
         self.dropped: dict[int, int] = {}
+        self.inflate = _Inflater()
 
     # -- metadata ------------------------------------------------------------------------
-    def on_meta(self, op: int, body: bytes) -> None:
+    def on_meta(self, op: int, body: bytes | memoryview) -> None:
         if op == OP_SCHEMA:
-            s = _parse_schema(body)
+            s = _parse_schema(bytes(body))
             self.schemas[s.id] = s
         else:
-            c = _parse_channel(body)
+            c = _parse_channel(bytes(body))
             self.channels[c.id] = c
 
     def wanted(self, cid: int) -> bool:
@@ -442,75 +713,90 @@ class _Collector:
         if cid not in self.acc:
             if not self.want(ch, self.schemas.get(ch.schema_id)):
                 return False
-            self.acc[cid] = _Acc()
+            self.acc[cid] = _Acc(self.expected.get(cid))
         return True
 
     def validate(self, cid: int) -> None:
         """Refuse channels we cannot decode before touching their payloads."""
         ch = self.channels[cid]
-        if ch.message_encoding != "cdr":
-            raise McapIngestError(
-                f"{self.path}: topic {ch.topic!r}: message encoding {ch.message_encoding!r} "
-                "is not supported (only 'cdr')"
-            )
         schema = self.schemas.get(ch.schema_id)
-        if schema is None:
-            raise McapIngestError(
-                f"{self.path}: topic {ch.topic!r}: schema not found (schema id {ch.schema_id})"
-            )
-        if schema.encoding != "ros2msg":
-            raise McapIngestError(
-                f"{self.path}: topic {ch.topic!r}: schema encoding {schema.encoding!r} is not "
-                "supported (only 'ros2msg')"
-            )
+        _check_encodings(self.path, ch, schema)
 
     def _schema_name(self, cid: int) -> str:
         ch = self.channels[cid]
         schema = self.schemas.get(ch.schema_id)
         if schema is None:
             raise McapIngestError(
-                f"{self.path}: topic {ch.topic!r}: schema id {ch.schema_id} not found in file"
+                f"{self.path}: topic {self.channels[cid].topic!r}: schema id {ch.schema_id} not "
+                "found in file"
             )
         return schema.name
 
+    def codec(self, cid: int) -> Any:
+        acc = self.acc[cid]
+        if acc.codec is None:
+            ch = self.channels[cid]
+            schema = self.schemas[ch.schema_id]
+            where = f"{self.path}: topic {ch.topic!r}"
+            fields = self.fields
+            if fields is not None:
+                fields = [f for f in fields if f != "log_time_ns"]
+            if ch.message_encoding == "json":
+                acc.codec = _JsonCodec(schema.name, fields, where)
+            else:
+                try:
+                    acc.codec = _CdrCodec(schema.name, schema.data.decode(), fields)
+                except cdr.CdrEncodingError as exc:
+                    raise McapIngestError(f"{where}: {exc}") from exc
+        return acc.codec
+
     # -- decoding ------------------------------------------------------------------------
     def add_rows(
-        self, cid: int, rows: np.ndarray, log: np.ndarray, order: np.ndarray, crc_ok: bool
+        self,
+        cid: int,
+        rows: np.ndarray,
+        log: np.ndarray,
+        rank: np.ndarray | None,
+        crc_ok: bool,
     ) -> None:
         """``rows``: (n, L) uint8 payloads (possibly a strided view) of channel ``cid``;
-        ``order``: their message numbers within the channel in file order."""
+        ``rank``: their positions among the channel's messages of this block in file order
+        (None: all of them, in order)."""
         acc = self.acc[cid]
+        order = None if rank is None else acc.count + rank
         n = len(rows)
         acc.crc_all_checked &= crc_ok
-        if not self.times_only and not acc.validated:
+        if self.times_only:
+            win = acc.window({"_log": (np.dtype(np.int64), ())}, n)
+            win["_log"][:] = log
+            acc.note_order(order, n)
+            acc.fill += n
+            return
+        if not acc.validated:
             self.validate(cid)
             acc.validated = True
-        name = self._schema_name(cid) if not self.times_only else None
+        codec = self.codec(cid)
+        msgs = None
+        if codec.kind == "json":
+            msgs = codec.parse(cdr.rows_to_payloads(np.ascontiguousarray(rows)))
+        spec = dict(codec.spec)
+        if self.keep_log:
+            spec["_log"] = (np.dtype(np.int64), ())
+        win = acc.window(spec, n)
+        if self.keep_log:
+            win["_log"][:] = log
+        acc.note_order(order, n)
+        acc.fill += n
+        if msgs is not None:
+            codec.decode_msgs(msgs, win)
+            return
         try:
-            spec = cdr.columns_of(name) if name is not None else {}
+            if codec.decode(rows, win):
+                acc.generic += n
         except cdr.CdrEncodingError as exc:
             raise McapIngestError(
                 f"{self.path}: topic {self.channels[cid].topic!r}: {exc}"
             ) from exc
-        acc.reserve(spec, n)
-        win = acc.window(n)
-        win["_log"][:] = log
-        win["_order"][:] = order
-        acc.fill += n
-        if name is None:
-            return
-        try:
-            cdr.decode_rows(name, rows, out=win)
-        except cdr.CdrLayoutError:
-            schema = self.schemas[self.channels[cid].schema_id]
-            payloads = cdr.rows_to_payloads(np.ascontiguousarray(rows))
-            try:
-                cdr.decode_generic(name, schema.data.decode(), payloads, out=win)
-            except cdr.CdrEncodingError as exc:
-                raise McapIngestError(
-                    f"{self.path}: topic {self.channels[cid].topic!r}: {exc}"
-                ) from exc
-            acc.generic += n
 
     def add_buffer(
         self, buf: bytes, pos: np.ndarray | None, crc_ok: bool, index: dict[int, np.ndarray]
@@ -526,25 +812,25 @@ class _Collector:
             if len(u8) and pos is None:
                 raise _BadChunk("chunk records too short")
             return
-        w8 = sliding_window_view(u8, 8)
+        stride = 0
         if pos is not None and len(pos):
-            if (pos >= 0).all() and (pos + 9 + MESSAGE_PREFIX <= len(u8)).all():
-                head = _headers(u8, pos)
-                lens = head[:, 1:9].view("<u8")[:, 0].astype(np.int64)
+            if int(pos.min()) >= 0 and int(pos.max()) + 9 + MESSAGE_PREFIX <= len(u8):
+                head, stride = _headers(u8, pos)
+                lens = head[:, 1:9].view("<u8")[:, 0]
                 ok = (
                     (head[:, 0] == OP_MESSAGE).all()
                     and (lens >= MESSAGE_PREFIX).all()
-                    and (pos + 9 + lens <= len(u8)).all()
+                    and (pos + 9 + lens.astype(np.int64) <= len(u8)).all()
                 )
             else:
                 ok = False
             if not ok:
                 pos = None
         if pos is None:
-            pos = _walk(buf, u8, w8, self.on_meta)
+            pos = _walk(buf, u8, sliding_window_view(u8, 8), self.on_meta)
             if len(pos) == 0:
                 return
-            head = _headers(u8, pos)
+            head, stride = _headers(u8, pos)
         if len(pos) == 0:
             return
         cids = head[:, 9:11].view("<u2")[:, 0]
@@ -557,32 +843,37 @@ class _Collector:
             else:
                 sel = cids == cid
                 p, h = pos[sel], head[sel]
-            lens = h[:, 1:9].view("<u8")[:, 0].astype(np.int64)
-            log = h[:, 15:23].view("<u8")[:, 0].astype(np.int64)
-            dlen = lens - MESSAGE_PREFIX
+                stride = 0
+            lens = h[:, 1:9].view("<u8")[:, 0]
+            log = h[:, 15:23].view("<u8")[:, 0]
             acc = self.acc[cid]
-            groups = [int(dlen[0])] if (dlen == dlen[0]).all() else np.unique(dlen).tolist()
+            l0 = int(lens[0])
+            same = (lens == l0).all()
+            groups = [l0 - MESSAGE_PREFIX] if same else np.unique(lens - MESSAGE_PREFIX).tolist()
+            dlen = None if same else lens.astype(np.int64) - MESSAGE_PREFIX
             for d in groups:
-                if len(groups) == 1:
-                    ps, lg, rank = p, log, np.arange(len(p))
+                rank: np.ndarray | None
+                if dlen is None:
+                    ps, lg, rank = p, log, None
                 else:
                     rank = np.flatnonzero(dlen == d)
                     ps, lg = p[rank], log[rank]
-                start = ps + 9 + MESSAGE_PREFIX
+                k = len(ps)
                 if d == 0:
-                    rows = np.zeros((len(ps), 0), np.uint8)
-                elif len(ps) > 1 and (np.diff(ps) == ps[1] - ps[0]).all():
-                    # One run of equal strides: a zero-copy strided view over the buffer.
-                    stride = int(ps[1] - ps[0])
-                    rows = as_strided(
-                        u8[int(start[0]) :],
-                        shape=(len(ps), d),
-                        strides=(stride, 1),
-                        writeable=False,
-                    )
+                    rows = np.zeros((k, 0), np.uint8)
+                elif k == 1:
+                    rows = _strided(u8, int(ps[0]) + 9 + MESSAGE_PREFIX, 1, d, d)
                 else:
-                    rows = sliding_window_view(u8, d)[start]
-                self.add_rows(cid, rows, lg, acc.count + rank, crc_ok)
+                    st = stride if rank is None else 0
+                    if not st:
+                        st = int(ps[1] - ps[0])
+                        if not (np.diff(ps) == st).all():
+                            st = 0
+                    if st:  # one run of equal strides: a zero-copy strided view over the buffer
+                        rows = _strided(u8, int(ps[0]) + 9 + MESSAGE_PREFIX, k, d, st)
+                    else:
+                        rows = sliding_window_view(u8, d)[ps + 9 + MESSAGE_PREFIX]
+                self.add_rows(cid, rows, lg, rank, crc_ok)
             acc.count += len(p)
 
     def add_loose(self, cid: int, log_time: int, data: bytes) -> None:
@@ -600,8 +891,8 @@ class _Collector:
             for d, idx in by_len.items():
                 rows = np.frombuffer(b"".join(loose[i][1] for i in idx), np.uint8)
                 log = np.array([loose[i][0] for i in idx], np.int64)
-                order = acc.count + np.asarray(idx, np.int64)
-                self.add_rows(cid, rows.reshape(len(idx), d), log, order, crc_ok)
+                rank = None if len(by_len) == 1 else np.asarray(idx, np.int64)
+                self.add_rows(cid, rows.reshape(len(idx), d), log, rank, crc_ok)
             acc.count += len(loose)
 
     def drop_chunk(self, exc: _BadChunk, index: dict[int, np.ndarray]) -> None:
@@ -675,7 +966,7 @@ def _linear_scan(path: str, size: int, col: _Collector, validate_crcs: bool) -> 
             return
         try:
             compression, usize, ccrc, records = _parse_chunk(body)
-            buf = _decompress(compression, records, usize)
+            buf = col.inflate(compression, records, usize)
             crc_ok = False
             if ccrc != 0 and validate_crcs:
                 if zlib.crc32(buf) != ccrc:
@@ -747,18 +1038,50 @@ def _linear_scan(path: str, size: int, col: _Collector, validate_crcs: bool) -> 
     return res
 
 
+def _index_counts(path: str, summary: Any, wanted: list[int]) -> dict[int, int]:
+    """Messages per wanted channel from the MessageIndex record headers (15 bytes per chunk).
+
+    Only used when the summary has no statistics; an unreadable index gives no count (the
+    collector then grows piecewise instead).
+    """
+    counts: dict[int, int] = {}
+    with open(path, "rb") as fh:
+        for ci in summary.chunk_indexes:
+            offsets = ci.message_index_offsets
+            if not offsets:
+                return {}
+            for c in wanted:
+                if c not in offsets:
+                    continue
+                fh.seek(offsets[c])
+                head = fh.read(15)
+                if len(head) < 15:
+                    return {}
+                op, _ = _REC.unpack_from(head, 0)
+                (cidx,) = _U16.unpack_from(head, 9)
+                (nbytes,) = _U32.unpack_from(head, 11)
+                if op != OP_MESSAGE_INDEX or cidx != c or nbytes % 16:
+                    return {}
+                counts[c] = counts.get(c, 0) + nbytes // 16
+    return counts
+
+
 def _indexed_read(path: str, summary: Any, col: _Collector, validate_crcs: bool) -> bool:
     """Read only the chunks holding wanted channels. Returns False if the index is unusable."""
     wanted = [cid for cid in summary.channels if col.wanted(cid)]
     if not wanted:
         return True
+    rawbuf = bytearray()
     with open(path, "rb") as fh:
         for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
             offsets = ci.message_index_offsets
             if offsets and not any(c in offsets for c in wanted):
                 continue
             fh.seek(ci.chunk_start_offset)
-            raw = fh.read(ci.chunk_length + ci.message_index_length)
+            need = ci.chunk_length + ci.message_index_length
+            if len(rawbuf) < need:
+                rawbuf = bytearray(max(need, len(rawbuf) * 5 // 4))
+            raw = memoryview(rawbuf)[: fh.readinto(memoryview(rawbuf)[:need])]
             index: dict[int, np.ndarray] = {}
             try:
                 for c in wanted:
@@ -777,8 +1100,8 @@ def _indexed_read(path: str, summary: Any, col: _Collector, validate_crcs: bool)
                 if len(raw) < 9 or raw[0] != OP_CHUNK:
                     raise _BadChunk(f"no chunk record at offset {ci.chunk_start_offset}")
                 (ln,) = struct.unpack_from("<Q", raw, 1)
-                compression, usize, ccrc, records = _parse_chunk(memoryview(raw)[9 : 9 + ln])
-                buf = _decompress(compression, records, usize)
+                compression, usize, ccrc, records = _parse_chunk(raw[9 : 9 + ln])
+                buf = col.inflate(compression, records, usize)
                 crc_ok = False
                 if ccrc != 0 and validate_crcs:
                     if zlib.crc32(buf) != ccrc:
@@ -786,9 +1109,10 @@ def _indexed_read(path: str, summary: Any, col: _Collector, validate_crcs: bool)
                     crc_ok = True
                 pos = None
                 if offsets and index and all(c in index for c in wanted if c in offsets):
-                    pos = np.sort(
-                        np.concatenate([e[:, 1] for e in index.values()]).astype(np.int64)
-                    )
+                    off = [e[:, 1] for e in index.values()]
+                    pos = (np.concatenate(off) if len(off) > 1 else off[0]).astype(np.int64)
+                    if len(pos) > 1 and not (pos[1:] > pos[:-1]).all():
+                        pos.sort()
                 col.add_buffer(buf, pos, crc_ok, index)
             except _BadChunk as exc:
                 col.drop_chunk(exc, index)
@@ -821,6 +1145,28 @@ def _finish_stats(t_file_order: np.ndarray | None, t_sorted: np.ndarray, stats: 
             stats.gaps = [(int(t_sorted[i]), int(dt[i])) for i in big]
 
 
+_ENCODINGS = {"cdr": "ros2msg", "json": "jsonschema"}
+
+
+def _check_encodings(path: str, ch: Any, schema: Any) -> None:
+    """Message/schema encodings we decode: CDR with ros2msg, JSON with jsonschema."""
+    enc = ch.message_encoding
+    if enc not in _ENCODINGS:
+        raise McapIngestError(
+            f"{path}: topic {ch.topic!r}: message encoding {enc!r} is not supported "
+            f"(only {' or '.join(repr(k) for k in _ENCODINGS)})"
+        )
+    if schema is None:
+        raise McapIngestError(
+            f"{path}: topic {ch.topic!r}: schema not found (schema id {ch.schema_id})"
+        )
+    if schema.encoding != _ENCODINGS[enc]:
+        raise McapIngestError(
+            f"{path}: topic {ch.topic!r}: schema encoding {schema.encoding!r} is not supported "
+            f"with message encoding {enc!r} (only {_ENCODINGS[enc]!r})"
+        )
+
+
 def read_topic(
     path: str | os.PathLike[str],
     topic: str | None = None,
@@ -828,6 +1174,7 @@ def read_topic(
     *,
     validate_crcs: bool = True,
     time_source: Literal["header", "log"] = "header",
+    fields: Sequence[str] | None = None,
 ) -> TopicData:
     """Read one topic of a ROS 2 MCAP into numpy columns sorted by time, with damage stats.
 
@@ -835,14 +1182,26 @@ def read_topic(
     one topic. ``time_source="header"`` sorts by ``header.stamp`` (the sensor clock, which is what
     the estimator integrates); ``"log"`` by the recorder's log time (needed for header-less types
     such as ``std_msgs/Float64``). Raises :class:`McapIngestError` (naming file/topic/offset) for an
-    empty file, a non-MCAP, an absent or ambiguous topic, a missing schema or a non-CDR encoding.
+    empty file, a non-MCAP, an absent or ambiguous topic, a missing schema or an unsupported
+    encoding (CDR/ros2msg and JSON/jsonschema are read).
+
+    ``fields`` selects the columns to decode and keep (default: all of the type's columns plus
+    ``log_time_ns``); only their bytes are read, which is what keeps an hour of 1 kHz Imu in a
+    few hundred MB. The time-source column (``stamp_ns`` or ``log_time_ns``) is always decoded
+    and returned, since it is ``t_ns``. Unknown names raise :class:`McapIngestError`.
     """
     spath = os.fspath(path)
     if topic is None and schema_name is None:
         raise McapIngestError(f"{spath}: give a topic or a schema_name")
     if time_source not in ("header", "log"):
         raise ValueError(f"time_source must be 'header' or 'log', got {time_source!r}")
+    if isinstance(fields, str):
+        raise TypeError("fields must be a sequence of column names, not a string")
     size = _check_file(spath)
+    tcol = "stamp_ns" if time_source == "header" else "log_time_ns"
+    sel: list[str] | None = None
+    if fields is not None:
+        sel = list(dict.fromkeys([*fields, tcol]))
 
     def want(ch: Any, schema: Any) -> bool:
         if topic is not None:
@@ -853,20 +1212,30 @@ def read_topic(
             )
         return schema is not None and cdr_name_equal(schema.name, schema_name)
 
-    col = _Collector(spath, want)
+    keep_log = sel is None or "log_time_ns" in sel
+    col = _Collector(spath, want, fields=sel, keep_log=keep_log)
     stats = ReadStats()
     summary = _summary(spath, size)
     scan: _ScanResult | None = None
+    if summary is not None and summary.statistics is not None:
+        # Exact capacities: the decoded columns are allocated once, at their final size.
+        col.expected.update(
+            {c: n for c, n in summary.statistics.channel_message_counts.items() if n}
+        )
     if summary is not None and summary.chunk_indexes and summary.channels:
         col.schemas.update(summary.schemas)
         col.channels.update(summary.channels)
         _check_selection(spath, topic, schema_name, col, truncated=None)
         stats.indexed = True
-        if summary.statistics is not None:
-            for cid, acc in col.acc.items():
-                n_expected = summary.statistics.channel_message_counts.get(cid, 0)
-                if n_expected and cid in col.channels:
-                    acc.reserve(cdr.columns_of(col._schema_name(cid)), n_expected)
+        wanted = sorted(col.acc)
+        if not all(c in col.expected for c in wanted):
+            counts = _index_counts(spath, summary, wanted)
+            for c in wanted:
+                col.expected.setdefault(c, counts.get(c, 0))
+        for c in wanted:
+            col.acc[c].expected = col.expected.get(c) or None
+        for c in wanted:  # refuse undecodable channels before reading any chunk
+            col.validate(c)
         _indexed_read(spath, summary, col, validate_crcs)
     else:
         scan = _linear_scan(spath, size, col, validate_crcs)
@@ -882,59 +1251,65 @@ def read_topic(
     ch0 = col.channels[cid0]
     name = names.pop()
     for c in cids:
-        enc = col.channels[c].message_encoding
-        if enc != "cdr":
-            raise McapIngestError(
-                f"{spath}: topic {ch0.topic!r}: message encoding {enc!r} is not supported "
-                "(only 'cdr')"
-            )
-        sch = col.schemas[col.channels[c].schema_id]
-        if sch.encoding != "ros2msg":
-            raise McapIngestError(
-                f"{spath}: topic {ch0.topic!r}: schema encoding {sch.encoding!r} is not supported "
-                "(only 'ros2msg')"
-            )
-    try:
-        cname = cdr.canonical_name(name)
-    except cdr.CdrEncodingError as exc:
-        raise McapIngestError(f"{spath}: topic {ch0.topic!r}: {exc}") from exc
-    if time_source == "header" and not cdr.has_header(cname):
+        col.validate(c)
+    encs = {col.channels[c].message_encoding for c in cids}
+    if len(encs) > 1:
+        raise McapIngestError(f"{spath}: topic {ch0.topic!r} mixes encodings {sorted(encs)}")
+    codec = col.codec(cid0)
+    if codec.kind == "json" and codec.all_spec is None:  # no message decoded: nothing learnt
+        codec.all_spec = {"stamp_ns": (np.dtype(np.int64), ())} if time_source == "header" else {}
+        codec.spec = {}
+        if sel is not None:
+            codec.spec = {k: v for k, v in codec.all_spec.items() if k in sel}
+        else:
+            codec.spec = dict(codec.all_spec)
+    if time_source == "header" and not codec.has_stamp():
         raise McapIngestError(
             f"{spath}: topic {ch0.topic!r}: {name} has no header stamp; use time_source='log'"
         )
+    if sel is not None and codec.kind == "json":
+        codec._select()  # validates the names now that the columns are known
 
-    spec = cdr.columns_of(cname)
-    parts = [col.acc[c].result() for c in cids if col.acc[c].fill]
+    spec = dict(codec.spec)
+    results = [col.acc[c].result() for c in cids if col.acc[c].fill]
     for c in cids:
         stats.messages_dropped += col.dropped.get(c, 0)
     crc_all = all(col.acc[c].crc_all_checked for c in cids)
     generic = sum(col.acc[c].generic for c in cids)
-    if len(parts) == 1:
-        merged = parts[0]
-    elif parts:  # one topic on several channel ids: file order is only known per channel
-        merged = {k: np.concatenate([p_[k] for p_ in parts]) for k in parts[0]}
+    full = {**spec, **({"_log": (np.dtype(np.int64), ())} if keep_log else {})}
+    order: np.ndarray | None = None
+    if len(results) == 1:
+        merged, order = results[0]
+    elif results:  # one topic on several channel ids: file order is only known per channel
+        merged = {}
+        for k in full:
+            merged[k] = np.concatenate([r[0][k] for r in results])
+            for r in results:
+                del r[0][k]
     else:
-        empty = {**spec, "_log": (np.dtype(np.int64), ()), "_order": (np.dtype(np.int64), ())}
-        merged = {k: np.empty((0, *shape), dt) for k, (dt, shape) in empty.items()}
-    order = merged.pop("_order")
-    columns = {k: merged[k] for k in spec}
-    columns["log_time_ns"] = merged["_log"]
+        merged = {k: np.empty((0, *shape), dt) for k, (dt, shape) in full.items()}
+    del results
+    columns: dict[str, np.ndarray] = {k: merged.pop(k) for k in spec}
+    if keep_log:
+        columns["log_time_ns"] = merged.pop("_log")
+    del merged
     # File order first (a chunk's messages may have been split by payload length), then time.
-    if len(parts) == 1 and len(order) > 1 and not (order[1:] > order[:-1]).all():
-        perm = np.argsort(order, kind="stable")
-        columns = {k: v[perm] for k, v in columns.items()}
-    t = columns["stamp_ns"] if time_source == "header" else columns["log_time_ns"]
-    t_file = t
+    if order is not None and len(order) > 1 and not (order[1:] > order[:-1]).all():
+        _permute(columns, np.argsort(order, kind="stable"))
+    del order
+    t = columns[tcol]
+    t_file = None
     if len(t) > 1 and not (t[1:] >= t[:-1]).all():
-        perm = np.argsort(t, kind="stable")
-        columns = {k: v[perm] for k, v in columns.items()}
-        t = t[perm]
-    else:
-        t_file = None  # already sorted: nothing was out of order
+        t_file = t  # kept for the out-of-order count
+        _permute(columns, np.argsort(t, kind="stable"))
+        t = columns[tcol]
+    for alias, target in codec.aliases.items():
+        if target in columns and alias not in columns and (sel is None or alias in sel):
+            columns[alias] = columns[target]
     stats.messages_read = len(t)
     stats.chunks_dropped = col.chunks_dropped
     stats.crc_failures = col.crc_failures
-    stats.fast_path = generic == 0
+    stats.fast_path = generic == 0 and codec.kind == "cdr"
     if scan is not None and scan.data_crc_failed:
         stats.crc_failures += 1
     stats.crc_checked = bool(validate_crcs and crc_all and len(t) > 0)
@@ -946,6 +1321,12 @@ def read_topic(
         topic=ch0.topic,
         stats=stats,
     )
+
+
+def _permute(columns: dict[str, np.ndarray], perm: np.ndarray) -> None:
+    """Reorder every column by ``perm``, one column at a time (peak = output + one column)."""
+    for k in list(columns):
+        columns[k] = columns[k][perm]
 
 
 def cdr_name_equal(a: str, b: str | None) -> bool:
@@ -1029,7 +1410,7 @@ def inspect(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
         _linear_scan(spath, size, col, validate_crcs=False)
         channels, schemas = col.channels, col.schemas
         for cid, acc in col.acc.items():
-            times[cid] = [acc.result()["_log"]] if acc.fill else []
+            times[cid] = [acc.result()[0]["_log"]] if acc.fill else []
     out = []
     for cid, ch in sorted(channels.items()):
         t = np.concatenate(times[cid]) if times.get(cid) else np.empty(0, np.int64)

@@ -70,11 +70,36 @@ SCHEMAS: dict[str, pa.Schema] = {
             ),
         ]
     ),
+    "wheel_ticks": pa.schema(
+        [
+            _T,
+            _f("count", pa.int64(), "-", "-", "cumulative count of rear-wheel ticks"),
+            _f("increment_rad", pa.float64(), "rad", "wheel", "wheel rotation Φ per tick (E.1)"),
+        ]
+    ),
     "signals": pa.schema(
         [
             _T,
             _f(
-                "speed_mps", pa.float64(), "m/s", "body x", "forward speed u at the IMU time stamps"
+                "speed_mps",
+                pa.float64(),
+                "m/s",
+                "body x",
+                "forward speed u at the IMU time stamps (configured source)",
+            ),
+            _f(
+                "speed_accel_mps",
+                pa.float64(),
+                "m/s",
+                "body x",
+                "forward speed from the integrated forward accelerometer with the rest adjustment (Fig. 11)",
+            ),
+            _f(
+                "speed_circuit_mps",
+                pa.float64(),
+                "m/s",
+                "body x",
+                "speed-circuit signal at the IMU time stamps, residual at rest suppressed (Fig. 16)",
             ),
         ]
         + [

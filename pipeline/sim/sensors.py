@@ -1,49 +1,190 @@
-"""Sensor models: a Crossbow-class MEMS IMU and the wheel-speed circuit.
+"""Sensor models: a Crossbow IMU300CC-100 error model, the rear-wheel speed circuit, wheel ticks.
 
-IMU (per axis, continuous-time parameters, discretised exactly):
-truth → + turn-on bias + Gauss–Markov bias instability + white noise (angle / velocity random
-walk) → saturate → quantise to the IMU300CC's 16-bit scaled-mode LSB (1.5·range/2¹⁵).
-The Gauss–Markov state is propagated with x_k = e^{−Δt/τ} x_{k−1} + σ√(1 − e^{−2Δt/τ}) w_k, so
-its steady-state standard deviation is σ at any sample rate (unlike the Euler form, reference
-doc §5).
+Every parameter is a continuous-time quantity in SI units; discretisation happens here, exactly.
 
-Speed: the rear-wheel pulse circuit measures wheel rotation, so it reads v·R₀/ρ(φ): high while
-leaned, because the rolling radius ρ(φ) = r₁ + r₂ cos φ (eq. E.1) shrinks with lean.
+IMU (per triad, in the IMU's own axes ``s``)
+---------------------------------------------
+::
+
+    x_s   = C_sb · x_b                                    mounting (nominal · small misalignment)
+    y     = (I + diag(k + k_T·ΔT) + M) · x_s               scale factor, its temperature slope,
+                                                           cross-axis / non-orthogonality M
+          + b₀ + b_T·ΔT                                    turn-on bias, temperature drift
+          + b_GM(t)                                        bias instability (1st-order Gauss–Markov)
+          + b_RW(t)                                        rate random walk (gyro) / accel. RW
+          + w(t)                                           white noise: ARW (gyro) / VRW (accel)
+          + G_g · f_s                                      g-sensitivity (gyros only)
+    y_out = LSB · clip(round(clip(y, ±FS) / LSB), −2¹⁵, 2¹⁵ − 1)   saturate, 16-bit quantise
+
+with ΔT = T(t) − T_ref. Discretisation at Δt = 1/f_s:
+
+* white noise, density N [unit/√Hz]: σ_k = N·√f_s (an averaging sampler / ideal anti-alias
+  filter; the Allan deviation at τ = 1 s then reads N);
+* random walk, density K [unit/s/√Hz = unit/√s]: b_k = b_{k−1} + K·√Δt·w_k, b₀ = 0 (an exact
+  sampling of a Wiener process; Allan deviation K·√(τ/3));
+* Gauss–Markov, steady-state σ and correlation time τ_c: b_k = e^{−Δt/τ_c} b_{k−1} +
+  σ√(1 − e^{−2Δt/τ_c}) w_k, started in steady state, so var b_k = σ² at *any* sample rate
+  (not the Euler form criticised in reference doc §5).
+
+**Bias instability vs IEEE Std 952.** A first-order Gauss–Markov bias has no flat Allan floor; its
+Allan deviation peaks at ≈ 0.6183·σ at τ ≈ 1.89·τ_c (the zero-slope point). Read as an IEEE
+flicker floor (σ_A = 0.664·B) that is B ≈ 0.931·σ (:func:`gm_equivalent_bias_instability`).
+
+Axes and mounting. Truth is body FRD. ``Imu300ccModel.nominal_r_body_imu`` maps IMU-axis vectors
+into FRD (identity: IMU x forward, y right, z down). The actual mounting is
+R_b_s = Exp([δ]×)·R_nominal, δ the small misalignment rotation vector (drawn per unit with
+σ = ``misalignment_sigma_rad`` per axis, or fixed), and the IMU measures C_sb = R_b_sᵀ.
+
+Temperature. :class:`TemperatureProfile` is a warm-up exponential
+T(t) = T_amb + ΔT_rise·(1 − e^{−(t − t₀ + t_on)/τ_w}); it drives both the bias (b_T, unit/°C) and
+scale (k_T, 1/°C) coefficients, relative to the calibration temperature ``reference_temp_c``.
+
+Defaults (``GYRO_IMU300CC``, ``ACCEL_IMU300CC``, ``IMU300CC``): ranges, saturation and LSB come from
+the Crossbow protocol documents (reference doc crossbow §3: int16 over 1.5× the rated ±100 °/s
+and ±2 g, LSB = 1.5·range/2¹⁵). **No IMU300CC datasheet noise/bias figure was found** (crossbow
+§5): every error magnitude is a documented *prior*, see the table in each constant's comment and
+the report that introduced this module.
+
+Speed
+-----
+:func:`wheel_speed_circuit` models Coaplen's wheel-speed circuit (thesis §5.3, Fig. 16; circuit
+details are in report [8], which we do not have, so the circuit is a modelling assumption): N
+pulses per rear-wheel revolution, timestamped by a counter of finite resolution; each output
+sample (fixed rate) is R₀·Φ·(number of pulse periods)/(their duration) over the pulses in a short
+window (at least the last period). The wheel turns at v/ρ(φ) with ρ = r₁ + r₂ cos φ (eq. E.1),
+so with a fixed calibrated radius R₀ (upright) the signal reads v·R₀/ρ(φ): high while leaned.
+No pulse for ``timeout_s`` → the circuit reports 0; but at a stop the circuit *sometimes*
+(probability ``residual_probability`` per stop; Fig. 16 caption) holds the last speed and lets
+it decay, v(t) = v_hold·exp(−(t − t_last − timeout)/τ_decay), until it falls below
+``residual_floor_mps`` (then 0) or the wheel moves again.
+
+:func:`wheel_tick_times` gives the exact times at which the wheel angle θ_w(t) = ∫ v/ρ dt crosses
+successive multiples of Φ (the thesis's t_i, Appendix E).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy import signal
+from scipy.interpolate import PchipInterpolator
 
 from pipeline.frames import G
+
+__all__ = [
+    "ACCEL_IMU300CC",
+    "GYRO_IMU300CC",
+    "IMU300CC",
+    "SPEED_CIRCUIT_DEFAULT",
+    "Imu300ccModel",
+    "ImuErrorModel",
+    "ImuErrors",
+    "SpeedCircuitModel",
+    "SpeedSensorModel",
+    "TemperatureProfile",
+    "TriadErrors",
+    "apply_triad",
+    "corrupt_triad",
+    "draw_imu_errors",
+    "draw_triad_errors",
+    "gauss_markov",
+    "gm_equivalent_bias_instability",
+    "random_walk",
+    "rotvec_to_matrix",
+    "simulate_imu",
+    "wheel_angle",
+    "wheel_speed",
+    "wheel_speed_circuit",
+    "wheel_tick_times",
+]
+
+_INT16_MIN, _INT16_MAX = -32768, 32767
+_DPS = np.pi / 180.0  # rad/s per °/s
+
+
+# --------------------------------------------------------------------------------------------
+# IMU models
+# --------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class ImuErrorModel:
-    """Error parameters of one sensor triad, in SI units (rad/s or m/s²)."""
+    """Error parameters of one sensor triad (gyro: rad/s; accelerometer: m/s²), continuous time.
 
-    turn_on_bias_sigma: float
-    bias_instability_sigma: float
-    bias_instability_tau_s: float
-    noise_density: float  # white noise [unit/√Hz]: ARW in rad/s/√Hz, VRW in m/s²/√Hz
-    full_scale: float  # saturation
-    lsb: float  # quantisation step
+    The first six fields are the original simple model; all later fields default to "off".
+    Sigmas are 1σ of a per-unit (per-run) random draw, see :func:`draw_triad_errors`.
+    """
+
+    turn_on_bias_sigma: float  # [unit]
+    bias_instability_sigma: float  # Gauss–Markov steady-state σ [unit]
+    bias_instability_tau_s: float  # Gauss–Markov correlation time [s]; inf → random constant
+    noise_density: float  # white noise [unit/√Hz]: ARW rad/s/√Hz = rad/√s; VRW m/s²/√Hz
+    full_scale: float  # saturation ± [unit]
+    lsb: float  # quantisation step [unit per count]
+    random_walk: float = 0.0  # RRW / accel. random walk [unit/s/√Hz] = [unit/√s]
+    scale_factor_sigma: float = 0.0  # per-axis scale-factor error [-]
+    cross_axis_sigma: float = 0.0  # each off-diagonal sensitivity (non-orthogonality) [-]
+    temp_bias_sigma: float = 0.0  # bias temperature coefficient [unit/°C]
+    temp_scale_sigma: float = 0.0  # scale-factor temperature coefficient [1/°C]
+    g_sensitivity_sigma: float = 0.0  # gyro only: each element of G_g [rad/s per m/s²]
+    reference_temp_c: float = 25.0  # calibration temperature (ΔT = 0 here)
+    quantise: bool = True  # round to the LSB (counts are always produced)
+    saturate: bool = True
+
+    @property
+    def rated_range(self) -> float:
+        """The rated range (the int16 spans 1.5× this, crossbow doc §3)."""
+        return self.full_scale / 1.5
+
+    def noiseless(self) -> ImuErrorModel:
+        """Same ranges and LSB, every random error term zero."""
+        return replace(
+            self,
+            turn_on_bias_sigma=0.0,
+            bias_instability_sigma=0.0,
+            noise_density=0.0,
+            random_walk=0.0,
+            scale_factor_sigma=0.0,
+            cross_axis_sigma=0.0,
+            temp_bias_sigma=0.0,
+            temp_scale_sigma=0.0,
+            g_sensitivity_sigma=0.0,
+        )
 
 
-#: Crossbow IMU300CC-100 class gyro (±100 °/s rated, int16 over 1.5× range). Noise figures are
-#: priors, not datasheet values (none was found; see reference doc crossbow §5).
+#: Crossbow IMU300CC-100 gyro triad. Range/LSB: crossbow doc §3 (±100 °/s rated, int16 over
+#: ±150 °/s, LSB 150/2¹⁵ °/s). Everything else is a PRIOR (no IMU300CC datasheet found):
+#: turn-on bias 0.5 °/s (uncompensated MEMS rate sensor class; the thesis removes it with the
+#: initial-rest mean, Fig. 15); bias instability GM σ 0.005 °/s = 18 °/h with τ_c 300 s (τ_c from
+#: Gebre-Egziabher's "CON, e.g. DMU-6X" grade, crossbow §5, whose σ = 180 °/h we treat as an
+#: upper bound); ARW 1.5 °/√h; RRW 1e-4 °/s/√s (≈ 22 °/h/√h, keeps the BI hump visible up to
+#: ~10³ s); scale factor 0.2 % (factory-calibrated unit; with the thesis's Fig. 15 runs
+#: staying on a 7.3 m road for minutes after bias removal alone, a z-gyro scale error of
+#: ≳ 0.5 % is implausible, and it takes the simulated Basic Algorithm off the road);
+#: cross-axis 1 mrad; 0.002 °/s/°C bias and 100 ppm/°C scale
+#: temperature coefficients; g-sensitivity 0.2/3 °/s/g per element (martinling/imusim ADXRS300,
+#: 0.2 °/s/g at 3σ; reference doc §5).
 GYRO_IMU300CC = ImuErrorModel(
-    turn_on_bias_sigma=np.deg2rad(0.5),
-    bias_instability_sigma=np.deg2rad(0.005),  # 18 °/h in-run
+    turn_on_bias_sigma=0.5 * _DPS,
+    bias_instability_sigma=0.005 * _DPS,
     bias_instability_tau_s=300.0,
-    noise_density=np.deg2rad(1.5 / 60.0),  # ARW 1.5 °/√h
-    full_scale=np.deg2rad(150.0),
-    lsb=np.deg2rad(150.0 / 32768),
+    noise_density=1.5 / 60.0 * _DPS,
+    full_scale=150.0 * _DPS,
+    lsb=150.0 / 32768 * _DPS,
+    random_walk=1e-4 * _DPS,
+    scale_factor_sigma=0.002,
+    cross_axis_sigma=0.001,
+    temp_bias_sigma=0.002 * _DPS,
+    temp_scale_sigma=1e-4,
+    g_sensitivity_sigma=0.2 / 3.0 * _DPS / G,
 )
+
+#: Crossbow IMU300CC-100 accelerometer triad. Range/LSB: crossbow doc §3 (±2 g rated, int16 over
+#: ±3 g, LSB 3/2¹⁵ g). PRIORS: turn-on bias 10 mg; bias instability GM σ 1.2 mg, τ_c 100 s
+#: (Gebre-Egziabher "CON" grade, crossbow §5); VRW 0.5 mg/√Hz (≈ 0.29 m/s/√h); acceleration random
+#: walk 1e-5 m/s²/√s; scale factor 0.3 %; cross-axis 1 mrad; 0.1 mg/°C and 100 ppm/°C.
 ACCEL_IMU300CC = ImuErrorModel(
     turn_on_bias_sigma=0.01 * G,
     bias_instability_sigma=0.0012 * G,
@@ -51,38 +192,372 @@ ACCEL_IMU300CC = ImuErrorModel(
     noise_density=0.0005 * G,
     full_scale=3.0 * G,
     lsb=3.0 * G / 32768,
+    random_walk=1e-5,
+    scale_factor_sigma=0.003,
+    cross_axis_sigma=0.001,
+    temp_bias_sigma=1e-4 * G,
+    temp_scale_sigma=1e-4,
 )
+
+
+@dataclass(frozen=True)
+class TemperatureProfile:
+    """Internal IMU temperature: warm-up exponential from power-on (PRIOR values)."""
+
+    ambient_c: float = 20.0
+    warmup_rise_c: float = 15.0  # self-heating rise at equilibrium
+    warmup_tau_s: float = 600.0
+    powered_for_s: float = 0.0  # time since power-on at the first sample
+
+    def __call__(self, t_s: ArrayLike) -> NDArray:
+        t = np.asarray(t_s, dtype=np.float64)
+        el = t - (t[0] if t.size else 0.0) + self.powered_for_s
+        return self.ambient_c + self.warmup_rise_c * (1.0 - np.exp(-el / self.warmup_tau_s))
+
+
+@dataclass(frozen=True)
+class Imu300ccModel:
+    """Both triads of an IMU300CC-100 plus its mounting on the frame.
+
+    ``misalignment_rotvec_rad`` (if given) fixes the mounting error δ; otherwise δ is drawn with
+    ``misalignment_sigma_rad`` per axis (PRIOR 0.5°: a bracket on a motorcycle frame).
+    """
+
+    gyro: ImuErrorModel = GYRO_IMU300CC
+    accel: ImuErrorModel = ACCEL_IMU300CC
+    misalignment_sigma_rad: float = float(np.deg2rad(0.5))
+    misalignment_rotvec_rad: tuple[float, float, float] | None = None
+    nominal_r_body_imu: tuple[tuple[float, ...], ...] = ((1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0))
+    temperature: TemperatureProfile = field(default_factory=TemperatureProfile)
+
+    def noiseless(self) -> Imu300ccModel:
+        """Ideal unit (ranges/LSB kept), perfectly aligned, at the calibration temperature."""
+        return replace(
+            self,
+            gyro=self.gyro.noiseless(),
+            accel=self.accel.noiseless(),
+            misalignment_sigma_rad=0.0,
+            misalignment_rotvec_rad=None,
+        )
+
+
+#: The default unit.
+IMU300CC = Imu300ccModel()
+
+
+@dataclass(frozen=True)
+class TriadErrors:
+    """One unit's realisation of the per-unit (constant) errors of a triad."""
+
+    bias: NDArray  # (3,) turn-on bias b₀
+    scale: NDArray  # (3,) k
+    cross: NDArray  # (3, 3) M, zero diagonal
+    temp_bias: NDArray  # (3,) b_T [unit/°C]
+    temp_scale: NDArray  # (3,) k_T [1/°C]
+    g_sens: NDArray  # (3, 3) G_g (zeros for accelerometers)
+
+    @staticmethod
+    def zero() -> TriadErrors:
+        z = np.zeros(3)
+        return TriadErrors(z, z, np.zeros((3, 3)), z, z, np.zeros((3, 3)))
+
+    def sensitivity(self, delta_t_c: NDArray | float = 0.0) -> NDArray:
+        """(n, 3, 3) or (3, 3) matrix I + diag(k + k_T ΔT) + M."""
+        dt = np.asarray(delta_t_c, dtype=np.float64)
+        d = 1.0 + self.scale + self.temp_scale * dt[..., None]
+        m = np.broadcast_to(self.cross, (*dt.shape, 3, 3)).copy()
+        idx = np.arange(3)
+        m[..., idx, idx] = d
+        return m
+
+
+@dataclass(frozen=True)
+class ImuErrors:
+    """One unit: both triads and the mounting rotation R_b_s (IMU axes → body FRD)."""
+
+    gyro: TriadErrors
+    accel: TriadErrors
+    r_body_imu: NDArray  # (3, 3)
+
+
+def rotvec_to_matrix(rv: ArrayLike) -> NDArray:
+    """Rodrigues: rotation matrix Exp([rv]×)."""
+    r = np.asarray(rv, dtype=np.float64)
+    th = float(np.linalg.norm(r))
+    k = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+    if th < 1e-12:
+        return np.eye(3) + k
+    k = k / th
+    return np.eye(3) + np.sin(th) * k + (1 - np.cos(th)) * (k @ k)
+
+
+def draw_triad_errors(rng: np.random.Generator, model: ImuErrorModel) -> TriadErrors:
+    """Draw one unit's constant errors (fixed draw order, so reproducible from a seed)."""
+    bias = rng.standard_normal(3) * model.turn_on_bias_sigma
+    scale = rng.standard_normal(3) * model.scale_factor_sigma
+    cross = rng.standard_normal((3, 3)) * model.cross_axis_sigma
+    np.fill_diagonal(cross, 0.0)
+    tb = rng.standard_normal(3) * model.temp_bias_sigma
+    ts = rng.standard_normal(3) * model.temp_scale_sigma
+    gs = rng.standard_normal((3, 3)) * model.g_sensitivity_sigma
+    return TriadErrors(bias, scale, cross, tb, ts, gs)
+
+
+def draw_imu_errors(rng: np.random.Generator, model: Imu300ccModel) -> ImuErrors:
+    """Draw one unit: gyro errors, accelerometer errors (no g-sensitivity), mounting."""
+    g = draw_triad_errors(rng, model.gyro)
+    a = draw_triad_errors(rng, replace(model.accel, g_sensitivity_sigma=0.0))
+    rv = rng.standard_normal(3) * model.misalignment_sigma_rad
+    if model.misalignment_rotvec_rad is not None:
+        rv = np.asarray(model.misalignment_rotvec_rad, dtype=np.float64)
+    r = rotvec_to_matrix(rv) @ np.asarray(model.nominal_r_body_imu, dtype=np.float64)
+    return ImuErrors(g, a, r)
 
 
 def gauss_markov(
     rng: np.random.Generator, n: int, dt: float, sigma: float, tau: float, shape: tuple = ()
 ) -> NDArray:
-    """First-order Gauss–Markov sequence, exactly discretised, started in steady state."""
-    phi = np.exp(-dt / tau)
-    q = sigma * np.sqrt(1.0 - phi**2)
+    """First-order Gauss–Markov sequence, exactly discretised, started in steady state.
+
+    x_k = φ x_{k−1} + σ√(1 − φ²) w_k, φ = e^{−Δt/τ}; var x_k = σ² for every k and Δt.
+    ``tau = inf`` gives a random constant.
+    """
+    phi = float(np.exp(-dt / tau)) if np.isfinite(tau) else 1.0
+    q = sigma * np.sqrt(max(1.0 - phi**2, 0.0))
     w = rng.standard_normal((n, *shape)) * q
-    w[0] = rng.standard_normal(shape) * sigma
+    if n:
+        w[0] = rng.standard_normal(shape) * sigma
     return signal.lfilter([1.0], [1.0, -phi], w, axis=0)
 
 
-def corrupt_triad(
-    rng: np.random.Generator, truth: NDArray, fs_hz: float, model: ImuErrorModel
+def random_walk(
+    rng: np.random.Generator, n: int, dt: float, density: float, shape: tuple = ()
 ) -> NDArray:
-    """Apply ``model`` to an (n, 3) truth signal sampled at ``fs_hz``."""
-    n = truth.shape[0]
+    """Sampled Wiener process b(kΔt), b(0) = 0, with increments of σ = density·√Δt."""
+    w = rng.standard_normal((n, *shape)) * (density * np.sqrt(dt))
+    if n:
+        w[0] = 0.0
+    return np.cumsum(w, axis=0)
+
+
+def gm_equivalent_bias_instability(sigma: float) -> float:
+    """IEEE-952 bias instability B read off the zero-slope point of a GM bias's Allan curve.
+
+    The GM Allan deviation peaks at 0.6183·σ (τ ≈ 1.89 τ_c); B = peak / 0.664.
+    """
+    return 0.6183 * sigma / 0.664
+
+
+def apply_triad(
+    rng: np.random.Generator,
+    truth: NDArray,
+    fs_hz: float,
+    model: ImuErrorModel,
+    errors: TriadErrors,
+    *,
+    delta_t_c: NDArray | float = 0.0,
+    specific_force: NDArray | None = None,
+) -> tuple[NDArray, NDArray, NDArray]:
+    """Apply ``model`` with constant errors ``errors`` to an (n, 3) truth in the triad's axes.
+
+    Returns ``(y_out, y_analog, counts)``: the output (quantised unless ``model.quantise`` is
+    False), the saturated pre-quantisation value, and the int16 counts round(y/LSB).
+    Random draws, in order: Gauss–Markov (n, 3), random walk (n, 3), white noise (n, 3).
+    """
+    x = np.asarray(truth, dtype=np.float64)
+    n = x.shape[0]
     dt = 1.0 / fs_hz
-    bias = rng.standard_normal(3) * model.turn_on_bias_sigma
-    drift = gauss_markov(
-        rng, n, dt, model.bias_instability_sigma, model.bias_instability_tau_s, (3,)
+    dtc = np.broadcast_to(np.asarray(delta_t_c, dtype=np.float64), (n,))
+    if n == 0 or bool(np.all(dtc == dtc[0])):
+        y = x @ errors.sensitivity(float(dtc[0]) if n else 0.0).T
+    else:
+        y = np.einsum("nij,nj->ni", errors.sensitivity(dtc), x)
+    y = y + errors.bias + errors.temp_bias * dtc[:, None]
+    gm = gauss_markov(rng, n, dt, model.bias_instability_sigma, model.bias_instability_tau_s, (3,))
+    rw = random_walk(rng, n, dt, model.random_walk, (3,))
+    white = rng.standard_normal((n, 3)) * (model.noise_density * np.sqrt(fs_hz))
+    y = y + gm + rw + white
+    if specific_force is not None:
+        y = y + np.asarray(specific_force, dtype=np.float64) @ errors.g_sens.T
+    if model.saturate:
+        y = np.clip(y, -model.full_scale, model.full_scale)
+    counts = np.clip(np.rint(y / model.lsb), _INT16_MIN, _INT16_MAX).astype(np.int16)
+    out = counts * model.lsb if model.quantise else y
+    return out, y, counts
+
+
+def corrupt_triad(
+    rng: np.random.Generator,
+    truth: NDArray,
+    fs_hz: float,
+    model: ImuErrorModel,
+    *,
+    specific_force: NDArray | None = None,
+) -> NDArray:
+    """Apply ``model`` to an (n, 3) truth sampled at ``fs_hz`` (simple per-triad helper).
+
+    Draws a unit (:func:`draw_triad_errors`) and applies every per-triad term at the calibration
+    temperature; no mounting misalignment, and g-sensitivity only if ``specific_force`` is given.
+    """
+    errors = draw_triad_errors(rng, model)
+    return apply_triad(rng, truth, fs_hz, model, errors, specific_force=specific_force)[0]
+
+
+def _uniform_rate(t_s: NDArray) -> float:
+    t = np.asarray(t_s, dtype=np.float64)
+    if t.size < 2:
+        raise ValueError("need at least two sample times")
+    d = np.diff(t)
+    dt = float(np.median(d))
+    if dt <= 0 or np.max(np.abs(d - dt)) > 1e-6 * dt + 1e-9:
+        raise ValueError("simulate_imu needs uniformly spaced sample times")
+    return 1.0 / dt
+
+
+def simulate_imu(
+    rng: np.random.Generator,
+    t_s: ArrayLike,
+    gyro_true_frd: ArrayLike,
+    f_true_frd: ArrayLike,
+    model: Imu300ccModel = IMU300CC,
+    temperature_c: ArrayLike | None = None,
+    *,
+    errors: ImuErrors | None = None,
+) -> tuple[NDArray, NDArray, NDArray, dict[str, NDArray]]:
+    """Simulate the IMU at uniformly spaced times ``t_s`` from body-FRD truth.
+
+    Returns ``(gyro_meas, accel_meas, temperature_c, counts)`` in the IMU's own axes (rad/s,
+    m/s², °C). ``counts`` holds the raw words for a serial capture — ``"gyro"``, ``"accel"``
+    (int16 (n, 3)), ``"temperature"`` (uint16 (n,), inverse of the 44.44 °C/V formula) — and,
+    for checking, ``"gyro_analog"`` / ``"accel_analog"`` (saturated, pre-quantisation values)
+    and ``"gyro_true_imu"`` / ``"f_true_imu"`` (noise-free truth in IMU axes).
+    ``errors`` fixes the unit (default: drawn from ``rng`` first, :func:`draw_imu_errors`).
+    Draw order: unit, accelerometer noise, gyro noise.
+    """
+    from pipeline.io.crossbow import quantise_temperature  # local: io imports nothing from sim
+
+    t = np.asarray(t_s, dtype=np.float64)
+    fs = _uniform_rate(t)
+    if errors is None:
+        errors = draw_imu_errors(rng, model)
+    c_sb = errors.r_body_imu.T
+    w_s = np.asarray(gyro_true_frd, dtype=np.float64) @ c_sb.T
+    f_s = np.asarray(f_true_frd, dtype=np.float64) @ c_sb.T
+    temp = model.temperature(t) if temperature_c is None else np.asarray(temperature_c, float)
+    temp = np.broadcast_to(temp, t.shape).astype(np.float64)
+    acc, acc_an, acc_c = apply_triad(
+        rng, f_s, fs, model.accel, errors.accel, delta_t_c=temp - model.accel.reference_temp_c
     )
-    white = rng.standard_normal((n, 3)) * model.noise_density * np.sqrt(fs_hz)
-    y = np.clip(truth + bias + drift + white, -model.full_scale, model.full_scale)
-    return np.round(y / model.lsb) * model.lsb
+    gyr, gyr_an, gyr_c = apply_triad(
+        rng,
+        w_s,
+        fs,
+        model.gyro,
+        errors.gyro,
+        delta_t_c=temp - model.gyro.reference_temp_c,
+        specific_force=f_s,
+    )
+    counts = {
+        "gyro": gyr_c,
+        "accel": acc_c,
+        "temperature": quantise_temperature(temp),
+        "gyro_analog": gyr_an,
+        "accel_analog": acc_an,
+        "gyro_true_imu": w_s,
+        "f_true_imu": f_s,
+    }
+    return gyr, acc, temp, counts
+
+
+# --------------------------------------------------------------------------------------------
+# Wheel angle and ticks
+# --------------------------------------------------------------------------------------------
+
+
+def _wheel_rate(t_s: NDArray, speed: NDArray, rolling_radius: NDArray) -> PchipInterpolator:
+    t = np.asarray(t_s, dtype=np.float64)
+    om = np.maximum(np.asarray(speed, dtype=np.float64), 0.0) / np.broadcast_to(
+        np.asarray(rolling_radius, dtype=np.float64), t.shape
+    )
+    # PCHIP is shape-preserving: ω ≥ 0 at the samples → ω(t) ≥ 0, so θ_w(t) is monotone.
+    return PchipInterpolator(t, om, extrapolate=False)
+
+
+def wheel_angle(t_s: ArrayLike, speed: ArrayLike, rolling_radius: ArrayLike) -> PchipInterpolator:
+    """θ_w(t) = ∫ v/ρ dt (rad, θ_w(t₀) = 0) as a piecewise quartic (exact integral of PCHIP ω)."""
+    return _wheel_rate(
+        np.asarray(t_s), np.asarray(speed), np.asarray(rolling_radius)
+    ).antiderivative()
+
+
+def wheel_tick_times(
+    t_s: ArrayLike,
+    speed: ArrayLike,
+    rolling_radius: ArrayLike,
+    increment_rad: float,
+    *,
+    theta0_rad: float = 0.0,
+    rng: np.random.Generator | None = None,
+    jitter_s: float = 0.0,
+    resolution_s: float = 0.0,
+) -> NDArray:
+    """Times t_i at which the rear wheel has turned by θ₀ + i·Φ, i = 1, 2, … (Appendix E).
+
+    ω_w = v/ρ (ρ = r₁ + r₂ cos φ, eq. E.1, the ``rolling_radius`` samples) is interpolated by
+    PCHIP and integrated exactly; each crossing is solved by safeguarded Newton iteration to
+    |Δt| < 1e-12 s. Against the continuous truth the error is that of the PCHIP interpolant of
+    ω (O(h³) locally): with 1 kHz samples of a smooth ride it is ≪ 1 µs (tested).
+    ``theta0_rad`` ∈ [0, Φ) is the wheel angle past the last tick at t₀. Optional timing
+    jitter (Gaussian σ ``jitter_s``, needs ``rng``) and counter resolution (floor to
+    ``resolution_s``) are applied afterwards, then the times are sorted.
+    """
+    t = np.asarray(t_s, dtype=np.float64)
+    om = _wheel_rate(t, np.asarray(speed), np.asarray(rolling_radius))
+    th = om.antiderivative()
+    knots = th(t)
+    knots[0] = 0.0
+    total = float(knots[-1])
+    n_ticks = int(np.floor((total + theta0_rad) / increment_rad + 1e-12))
+    target = np.arange(1, n_ticks + 1) * increment_rad - theta0_rad
+    target = target[target > 0]
+    if target.size == 0:
+        return np.zeros(0)
+    k = np.clip(np.searchsorted(knots, target, side="left") - 1, 0, t.size - 2)
+    lo, hi = t[k].copy(), t[k + 1].copy()
+    # Start from linear interpolation of θ within the interval.
+    dth = knots[k + 1] - knots[k]
+    frac = np.where(dth > 0, (target - knots[k]) / np.where(dth > 0, dth, 1.0), 1.0)
+    x = lo + frac * (hi - lo)
+    for _ in range(60):
+        f = th(x) - target
+        lo = np.where(f < 0, x, lo)
+        hi = np.where(f >= 0, x, hi)
+        d = om(x)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xn = x - f / d
+        bad = ~np.isfinite(xn) | (xn <= lo) | (xn >= hi)
+        xn = np.where(bad, 0.5 * (lo + hi), xn)
+        step = np.abs(xn - x)
+        x = xn
+        if step.max() < 1e-12:
+            break
+    if jitter_s > 0:
+        if rng is None:
+            raise ValueError("jitter_s needs rng")
+        x = x + rng.standard_normal(x.size) * jitter_s
+    if resolution_s > 0:
+        x = np.floor(x / resolution_s) * resolution_s
+    return np.sort(x)
+
+
+# --------------------------------------------------------------------------------------------
+# Speed
+# --------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class SpeedSensorModel:
-    """The wheel-speed circuit: scale error, lag, noise and resolution of the speed signal."""
+    """The simple speed model (kept for :func:`wheel_speed`): scale error, lag, noise, step."""
 
     rate_hz: float = 50.0
     scale_error_sigma: float = 0.003
@@ -99,9 +574,9 @@ def wheel_speed(
     fs_hz: float,
     model: SpeedSensorModel,
 ) -> NDArray:
-    """Measured speed at the truth rate: v·R₀/ρ(φ)·(1 + k), lagged, noisy and quantised.
+    """Simple measured speed at the truth rate: v·R₀/ρ(φ)·(1 + k), lagged, noisy and quantised.
 
-    Zero whenever the wheel is at rest: the pulse circuit sees no pulses.
+    Zero whenever the wheel is at rest. See :func:`wheel_speed_circuit` for the pulse circuit.
     """
     scale = 1.0 + rng.standard_normal() * model.scale_error_sigma
     v = speed * nominal_radius / rolling_radius * scale
@@ -111,3 +586,99 @@ def wheel_speed(
     v = np.round(v / model.resolution_mps) * model.resolution_mps
     v[speed <= 0.0] = 0.0
     return np.maximum(v, 0.0)
+
+
+@dataclass(frozen=True)
+class SpeedCircuitModel:
+    """Coaplen's rear-wheel speed circuit (all PRIORS; report [8] was not available).
+
+    ``calibrated_radius_m`` None → the upright radius max ρ (= r₁ + r₂). ``pulses_per_rev``
+    48 is a typical ABS tone-ring count (BMW K1200 value unverified).
+    """
+
+    pulses_per_rev: int = 48
+    calibrated_radius_m: float | None = None
+    calibration_error_sigma: float = 0.0  # relative error of R₀ drawn per run [-]
+    rate_hz: float = 50.0  # output sample rate
+    window_s: float = 0.05  # pulse periods averaged over this window (at least one period)
+    timer_resolution_s: float = 1e-6  # pulse time-stamping counter resolution
+    jitter_s: float = 0.0  # pulse timing jitter σ (sensor/edge noise)
+    timeout_s: float = 0.3  # no pulse for this long → "stopped"
+    residual_probability: float = 0.5  # chance that a stop shows the residual ("sometimes")
+    residual_tau_s: float = 1.5  # decay time constant of the residual
+    residual_floor_mps: float = 0.02  # residual below this reads 0
+    resolution_mps: float = 0.0  # output quantisation (0: none)
+
+    @property
+    def increment_rad(self) -> float:
+        return 2.0 * np.pi / self.pulses_per_rev
+
+
+SPEED_CIRCUIT_DEFAULT = SpeedCircuitModel()
+
+
+def wheel_speed_circuit(
+    rng: np.random.Generator,
+    t_s: ArrayLike,
+    speed: ArrayLike,
+    rolling_radius: ArrayLike,
+    model: SpeedCircuitModel = SPEED_CIRCUIT_DEFAULT,
+    *,
+    t0_theta_rad: float | None = None,
+) -> tuple[NDArray, NDArray]:
+    """Speed signal of the pulse circuit: ``(t_out_s, v_out)`` at ``model.rate_hz``.
+
+    1. Pulse times: :func:`wheel_tick_times` with Φ = 2π/N (initial wheel phase uniform in
+       [0, Φ) unless ``t0_theta_rad``), jitter, then floored to ``timer_resolution_s``.
+    2. At each output time t: pulses p_i..p_j with p_j the last pulse ≤ t and p_i the first
+       ≥ t − window (i ≤ j − 1): v = R₀Φ·(j − i)/(p_j − p_i) (eq. E.2 averaged, R₀ fixed).
+    3. t − p_j > timeout: 0, or, for a stop drawn to show the residual,
+       v_hold·exp(−(t − p_j − timeout)/τ) until it drops below the floor.
+    Random draws in order: calibration error, initial phase, jitter, one uniform per stop.
+    """
+    t = np.asarray(t_s, dtype=np.float64)
+    rho = np.broadcast_to(np.asarray(rolling_radius, dtype=np.float64), t.shape)
+    r0 = float(np.max(rho)) if model.calibrated_radius_m is None else model.calibrated_radius_m
+    r0 *= 1.0 + rng.standard_normal() * model.calibration_error_sigma
+    phi_inc = model.increment_rad
+    th0 = rng.uniform(0.0, phi_inc) if t0_theta_rad is None else float(t0_theta_rad)
+    p = wheel_tick_times(t, speed, rho, phi_inc, theta0_rad=th0)
+    if model.jitter_s > 0:
+        p = np.sort(p + rng.standard_normal(p.size) * model.jitter_s)
+    if model.timer_resolution_s > 0:
+        p = np.floor(p / model.timer_resolution_s) * model.timer_resolution_s
+    t_out = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * model.rate_hz + 1e-9)) + 1) / (
+        model.rate_hz
+    )
+    v = np.zeros(t_out.size)
+    j = np.searchsorted(p, t_out, side="right") - 1  # last pulse ≤ t
+    i = np.searchsorted(p, t_out - model.window_s, side="left")
+    i = np.minimum(i, j - 1)
+    ok = i >= 0
+    dur = np.where(ok, p[np.maximum(j, 0)] - p[np.maximum(i, 0)], 1.0)
+    ok &= dur > 0
+    v[ok] = r0 * phi_inc * (j[ok] - i[ok]) / dur[ok]
+    since = np.where(j >= 0, t_out - p[np.maximum(j, 0)], np.inf)
+    stale = since > model.timeout_s
+    # Stops: pulse gaps longer than the timeout (and the run's end), in time order.
+    gaps = np.flatnonzero(np.diff(p) > model.timeout_s) if p.size else np.zeros(0, int)
+    stop_pulse = np.concatenate([gaps, [p.size - 1]]) if p.size else np.zeros(0, int)
+    residual = rng.uniform(size=stop_pulse.size) < model.residual_probability
+    # v just before going stale is the held value (the last fresh output).
+    v_fresh = np.where(stale, np.nan, v)
+    v_out = np.where(stale, 0.0, v)
+    for sp, res in zip(stop_pulse.tolist(), residual.tolist(), strict=True):
+        if not res:
+            continue
+        sel = stale & (j == sp)
+        if not sel.any():
+            continue
+        prior = np.flatnonzero((j == sp) & ~stale)
+        if prior.size == 0:
+            continue
+        v_hold = v_fresh[prior[-1]]
+        dec = v_hold * np.exp(-(since[sel] - model.timeout_s) / model.residual_tau_s)
+        v_out[sel] = np.where(dec >= model.residual_floor_mps, dec, 0.0)
+    if model.resolution_mps > 0:
+        v_out = np.round(v_out / model.resolution_mps) * model.resolution_mps
+    return t_out, v_out

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.frames import enu_to_ned_position, quat_enu_flu_to_euler_ned, sensor_to_body_frd
-from pipeline.io.mcap_ros2 import McapIngestError, TopicData, read_topic
+from pipeline.io.mcap_ros2 import McapIngestError, TopicData, inspect, read_topic
 from pipeline.io.tables import sha256_file, write_table
 
 #: Where the forward speed sits in each supported speed message type.
@@ -102,7 +102,8 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
     opts = {"validate_crcs": params["validate_crcs"], "time_source": params["time_source"]}
     rot = params["imu_mounting_rotation"]
 
-    imu = read_topic(src, topics["imu"], **opts)
+    # Decode only the columns the canonical tables need: memory then follows the output.
+    imu = read_topic(src, topics["imu"], fields=["angular_velocity", "linear_acceleration"], **opts)
     if imu.schema_name != "sensor_msgs/msg/Imu":
         raise McapIngestError(
             f"{src}: topic {topics['imu']!r} is {imu.schema_name}, expected sensor_msgs/msg/Imu"
@@ -120,17 +121,19 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         _provenance(src, sha, imu, {"mounting_rotation_flu_from_sensor": rot}),
     )
 
-    speed_opts = dict(opts)
-    spd = read_topic(src, topics["speed"], **speed_opts)
-    if spd.schema_name not in _SPEED_FIELDS:
+    schemas = {r["topic"]: r["schema"] for r in inspect(src)}
+    speed_schema = schemas.get(topics["speed"])
+    if speed_schema is None:
+        raise McapIngestError(f"{src}: speed topic {topics['speed']!r} not present; topics: {sorted(schemas)}")
+    if speed_schema not in _SPEED_FIELDS:
         raise McapIngestError(
-            f"{src}: topic {topics['speed']!r} is {spd.schema_name}; speed must be one of {sorted(_SPEED_FIELDS)}"
+            f"{src}: topic {topics['speed']!r} is {speed_schema}; speed must be one of {sorted(_SPEED_FIELDS)}"
         )
-    if spd.schema_name == "std_msgs/msg/Float64" and opts["time_source"] == "header":
-        spd = read_topic(
-            src, topics["speed"], validate_crcs=opts["validate_crcs"], time_source="log"
-        )
-    key, col = _SPEED_FIELDS[spd.schema_name]
+    key, col = _SPEED_FIELDS[speed_schema]
+    speed_opts = dict(opts)
+    if speed_schema == "std_msgs/msg/Float64":  # no header: only the log time exists
+        speed_opts["time_source"] = "log"
+    spd = read_topic(src, topics["speed"], fields=[key], **speed_opts)
     u = spd.columns[key] if col is None else spd.columns[key][:, col]
     write_table(
         out / "speed.parquet",
@@ -147,7 +150,7 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         "reference": "none configured",
     }
     if topics.get("reference"):
-        ref = read_topic(src, topics["reference"], **opts)
+        ref = read_topic(src, topics["reference"], fields=["position", "orientation"], **opts)
         if ref.schema_name != "nav_msgs/msg/Odometry":
             raise McapIngestError(
                 f"{src}: reference topic {topics['reference']!r} is {ref.schema_name}, expected nav_msgs/msg/Odometry"
@@ -165,6 +168,31 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         }
         ref_prov = _provenance(src, sha, ref)
     write_table(out / "reference.parquet", "reference", ref_cols, ref_prov)
+
+    wt_cols = {
+        "t_ns": np.zeros(0, np.int64),
+        "count": np.zeros(0, np.int64),
+        "increment_rad": np.zeros(0),
+    }
+    wt_prov: dict[str, Any] = {
+        "source_path": src,
+        "source_sha256": sha,
+        "wheel_ticks": "none configured",
+    }
+    wt = None
+    if topics.get("wheel_ticks"):
+        wt = read_topic(src, topics["wheel_ticks"], fields=["count", "increment_rad"], **opts)
+        if wt.schema_name != "motonav_msgs/msg/WheelTicks":
+            raise McapIngestError(
+                f"{src}: wheel-tick topic {topics['wheel_ticks']!r} is {wt.schema_name}, expected motonav_msgs/msg/WheelTicks"
+            )
+        wt_cols = {
+            "t_ns": wt.t_ns,
+            "count": wt.columns["count"].astype(np.int64),
+            "increment_rad": wt.columns["increment_rad"],
+        }
+        wt_prov = _provenance(src, sha, wt)
+    write_table(out / "wheel_ticks.parquet", "wheel_ticks", wt_cols, wt_prov)
 
     def qa_of(d: TopicData) -> dict[str, Any]:
         s = d.stats
@@ -190,6 +218,8 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
     }
     if topics.get("reference"):
         qa["reference"] = qa_of(ref)
+    if wt is not None:
+        qa["wheel_ticks"] = qa_of(wt)
     _write_qa(out / "qa.json", qa)
 
 

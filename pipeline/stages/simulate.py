@@ -1,8 +1,11 @@
 """Stage ``simulate``: write one simulated run as a ROS 2 MCAP (the default campaign's raw data).
 
-Topics: ``sensor_msgs/msg/Imu`` at the IMU rate (REP-103 FLU), speed as
-``geometry_msgs/msg/TwistStamped`` (twist.linear.x) at the speed-sensor rate, and the truth as
-``nav_msgs/msg/Odometry`` (ENU pose with the full attitude, so roll is in the orientation).
+Topics: ``sensor_msgs/msg/Imu`` at the IMU rate (REP-103 FLU; the full IMU300CC error model of
+:mod:`pipeline.sim.sensors`, mounting misalignment and warm-up drift included), speed as
+``geometry_msgs/msg/TwistStamped`` (twist.linear.x) from the pulse-counting wheel-speed circuit,
+rear-wheel ticks as ``motonav_msgs/msg/WheelTicks`` (one message per tick, eq. E.1 radius), and
+the truth as ``nav_msgs/msg/Odometry`` (ENU pose with the full attitude, so roll is in the
+orientation).
 """
 
 from __future__ import annotations
@@ -19,11 +22,11 @@ from pipeline.io import cdr
 from pipeline.io.mcap_ros2 import Channel, write_ros2_mcap
 from pipeline.sim.route import add_wander, block_route
 from pipeline.sim.sensors import (
-    ACCEL_IMU300CC,
-    GYRO_IMU300CC,
-    SpeedSensorModel,
-    corrupt_triad,
-    wheel_speed,
+    IMU300CC,
+    SpeedCircuitModel,
+    simulate_imu,
+    wheel_speed_circuit,
+    wheel_tick_times,
 )
 from pipeline.sim.vehicle import RiderParams, Truth, simulate_truth
 
@@ -76,10 +79,13 @@ def simulate_run(
     rng_speed = np.random.default_rng(np.random.SeedSequence([seed, 2]))
     step = round(TRUTH_RATE_HZ / sim["imu_rate_hz"])
     idx = np.arange(0, truth.t_ns.size, step)
-    imu_rate = TRUTH_RATE_HZ / step
-    gyro_frd = corrupt_triad(rng_imu, truth.gyro[idx], imu_rate, GYRO_IMU300CC)
-    accel_frd = corrupt_triad(rng_imu, truth.specific_force[idx], imu_rate, ACCEL_IMU300CC)
     t_imu = truth.t_ns[idx]
+    t_s = (truth.t_ns - truth.t_ns[0]) * 1e-9
+    # The IMU's own axes are the body FRD axes up to its mounting misalignment (not corrected by
+    # the pipeline, as on a real bike); the message carries them as FLU, a 180° turn about x.
+    gyro_frd, accel_frd, _, _ = simulate_imu(
+        rng_imu, t_s[idx], truth.gyro[idx], truth.specific_force[idx], IMU300CC
+    )
     n = idx.size
     quat_zero = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
     orient_cov = np.zeros((n, 9))
@@ -93,23 +99,28 @@ def simulate_run(
         angular_velocity=gyro_frd @ FLU_TO_FRD.T,
         linear_acceleration=accel_frd @ FLU_TO_FRD.T,
     )
-    speed_model = SpeedSensorModel()
-    v_meas = wheel_speed(
-        rng_speed,
-        truth.speed,
-        truth.rolling_radius,
-        sim["wheel_radius_rear_m"],
-        TRUTH_RATE_HZ,
-        speed_model,
-    )
-    sidx = np.arange(3, truth.t_ns.size, round(TRUTH_RATE_HZ / speed_model.rate_hz))
-    ns = sidx.size
+    circuit = SpeedCircuitModel(calibrated_radius_m=sim["wheel_radius_rear_m"])
+    t_v, v_meas = wheel_speed_circuit(rng_speed, t_s, truth.speed, truth.rolling_radius, circuit)
+    t_speed = truth.t_ns[0] + np.round(t_v * 1e9).astype(np.int64)
+    ns = t_speed.size
     speed_rows = cdr.encode(
         "geometry_msgs/msg/TwistStamped",
         frame_id="base_link",
-        stamp_ns=truth.t_ns[sidx],
-        linear=np.column_stack([v_meas[sidx], np.zeros(ns), np.zeros(ns)]),
+        stamp_ns=t_speed,
+        linear=np.column_stack([v_meas, np.zeros(ns), np.zeros(ns)]),
         angular=np.zeros((ns, 3)),
+    )
+    # Rear-wheel ticks: the same tone ring as the speed circuit, time-stamped to 1 µs.
+    t_tick = wheel_tick_times(
+        t_s, truth.speed, truth.rolling_radius, circuit.increment_rad, resolution_s=1e-6
+    )
+    t_tick_ns = truth.t_ns[0] + np.round(t_tick * 1e9).astype(np.int64)
+    tick_rows = cdr.encode(
+        "motonav_msgs/msg/WheelTicks",
+        frame_id="rear_wheel",
+        stamp_ns=t_tick_ns,
+        count=np.arange(1, t_tick_ns.size + 1, dtype=np.uint32),
+        increment_rad=np.full(t_tick_ns.size, circuit.increment_rad),
     )
     tt = truth.take(idx)
     odom_rows = cdr.encode(
@@ -124,13 +135,17 @@ def simulate_run(
     )
     channels = [
         Channel(topics["imu"], "sensor_msgs/msg/Imu", imu_rows, t_imu + 2_000_000),
-        Channel(
-            topics["speed"],
-            "geometry_msgs/msg/TwistStamped",
-            speed_rows,
-            truth.t_ns[sidx] + 5_000_000,
-        ),
+        Channel(topics["speed"], "geometry_msgs/msg/TwistStamped", speed_rows, t_speed + 5_000_000),
     ]
+    if topics.get("wheel_ticks"):
+        channels.append(
+            Channel(
+                topics["wheel_ticks"],
+                "motonav_msgs/msg/WheelTicks",
+                tick_rows,
+                t_tick_ns + 1_000_000,
+            )
+        )
     if topics.get("reference"):
         channels.append(
             Channel(topics["reference"], "nav_msgs/msg/Odometry", odom_rows, t_imu + 1_000_000)
