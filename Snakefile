@@ -147,7 +147,9 @@ rule score:
 
 rule sweep_run:
     input:
-        signals="results/{run}/signals.parquet",
+        imu="results/{run}/imu.parquet",
+        speed="results/{run}/speed.parquet",
+        wheel_ticks="results/{run}/wheel_ticks.parquet",
         reference="results/{run}/reference.parquet",
     output:
         "results/{run}/sweep_lambda.parquet",
@@ -162,8 +164,8 @@ rule sweep_run:
     benchmark:
         "results/benchmarks/sweep_run/{run}.tsv"
     shell:
-        "motonav sweep --params {params.p:q} --signals {input.signals} --reference {input.reference}"
-        " --out {output} 2> {log}"
+        "motonav sweep --params {params.p:q} --imu {input.imu} --speed {input.speed}"
+        " --wheel-ticks {input.wheel_ticks} --reference {input.reference} --out {output} 2> {log}"
 
 
 rule sweep_campaign:

@@ -219,6 +219,16 @@ properties:
           start: {type: number, exclusiveMinimum: 0, default: 0.8}
           stop: {type: number, exclusiveMinimum: 0, default: 1.6}
           step: {type: number, exclusiveMinimum: 0, default: 0.02}
+      cutoff_hz:
+        description: Low-pass cutoffs to sweep (the run is re-conditioned for each); empty = the condition stage's cutoff.
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        default: []
+      algorithms:
+        description: Algorithms scored beside the lambda grid (every roll model of navigate.roll_models for basic); empty = navigate.algorithms.
+        type: array
+        items: {enum: [basic, noroll, simplified, complete, refined]}
+        default: []
   simulation:
     description: Parameters of the built-in simulator shared by all simulated runs.
     type: object

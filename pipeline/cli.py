@@ -60,9 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--path", action="append", required=True, metavar="ALGO=PATH")
     sp.add_argument("--reference", required=True)
     sp.add_argument("--out", required=True)
-    sp = add("sweep", "Basic Algorithm over the λ grid, scored")
-    sp.add_argument("--signals", required=True)
-    sp.add_argument("--reference", required=True)
+    sp = add("sweep", "the λ grid, roll models, algorithms and cutoffs of one run, scored")
+    for name in ("imu", "speed", "wheel-ticks", "reference"):
+        sp.add_argument(f"--{name}", required=True)
     sp.add_argument("--out", required=True)
     sp = add("report-run", "figure of one run's paths over the survey")
     sp.add_argument("--path", action="append", required=True, metavar="ALGO=PATH")
@@ -184,15 +184,22 @@ def _dispatch(args: argparse.Namespace) -> int:
     elif args.cmd == "sweep":
         from pipeline.stages.sweep import sweep_run
 
+        tables = {
+            "imu": args.imu,
+            "speed": args.speed,
+            "wheel_ticks": args.wheel_ticks,
+            "reference": args.reference,
+        }
         sweep_run(
-            args.signals,
-            args.reference,
+            tables,
             args.out,
             prm["run_id"],
             prm["run"],
             prm["survey"],
             prm["navigate"],
             prm["sweep"],
+            prm["condition"],
+            prm["wheel_radius_m"],
         )
     elif args.cmd == "report-run":
         from pipeline.report.figures import figure_run_paths

@@ -63,7 +63,12 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
             "t0_ns": cfg["simulation"]["epoch_ns"] + run_index(cfg, run_id) * 3_600_000_000_000,
         }
     if stage == "sweep":
-        return {**base, "sweep": cfg["sweep"]}
+        return {
+            **base,
+            "sweep": cfg["sweep"],
+            "condition": cfg["condition"],
+            "wheel_radius_m": cfg["ingest"]["wheel_radius_m"],
+        }
     return base
 
 

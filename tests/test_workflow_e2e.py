@@ -103,8 +103,15 @@ def test_paths_start_at_the_surveyed_pose(tiny_campaign: Path):
 
 def test_sweep_table_is_tidy(tiny_campaign: Path):
     t = pq.read_table(tiny_campaign / "results" / "sweep_lambda.parquet").to_pydict()
-    assert len(t["run"]) == 2 * 5
-    np.testing.assert_allclose(sorted(set(t["lambda"])), [0.9, 1.0, 1.1, 1.2, 1.3])
+    grid = [
+        i
+        for i, (a, m) in enumerate(zip(t["algorithm"], t["roll_model"], strict=True))
+        if (a, m) == ("basic", "pendulum")
+    ]
+    assert len(grid) == 2 * 5  # two runs x five λ
+    np.testing.assert_allclose(sorted({t["lambda"][i] for i in grid}), [0.9, 1.0, 1.1, 1.2, 1.3])
+    # Beside the grid, every other configured algorithm once per run (here: No-roll).
+    assert sorted(a for a in t["algorithm"] if a != "basic") == ["noroll", "noroll"]
     assert set(t["direction"]) == {"cw", "ccw"}
     # The sweep's λ = 1.1 row scores the same path as the navigate stage's Basic run.
     for run in TINY["runs"]:
@@ -115,7 +122,8 @@ def test_sweep_table_is_tidy(tiny_campaign: Path):
             for i, (r, lam) in enumerate(zip(t["run"], t["lambda"], strict=True))
             if r == run and abs(lam - 1.1) < 1e-9
         )
-        assert t["xte_rms_m"][i] == pytest.approx(basic["xte_rms_m"], rel=1e-9)
+        # The sweep evaluates cos ψ in float32 (see pipeline.core.sweep): equal to ~1e-6.
+        assert t["xte_rms_m"][i] == pytest.approx(basic["xte_rms_m"], rel=1e-6)
 
 
 def test_results_are_byte_identical_on_a_second_run(tiny_campaign: Path, tmp_path: Path):

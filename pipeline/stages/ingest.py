@@ -124,7 +124,9 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
     schemas = {r["topic"]: r["schema"] for r in inspect(src)}
     speed_schema = schemas.get(topics["speed"])
     if speed_schema is None:
-        raise McapIngestError(f"{src}: speed topic {topics['speed']!r} not present; topics: {sorted(schemas)}")
+        raise McapIngestError(
+            f"{src}: speed topic {topics['speed']!r} not present; topics: {sorted(schemas)}"
+        )
     if speed_schema not in _SPEED_FIELDS:
         raise McapIngestError(
             f"{src}: topic {topics['speed']!r} is {speed_schema}; speed must be one of {sorted(_SPEED_FIELDS)}"

@@ -1,7 +1,14 @@
-"""Stage ``sweep``: the Basic Algorithm over a λ grid for one run, scored, as one tidy table."""
+"""Stage ``sweep``: one job per run evaluates the whole parameter space, scored, as a tidy table.
+
+Axes: the λ grid of the pendulum model (one vectorised pass, :func:`pipeline.core.sweep.sweep_lambda`),
+every configured roll model and algorithm at the configured settings, and a list of low-pass
+cutoffs (the run is re-conditioned for each). Rows: run, direction, algorithm, roll model, λ,
+cutoff and every metric.
+"""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -10,54 +17,116 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pipeline.campaign import lambda_grid, survey_from_config
-from pipeline.core.metrics import distance_travelled, first_lap_index
+from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
 from pipeline.core.sweep import sweep_lambda
 from pipeline.io.tables import read_table
-from pipeline.stages.navigate import initial_pose
+from pipeline.stages.condition import condition_signals
+from pipeline.stages.navigate import initial_pose, navigate_variant, variants
+
+METRICS = (
+    "xte_rms_m",
+    "xte_p95_m",
+    "xte_max_m",
+    "on_road_fraction",
+    "time_to_leave_road_s",
+    "distance_to_leave_road_m",
+    "on_road_first_lap",
+)
 
 
 def sweep_run(
-    signals_path: str | Path,
-    reference_path: str | Path,
+    tables: dict[str, str | Path],
     out_path: str | Path,
     run_id: str,
     run: dict[str, Any],
     survey_cfg: dict[str, Any],
     navigate: dict[str, Any],
     sweep: dict[str, Any],
+    condition: dict[str, Any],
+    wheel_radius_m: float,
 ) -> None:
-    sig, _ = read_table(signals_path, "signals")
+    """``tables``: paths of the run's ``imu``, ``speed``, ``wheel_ticks`` and ``reference`` tables."""
+    imu, _ = read_table(tables["imu"], "imu")
+    spd, _ = read_table(tables["speed"], "speed")
+    wt, _ = read_table(tables["wheel_ticks"], "wheel_ticks")
     survey = survey_from_config(survey_cfg)
-    pose0 = initial_pose(navigate["initial_pose"], run, survey_cfg, reference_path)
-    t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
-    dist = distance_travelled(t, u)
-    lap = first_lap_index(dist, survey.perimeter_m)
+    pose0 = initial_pose(navigate["initial_pose"], run, survey_cfg, tables["reference"])
     lambdas = lambda_grid(sweep["lambda"])
-    m = sweep_lambda(
-        t,
-        u,
-        w,
-        pose0,
-        lambdas,
-        survey,
-        run["direction"],
-        dist,
-        lap,
-        max_roll=np.deg2rad(navigate["max_roll_deg"]),
-    )
-    k = lambdas.size
-    table = pa.table(
-        {
-            "run": pa.array([run_id] * k),
-            "direction": pa.array([run["direction"]] * k),
-            "algorithm": pa.array(["basic"] * k),
-            "roll_model": pa.array(["pendulum"] * k),
-            "lambda": pa.array(lambdas),
-            "duration_s": pa.array(np.full(k, (int(t[-1]) - int(t[0])) * 1e-9)),
-            **{key: pa.array(v) for key, v in m.items()},
-        }
-    ).replace_schema_metadata(
-        {"motonav": f'{{"table": "sweep", "initial_pose_policy": "{navigate["initial_pose"]}"}}'}
-    )
+    cutoffs = sweep["cutoff_hz"] or [condition["lowpass"]["cutoff_hz"]]
+    others = [
+        v
+        for v in variants({**navigate, "algorithms": sweep["algorithms"] or navigate["algorithms"]})
+        if v != "basic"
+    ]
+    cols: dict[str, list] = {
+        k: []
+        for k in (
+            "run",
+            "direction",
+            "algorithm",
+            "roll_model",
+            "lambda",
+            "cutoff_hz",
+            "duration_s",
+            *METRICS,
+        )
+    }
+
+    def add(
+        algo: str, model: str, lam: np.ndarray, cutoff: float, duration: float, m: dict
+    ) -> None:
+        k = lam.size
+        cols["run"] += [run_id] * k
+        cols["direction"] += [run["direction"]] * k
+        cols["algorithm"] += [algo] * k
+        cols["roll_model"] += [model] * k
+        cols["lambda"] += lam.tolist()
+        cols["cutoff_hz"] += [float(cutoff)] * k
+        cols["duration_s"] += [duration] * k
+        for key in METRICS:
+            cols[key] += np.atleast_1d(m[key]).tolist()
+
+    for cutoff in cutoffs:
+        cond = {**condition, "lowpass": {**condition["lowpass"], "cutoff_hz": float(cutoff)}}
+        sig, _ = condition_signals(imu, spd, wt, cond, wheel_radius_m)
+        t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
+        dist = distance_travelled(t, u)
+        lap = first_lap_index(dist, survey.perimeter_m)
+        duration = (int(t[-1]) - int(t[0])) * 1e-9
+        m = sweep_lambda(
+            t,
+            u,
+            w,
+            pose0,
+            lambdas,
+            survey,
+            run["direction"],
+            dist,
+            lap,
+            max_roll=np.deg2rad(navigate["max_roll_deg"]),
+        )
+        add("basic", "pendulum", lambdas, cutoff, duration, m)
+        for name in others:
+            nav = navigate_variant(name, sig, pose0, navigate, wt)
+            d = distance_travelled(nav.t_ns, nav.u)
+            xte = survey.cross_track_error(nav.x, nav.y, run["direction"])
+            sc = xte_scores(
+                nav.t_ns, xte, d, survey.half_width_m, first_lap_index(d, survey.perimeter_m)
+            )
+            algo, _, model = name.partition("-")
+            model = model or nav.info.get("roll_model", "none")
+            lam = (
+                np.array([nav.info["lambda"]])
+                if np.isfinite(nav.info.get("lambda", np.nan))
+                else np.array([np.nan])
+            )
+            add(algo, model, lam, cutoff, duration, sc)
+    table = pa.table(cols)
+    meta = {
+        "table": "sweep",
+        "initial_pose_policy": navigate["initial_pose"],
+        "lambda_grid": sweep["lambda"],
+    }
+    table = table.replace_schema_metadata({"motonav": json.dumps(meta, sort_keys=True)})
     Path(out_path).parent.mkdir(parents=True, exist_ok=True)
     pq.write_table(table, out_path, compression="zstd")
