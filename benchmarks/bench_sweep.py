@@ -15,14 +15,14 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from pipeline.core.geometry import RoundedRectangle  # noqa: E402
-from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores  # noqa: E402
-from pipeline.core.navigate import Pose2D, navigate_basic  # noqa: E402
-from pipeline.core.sweep import sweep_lambda  # noqa: E402
-from pipeline.sim.route import block_route  # noqa: E402
-from pipeline.sim.vehicle import RiderParams, VehicleParams, simulate_truth  # noqa: E402
+from pipeline.core.geometry import RoundedRectangle
+from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
+from pipeline.core.navigate import Pose2D, navigate_basic
+from pipeline.core.sweep import sweep_lambda
+from pipeline.sim.route import block_route
+from pipeline.sim.vehicle import RiderParams, VehicleParams, simulate_truth
 
 TARGET = 50e6
 
