@@ -1,6 +1,8 @@
 # motonav workflow: raw logs -> canonical tables -> conditioned signals -> paths -> scores -> reports.
 # Rules only; every numeric step is one `motonav <stage>` call (see pipeline/cli.py).
 import copy
+import json
+import shlex
 
 from snakemake.utils import validate
 
@@ -217,6 +219,113 @@ rule report_run:
         " --reference {input.reference} --signals {input.signals} --out {output} 2> {log}"
 
 
+rule report_signals:
+    input:
+        imu="results/{run}/imu.parquet",
+        signals="results/{run}/signals.parquet",
+        speed="results/{run}/speed.parquet",
+        wheel_ticks="results/{run}/wheel_ticks.parquet",
+    output:
+        report(
+            "reports/{run}/signals.png",
+            category="Runs",
+            labels={"run": "{run}", "figure": "signals (Figs. 9, 10, 11, 16)"},
+        ),
+    params:
+        p=params_json(config, "report-signals"),
+    log:
+        "results/logs/report_signals/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    shell:
+        "motonav report-signals --params {params.p:q} --imu {input.imu} --signals {input.signals}"
+        " --speed {input.speed} --wheel-ticks {input.wheel_ticks} --out {output} 2> {log}"
+
+
+rule report_algorithms:
+    input:
+        paths=expand("results/{{run}}/path_{variant}.parquet", variant=VARIANTS),
+        reference="results/{run}/reference.parquet",
+    output:
+        report(
+            "reports/{run}/algorithms.png",
+            category="Runs",
+            labels={"run": "{run}", "figure": "algorithms (Figs. 12, 13, 14)"},
+        ),
+    params:
+        p=params_json(config, "report-algorithms"),
+        paths=lambda wc, input: variant_args("--path", input.paths, VARIANTS),
+    log:
+        "results/logs/report_algorithms/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    shell:
+        "motonav report-algorithms --params {params.p:q} {params.paths} --reference {input.reference}"
+        " --out {output} 2> {log}"
+
+
+rule model_tracking:
+    output:
+        json="results/model_tracking.json",
+        figure=report("reports/model_tracking.png", category="Models", labels={"figure": "Figs. 5 and 7"}),
+    params:
+        p=params_json(config, "model-tracking"),
+    log:
+        "results/logs/model_tracking.log",
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=10,
+    benchmark:
+        "results/benchmarks/model_tracking.tsv"
+    shell:
+        "motonav model-tracking --params {params.p:q} --out-json {output.json} --out-figure {output.figure} 2> {log}"
+
+
+rule error_analysis:
+    output:
+        json="results/error_analysis.json",
+        figure=report("reports/error_growth.png", category="Error analysis", labels={"figure": "Appendix E"}),
+    params:
+        p=params_json(config, "error-analysis"),
+    log:
+        "results/logs/error_analysis.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    shell:
+        "motonav error-analysis --params {params.p:q} --out-json {output.json} --out-figure {output.figure} 2> {log}"
+
+
+rule lambda_table:
+    input:
+        signals=expand("results/{run}/signals.parquet", run=RUNS),
+        reference=expand("results/{run}/reference.parquet", run=RUNS),
+        sweep="results/sweep_lambda.parquet",
+    output:
+        json="results/lambda_table.json",
+        figure=report("reports/lambda_table.png", category="λ sweep", labels={"figure": "λ(u, ω) table"}),
+    params:
+        p=params_json(config, "lambda-table"),
+        tables=lambda wc, input: " ".join(
+            f"--run-tables {r}:{s}:{f}" for r, s, f in zip(RUNS, input.signals, input.reference)
+        ),
+    log:
+        "results/logs/lambda_table.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    shell:
+        "motonav lambda-table --params {params.p:q} {params.tables} --sweep-table {input.sweep}"
+        " --out-json {output.json} --out-figure {output.figure} 2> {log}"
+
+
 rule report_montage:
     input:
         **{v: expand(f"results/{{run}}/path_{v}.parquet", run=RUNS) for v in MAP_VARIANTS},
@@ -243,6 +352,14 @@ rule report_montage:
 rule report_campaign:
     input:
         metrics=expand("results/{run}/metrics.json", run=RUNS),
+        signals_figures=expand("reports/{run}/signals.png", run=RUNS),
+        algorithm_figures=expand("reports/{run}/algorithms.png", run=RUNS),
+        tracking="results/model_tracking.json",
+        tracking_figure="reports/model_tracking.png",
+        errors="results/error_analysis.json",
+        errors_figure="reports/error_growth.png",
+        lambda_table="results/lambda_table.json",
+        lambda_figure="reports/lambda_table.png",
         qa=expand("results/{run}/qa.json", run=RUNS),
         montage="reports/campaign_paths.png",
         figures=expand("reports/{run}/paths.png", run=RUNS),
@@ -264,6 +381,30 @@ rule report_campaign:
         runtime=5,
     shell:
         "motonav report-campaign --params {params.p:q} {params.metrics} {params.figures} {params.qa}"
-        " --montage {input.montage}"
+        " --montage {input.montage} --extra-json {input.tracking} {input.errors} {input.lambda_table}"
+        " --extra-figure {input.signals_figures} {input.algorithm_figures} {input.tracking_figure}"
+        " {input.errors_figure} {input.lambda_figure}"
         " --sweep-table {input.sweep_table} --sweep-figure {input.sweep_figure} --out-dir reports"
         " --out-table {output.table} 2> {log}"
+
+
+rule archive:
+    input:
+        rules.all.input,
+        rules.sweep.input,
+        "results/metrics.csv",
+    output:
+        "reports/campaign.tar.gz",
+    params:
+        config=lambda wc: json.dumps(config),  # the validated config, key order kept
+        configfiles=lambda wc: " ".join(f"--configfile {shlex.quote(str(f))}" for f in workflow.configfiles),
+        code=workflow.basedir,
+    log:
+        "results/logs/archive.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    shell:
+        "motonav archive --config-json {params.config:q} {params.configfiles}"
+        " --code-dir {params.code:q} --out {output} 2> {log}"

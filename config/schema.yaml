@@ -69,6 +69,8 @@ properties:
     additionalProperties: false
     default: {}
     properties:
+      type: {enum: [rectangle, file], default: rectangle, description: "rectangle: the parameters below; file: a surveyed centreline (GeoJSON LineString/Polygon or CSV east_m,north_m in local metres)"}
+      path: {type: string, description: "survey file for type file"}
       length_m: {type: number, exclusiveMinimum: 0, default: 167.0}
       width_m: {type: number, exclusiveMinimum: 0, default: 124.0}
       road_width_m: {type: number, exclusiveMinimum: 0, default: 7.3}
@@ -206,6 +208,16 @@ properties:
           r1_m: {type: number, exclusiveMinimum: 0, default: 0.23, description: "torus major radius r1 (E.1) [m]"}
           r2_m: {type: number, minimum: 0, default: 0.09, description: "torus minor radius r2 (E.1) [m]"}
           roll_model: {enum: [pendulum, slab, avery, arctan, toroidal], default: pendulum}
+  score:
+    description: Metrics against the survey and, where the log has one, the reference trajectory.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      alignment: {enum: [none, origin, se2], default: none, description: "alignment of the path to the reference before ATE (se2 = best rigid fit, Umeyama)"}
+      align_seconds: {type: [number, "null"], exclusiveMinimum: 0, default: 30.0, description: "se2 alignment uses the first this many seconds (null = the whole run)"}
+      drift_segments_m: {type: array, items: {type: number, exclusiveMinimum: 0}, default: [100.0, 200.0, 400.0], description: "KITTI-style drift segment lengths along the reference"}
+      corner_window_m: {type: number, exclusiveMinimum: 0, default: 25.0, description: "half-length of the centreline window around each corner for corner cutting"}
   sweep:
     type: object
     additionalProperties: false
@@ -229,6 +241,18 @@ properties:
         type: array
         items: {enum: [basic, noroll, simplified, complete, refined]}
         default: []
+  error_analysis:
+    description: Appendix E - the gyro budget of eq. E.17 and Monte-Carlo error growth.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      lateral_error_m: {type: array, items: {type: number, exclusiveMinimum: 0}, default: [1.0, 3.65]}
+      distance_m: {type: array, items: {type: number, exclusiveMinimum: 0}, default: [100.0, 250.0, 500.0, 1000.0]}
+      speed_mps: {type: number, exclusiveMinimum: 0, default: 7.0}
+      monte_carlo_runs: {type: integer, minimum: 2, default: 40}
+      duration_s: {type: number, exclusiveMinimum: 0, default: 300.0}
+      seed: {type: integer, minimum: 0, default: 17}
   simulation:
     description: Parameters of the built-in simulator shared by all simulated runs.
     type: object

@@ -14,8 +14,76 @@ from pipeline.core.navigate import Pose2D
 from pipeline.frames import G, wrap_angle
 
 
-def survey_from_config(survey: dict[str, Any]) -> RoundedRectangle:
-    """The ``survey`` config section (east/north, compass heading) as a rectangle in NED."""
+class SurveyedPolyline:
+    """A surveyed centreline read from a GeoJSON or CSV file (:mod:`pipeline.io.survey`).
+
+    Offers the interface of :class:`RoundedRectangle` that the stages use: ``cross_track_error``,
+    ``centreline``, ``half_width_m``, ``perimeter_m``, ``corners``.
+    """
+
+    def __init__(
+        self, path: str, road_width_m: float | None, corner_angle_deg: float = 45.0
+    ) -> None:
+        from pipeline.io.survey import read_survey
+
+        geo = read_survey(path)
+        width = road_width_m if road_width_m is not None else geo.road_width_m
+        if width is None:
+            raise ValueError(
+                f"survey.road_width_m: {path} gives no road width; set it in the config"
+            )
+        self.path = path
+        self.road_width_m = float(width)
+        self._line = geo.centreline  # in file order, oriented by centreline(direction)
+        self._corner_angle = np.deg2rad(corner_angle_deg)
+
+    @property
+    def half_width_m(self) -> float:
+        return 0.5 * self.road_width_m
+
+    @property
+    def perimeter_m(self) -> float:
+        return self._line.length_m()
+
+    def centreline(self, direction: str = "cw", max_step_deg: float = 1.0):
+        from pipeline.core.geometry import Polyline
+
+        p = np.asarray(self._line.points)
+        if self._line.closed:
+            d = np.vstack([p[1:], p[:1]]) - p
+            area = 0.5 * np.sum(p[:, 0] * d[:, 1] - p[:, 1] * d[:, 0])  # > 0: clockwise in NED
+            if (area > 0) != (direction == "cw"):
+                p = p[::-1]
+        return Polyline(p, closed=self._line.closed)
+
+    def cross_track_error(self, x: np.ndarray, y: np.ndarray, direction: str) -> np.ndarray:
+        return self.centreline(direction).cross_track_error(x, y)[0]
+
+    def corners(self) -> np.ndarray:
+        """Vertices where the centreline turns by more than ``corner_angle_deg`` (the street corners)."""
+        p = np.asarray(self._line.points)
+        d_in = p - np.roll(p, 1, axis=0)
+        d_out = np.roll(p, -1, axis=0) - p
+        turn = np.abs(
+            np.arctan2(
+                d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0], np.sum(d_in * d_out, axis=1)
+            )
+        )
+        if not self._line.closed:
+            turn[[0, -1]] = 0.0
+        return p[turn > self._corner_angle]
+
+
+def survey_from_config(survey: dict[str, Any]) -> RoundedRectangle | SurveyedPolyline:
+    """The ``survey`` config section as a geometry in NED.
+
+    ``type: rectangle`` (east/north origin and compass heading) gives a :class:`RoundedRectangle`;
+    ``type: file`` reads a surveyed polyline or polygon (GeoJSON or CSV, local metres).
+    """
+    if survey.get("type", "rectangle") == "file":
+        if not survey.get("path"):
+            raise ValueError("config key survey.path: needed when survey.type is file")
+        return SurveyedPolyline(survey["path"], survey.get("road_width_m"))
     east, north = survey["origin_en_m"]
     return RoundedRectangle(
         length_m=survey["length_m"],

@@ -72,6 +72,28 @@ def main(argv: list[str] | None = None) -> int:
     sp = add("report-montage", "every run's paths over the survey (thesis Fig. 15)")
     sp.add_argument("--run-paths", action="append", required=True, metavar="RUN:ALGO=PATH")
     sp.add_argument("--out", required=True)
+    sp = add(
+        "report-signals", "raw against filtered signals and speed sources (Figs. 9, 10, 11, 16)"
+    )
+    for name in ("imu", "signals", "speed", "wheel-ticks", "out"):
+        sp.add_argument(f"--{name}", required=True)
+    sp = add(
+        "report-algorithms", "Euler angles, roll and Basic against Simplified (Figs. 12, 13, 14)"
+    )
+    sp.add_argument("--path", action="append", required=True, metavar="ALGO=PATH")
+    sp.add_argument("--reference", required=True)
+    sp.add_argument("--out", required=True)
+    sp = add("model-tracking", "Basic Algorithm on the CDLF weave and a city block (Figs. 5, 7)")
+    sp.add_argument("--out-json", required=True)
+    sp.add_argument("--out-figure", required=True)
+    sp = add("error-analysis", "gyro budget of eq. E.17 and Monte-Carlo error growth (Appendix E)")
+    sp.add_argument("--out-json", required=True)
+    sp.add_argument("--out-figure", required=True)
+    sp = add("lambda-table", "λ(u, ω) table fitted on the truth, leave-one-run-out validated")
+    sp.add_argument("--run-tables", action="append", required=True, metavar="RUN:SIGNALS:REFERENCE")
+    sp.add_argument("--sweep-table", required=True)
+    sp.add_argument("--out-json", required=True)
+    sp.add_argument("--out-figure", required=True)
     sp = add("report-sweep", "figure of metrics against λ")
     sp.add_argument("--sweep", action="append", required=True)
     sp.add_argument("--out-table", required=True)
@@ -83,6 +105,15 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--sweep-figure", required=True)
     sp.add_argument("--qa", action="append", default=[])
     sp.add_argument("--montage")
+    sp.add_argument(
+        "--extra-json",
+        nargs="*",
+        default=[],
+        help="model tracking, error analysis, λ table summaries",
+    )
+    sp.add_argument(
+        "--extra-figure", nargs="*", default=[], help="further figures, placed by file name"
+    )
     sp.add_argument("--out-dir", required=True)
     sp.add_argument("--out-table", required=True, help="CSV of every metric row")
     sp = sub.add_parser(
@@ -90,6 +121,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     sp.add_argument("file")
 
+    from pipeline.archive import add_arguments as add_archive_arguments
+
+    add_archive_arguments(
+        sub.add_parser("archive", help="one byte-reproducible archive of the campaign")
+    )
     args = p.parse_args(argv)
     try:
         return _dispatch(args)
@@ -124,6 +160,10 @@ def _dispatch(args: argparse.Namespace) -> int:
                 f"{r['topic']:<28} {r['schema']:<40} {r['message_count']:>9} {r['rate_hz'] or 0:>9.2f} {span:>9.2f}"
             )
         return 0
+    if args.cmd == "archive":
+        from pipeline.archive import run as archive
+
+        return archive(args)
     prm = _params(args)
     if not args.params:  # a full config by hand: select the run's pieces like the Snakefile does
         from pipeline.config import stage_params
@@ -180,6 +220,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             prm["run"],
             prm["survey"],
             prm["navigate"],
+            prm["score"],
         )
     elif args.cmd == "sweep":
         from pipeline.stages.sweep import sweep_run
@@ -213,6 +254,48 @@ def _dispatch(args: argparse.Namespace) -> int:
             prm["run"],
             prm["survey"],
         )
+    elif args.cmd == "report-signals":
+        from pipeline.report.figures import figure_run_signals
+
+        figure_run_signals(
+            args.imu,
+            args.signals,
+            args.speed,
+            args.wheel_ticks,
+            args.out,
+            prm["run_id"],
+            prm["wheel_radius_m"],
+        )
+    elif args.cmd == "report-algorithms":
+        from pipeline.report.figures import figure_run_algorithms
+
+        figure_run_algorithms(
+            _pairs(args.path), args.reference, args.out, prm["run_id"], prm["run"], prm["survey"]
+        )
+    elif args.cmd == "model-tracking":
+        from pipeline.stages.tracking import model_tracking
+
+        model_tracking(args.out_json, args.out_figure)
+    elif args.cmd == "error-analysis":
+        from pipeline.stages.error_analysis import error_analysis
+
+        error_analysis(args.out_json, args.out_figure, prm)
+    elif args.cmd == "lambda-table":
+        from pipeline.stages.lambda_table import lambda_table_cv
+
+        runs = {}
+        for item in args.run_tables:
+            rid, sig, ref = item.split(":")
+            runs[rid] = {"signals": sig, "reference": ref}
+        lambda_table_cv(
+            runs,
+            args.sweep_table,
+            args.out_json,
+            args.out_figure,
+            prm["runs"],
+            prm["survey"],
+            prm["navigate"],
+        )
     elif args.cmd == "report-montage":
         from pipeline.report.figures import figure_campaign_montage
 
@@ -238,6 +321,10 @@ def _dispatch(args: argparse.Namespace) -> int:
             args.out_dir,
             prm,
             args.out_table,
+            qa=args.qa,
+            montage=args.montage,
+            extra_json=args.extra_json,
+            extra_figures=args.extra_figure,
         )
     return 0
 

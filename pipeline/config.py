@@ -38,6 +38,12 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
             "simulation": cfg["simulation"],
             "tyre_lambda": _tyre_lambda(cfg),
         }
+    if stage == "error-analysis":
+        return cfg["error_analysis"]
+    if stage == "model-tracking":
+        return {}
+    if stage == "lambda-table":
+        return {"runs": cfg["runs"], "survey": cfg["survey"], "navigate": cfg["navigate"]}
     if stage == "report-montage":
         return {"runs": cfg["runs"], "survey": cfg["survey"]}
     if stage == "report-campaign":
@@ -62,6 +68,10 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
             "topics": cfg["ingest"]["topics"],
             "t0_ns": cfg["simulation"]["epoch_ns"] + run_index(cfg, run_id) * 3_600_000_000_000,
         }
+    if stage in ("report-signals", "report-algorithms"):
+        return {**base, "wheel_radius_m": cfg["ingest"]["wheel_radius_m"]}
+    if stage == "score":
+        return {**base, "score": cfg["score"]}
     if stage == "sweep":
         return {
             **base,

@@ -211,3 +211,281 @@ def figure_campaign_montage(
     h, lab = axes[0, 0].get_legend_handles_labels()
     fig.legend(h, lab, loc="outside lower center", ncol=3, frameon=False)
     _save(fig, out)
+
+
+def figure_model_tracking(weave: dict, city: dict, out: str) -> None:
+    """Thesis Figs. 5 and 7: true against estimated paths, and position error against time."""
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8), layout="constrained")
+    colors = {1.0: "#1f5fbf", 1.1: "#e08214"}
+    for row, (name, d, xk, yk) in enumerate(
+        [
+            ("CDLF weave (Fig. 5)", weave, "x_true", "y_true"),
+            ("city block (Fig. 7)", city, "x_true", "y_true"),
+        ]
+    ):
+        ax, ax_e = axes[row]
+        if "block" in d:
+            draw_survey(ax, d["block"])
+        ax.plot(d[yk], d[xk], color="0.1", lw=2.2, label="model (truth)")
+        for lam, e in d["est"].items():
+            ax.plot(
+                e["y"], e["x"], ls="--", lw=1.3, color=colors.get(lam), label=f"Basic, λ = {lam:g}"
+            )
+            ax_e.plot(
+                d["t"],
+                e["pos_err"],
+                color=colors.get(lam),
+                label=f"λ = {lam:g} (max {e['max_pos_err']:.2f} m)",
+            )
+        ax.set_aspect("equal")
+        ax.set_xlabel("east [m]")
+        ax.set_ylabel("north [m]")
+        ax.set_title(name)
+        ax.legend(fontsize=8)
+        ax_e.set_xlabel("time [s]")
+        ax_e.set_ylabel("position error [m]")
+        ax_e.grid(alpha=0.3)
+        ax_e.legend(fontsize=8)
+    _save(fig, out)
+
+
+def figure_lambda_table(table: Any, cv: list[dict], out: str) -> None:
+    """The fitted λ(u, |ω|) table and its leave-one-run-out effect on XTE RMS."""
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.6), layout="constrained")
+    if table is None:
+        for a in (ax, ax2):
+            a.text(
+                0.5,
+                0.5,
+                "no reference roll: no λ(u, ω) table",
+                ha="center",
+                va="center",
+                transform=a.transAxes,
+            )
+            a.set_axis_off()
+        _save(fig, out)
+        return
+    im = ax.pcolormesh(table.w_edges, table.u_edges, table.values, cmap="viridis", shading="flat")
+    for i in range(table.values.shape[0]):
+        for j in range(table.values.shape[1]):
+            v = table.values[i, j]
+            if np.isfinite(v):
+                ax.text(
+                    0.5 * (table.w_edges[j] + table.w_edges[j + 1]),
+                    0.5 * (table.u_edges[i] + table.u_edges[i + 1]),
+                    f"{v:.2f}\n({table.counts[i, j]})",
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="w",
+                )
+    fig.colorbar(im, ax=ax, label="median λ needed")
+    ax.set_xlabel("|ω| [rad/s]")
+    ax.set_ylabel("u [m/s]")
+    ax.set_title(f"λ(u, ω) matching the true yaw rate (empty bins: {table.fallback:.3f})")
+    runs = [r["held_out"] for r in cv]
+    xx = np.arange(len(runs))
+    bars = [
+        ("constant_xte_rms_m", "best constant λ (other runs)", "0.6"),
+        ("table_yaw_xte_rms_m", "λ(u, ω) fitted to the true yaw rate", "#1f5fbf"),
+        ("table_roll_xte_rms_m", "λ(u, ω) fitted to the true roll", "#e08214"),
+    ]
+    for off, (key, label, color) in zip((-0.27, 0.0, 0.27), bars, strict=True):
+        ax2.bar(xx + off, [r[key] for r in cv], 0.27, label=label, color=color)
+    ax2.set_xticks(xx, runs)
+    ax2.set_ylabel("XTE RMS on the held-out run [m]")
+    ax2.set_title("leave-one-run-out cross-validation")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3, axis="y")
+    _save(fig, out)
+
+
+def figure_run_signals(
+    imu_path: str,
+    signals_path: str,
+    speed_path: str,
+    wheel_ticks_path: str,
+    out: str,
+    run_id: str,
+    wheel_radius_m: float,
+) -> None:
+    """Thesis Figs. 9, 10, 11 and 16 for one run: raw against filtered accelerometer and gyro
+    signals, the integrated forward accelerometer before and after the rest adjustment, and the
+    speed sources side by side."""
+    from pipeline.core.velocity import speed_from_ticks
+
+    imu, _ = read_table(imu_path, "imu")
+    sig, meta = read_table(signals_path, "signals")
+    spd, _ = read_table(speed_path, "speed")
+    wt, _ = read_table(wheel_ticks_path, "wheel_ticks")
+    t0 = int(imu["t_ns"][0])
+    ti = (imu["t_ns"] - t0) * 1e-9
+    ts = (sig["t_ns"] - t0) * 1e-9
+    fig, axes = plt.subplots(4, 1, figsize=(11, 12), layout="constrained", sharex=True)
+    ax = axes[0]
+    for a, c in zip("xyz", ("#1f77b4", "#2ca02c", "#d62728"), strict=True):
+        ax.plot(ti, imu[f"accel_{a}"], color=c, lw=0.4, alpha=0.35)
+        ax.plot(ts, sig[f"accel_{a}"], color=c, lw=1.2, label=f"f_{a}")
+    ax.set_ylabel("specific force [m/s²]\n(body FRD)")
+    ax.set_title(
+        f"Run {run_id} — Fig. 9: accelerometers, raw (faint) and Butterworth-filtered", fontsize=10
+    )
+    ax.legend(ncol=3, fontsize=8)
+    ax = axes[1]
+    bias = meta["provenance"].get("gyro_bias_rad_s")
+    for a, c in zip("xyz", ("#1f77b4", "#2ca02c", "#d62728"), strict=True):
+        ax.plot(ti, imu[f"gyro_{a}"], color=c, lw=0.4, alpha=0.35)
+        ax.plot(ts, sig[f"gyro_{a}"], color=c, lw=1.2, label=f"ω_{a}")
+    ax.set_ylabel("angular rate [rad/s]")
+    ax.set_title(
+        "Fig. 10: gyros, raw (faint) and filtered with the rest-interval bias removed", fontsize=10
+    )
+    ax.legend(ncol=3, fontsize=8)
+    ax = axes[2]
+    dt = np.diff(sig["t_ns"]) * 1e-9
+    raw_int = np.concatenate(
+        [[0.0], np.cumsum(0.5 * (sig["accel_x"][1:] + sig["accel_x"][:-1]) * dt)]
+    )
+    rest = sig["stationary"]
+    ax.fill_between(
+        ts, 0, 1, where=rest, transform=ax.get_xaxis_transform(), color="0.9", label="detected rest"
+    )
+    ax.plot(ts, raw_int, color="0.5", ls=":", lw=1.2, label="∫ forward accelerometer (D.26)")
+    ax.plot(
+        ts, sig["speed_accel_mps"], color="#1f5fbf", lw=1.4, label="after the linear adjustment"
+    )
+    ax.set_ylabel("speed [m/s]")
+    ax.set_title("Fig. 11: velocity from the forward accelerometer", fontsize=10)
+    ax.legend(fontsize=8)
+    ax = axes[3]
+    ax.plot(
+        (spd["t_ns"] - t0) * 1e-9,
+        spd["speed_mps"],
+        color="0.2",
+        lw=1.0,
+        label="speed circuit (logged)",
+    )
+    ax.plot(
+        ts, sig["speed_accel_mps"], color="#1f5fbf", ls=":", lw=1.2, label="accelerometer, adjusted"
+    )
+    if wt["t_ns"].size > 3:
+        tt, v = speed_from_ticks(
+            wt["t_ns"], float(wt["increment_rad"][0]), wheel_radius_m, formula="E.3"
+        )
+        ax.plot((tt - t0) * 1e-9, v, color="#e08214", lw=0.8, alpha=0.8, label="wheel ticks (E.3)")
+    ax.set_ylabel("speed [m/s]")
+    ax.set_xlabel("time [s]")
+    ax.set_title(
+        "Fig. 16: speed sources"
+        + (
+            f" (gyro bias removed: {np.round(bias, 5)} rad/s)"
+            if isinstance(bias, list) and bias and not isinstance(bias[0], list)
+            else ""
+        ),
+        fontsize=10,
+    )
+    ax.legend(fontsize=8)
+    for a in axes:
+        a.grid(alpha=0.3)
+    _save(fig, out)
+
+
+def figure_run_algorithms(
+    paths: dict[str, str],
+    reference: str,
+    out: str,
+    run_id: str,
+    run: dict[str, Any],
+    survey_cfg: dict[str, Any],
+) -> None:
+    """Thesis Figs. 12, 13 and 14 for one run: Euler angles from the gyros, roll of every
+    algorithm against the truth, and Basic against Simplified over the survey."""
+    survey = survey_from_config(survey_cfg)
+    ref, _ = read_table(reference, "reference")
+    cols = {k: read_table(p, "path")[0] for k, p in paths.items()}
+    t0 = int(next(iter(cols.values()))["t_ns"][0])
+    fig = plt.figure(figsize=(12, 9), layout="constrained")
+    gs = fig.add_gridspec(2, 2)
+    ax_psi = fig.add_subplot(gs[0, 0])
+    ax_phi = fig.add_subplot(gs[1, 0], sharex=ax_psi)
+    ax_map = fig.add_subplot(gs[:, 1])
+    palette = {
+        "basic": "#1f5fbf",
+        "simplified": "#2ca02c",
+        "complete": "#9467bd",
+        "refined": "#e08214",
+        "noroll": "#d62728",
+    }
+    if ref["t_ns"].size:
+        tr = (ref["t_ns"] - t0) * 1e-9
+        ax_psi.plot(tr, np.rad2deg(np.unwrap(ref["yaw_rad"])), color="0.1", lw=2, label="truth")
+        ax_phi.plot(tr, np.rad2deg(ref["roll_rad"]), color="0.1", lw=2, label="truth")
+    for name, c in cols.items():
+        color = palette.get(name, None)
+        lw = 1.3 if name in palette else 0.8
+        tt = (c["t_ns"] - t0) * 1e-9
+        ax_psi.plot(tt, np.rad2deg(np.unwrap(c["yaw_rad"])), color=color, lw=lw, label=name)
+        if name != "noroll":
+            ax_phi.plot(tt, np.rad2deg(c["roll_rad"]), color=color, lw=lw, label=name)
+    ax_psi.set_ylabel("yaw ψ [deg]")
+    ax_psi.set_title(f"Run {run_id} — Fig. 12: Euler angles (yaw) of every algorithm", fontsize=10)
+    ax_phi.set_ylabel("roll φ [deg]")
+    ax_phi.set_xlabel("time [s]")
+    ax_phi.set_title(
+        "Fig. 13: roll — integrated roll gyro (Simplified, Complete) and φ(u, ω) models",
+        fontsize=10,
+    )
+    ax_phi.set_ylim(-35, 35)
+    ax_psi.legend(fontsize=7, ncol=2)
+    draw_survey(ax_map, survey, run["direction"])
+    if ref["t_ns"].size:
+        ax_map.plot(ref["y_m"], ref["x_m"], color="0.1", lw=1, label="truth")
+    for name in ("basic", "simplified"):
+        if name in cols:
+            ax_map.plot(
+                cols[name]["y_m"], cols[name]["x_m"], color=palette[name], lw=1.4, label=name
+            )
+    ax_map.legend(fontsize=8)
+    ax_map.set_title("Fig. 14: Basic against Simplified", fontsize=10)
+    for a in (ax_psi, ax_phi):
+        a.grid(alpha=0.3)
+    _save(fig, out)
+
+
+def figure_error_growth(mc: dict, out: str) -> None:
+    """Appendix E: lateral error on a straight line grows like t² (E.16), on a circle like t (E.22)."""
+    fig, ax = plt.subplots(figsize=(7.5, 5), layout="constrained")
+    t = mc["t"]
+    m = t > 0
+    ax.loglog(
+        t[m],
+        mc["rms_lateral_line_m"][m],
+        color="#1f5fbf",
+        lw=2,
+        label=f"straight line: RMS lateral error (slope {mc['exponent_line']:.2f})",
+    )
+    ax.loglog(
+        t[m],
+        mc["rms_position_circle_m"][m],
+        color="#e08214",
+        lw=2,
+        label=f"circle r = {mc['radius_m']:g} m: RMS position error (slope {mc['exponent_circle']:.2f})",
+    )
+    ref_t = t[m][len(t[m]) // 5]
+    for slope, ls, series in (
+        (2, ":", mc["rms_lateral_line_m"]),
+        (1, "--", mc["rms_position_circle_m"]),
+    ):
+        y0 = np.interp(ref_t, t, series)
+        ax.loglog(
+            t[m], y0 * (t[m] / ref_t) ** slope, color="0.4", ls=ls, lw=1, label=f"∝ t^{slope}"
+        )
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("error [m]")
+    ax.set_title(
+        f"Monte Carlo, {mc['runs']} runs, u = {mc['speed_mps']:g} m/s, IMU300CC gyro after rest-interval bias removal",
+        fontsize=9,
+    )
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    _save(fig, out)

@@ -27,9 +27,22 @@ METRIC_COLUMNS = [
     ("distance_to_leave_road_m", "… after [m]", "{:.0f}"),
     ("first_lap_time_s", "first lap done [s]", "{:.1f}"),
     ("on_road_first_lap", "on road through lap 1", None),
-    ("position_error_rms_m", "pos. error RMS [m]", "{:.2f}"),
+    ("along_track_error_lap1_m", "along-track error at lap 1 [m]", "{:.2f}"),
+    ("corner_cut_area_mean_m2", "corner cut, mean area [m²]", "{:.1f}"),
+    ("corner_cut_peak_max_m", "corner cut, peak [m]", "{:.2f}"),
+    ("position_error_rms_m", "ATE RMS [m]", "{:.2f}"),
     ("position_error_final_m", "final pos. error [m]", "{:.2f}"),
+    ("drift_100m_pct", "drift 100 m [%]", "{:.2f}"),
+    ("drift_400m_pct", "drift 400 m [%]", "{:.2f}"),
     ("roll_error_rms_deg", "roll error RMS [°]", "{:.2f}"),
+]
+
+SUMMARY_COLUMNS = [
+    ("xte_rms_m", "mean XTE RMS [m]", "{:.2f}"),
+    ("on_road_fraction", "mean time on road", "{:.1%}"),
+    ("position_error_rms_m", "mean ATE RMS [m]", "{:.2f}"),
+    ("roll_error_rms_deg", "mean roll error RMS [°]", "{:.2f}"),
+    ("drift_400m_pct", "mean drift 400 m [%]", "{:.2f}"),
 ]
 
 CSS = """
@@ -78,6 +91,23 @@ def best_lambda(sweep: dict[str, list]) -> list[dict[str, Any]]:
     return rows
 
 
+def _img(src: str, out: Path, alt: str, caption: str) -> str:
+    rel = os.path.relpath(src, out)
+    return (
+        f"<figure><img src='{html.escape(rel)}' alt='{html.escape(alt)}'>"
+        f"<figcaption>{caption}</figcaption></figure>"
+    )
+
+
+def _table(header: list[str], rows: list[list[str]], classes: list[str] | None = None) -> list[str]:
+    h = ["<table><tr>" + "".join(f"<th>{html.escape(t)}</th>" for t in header) + "</tr>"]
+    for k, r in enumerate(rows):
+        cls = f" class='{html.escape(classes[k])}'" if classes else ""
+        h.append(f"<tr{cls}>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>")
+    h.append("</table>")
+    return h
+
+
 def campaign_report(
     metrics: list[str],
     figures: list[str],
@@ -89,7 +119,10 @@ def campaign_report(
     *,
     qa: list[str] = (),
     montage: str | None = None,
+    extra_json: list[str] = (),
+    extra_figures: list[str] = (),
 ) -> None:
+    """The campaign page: every metric of every path of every run, and every figure."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     runs = [json.loads(Path(m).read_text()) for m in metrics]
@@ -102,48 +135,110 @@ def campaign_report(
             w.writeheader()
             for r in rows:
                 w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in keys})
+    extras = {Path(p).stem: json.loads(Path(p).read_text()) for p in extra_json}
+    by_name: dict[str, list[str]] = {}
+    for fpath in extra_figures:
+        by_name.setdefault(Path(fpath).name, []).append(fpath)
     sweep = pq.read_table(sweep_table).to_pydict()
-    best = best_lambda(sweep)
+    grid = [
+        i
+        for i, (a, m) in enumerate(zip(sweep["algorithm"], sweep["roll_model"], strict=True))
+        if (a, m) == ("basic", "pendulum")
+    ]
+    best = best_lambda({k: [v[i] for i in grid] for k, v in sweep.items()})
     camp = params["campaign"]
     policy = runs[0]["initial_pose_policy_text"] if runs else ""
+    algos = list(dict.fromkeys(r["algorithm"] for r in rows))
+    n_runs = len(runs)
     h = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
         f"<title>motonav — {html.escape(camp['name'])}</title><style>{CSS}</style></head><body>",
         f"<h1>Campaign {html.escape(camp['name'])}</h1>",
         f"<p>{html.escape(camp.get('description', ''))}</p>",
-        "<h2>Metrics</h2>",
-        "<p class='note'>Signed cross-track error (XTE) to the surveyed centreline, positive to the right of travel; "
-        f"on road = |XTE| ≤ half the road width ({params['survey']['road_width_m'] / 2:g} m). Statistics over the whole run, "
-        f"rest included. Initial pose: {html.escape(policy)}. Position and roll errors are against the reference "
-        "trajectory at the path's time stamps, without alignment. The <em>reference</em> rows score the truth itself.</p>",
-        "<table><tr>"
-        + "".join(f"<th>{html.escape(t)}</th>" for _, t, _ in METRIC_COLUMNS)
-        + "</tr>",
     ]
+    lap_ok = {
+        a: sum(1 for r in rows if r["algorithm"] == a and r.get("on_road_first_lap")) for a in algos
+    }
+    if "basic" in lap_ok and "noroll" in lap_ok:
+        h.append(
+            f"<p><strong>Basic</strong> (λ = {params['navigate']['lambda']:g}) stayed on the road through the "
+            f"first full lap in {lap_ok['basic']} of {n_runs} runs; the roll-blind <strong>No-roll</strong> path "
+            f"in {lap_ok['noroll']} of {n_runs}.</p>"
+        )
+    h += [
+        "<h2>Summary by algorithm</h2>",
+        "<p class='note'>Means over the runs. Initial pose: "
+        + html.escape(policy)
+        + ". ATE uses alignment "
+        f"<code>{html.escape(str(runs[0].get('ate_alignment', 'none')) if runs else '')}</code>.</p>",
+    ]
+    srows, scls = [], []
+    for a in algos:
+        sel = [r for r in rows if r["algorithm"] == a]
+        cells = [html.escape(a), f"{lap_ok[a]} / {len(sel)}"]
+        for k, _, f in SUMMARY_COLUMNS:
+            vals = [r[k] for r in sel if isinstance(r.get(k), int | float) and r.get(k) is not None]
+            cells.append(html.escape(_fmt(float(np.mean(vals)) if vals else None, f)))
+        srows.append(cells)
+        scls.append(a.split("-")[0])
+    h += _table(
+        ["algorithm", "on road through lap 1", *[t for _, t, _ in SUMMARY_COLUMNS]], srows, scls
+    )
+    h += [
+        "<h2>Every metric of every run</h2>",
+        "<p class='note'>Signed cross-track error (XTE) to the surveyed centreline, positive to the right of travel; "
+        f"on road = |XTE| ≤ half the road width ({params['survey']['road_width_m'] / 2:g} m). Statistics over the "
+        "whole run, rest included. Along-track error: how far ahead (+) of the reference the path is when the "
+        "reference completes its first lap. Corner cut: signed area between path and centreline around each corner, "
+        "positive inside the turn (mean over passes). ATE, drift (KITTI-style, % of segment length) and roll error "
+        "are against the reference trajectory. The <em>reference</em> rows score the truth itself.</p>",
+    ]
+    mrows, mcls = [], []
     for r in rows:
-        cells = []
-        for k, _, f in METRIC_COLUMNS:
-            cls = " class='l'" if f is None else ""
-            cells.append(f"<td{cls}>{html.escape(_fmt(r.get(k), f))}</td>")
-        h.append(f"<tr class='{html.escape(r['algorithm'])}'>" + "".join(cells) + "</tr>")
-    h.append("</table>")
+        mrows.append([html.escape(_fmt(r.get(k), f)) for k, _, f in METRIC_COLUMNS])
+        mcls.append(r["algorithm"].split("-")[0])
+    h += _table([t for _, t, _ in METRIC_COLUMNS], mrows, mcls)
     h.append("<h2>Paths over the survey</h2>")
     if montage:
-        rel = os.path.relpath(montage, out)
         h.append(
-            f"<figure><img src='{html.escape(rel)}' alt='all runs over the survey'><figcaption>Every run "
-            "over the surveyed road, clockwise runs left and counter-clockwise right (thesis Fig. 15): "
-            "truth (black), Basic (blue), No-roll (red).</figcaption></figure>"
+            _img(
+                montage,
+                out,
+                "all runs over the survey",
+                "Every run over the surveyed road, clockwise runs "
+                "left and counter-clockwise right (thesis Fig. 15): truth (black), Basic (blue), No-roll (red).",
+            )
         )
     for fpath in figures:
-        rel = os.path.relpath(fpath, out)
         run = Path(fpath).parent.name
+        h.append(f"<h3>Run {html.escape(run)}</h3>")
         h.append(
-            f"<figure><img src='{html.escape(rel)}' alt='paths of run {html.escape(run)}'>"
-            f"<figcaption>Run {html.escape(run)}: truth, Basic and No-roll paths over the road (left); "
-            "cross-track error and roll against time (right).</figcaption></figure>"
+            _img(
+                fpath,
+                out,
+                f"paths of run {run}",
+                f"Run {html.escape(run)}: truth, Basic and No-roll paths "
+                "over the road (thesis Fig. 1); cross-track error and roll against time.",
+            )
         )
+        for name, cap in (
+            (
+                "signals.png",
+                "raw against filtered signals (Figs. 9, 10), the accelerometer velocity "
+                "before and after the rest adjustment (Fig. 11) and the speed sources (Fig. 16)",
+            ),
+            (
+                "algorithms.png",
+                "yaw and roll of every algorithm and roll model (Figs. 12, 13) and "
+                "Basic against Simplified (Fig. 14)",
+            ),
+        ):
+            for extra in by_name.get(name, []):
+                if Path(extra).parent.name == run:
+                    h.append(
+                        _img(extra, out, f"{name} of run {run}", f"Run {html.escape(run)}: {cap}.")
+                    )
     h.append("<h2>λ sweep</h2>")
     tl = params.get("tyre_lambda")
     h.append(
@@ -151,29 +246,144 @@ def campaign_report(
         f"{params['sweep']['lambda']['start']:g}…{params['sweep']['lambda']['stop']:g} step "
         f"{params['sweep']['lambda']['step']:g}; best = smallest XTE RMS (mean over runs for a direction). "
         + (
-            f"The simulated machine's toroidal tyres imply λ = tan φ / tan φ₀ = {tl:.3f} at 0.3 g."
+            f"The simulated machine's toroidal tyres imply λ = tan φ / tan φ₀ = {tl:.3f} at 0.3 g (steady turn)."
             if tl
             else ""
         )
         + "</p>"
     )
-    h.append("<table><tr><th>scope</th><th>best λ</th><th>XTE RMS at best λ [m]</th></tr>")
-    for b in best:
-        h.append(
-            f"<tr><td class='l'>{html.escape(b['scope'])}</td><td>{b['best_lambda']:.2f}</td><td>{b['xte_rms_m']:.2f}</td></tr>"
-        )
+    brows = [
+        [html.escape(b["scope"]), f"{b['best_lambda']:.2f}", f"{b['xte_rms_m']:.2f}"] for b in best
+    ]
     if tl:
-        h.append(
-            f"<tr><td class='l'>tyre geometry (simulator)</td><td>{tl:.3f}</td><td>–</td></tr>"
+        brows.append(["tyre geometry (simulator, steady turn)", f"{tl:.3f}", "–"])
+    h += _table(["scope", "best λ", "XTE RMS at best λ [m]"], brows)
+    h.append(
+        _img(
+            sweep_figure,
+            out,
+            "metrics against lambda",
+            "Metrics of the Basic Algorithm against λ, per run "
+            "(blue: clockwise, orange: counter-clockwise); dotted: configured λ, dashed: the tyre geometry's λ.",
         )
-    h.append("</table>")
-    rel = os.path.relpath(sweep_figure, out)
-    h.append(
-        f"<figure><img src='{html.escape(rel)}' alt='metrics against lambda'><figcaption>Metrics of the Basic "
-        "Algorithm against λ, per run (blue: clockwise, orange: counter-clockwise).</figcaption></figure>"
     )
+    lt = extras.get("lambda_table")
+    if lt and "cross_validation" in lt:
+        h.append("<h3>A λ(u, ω) table (the thesis's future work)</h3>")
+        h.append(
+            "<p class='note'>Fitted where the truth has roll: per (u, |ω|) bin the median λ that makes eqs. 2–3 "
+            "return the true yaw rate (or, second table, the true roll). Leave-one-run-out: fitted on the other "
+            "runs, applied to the held-out one, against the constant λ that was best on the other runs.</p>"
+        )
+        crow = [
+            [
+                html.escape(r["held_out"]),
+                f"{r['constant_lambda']:.2f}",
+                f"{r['constant_xte_rms_m']:.2f}",
+                f"{r['table_yaw_xte_rms_m']:.2f}",
+                f"{r['table_roll_xte_rms_m']:.2f}",
+            ]
+            for r in lt["cross_validation"]
+        ]
+        crow.append(
+            [
+                "mean",
+                "",
+                f"{lt['mean_xte_rms_constant_m']:.2f}",
+                f"{lt['mean_xte_rms_table_yaw_m']:.2f}",
+                f"{lt['mean_xte_rms_table_roll_m']:.2f}",
+            ]
+        )
+        h += _table(
+            [
+                "held-out run",
+                "constant λ",
+                "XTE RMS, constant [m]",
+                "XTE RMS, λ(u,ω) yaw [m]",
+                "XTE RMS, λ(u,ω) roll [m]",
+            ],
+            crow,
+        )
+        for extra in by_name.get("lambda_table.png", []):
+            h.append(
+                _img(
+                    extra,
+                    out,
+                    "lambda table",
+                    "The fitted λ(u, |ω|) table (sample counts in brackets) and its "
+                    "cross-validated effect.",
+                )
+            )
+    mt = extras.get("model_tracking")
+    if mt:
+        h.append("<h2>Tracking simulated motorcycles (thesis Section 4)</h2>")
+        trows = []
+        for d in mt.values():
+            errs = ", ".join(
+                f"λ = {lam}: {v:.2f} m" for lam, v in d["max_position_error_m"].items()
+            )
+            trows.append(
+                [
+                    html.escape(d["description"]),
+                    f"{d['speed_range_mps'][0]:.1f}–{d['speed_range_mps'][1]:.1f}",
+                    f"{d['max_roll_deg']:.1f}",
+                    html.escape(errs),
+                ]
+            )
+        h += _table(["model", "speed [m/s]", "max roll [°]", "max position error of Basic"], trows)
+        for extra in by_name.get("model_tracking.png", []):
+            h.append(
+                _img(
+                    extra,
+                    out,
+                    "model tracking",
+                    "True (solid) against estimated (dashed) paths, and position "
+                    "error against time (thesis Figs. 5 and 7).",
+                )
+            )
+    ea = extras.get("error_analysis")
+    if ea:
+        h.append("<h2>Error analysis (Appendix E)</h2>")
+        h.append(
+            "<p class='note'>Eq. E.17: the yaw-gyro error allowed for a lateral error below e_y after a distance "
+            "D at speed v, as an integral and as the equivalent constant bias.</p>"
+        )
+        erows = [
+            [
+                f"{b['lateral_error_m']:g}",
+                f"{b['distance_m']:g}",
+                f"{b['speed_mps']:g}",
+                f"{b['integrated_gyro_error_rad'] * 1e3:.2f}",
+                f"{b['constant_bias_deg_s']:.4f}",
+                f"{b['constant_bias_deg_h']:.1f}",
+            ]
+            for b in ea["budget_E17"]
+        ]
+        h += _table(
+            ["e_y [m]", "D [m]", "v [m/s]", "|∫δω dt| [mrad]", "bias [°/s]", "bias [°/h]"], erows
+        )
+        m = ea["monte_carlo"]
+        h.append(
+            f"<p class='note'>Monte Carlo ({m['runs']} runs): fitted growth exponents {m['exponent_line']:.2f} "
+            f"(straight line, E.16 predicts 2) and {m['exponent_circle']:.2f} (circle, E.22 predicts 1).</p>"
+        )
+        for extra in by_name.get("error_growth.png", []):
+            h.append(
+                _img(
+                    extra,
+                    out,
+                    "error growth",
+                    "Lateral error on a straight line and position error on a "
+                    "circle against time, log-log.",
+                )
+            )
+    if qa:
+        h.extend(
+            qa_table([json.loads(Path(q).read_text()) | {"run": Path(q).parent.name} for q in qa])
+        )
     h.append(
-        f"<p class='note'>Generated by motonav {__version__}. Tables: <code>results/</code>.</p></body></html>"
+        f"<p class='note'>Generated by motonav {__version__}. Tables: <code>results/</code>; every metric "
+        "as CSV: <code>results/metrics.csv</code>.</p></body></html>"
     )
     (out / "index.html").write_text("\n".join(h) + "\n")
 

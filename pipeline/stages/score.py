@@ -1,4 +1,10 @@
-"""Stage ``score``: paths (and the reference, when there is one) against the survey geometry."""
+"""Stage ``score``: paths (and the reference, when there is one) against the survey geometry.
+
+Per path variant: signed cross-track error statistics and time on the road (always); the
+along-track error at each lap closure and the corner cutting at every corner (from the survey);
+and, where the log has a reference trajectory, the position error (ATE after the configured
+alignment), KITTI-style drift per segment length and the roll RMS error.
+"""
 
 from __future__ import annotations
 
@@ -10,12 +16,82 @@ import numpy as np
 
 from pipeline.campaign import survey_from_config
 from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
+from pipeline.core.trajectory_metrics import (
+    along_track_error_at_distance_laps,
+    along_track_error_at_laps,
+    ate,
+    corner_cutting,
+    drift_percent,
+    roll_rms_error,
+)
 from pipeline.io.tables import read_table
 
 POLICY_TEXT = {
     "survey": "paths start at the run's surveyed start point and heading (config runs.<run>.start)",
     "reference": "paths start at the reference trajectory's first pose",
 }
+
+
+def _corner_summary(rows: list[dict]) -> dict[str, float | None]:
+    if not rows:
+        return {"corner_cut_area_mean_m2": None, "corner_cut_peak_max_m": None, "corner_passes": 0}
+    return {
+        "corner_cut_area_mean_m2": float(np.mean([r["area_m2"] for r in rows])),
+        "corner_cut_peak_max_m": float(np.max([r["peak_cut_m"] for r in rows])),
+        "corner_passes": len(rows),
+    }
+
+
+def score_path(
+    cols: dict, ref: dict, survey: Any, direction: str, score: dict[str, Any]
+) -> tuple[dict, list]:
+    """All metrics of one path; returns (flat metrics row, per-corner-pass rows)."""
+    t = cols["t_ns"]
+    xy = np.column_stack([cols["x_m"], cols["y_m"]])
+    dist = distance_travelled(t, cols["speed_mps"])
+    lap = first_lap_index(dist, survey.perimeter_m)
+    xte = survey.cross_track_error(cols["x_m"], cols["y_m"], direction)
+    row: dict[str, Any] = dict(xte_scores(t, xte, dist, survey.half_width_m, lap))
+    row["first_lap_time_s"] = None if lap is None else (int(t[lap]) - int(t[0])) * 1e-9
+    row["duration_s"] = (int(t[-1]) - int(t[0])) * 1e-9
+    row["distance_m"] = float(dist[-1])
+    line = survey.centreline(direction)
+    corners = corner_cutting(xy, line, survey.corners(), score["corner_window_m"], t_ns=t)
+    row.update(_corner_summary(corners))
+    if ref["t_ns"].size:
+        ref_xy = np.column_stack([ref["x_m"], ref["y_m"]])
+        a = ate(
+            t,
+            xy,
+            ref["t_ns"],
+            ref_xy,
+            alignment=score["alignment"],
+            align_seconds=score["align_seconds"],
+        )
+        row.update(
+            position_error_rms_m=a["rmse_m"],
+            position_error_max_m=a["max_m"],
+            position_error_final_m=a["final_m"],
+            ate_alignment=a["alignment"],
+        )
+        ref_on_t = np.column_stack(
+            [np.interp(t, ref["t_ns"], ref["x_m"]), np.interp(t, ref["t_ns"], ref["y_m"])]
+        )
+        ref_dist = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ref_on_t, axis=0).T))])
+        drift = drift_percent(xy, ref_on_t, ref_dist, tuple(score["drift_segments_m"]))
+        for seg, d in drift.items():
+            row[f"drift_{seg:g}m_pct"] = d["translation_pct"]
+            row[f"yaw_drift_{seg:g}m_deg_per_100m"] = d["rotation_deg_per_100m"]
+        laps = along_track_error_at_laps(t, xy, ref["t_ns"], ref_xy, line)
+        if np.isfinite(ref["roll_rad"]).all():
+            row["roll_error_rms_deg"] = float(
+                np.rad2deg(roll_rms_error(t, cols["roll_rad"], ref["t_ns"], ref["roll_rad"]))
+            )
+    else:
+        laps = along_track_error_at_distance_laps(xy, dist, line)
+    row["along_track_error_laps_m"] = [r["along_track_error_m"] for r in laps]
+    row["along_track_error_lap1_m"] = laps[0]["along_track_error_m"] if laps else None
+    return row, corners
 
 
 def score_paths(
@@ -26,65 +102,72 @@ def score_paths(
     run: dict[str, Any],
     survey_cfg: dict[str, Any],
     params: dict[str, Any],
+    score: dict[str, Any],
 ) -> None:
-    """Write per-algorithm metrics for one run. ``params`` is the ``navigate`` section."""
+    """Write per-variant metrics for one run. ``params`` is the ``navigate`` section."""
     survey = survey_from_config(survey_cfg)
-    rows = []
+    rows, corner_rows = [], []
     ref, _ = read_table(reference_path, "reference")
     for algo, p in paths.items():
         cols, meta = read_table(p, "path")
-        t = cols["t_ns"]
-        dist = distance_travelled(t, cols["speed_mps"])
-        lap = first_lap_index(dist, survey.perimeter_m)
-        xte = survey.cross_track_error(cols["x_m"], cols["y_m"], run["direction"])
-        m = xte_scores(t, xte, dist, survey.half_width_m, lap)
-        row = {
-            "run": run_id,
-            "direction": run["direction"],
-            "algorithm": algo,
-            "lambda": meta["provenance"].get("lambda"),
-            **m,
-            "first_lap_time_s": None if lap is None else (int(t[lap]) - int(t[0])) * 1e-9,
-            "duration_s": (int(t[-1]) - int(t[0])) * 1e-9,
-            "distance_m": float(dist[-1]),
-            "roll_clipped_samples": meta["provenance"].get("roll_clipped", 0),
-        }
-        if ref["t_ns"].size:
-            # Position and roll error against the reference at the path's time stamps.
-            rx = np.interp(t, ref["t_ns"], ref["x_m"])
-            ry = np.interp(t, ref["t_ns"], ref["y_m"])
-            err = np.hypot(cols["x_m"] - rx, cols["y_m"] - ry)
-            row["position_error_rms_m"] = float(np.sqrt(np.mean(err**2)))
-            row["position_error_final_m"] = float(err[-1])
-            if algo != "noroll":
-                rphi = np.interp(t, ref["t_ns"], ref["roll_rad"])
-                row["roll_error_rms_deg"] = float(
-                    np.rad2deg(np.sqrt(np.mean((cols["roll_rad"] - rphi) ** 2)))
-                )
-        rows.append(row)
-    if ref["t_ns"].size:
-        xte = survey.cross_track_error(ref["x_m"], ref["y_m"], run["direction"])
-        dist = np.concatenate(
-            [[0.0], np.cumsum(np.hypot(np.diff(ref["x_m"]), np.diff(ref["y_m"])))]
+        row, corners = score_path(cols, ref, survey, run["direction"], score)
+        if algo in ("noroll", "complete", "simplified") or not np.isfinite(
+            meta["provenance"].get("lambda") or np.nan
+        ):
+            lam = None
+        else:
+            lam = meta["provenance"].get("lambda")
+        rows.append(
+            {
+                "run": run_id,
+                "direction": run["direction"],
+                "algorithm": algo,
+                "lambda": lam,
+                "roll_model": meta["provenance"].get("roll_model"),
+                "roll_clipped_samples": meta["provenance"].get("roll_clipped", 0),
+                **row,
+            }
         )
-        lap = first_lap_index(dist, survey.perimeter_m)
+        corner_rows += [{"algorithm": algo, **c} for c in corners]
+    if ref["t_ns"].size:
+        # The truth itself against the survey: how far the rider's line is from the centreline.
+        speed = np.concatenate(
+            [
+                [0.0],
+                np.hypot(*np.diff(np.column_stack([ref["x_m"], ref["y_m"]]), axis=0).T)
+                / np.maximum(np.diff(ref["t_ns"]) * 1e-9, 1e-9),
+            ]
+        )
+        ref_cols = {
+            "t_ns": ref["t_ns"],
+            "x_m": ref["x_m"],
+            "y_m": ref["y_m"],
+            "speed_mps": speed,
+            "roll_rad": ref["roll_rad"],
+        }
+        empty = {k: np.zeros(0) for k in ref} | {"t_ns": np.zeros(0, np.int64)}
+        row, corners = score_path(ref_cols, empty, survey, run["direction"], score)
         rows.append(
             {
                 "run": run_id,
                 "direction": run["direction"],
                 "algorithm": "reference",
                 "lambda": None,
-                **xte_scores(ref["t_ns"], xte, dist, survey.half_width_m, lap),
+                **row,
             }
         )
+        corner_rows += [{"algorithm": "reference", **c} for c in corners]
     out = {
         "run": run_id,
         "initial_pose_policy": params["initial_pose"],
         "initial_pose_policy_text": POLICY_TEXT[params["initial_pose"]],
         "xte_sign": "positive to the right of the direction of travel",
         "on_road": f"|XTE| <= {survey.half_width_m} m (half the road width)",
+        "ate_alignment": score["alignment"],
+        "corner_cutting": "signed area between path and centreline within ±corner_window_m of each corner, positive inside the turn",
         "survey": survey_cfg,
         "metrics": rows,
+        "corners": corner_rows,
     }
     Path(out_json).write_text(json.dumps(_clean(out), indent=1, sort_keys=True) + "\n")
 
@@ -92,7 +175,7 @@ def score_paths(
 def _clean(o: Any) -> Any:
     if isinstance(o, dict):
         return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, list):
+    if isinstance(o, list | tuple):
         return [_clean(v) for v in o]
     if isinstance(o, float) and not np.isfinite(o):
         return None
