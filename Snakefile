@@ -59,6 +59,22 @@ rule simulate:
         "motonav simulate --params {params.p:q} --out {output} 2> {log}"
 
 
+rule simulate_crossbow:
+    output:
+        capture=f"{SIMULATED_DIR}/{{run}}.xbow",
+        log=f"{SIMULATED_DIR}/{{run}}.companion.csv",
+    params:
+        p=params_json(config, "simulate-crossbow"),
+    log:
+        "results/logs/simulate_crossbow/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=5,
+    shell:
+        "motonav simulate-crossbow --params {params.p:q} --out {output.capture} --out-log {output.log} 2> {log}"
+
+
 rule ingest:
     input:
         unpack(run_inputs(config)),

@@ -55,6 +55,9 @@ $defs:
           cruise_speed_mps: {type: number, exclusiveMinimum: 0, default: 8.0}
           rest_start_s: {type: number, minimum: 0, default: 15.0}
           rest_end_s: {type: number, minimum: 0, default: 15.0}
+          format: {enum: [mcap, crossbow], default: mcap, description: "mcap: a ROS 2 MCAP with truth; crossbow: a raw IMU300CC serial capture plus a companion log (no truth)"}
+          companion: {enum: [speed, wheel_ticks], default: speed, description: "for format crossbow: what the companion log records"}
+          clock_offset_s: {type: number, default: 2.5, description: "for format crossbow: host clock minus IMU clock"}
 properties:
   campaign:
     type: object

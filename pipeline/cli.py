@@ -42,6 +42,11 @@ def main(argv: list[str] | None = None) -> int:
 
     sp = add("simulate", "write a simulated run as ROS 2 MCAP")
     sp.add_argument("--out", required=True)
+    sp = add(
+        "simulate-crossbow", "write a simulated run as a Crossbow serial capture plus companion log"
+    )
+    sp.add_argument("--out", required=True)
+    sp.add_argument("--out-log", required=True)
     sp = add("ingest", "MCAP log -> imu, speed, reference tables")
     sp.add_argument("--input", required=True)
     sp.add_argument("--out-dir", required=True)
@@ -179,6 +184,18 @@ def _dispatch(args: argparse.Namespace) -> int:
             prm["survey"],
             prm["simulation"],
             prm["topics"],
+            prm["t0_ns"],
+        )
+    elif args.cmd == "simulate-crossbow":
+        from pipeline.stages.simulate import simulate_crossbow
+
+        simulate_crossbow(
+            args.out,
+            args.out_log,
+            prm["run_id"],
+            prm["run"],
+            prm["survey"],
+            prm["simulation"],
             prm["t0_ns"],
         )
     elif args.cmd == "ingest":

@@ -60,8 +60,13 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
     run = cfg["runs"][run_id]
     base = {"run_id": run_id, "run": run, "survey": cfg["survey"], "navigate": cfg["navigate"]}
     if stage == "ingest":
+        from pipeline.workflow import companion_log, run_format
+
+        run = {**run, "format": run_format(run)}
+        if run["format"] == "crossbow":
+            run["companion_log"] = companion_log(cfg, run_id)
         return {"ingest": cfg["ingest"], "run": run}
-    if stage == "simulate":
+    if stage in ("simulate", "simulate-crossbow"):
         return {
             **base,
             "simulation": cfg["simulation"],

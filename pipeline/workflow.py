@@ -15,26 +15,45 @@ from pipeline.config import stage_params
 SIMULATED_DIR = "raw/simulated"
 
 
+def run_format(run: dict[str, Any]) -> str:
+    """``mcap`` or ``crossbow``: a simulated run's ``simulate.format``, else the run's ``format``."""
+    if "simulate" in run:
+        return run["simulate"].get("format", "mcap")
+    return run.get("format", "mcap")
+
+
 def check_runs(config: dict[str, Any]) -> None:
     """Fail before any job runs when a run names no input, two inputs, or a missing file."""
     for run_id, run in config["runs"].items():
+        key = f"config key runs.{run_id}"
         has_input, has_sim = "input" in run, "simulate" in run
         if has_input == has_sim:
-            raise ValueError(
-                f"config key runs.{run_id}: give exactly one of 'input' (a log file) or 'simulate'"
-            )
+            raise ValueError(f"{key}: give exactly one of 'input' (a log file) or 'simulate'")
         if has_input and not Path(run["input"]).is_file():
-            raise FileNotFoundError(
-                f"config key runs.{run_id}.input: file not found: {run['input']}"
-            )
+            raise FileNotFoundError(f"{key}.input: file not found: {run['input']}")
+        if has_input and run_format(run) == "crossbow":
+            if "companion_log" not in run:
+                raise ValueError(
+                    f"{key}.companion_log: a Crossbow capture needs its speed / wheel-tick log"
+                )
+            if not Path(run["companion_log"]).is_file():
+                raise FileNotFoundError(
+                    f"{key}.companion_log: file not found: {run['companion_log']}"
+                )
         if has_sim and "along_m" not in (run.get("start") or {}):
-            raise ValueError(
-                f"config key runs.{run_id}.start.along_m: needed to place a simulated run"
-            )
+            raise ValueError(f"{key}.start.along_m: needed to place a simulated run")
         if config["navigate"]["initial_pose"] == "survey" and not run.get("start"):
-            raise ValueError(
-                f"config key runs.{run_id}.start: needed by navigate.initial_pose = survey"
-            )
+            raise ValueError(f"{key}.start: needed by navigate.initial_pose = survey")
+    needs_ticks = (
+        "refined" in config["navigate"]["algorithms"]
+        or config["condition"]["speed_source"] == "ticks"
+    )
+    all_crossbow = all(run_format(r) == "crossbow" for r in config["runs"].values())
+    if needs_ticks and not config["ingest"]["topics"]["wheel_ticks"] and not all_crossbow:
+        raise ValueError(
+            "config key ingest.topics.wheel_ticks: navigate.algorithms includes refined (or "
+            "condition.speed_source is ticks), which needs a wheel-tick topic"
+        )
 
 
 def path_variants(config: dict[str, Any]) -> list[str]:
@@ -52,7 +71,16 @@ def variant_args(flag: str, paths: Any, names: list[str]) -> str:
 def run_input(config: dict[str, Any], run_id: str) -> str:
     """The raw log of a run: the configured file, or the simulator's output."""
     run = config["runs"][run_id]
-    return run["input"] if "input" in run else f"{SIMULATED_DIR}/{run_id}.mcap"
+    if "input" in run:
+        return run["input"]
+    ext = "xbow" if run_format(run) == "crossbow" else "mcap"
+    return f"{SIMULATED_DIR}/{run_id}.{ext}"
+
+
+def companion_log(config: dict[str, Any], run_id: str) -> str:
+    """The companion speed / wheel-tick log of a Crossbow run."""
+    run = config["runs"][run_id]
+    return f"{SIMULATED_DIR}/{run_id}.companion.csv" if "simulate" in run else run["companion_log"]
 
 
 def run_inputs(config: dict[str, Any]) -> Callable[[Any], dict[str, str]]:
@@ -61,8 +89,8 @@ def run_inputs(config: dict[str, Any]) -> Callable[[Any], dict[str, str]]:
     def f(wildcards: Any) -> dict[str, str]:
         run = config["runs"][wildcards.run]
         files = {"log": run_input(config, wildcards.run)}
-        if run.get("format") == "crossbow":
-            files["companion"] = run["companion_log"]
+        if run_format(run) == "crossbow":
+            files["companion"] = companion_log(config, wildcards.run)
         return files
 
     return f

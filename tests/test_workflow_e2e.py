@@ -177,3 +177,67 @@ def test_bad_config_stops_before_any_job(tmp_path: Path, patch: dict, expected: 
     assert res.returncode != 0
     assert expected in res.stdout + res.stderr
     assert not (tmp_path / "results").exists() and not (tmp_path / "raw").exists()
+
+
+XBOW = {
+    "campaign": {"name": "tiny-crossbow"},
+    "survey": {"corner_radius_m": 10.0},
+    "runs": {
+        # Same routes as TINY, but logged as raw IMU300CC serial captures plus a companion log on
+        # a host clock 2.5 s ahead of the IMU's (speed for one run, wheel ticks for the other).
+        "a": {
+            "direction": "cw",
+            "start": {"along_m": 40.0},
+            "simulate": {
+                "seed": 7,
+                "laps": 1.1,
+                "rest_start_s": 10.0,
+                "rest_end_s": 8.0,
+                "format": "crossbow",
+            },
+        },
+        "b": {
+            "direction": "ccw",
+            "start": {"along_m": 50.0},
+            "simulate": {
+                "seed": 8,
+                "laps": 1.1,
+                "rest_start_s": 10.0,
+                "rest_end_s": 8.0,
+                "format": "crossbow",
+                "companion": "wheel_ticks",
+            },
+        },
+    },
+    "sweep": {"lambda": {"start": 0.9, "stop": 1.3, "step": 0.1}},
+}
+
+
+def test_crossbow_campaign_runs_like_mcap(tmp_path: Path):
+    (tmp_path / "xb.yaml").write_text(yaml.safe_dump(XBOW))
+    res = snakemake(tmp_path, "--configfile", "xb.yaml")
+    assert res.returncode == 0, res.stderr[-3000:]
+    for run in XBOW["runs"]:
+        assert (tmp_path / "raw" / "simulated" / f"{run}.xbow").read_bytes()[:1] != b""
+        qa = json.loads((tmp_path / "results" / run / "qa.json").read_text())
+        assert qa["format"] == "crossbow"
+        # The clock offset is estimated from motion onset: within 50 ms of the simulated 2.5 s.
+        assert qa["clock_offset"]["estimated"] is True
+        assert abs(qa["clock_offset"]["clock_offset_ns"] * 1e-9 - 2.5) < 0.05
+        assert qa["clock_offset"]["estimate_quality"] > 0.8
+        # A clean capture: every packet kept, no resync; the only skipped bytes are the version
+        # string and the 'C' acknowledgement the simulator writes before the first packet.
+        assert qa["imu"]["checksum_failures"] == 0 and qa["imu"]["resyncs"] == 0
+        assert qa["imu"]["bytes_skipped"] == len("IMU300CC-100 SIM 1.0$") + 1
+        assert qa["imu"]["ascii_runs"] == 1
+        assert qa["imu"]["rate_hz"] == pytest.approx(100.0, rel=1e-3)
+        rows = {
+            r["algorithm"]: r
+            for r in json.loads((tmp_path / "results" / run / "metrics.json").read_text())[
+                "metrics"
+            ]
+        }
+        assert rows["basic"]["on_road_first_lap"] is True
+        assert rows["noroll"]["on_road_first_lap"] is False
+        assert "reference" not in rows  # a serial capture has no truth
+    assert "Ingest QA" in (tmp_path / "reports" / "index.html").read_text()

@@ -261,15 +261,28 @@ def ingest_crossbow(
         t_speed, speed = speed_from_ticks(
             log.t_ns, log.increment_rad, params["wheel_radius_m"], formula="E.2"
         )
+        # The wheel stood still before its first tick and after its last: the speed is 0 there
+        # (one second either side, on the log's clock), not the first or last tick's speed.
+        t_speed = np.concatenate(
+            [
+                [log.t_ns[0] - 1_000_000_000, log.t_ns[0]],
+                t_speed,
+                [log.t_ns[-1] + 1, log.t_ns[-1] + 1_000_000_000],
+            ]
+        )
+        speed = np.concatenate([[0.0, 0.0], speed, [0.0, 0.0]])
     rot = xb["mounting_rotation"]
     gyro = sensor_to_body_frd(cap.gyro, rot)
     accel = sensor_to_body_frd(cap.accel, rot)
     offset = run.get("clock_offset_ns", "estimate")
     quality = None
     if offset == "estimate":
-        offset, quality = estimate_clock_offset(
-            cap.t_ns, np.linalg.norm(gyro, axis=1), t_speed, speed
-        )
+        # Align speed with the integrated forward accelerometer: both rise at every pull-away and
+        # change at every braking, whereas |ω| stays flat until the first corner.
+        t_s = cap.t_ns * 1e-9
+        fx = accel[:, 0] - np.median(accel[t_s - t_s[0] < 3.0, 0])
+        v_imu = np.concatenate([[0.0], np.cumsum(0.5 * (fx[1:] + fx[:-1]) * np.diff(t_s))])
+        offset, quality = estimate_clock_offset(cap.t_ns, v_imu, t_speed, speed)
     t_imu = cap.t_ns + int(offset)
     st = cap.stats
     cap_sha, log_sha = sha256_file(capture), sha256_file(companion)
@@ -323,6 +336,19 @@ def ingest_crossbow(
             "reference": "none in a Crossbow capture",
         },
     )
+    if log.kind == "wheel_ticks":
+        wt_cols = {
+            "t_ns": log.t_ns,
+            "count": log.values.astype(np.int64),
+            "increment_rad": np.full(log.t_ns.size, float(log.increment_rad)),
+        }
+    else:
+        wt_cols = {
+            "t_ns": np.zeros(0, np.int64),
+            "count": np.zeros(0, np.int64),
+            "increment_rad": np.zeros(0),
+        }
+    write_table(out / "wheel_ticks.parquet", "wheel_ticks", wt_cols, sprov)
     qa = {
         "source": str(capture),
         "format": "crossbow",

@@ -161,3 +161,42 @@ def simulate_run(
             "direction": run["direction"],
         },
     )
+
+
+def simulate_crossbow(
+    out_capture: str | Path,
+    out_log: str | Path,
+    run_id: str,
+    run: dict[str, Any],
+    survey_cfg: dict[str, Any],
+    sim: dict[str, Any],
+    t0_ns: int,
+) -> None:
+    """Simulate ``run`` as a raw Crossbow IMU300CC serial capture plus its companion speed log.
+
+    The capture carries 18-byte scaled-mode packets with the count-down timer (IMU axes: x
+    forward, y right, z down); the log is on a host clock offset from the IMU clock by
+    ``simulate.clock_offset_s`` (what ingest estimates, or is told).
+    """
+    from pipeline.sim.crossbow_capture import write_crossbow_run
+
+    spec = run["simulate"]
+    truth = simulate_run_truth(run, survey_cfg, sim, t0_ns)
+    rng = np.random.default_rng(np.random.SeedSequence([spec["seed"], 3]))
+    t_s = (truth.t_ns - truth.t_ns[0]) * 1e-9
+    Path(out_capture).parent.mkdir(parents=True, exist_ok=True)
+    write_crossbow_run(
+        out_capture,
+        out_log,
+        t_s,
+        truth.gyro,
+        truth.specific_force,
+        truth.speed,
+        truth.rolling_radius,
+        rng,
+        IMU300CC,
+        clock_offset_ns=round(spec["clock_offset_s"] * 1e9),
+        log_kind=spec["companion"],
+        imu_rate_hz=sim["imu_rate_hz"],
+        speed_model=SpeedCircuitModel(calibrated_radius_m=sim["wheel_radius_rear_m"]),
+    )
