@@ -122,8 +122,8 @@ def test_sweep_table_is_tidy(tiny_campaign: Path):
             for i, (r, lam) in enumerate(zip(t["run"], t["lambda"], strict=True))
             if r == run and abs(lam - 1.1) < 1e-9
         )
-        # The sweep evaluates cos ψ in float32 (see pipeline.core.sweep): equal to ~1e-6.
-        assert t["xte_rms_m"][i] == pytest.approx(basic["xte_rms_m"], rel=1e-6)
+        # The sweep evaluates cos ψ and the distance in float32 (see pipeline.core.sweep).
+        assert t["xte_rms_m"][i] == pytest.approx(basic["xte_rms_m"], rel=2e-5)
 
 
 def test_results_are_byte_identical_on_a_second_run(tiny_campaign: Path, tmp_path: Path):
