@@ -16,8 +16,8 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from pipeline.config import load_config, stage_params  # noqa: E402
-from pipeline.stages.simulate import simulate_run  # noqa: E402
+from pipeline.config import load_config, stage_params
+from pipeline.stages.simulate import simulate_run
 
 TARGET_S = 30.0
 
@@ -30,12 +30,18 @@ def main() -> None:
             p = stage_params(cfg, "simulate", run_id)
             c, w = time.process_time(), time.perf_counter()
             out = Path(d) / f"{run_id}.mcap"
-            simulate_run(out, run_id, p["run"], p["survey"], p["simulation"], p["topics"], p["t0_ns"])
-            print(f"{run_id:6s} {time.process_time() - c:6.2f} s CPU {time.perf_counter() - w:6.2f} s wall "
-                  f"{out.stat().st_size / 1e6:6.1f} MB")
+            simulate_run(
+                out, run_id, p["run"], p["survey"], p["simulation"], p["topics"], p["t0_ns"]
+            )
+            print(
+                f"{run_id:6s} {time.process_time() - c:6.2f} s CPU {time.perf_counter() - w:6.2f} s wall "
+                f"{out.stat().st_size / 1e6:6.1f} MB"
+            )
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
-    print(f"campaign: {cpu:.2f} s CPU, {wall:.2f} s wall; target {TARGET_S:.0f} s -> {TARGET_S / cpu:.1f}x headroom (CPU)")
+    print(
+        f"campaign: {cpu:.2f} s CPU, {wall:.2f} s wall; target {TARGET_S:.0f} s -> {TARGET_S / cpu:.1f}x headroom (CPU)"
+    )
 
 
 if __name__ == "__main__":

@@ -273,3 +273,32 @@ properties:
       wheel_radius_rear_m: {type: number, exclusiveMinimum: 0, default: 0.32}
       roll_natural_freq_rad_s: {type: number, exclusiveMinimum: 0, default: 5.0}
       epoch_ns: {type: integer, default: 1066212000000000000, description: "start time of the first run (2003-10-15 10:00 UTC)"}
+      sideslip_per_g_rad: {type: number, minimum: 0, default: 0.09, description: "body sideslip per g of lateral acceleration (about 1/11 rad: the load-normalised cornering stiffness of Sharp 1971); the nose points into the turn"}
+      stops: {type: array, items: {type: number, minimum: 0}, default: [], description: "mid-run stops: distances along the route [m] where the rider comes to rest"}
+      stop_s: {type: number, minimum: 0, default: 5.0, description: "duration of each mid-run stop"}
+      imu:
+        description: "Crossbow IMU300CC-100 error model (pipeline/sim/sensors.py). Defaults are priors, not datasheet values (none was found): see the module docstring for their sources."
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          gyro_turn_on_bias_deg_s: {type: number, minimum: 0, default: 0.5}
+          gyro_bias_instability_deg_h: {type: number, minimum: 0, default: 18.0, description: "Gauss-Markov steady-state sigma"}
+          gyro_bias_tau_s: {type: number, exclusiveMinimum: 0, default: 300.0}
+          gyro_arw_deg_rt_h: {type: number, minimum: 0, default: 1.5, description: "angle random walk"}
+          gyro_scale_factor_sigma: {type: number, minimum: 0, default: 0.002}
+          gyro_cross_axis_sigma: {type: number, minimum: 0, default: 0.001}
+          accel_turn_on_bias_mg: {type: number, minimum: 0, default: 10.0}
+          accel_bias_instability_mg: {type: number, minimum: 0, default: 1.2}
+          accel_vrw_mg_rt_hz: {type: number, minimum: 0, default: 0.5}
+          misalignment_deg: {type: number, minimum: 0, default: 0.5, description: "1-sigma mounting misalignment per axis"}
+      speed_circuit:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          pulses_per_rev: {type: integer, minimum: 1, default: 48}
+          rate_hz: {type: number, exclusiveMinimum: 0, default: 50.0}
+          window_s: {type: number, exclusiveMinimum: 0, default: 0.05}
+          residual_probability: {type: number, minimum: 0, maximum: 1, default: 0.5, description: "chance that a stop shows the residual velocity (Fig. 16)"}
+          residual_tau_s: {type: number, exclusiveMinimum: 0, default: 1.5}

@@ -138,6 +138,7 @@ def vehicle_params(sim: dict[str, Any]):
         crown_radius_rear_m=sim["crown_radius_rear_m"],
         wheel_radius_rear_m=sim["wheel_radius_rear_m"],
         roll_natural_freq_rad_s=sim["roll_natural_freq_rad_s"],
+        sideslip_per_g_rad=sim["sideslip_per_g_rad"],
     )
 
 
@@ -155,3 +156,48 @@ def tyre_lambda(sim: dict[str, Any], lateral_accel_g: float = 0.3) -> float:
         roll_steady_toroidal(np.array(lateral_accel_g * G), vp.com_height_m, vp.crown_radius_m)
     )
     return float(np.tan(phi) / lateral_accel_g)
+
+
+def imu_model(sim: dict[str, Any]):
+    """The simulator's IMU300CC model with the ``simulation.imu`` overrides (SI inside)."""
+    from dataclasses import replace
+
+    from pipeline.sim.sensors import IMU300CC
+
+    m = sim["imu"]
+    gyro = replace(
+        IMU300CC.gyro,
+        turn_on_bias_sigma=float(np.deg2rad(m["gyro_turn_on_bias_deg_s"])),
+        bias_instability_sigma=float(np.deg2rad(m["gyro_bias_instability_deg_h"] / 3600.0)),
+        bias_instability_tau_s=float(m["gyro_bias_tau_s"]),
+        noise_density=float(np.deg2rad(m["gyro_arw_deg_rt_h"] / 60.0)),
+        scale_factor_sigma=float(m["gyro_scale_factor_sigma"]),
+        cross_axis_sigma=float(m["gyro_cross_axis_sigma"]),
+    )
+    accel = replace(
+        IMU300CC.accel,
+        turn_on_bias_sigma=1e-3 * G * m["accel_turn_on_bias_mg"],
+        bias_instability_sigma=1e-3 * G * m["accel_bias_instability_mg"],
+        noise_density=1e-3 * G * m["accel_vrw_mg_rt_hz"],
+    )
+    return replace(
+        IMU300CC,
+        gyro=gyro,
+        accel=accel,
+        misalignment_sigma_rad=float(np.deg2rad(m["misalignment_deg"])),
+    )
+
+
+def speed_circuit_model(sim: dict[str, Any]):
+    """The wheel-speed circuit with the ``simulation.speed_circuit`` settings."""
+    from pipeline.sim.sensors import SpeedCircuitModel
+
+    c = sim["speed_circuit"]
+    return SpeedCircuitModel(
+        pulses_per_rev=c["pulses_per_rev"],
+        calibrated_radius_m=sim["wheel_radius_rear_m"],
+        rate_hz=c["rate_hz"],
+        window_s=c["window_s"],
+        residual_probability=c["residual_probability"],
+        residual_tau_s=c["residual_tau_s"],
+    )

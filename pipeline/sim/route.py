@@ -156,3 +156,74 @@ def add_wander(
     kappa = np.gradient(psi) / seg
     s_new = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
     return RoutePath(s_new, x, y, psi, kappa)
+
+
+def _integrate_curvature(kappa: NDArray, ds: float, x0: float, y0: float, psi0: float) -> RoutePath:
+    """Heading and position from a curvature profile sampled every ``ds`` metres."""
+    s = np.arange(kappa.size) * ds
+    psi = psi0 + np.concatenate([[0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]) * ds)])
+    mid = 0.5 * (psi[1:] + psi[:-1])
+    x = x0 + np.concatenate([[0.0], np.cumsum(np.cos(mid) * ds)])
+    y = y0 + np.concatenate([[0.0], np.cumsum(np.sin(mid) * ds)])
+    return RoutePath(s, x, y, psi, kappa)
+
+
+def figure_eight_route(
+    radius_m: float,
+    laps: float,
+    *,
+    ds: float = 0.05,
+    x0: float = 0.0,
+    y0: float = 0.0,
+    psi0: float = 0.0,
+) -> RoutePath:
+    """A figure eight of two tangent circles: a right-hand loop, then a left-hand loop.
+
+    Both circles touch at the start point with the same tangent, so every lap closes exactly;
+    the curvature flips from +1/R to −1/R there (the rider's roll lag smooths the lean through
+    zero).
+    """
+    n_loop = max(8, round(2 * np.pi * radius_m / ds))
+    ds = 2 * np.pi * radius_m / n_loop  # a whole number of steps per loop: each turns exactly 2π
+    k = np.full(n_loop, 1.0 / radius_m)
+    lap = np.concatenate([k, -k])
+    kappa = np.resize(lap, round(laps * lap.size))
+    # Piecewise-constant curvature per step: integrate exactly (arcs), so the loops close.
+    s = np.arange(kappa.size + 1) * ds
+    dpsi = kappa * ds
+    psi = psi0 + np.concatenate([[0.0], np.cumsum(dpsi)])
+    chord = ds * np.sinc(dpsi / (2 * np.pi))
+    mid = psi[:-1] + 0.5 * dpsi
+    x = x0 + np.concatenate([[0.0], np.cumsum(chord * np.cos(mid))])
+    y = y0 + np.concatenate([[0.0], np.cumsum(chord * np.sin(mid))])
+    return RoutePath(s, x, y, psi, np.concatenate([kappa, kappa[-1:]]))
+
+
+def weave_route(
+    amplitude_m: float,
+    wavelength_m: float,
+    length_m: float,
+    *,
+    ds: float = 0.05,
+    x0: float = 0.0,
+    y0: float = 0.0,
+    psi0: float = 0.0,
+) -> RoutePath:
+    """A sinusoidal weave: lateral offset A sin(2πa/L) about a straight line along ψ₀.
+
+    Heading and curvature come from the exact shape, re-sampled every ``ds`` of arc length.
+    """
+    a = np.arange(0.0, length_m + ds / 2, ds / 4)
+    k2 = 2 * np.pi / wavelength_m
+    b = amplitude_m * np.sin(k2 * a)
+    db = amplitude_m * k2 * np.cos(k2 * a)
+    ddb = -amplitude_m * k2**2 * np.sin(k2 * a)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(a), np.diff(b)))])
+    s = np.arange(0.0, arc[-1], ds)
+    heading = np.arctan(db)
+    kappa = ddb / (1 + db**2) ** 1.5  # positive: turning towards +b, i.e. right of ψ₀
+    ai, bi = np.interp(s, arc, a), np.interp(s, arc, b)
+    c, sn = np.cos(psi0), np.sin(psi0)
+    x = x0 + ai * c - bi * sn
+    y = y0 + ai * sn + bi * c
+    return RoutePath(s, x, y, psi0 + np.interp(s, arc, heading), np.interp(s, arc, kappa))

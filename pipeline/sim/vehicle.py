@@ -33,6 +33,10 @@ class VehicleParams:
     pitch_per_accel_rad: float = 0.004  # nose-down pitch per m/s² of braking (suspension)
     pitch_natural_freq_rad_s: float = 9.0
     pitch_damping_ratio: float = 0.5
+    # Sideslip: the rear tyre runs at a slip angle ≈ a_y / (g · C), C ≈ 11 /rad being the
+    # load-normalised cornering stiffness (Sharp 1971, reference doc §2a); the nose points into
+    # the turn by that angle while the velocity follows the path.
+    sideslip_per_g_rad: float = 0.09
 
     @property
     def crown_radius_m(self) -> float:
@@ -50,6 +54,8 @@ class RiderParams:
     brake_mps2: float = 2.0
     rest_start_s: float = 15.0
     rest_end_s: float = 15.0
+    stops_m: tuple[float, ...] = ()  # distances along the route where the rider stops
+    stop_s: float = 5.0  # how long each stop lasts
 
 
 @dataclass
@@ -91,6 +97,8 @@ def speed_profile(route: RoutePath, rider: RiderParams) -> NDArray:
     )
     v[0] = 0.0
     v[-1] = 0.0
+    for s_stop in rider.stops_m:
+        v[min(int(np.searchsorted(route.s, s_stop)), v.size - 1)] = 0.0
     ds = np.diff(route.s)
     for i in range(1, v.size):  # forward: v² ≤ v_prev² + 2 a ds
         v[i] = min(v[i], np.sqrt(v[i - 1] ** 2 + 2 * rider.accel_mps2 * ds[i - 1]))
@@ -118,11 +126,19 @@ def simulate_truth(
     ds = np.diff(route.s)
     # t(s) by the trapezoid rule in 1/v written as 2 ds / (v_i + v_{i+1}): finite from rest.
     t_move = np.concatenate([[0.0], np.cumsum(2 * ds / np.maximum(v_s[1:] + v_s[:-1], 1e-9))])
+    s_knots = route.s
+    for s_stop in sorted(rider.stops_m):  # dwell at each stop: the clock runs on, s stands still
+        j = min(int(np.searchsorted(route.s, s_stop)), route.s.size - 1)  # v_s[j] = 0 there
+        k = int(np.searchsorted(s_knots, route.s[j])) + 1
+        t_move = np.concatenate(
+            [t_move[:k], [t_move[k - 1] + rider.stop_s], t_move[k:] + rider.stop_s]
+        )
+        s_knots = np.concatenate([s_knots[:k], [s_knots[k - 1]], s_knots[k:]])
     t_total = rider.rest_start_s + t_move[-1] + rider.rest_end_s
     n = int(np.floor(t_total * fs_hz)) + 1
     t = np.arange(n) / fs_hz
     tm = np.clip(t - rider.rest_start_s, 0.0, t_move[-1])
-    s = np.interp(tm, t_move, route.s)
+    s = np.interp(tm, t_move, s_knots)
     speed = np.interp(s, route.s, v_s)
     speed[(t < rider.rest_start_s) | (t > rider.rest_start_s + t_move[-1])] = 0.0
     x = np.interp(s, route.s, route.x)
@@ -153,6 +169,10 @@ def simulate_truth(
     )
     phi_dot = np.gradient(phi, 1.0 / fs_hz)
     theta_dot = np.gradient(theta, 1.0 / fs_hz)
+    # The body yaws with the path plus the sideslip angle; the velocity follows the path.
+    beta = vehicle.sideslip_per_g_rad * lat / G
+    psi_body = psi + beta
+    psi_dot = psi_dot + np.gradient(beta, 1.0 / fs_hz)  # body yaw rate from here on
     # Body rates from the Euler rates (eq. D.6).
     w1 = -psi_dot * np.cos(phi) * np.sin(theta) + phi_dot * np.cos(theta)
     w2 = psi_dot * np.sin(phi) + theta_dot
@@ -167,7 +187,7 @@ def simulate_truth(
         ]
     )
     f_n = a_n - np.array([0.0, 0.0, G])
-    r_nb = rot_nb(psi, phi, theta)
+    r_nb = rot_nb(psi_body, phi, theta)
     f_b = np.einsum("nji,nj->ni", r_nb, f_n)  # R_nbᵀ f
     r_roll = (
         vehicle.wheel_radius_rear_m
@@ -175,4 +195,4 @@ def simulate_truth(
         + vehicle.crown_radius_rear_m * np.cos(phi)
     )
     t_ns = t0_ns + np.round(t * 1e9).astype(np.int64)
-    return Truth(t_ns, x, y, psi, phi, theta, speed, gyro, f_b, r_roll)
+    return Truth(t_ns, x, y, psi_body, phi, theta, speed, gyro, f_b, r_roll)

@@ -16,14 +16,12 @@ from typing import Any
 import numpy as np
 
 from pipeline import __version__
-from pipeline.campaign import survey_from_config, vehicle_params
+from pipeline.campaign import imu_model, speed_circuit_model, survey_from_config, vehicle_params
 from pipeline.frames import FLU_TO_FRD, G, euler_ned_to_quat_enu_flu
 from pipeline.io import cdr
 from pipeline.io.mcap_ros2 import Channel, write_ros2_mcap
 from pipeline.sim.route import add_wander, block_route
 from pipeline.sim.sensors import (
-    IMU300CC,
-    SpeedCircuitModel,
     simulate_imu,
     wheel_speed_circuit,
     wheel_tick_times,
@@ -55,6 +53,8 @@ def simulate_run_truth(
         max_lateral_accel_mps2=sim["max_lateral_accel_g"] * G,
         rest_start_s=spec["rest_start_s"],
         rest_end_s=spec["rest_end_s"],
+        stops_m=tuple(sim["stops"]),
+        stop_s=sim["stop_s"],
     )
     return simulate_truth(route, vehicle_params(sim), rider, fs_hz=TRUTH_RATE_HZ, t0_ns=t0_ns)
 
@@ -84,7 +84,7 @@ def simulate_run(
     # The IMU's own axes are the body FRD axes up to its mounting misalignment (not corrected by
     # the pipeline, as on a real bike); the message carries them as FLU, a 180° turn about x.
     gyro_frd, accel_frd, _, _ = simulate_imu(
-        rng_imu, t_s[idx], truth.gyro[idx], truth.specific_force[idx], IMU300CC
+        rng_imu, t_s[idx], truth.gyro[idx], truth.specific_force[idx], imu_model(sim)
     )
     n = idx.size
     quat_zero = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
@@ -99,7 +99,7 @@ def simulate_run(
         angular_velocity=gyro_frd @ FLU_TO_FRD.T,
         linear_acceleration=accel_frd @ FLU_TO_FRD.T,
     )
-    circuit = SpeedCircuitModel(calibrated_radius_m=sim["wheel_radius_rear_m"])
+    circuit = speed_circuit_model(sim)
     t_v, v_meas = wheel_speed_circuit(rng_speed, t_s, truth.speed, truth.rolling_radius, circuit)
     t_speed = truth.t_ns[0] + np.round(t_v * 1e9).astype(np.int64)
     ns = t_speed.size
@@ -194,9 +194,9 @@ def simulate_crossbow(
         truth.speed,
         truth.rolling_radius,
         rng,
-        IMU300CC,
+        imu_model(sim),
         clock_offset_ns=round(spec["clock_offset_s"] * 1e9),
         log_kind=spec["companion"],
         imu_rate_hz=sim["imu_rate_hz"],
-        speed_model=SpeedCircuitModel(calibrated_radius_m=sim["wheel_radius_rear_m"]),
+        speed_model=speed_circuit_model(sim),
     )
