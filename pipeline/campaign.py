@@ -111,6 +111,21 @@ def start_pose(run: dict[str, Any], survey: RoundedRectangle) -> Pose2D:
     if "along_m" not in start:
         raise ValueError("start: give either along_m, or east_m, north_m and heading_deg")
     along = float(start["along_m"])
+    if not isinstance(survey, RoundedRectangle):
+        # A surveyed polyline: along_m is measured along the centreline, in the direction of
+        # travel, from its first vertex.
+        line = survey.centreline(run["direction"])
+        a, b = line.segments()
+        seg = np.hypot(*(b - a).T)
+        s0 = np.concatenate([[0.0], np.cumsum(seg)])
+        if not 0 <= along <= s0[-1]:
+            raise ValueError(
+                f"start.along_m={along} is beyond the surveyed centreline ({s0[-1]:.1f} m)"
+            )
+        j = min(int(np.searchsorted(s0, along, side="right")) - 1, seg.size - 1)
+        p = a[j] + (along - s0[j]) / seg[j] * (b[j] - a[j])
+        d = b[j] - a[j]
+        return Pose2D(float(p[0]), float(p[1]), float(np.arctan2(d[1], d[0])))
     if not 0 <= along <= survey.length_m:
         raise ValueError(f"start.along_m={along} is not on the first side (0..{survey.length_m} m)")
     if run["direction"] == "cw":

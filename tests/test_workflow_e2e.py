@@ -241,3 +241,72 @@ def test_crossbow_campaign_runs_like_mcap(tmp_path: Path):
         assert rows["noroll"]["on_road_first_lap"] is False
         assert "reference" not in rows  # a serial capture has no truth
     assert "Ingest QA" in (tmp_path / "reports" / "index.html").read_text()
+
+
+def test_surveyed_polyline_scores_like_the_rectangle(tiny_campaign: Path, tmp_path: Path):
+    """The same block given as a surveyed CSV centreline scores the same paths the same way."""
+    from pipeline.campaign import survey_from_config
+    from pipeline.config import load_config
+    from pipeline.stages.score import score_paths
+    from pipeline.stages.sweep import sweep_run
+
+    cfg = load_config(ROOT / "config" / "config.yaml")
+    rect_cfg = {**cfg["survey"], **TINY["survey"]}
+    line = survey_from_config(rect_cfg).centreline("cw", max_step_deg=0.5).points
+    csv = tmp_path / "block.csv"
+    # Vertices from the first corner's fillet onwards; the repeated first vertex closes the ring.
+    rows = [*line, line[0]]
+    csv.write_text("east_m,north_m\n" + "".join(f"{e:.6f},{n:.6f}\n" for n, e in rows))
+    file_cfg = {**rect_cfg, "type": "file", "path": str(csv)}
+    res = tiny_campaign / "results" / "a"
+    run = TINY["runs"]["a"]
+    paths = {"basic": res / "path_basic.parquet", "noroll": res / "path_noroll.parquet"}
+    out = {}
+    for name, survey in (("rect", rect_cfg), ("file", file_cfg)):
+        score_paths(
+            paths,
+            res / "reference.parquet",
+            tmp_path / f"{name}.json",
+            "a",
+            run,
+            survey,
+            cfg["navigate"],
+            cfg["score"],
+        )
+        out[name] = {
+            r["algorithm"]: r
+            for r in json.loads((tmp_path / f"{name}.json").read_text())["metrics"]
+        }
+    for algo in ("basic", "noroll", "reference"):
+        # The polyline's 0.5° chords sit within 0.4 mm of the fillet arcs.
+        assert out["file"][algo]["xte_rms_m"] == pytest.approx(
+            out["rect"][algo]["xte_rms_m"], abs=2e-3
+        )
+        assert out["file"][algo]["on_road_fraction"] == pytest.approx(
+            out["rect"][algo]["on_road_fraction"], abs=1e-3
+        )
+    tables = {k: res / f"{k}.parquet" for k in ("imu", "speed", "wheel_ticks", "reference")}
+    sweep = {
+        **cfg["sweep"],
+        "lambda": {"start": 1.0, "stop": 1.2, "step": 0.1},
+        "algorithms": ["basic"],
+    }
+    # The same start pose as the rectangle's along_m = 40 on its first (eastward) side.
+    run_pose = {**run, "start": {"east_m": 40.0, "north_m": 0.0, "heading_deg": 90.0}}
+    sweep_run(
+        tables,
+        tmp_path / "sweep.parquet",
+        "a",
+        run_pose,
+        file_cfg,
+        cfg["navigate"] | {"algorithms": ["basic"]},
+        sweep,
+        cfg["condition"],
+        0.32,
+    )
+    t = pq.read_table(tmp_path / "sweep.parquet").to_pydict()
+    grid = [
+        i for i, m in enumerate(t["roll_model"]) if m == "pendulum" and t["algorithm"][i] == "basic"
+    ]
+    assert [t["lambda"][i] for i in grid] == pytest.approx([1.0, 1.1, 1.2])
+    assert t["xte_rms_m"][grid[1]] == pytest.approx(out["rect"]["basic"]["xte_rms_m"], abs=2e-3)
