@@ -13,6 +13,13 @@ $defs:
     minItems: 3
     maxItems: 3
     items: {type: array, minItems: 3, maxItems: 3, items: {type: number}}
+  lowpass_override:
+    description: Per-signal Butterworth settings; a missing key takes the common value.
+    type: object
+    additionalProperties: false
+    properties:
+      order: {type: integer, minimum: 1, maximum: 10}
+      cutoff_hz: {type: number, exclusiveMinimum: 0}
   run:
     type: object
     additionalProperties: false
@@ -96,15 +103,22 @@ properties:
         additionalProperties: false
         default: {}
         properties:
-          imu: {type: string, default: /imu/data, description: "sensor_msgs/msg/Imu topic"}
-          speed: {type: string, default: /vehicle/speed, description: "geometry_msgs/msg/TwistStamped topic (twist.linear.x is the forward speed)"}
-          reference: {type: [string, "null"], default: /truth/odom, description: "nav_msgs/msg/Odometry truth topic, or null for none"}
+          imu: {type: [string, "null"], default: /imu/data, description: "sensor_msgs/msg/Imu topic; null = the one topic of that type"}
+          speed: {type: [string, "null"], default: /vehicle/speed, description: "geometry_msgs/msg/TwistStamped topic (twist.linear.x is the forward speed)"}
+          reference: {type: [string, "null"], default: /truth/odom, description: "reference trajectory - nav_msgs/msg/Odometry (truth) or sensor_msgs/msg/NavSatFix (GNSS) - or null for none"}
           wheel_ticks: {type: [string, "null"], default: null, description: "motonav_msgs/msg/WheelTicks topic (rear-wheel tick times, for the Refined Algorithm), or null"}
       time_source: {enum: [header, log], default: header, description: "Time stamp to use: the message header stamp or the MCAP log time."}
       imu_mounting_rotation:
         $ref: "#/$defs/rotation"
         default: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
       validate_crcs: {type: boolean, default: true}
+      gnss_origin:
+        description: Geodetic position [lat deg, lon deg, alt m] of the survey's local (0, 0), for a NavSatFix reference; null = the first valid fix.
+        type: [array, "null"]
+        items: {type: number}
+        minItems: 3
+        maxItems: 3
+        default: null
       wheel_radius_m: {type: number, exclusiveMinimum: 0, default: 0.32, description: "rear rolling radius used to turn wheel ticks into speed (E.2)"}
       crossbow:
         description: Crossbow IMU300CC serial captures (scaled mode); the sources disagree on the divisor (2^15 or 2^15 - 1).
@@ -133,6 +147,9 @@ properties:
         properties:
           order: {type: integer, minimum: 1, maximum: 10, default: 4}
           cutoff_hz: {type: number, exclusiveMinimum: 0, default: 3.0}
+          gyro: {$ref: "#/$defs/lowpass_override"}
+          accel: {$ref: "#/$defs/lowpass_override"}
+          speed: {$ref: "#/$defs/lowpass_override"}
       bias:
         description: "Gyro bias: initial = mean over the initial rest interval (the thesis); interpolated = mean over every rest interval, interpolated in time between them."
         enum: [initial, interpolated]
@@ -159,7 +176,8 @@ properties:
     properties:
       lambda: {type: number, exclusiveMinimum: 0, default: 1.1, description: "λ of eq. 2"}
       max_roll_deg: {type: number, exclusiveMinimum: 0, maximum: 89, default: 60.0, description: "sin φ is clipped here (counted in the path metadata)"}
-      initial_pose: {enum: [survey, reference], default: survey, description: "survey: the run's configured start; reference: the reference trajectory's first pose"}
+      initial_pose: {enum: [survey, reference, se2], default: survey, description: "survey: the run's configured start; reference: the reference trajectory's first pose; se2: start at the survey pose, then move the path by the rigid motion that best fits the reference over its first align_seconds of motion"}
+      align_seconds: {type: number, exclusiveMinimum: 0, default: 30.0, description: "for initial_pose se2: seconds of motion the fit uses"}
       algorithms:
         description: Algorithms to run on every run (thesis Flowcharts 1-4 and the roll-blind baseline).
         type: array

@@ -122,6 +122,22 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--out-dir", required=True)
     sp.add_argument("--out-table", required=True, help="CSV of every metric row")
     sp = sub.add_parser(
+        "budget", help="gyro error allowed for a lateral error after a distance (eq. E.17)"
+    )
+    sp.add_argument(
+        "--lateral-error",
+        type=float,
+        required=True,
+        metavar="M",
+        help="allowed lateral error e_y [m]",
+    )
+    sp.add_argument(
+        "--distance", type=float, required=True, metavar="M", help="distance travelled D [m]"
+    )
+    sp.add_argument(
+        "--speed", type=float, required=True, metavar="M/S", help="constant speed v [m/s]"
+    )
+    sp = sub.add_parser(
         "inspect", help="topics, types, counts, rates and time span of an MCAP file"
     )
     sp.add_argument("file")
@@ -150,6 +166,22 @@ def _pairs(items: list[str]) -> dict[str, str]:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
+    if args.cmd == "budget":
+        import numpy as np
+
+        from pipeline.core.error_budget import gyro_error_allowed
+
+        a = gyro_error_allowed(args.lateral_error, args.distance, args.speed)
+        print(
+            f"lateral error below {args.lateral_error:g} m after {args.distance:g} m at {args.speed:g} m/s "
+            f"({a.duration_s:.1f} s) needs (eq. E.17):"
+        )
+        print(
+            f"  |∫ δω₃ dt| < {a.integrated_rad * 1e3:.3f} mrad = {np.rad2deg(a.integrated_rad):.4f}°"
+        )
+        bias = np.rad2deg(a.bias_rad_s)
+        print(f"  a constant gyro bias below {bias:.5f} °/s = {bias * 3600:.1f} °/h")
+        return 0
     if args.cmd == "inspect":
         from pipeline.io.mcap_ros2 import inspect
 

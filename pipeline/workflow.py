@@ -42,7 +42,7 @@ def check_runs(config: dict[str, Any]) -> None:
                 )
         if has_sim and "along_m" not in (run.get("start") or {}):
             raise ValueError(f"{key}.start.along_m: needed to place a simulated run")
-        if config["navigate"]["initial_pose"] == "survey" and not run.get("start"):
+        if config["navigate"]["initial_pose"] in ("survey", "se2") and not run.get("start"):
             raise ValueError(f"{key}.start: needed by navigate.initial_pose = survey")
     needs_ticks = (
         "refined" in config["navigate"]["algorithms"]

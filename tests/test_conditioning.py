@@ -67,3 +67,35 @@ def test_no_initial_rest_is_an_error():
     t_ns = (np.arange(100) * 1e7).astype(np.int64)
     with pytest.raises(ValueError, match="no stationary interval"):
         initial_stationary_interval([], int(t_ns[0]))
+
+
+def test_per_signal_lowpass_overrides_the_common_one():
+    from pipeline.stages.condition import condition_signals
+
+    rng = np.random.default_rng(4)
+    n = 3000
+    t_ns = (np.arange(n) * 1e7).astype(np.int64)
+    imu = {"t_ns": t_ns}
+    for a in "xyz":
+        imu[f"gyro_{a}"] = rng.normal(0, 0.01, n)
+        imu[f"accel_{a}"] = rng.normal(0, 0.05, n)
+    spd = {"t_ns": t_ns, "speed_mps": np.zeros(n)}
+    base = {
+        "lowpass": {"order": 4, "cutoff_hz": 5.0},
+        "bias": "initial",
+        "speed_source": "circuit",
+        "stationary": {
+            "speed_threshold_mps": 0.05,
+            "gyro_threshold_rad_s": 0.05,
+            "min_duration_s": 3.0,
+            "trim_s": 0.5,
+            "max_start_s": 5.0,
+        },
+    }
+    common, _ = condition_signals(imu, spd, None, base, 0.32)
+    own = {**base, "lowpass": {**base["lowpass"], "gyro": {"cutoff_hz": 1.0}}}
+    split, _ = condition_signals(imu, spd, None, own, 0.32)
+    # White noise through a 1 Hz instead of a 5 Hz low-pass keeps about √(1/5) of its RMS.
+    ratio = np.std(split["gyro_x"][300:-300]) / np.std(common["gyro_x"][300:-300])
+    assert 0.35 < ratio < 0.55
+    np.testing.assert_array_equal(split["accel_x"], common["accel_x"])

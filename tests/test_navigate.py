@@ -54,3 +54,21 @@ def test_straight_line():
     nav = navigate_basic(t, np.full(t.size, 5.0), np.zeros(t.size), Pose2D(1.0, 2.0, np.pi / 2))
     np.testing.assert_allclose(nav.y[-1], 2.0 + 50.0, rtol=1e-12)
     np.testing.assert_allclose(nav.x, 1.0, atol=1e-9)
+
+
+def test_se2_policy_aligns_the_path_to_the_reference():
+    from pipeline.stages.navigate import align_to_reference
+
+    t = _const(3001)
+    u = np.full(t.size, 7.0)
+    u[:500] = 0.0  # at rest for the first 5 s
+    w = np.where(np.arange(t.size) > 1500, 0.2, 0.0)
+    ref = navigate_basic(t, u, w, Pose2D(10.0, 20.0, 0.3))
+    # The same motion from a wrong start pose: rotated by 3°, shifted by (2, −1) m.
+    nav = navigate_basic(t, u, w, Pose2D(12.0, 19.0, 0.3 + np.deg2rad(3)))
+    info = align_to_reference(nav, {"t_ns": ref.t_ns, "x_m": ref.x, "y_m": ref.y}, 10.0)
+    np.testing.assert_allclose(nav.x, ref.x, atol=1e-6)
+    np.testing.assert_allclose(nav.y, ref.y, atol=1e-6)
+    np.testing.assert_allclose(nav.psi, ref.psi, atol=1e-9)
+    assert info["yaw_rad"] == pytest.approx(-np.deg2rad(3))
+    assert info["samples"] == 1001  # 10 s of motion from the first moving sample, at 100 Hz

@@ -51,7 +51,9 @@ def test_mid_run_stop_and_sideslip():
     tr = simulate_truth(
         circle, vp, RiderParams(cruise_speed_mps=6.0, rest_start_s=1, rest_end_s=1), fs_hz=200
     )
-    i = int(np.argmax(tr.speed))
+    i = int(
+        0.6 * tr.speed.size
+    )  # steady on the circle at cruise speed (the slip lags a_y slightly)
     path_heading = np.arctan2(np.gradient(tr.y)[i], np.gradient(tr.x)[i])
     beta = (tr.psi[i] - path_heading + np.pi) % (2 * np.pi) - np.pi
     assert beta == pytest.approx(0.09 * tr.speed[i] ** 2 / 30.0 / G, rel=0.05)

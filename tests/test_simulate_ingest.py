@@ -123,3 +123,61 @@ def test_mounting_rotation_recovers_the_body_frame(sim_cw, tmp_path, default_con
         np.testing.assert_allclose(b[k], a[k], atol=1e-12)
     ref, meta = read_table(tmp_path / "flip" / "reference.parquet", "reference")
     assert ref["t_ns"].size == 0 and meta["provenance"]["reference"] == "none configured"
+
+
+def test_gnss_reference_and_topics_found_by_schema(sim_cw, tmp_path, default_config):
+    """A log with an Imu, a Float64 speed and a NavSatFix track, topics found by schema name."""
+    from pipeline.io.geodesy import enu_to_geodetic
+
+    out, _ = sim_cw
+    imu = read_topic(out, "/imu/data")
+    ref = read_topic(out, "/truth/odom")
+    spd = read_topic(out, "/vehicle/speed")
+    origin = (37.9155, -122.3366, 10.0)  # the survey's (0, 0), near the Richmond Field Station
+    pos = ref.columns["position"]
+    lat, lon, alt = enu_to_geodetic(
+        np.column_stack([pos[:, 0], pos[:, 1], np.zeros(len(pos))]), *origin
+    )
+    status = np.zeros(len(pos), np.int8)
+    status[::50] = -1  # no fix: must be dropped
+    fix = cdr.encode(
+        "sensor_msgs/msg/NavSatFix",
+        stamp_ns=ref.t_ns,
+        status=status,
+        latitude=lat,
+        longitude=lon,
+        altitude=alt,
+    )
+    rows = cdr.encode(
+        "sensor_msgs/msg/Imu",
+        stamp_ns=imu.t_ns,
+        orientation=imu.columns["orientation"],
+        angular_velocity=imu.columns["angular_velocity"],
+        linear_acceleration=imu.columns["linear_acceleration"],
+    )
+    speed = cdr.encode("std_msgs/msg/Float64", data=spd.columns["linear"][:, 0])
+    log = tmp_path / "gnss.mcap"
+    write_ros2_mcap(
+        log,
+        [
+            Channel("/sensors/imu", "sensor_msgs/msg/Imu", rows, imu.columns["log_time_ns"]),
+            Channel("/wheel/speed", "std_msgs/msg/Float64", speed, spd.t_ns),
+            Channel("/gps/fix", "sensor_msgs/msg/NavSatFix", fix, ref.t_ns),
+        ],
+    )
+    topics = {"imu": None, "speed": None, "reference": "/gps/fix", "wheel_ticks": None}
+    ingest_mcap(
+        log,
+        tmp_path / "g",
+        {**default_config["ingest"], "topics": topics, "gnss_origin": list(origin)},
+    )
+    r, _ = read_table(tmp_path / "g" / "reference.parquet", "reference")
+    assert r["t_ns"].size == len(pos) - len(status[::50])
+    keep = status >= 0
+    np.testing.assert_allclose(r["x_m"], pos[keep, 1], atol=1e-3)  # north
+    np.testing.assert_allclose(r["y_m"], pos[keep, 0], atol=1e-3)  # east
+    assert np.isnan(r["roll_rad"]).all()
+    s, _ = read_table(tmp_path / "g" / "speed.parquet", "speed")
+    np.testing.assert_array_equal(s["t_ns"], spd.t_ns)  # Float64 has no header: log time
+    i, _ = read_table(tmp_path / "g" / "imu.parquet", "imu")
+    assert i["t_ns"].size == imu.t_ns.size

@@ -170,7 +170,10 @@ def simulate_truth(
     phi_dot = np.gradient(phi, 1.0 / fs_hz)
     theta_dot = np.gradient(theta, 1.0 / fs_hz)
     # The body yaws with the path plus the sideslip angle; the velocity follows the path.
-    beta = vehicle.sideslip_per_g_rad * lat / G
+    # The slip builds up through the tyre's relaxation (σ ≈ 0.25 m, a few hundredths of a second
+    # at these speeds); a 10 rad/s second-order lag also keeps numerical curvature noise of the
+    # rider's wander out of the yaw rate.
+    beta = vehicle.sideslip_per_g_rad * _second_order(lat, fs_hz, 10.0, 1.0) / G
     psi_body = psi + beta
     psi_dot = psi_dot + np.gradient(beta, 1.0 / fs_hz)  # body yaw rate from here on
     # Body rates from the Euler rates (eq. D.6).

@@ -68,6 +68,12 @@ def condition_run(
     Path(out_json).write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
 
 
+def _lowpass_for(lp: dict[str, Any], signal: str) -> tuple[float, int]:
+    """(cutoff, order) for one signal: its own ``lowpass.<signal>`` entries over the common ones."""
+    own = lp.get(signal) or {}
+    return float(own.get("cutoff_hz", lp["cutoff_hz"])), int(own.get("order", lp["order"]))
+
+
 def condition_signals(
     imu: dict[str, np.ndarray],
     spd: dict[str, np.ndarray],
@@ -89,10 +95,10 @@ def condition_signals(
     tf = t.astype(np.float64)
     # Speed onto the IMU clock: linear interpolation, held at the ends (no extrapolation).
     u_raw = np.interp(tf, spd["t_ns"].astype(np.float64), spd["speed_mps"])
-    gyro_f = butter_lowpass(gyro, fs, lp["cutoff_hz"], lp["order"])
-    accel_f = butter_lowpass(accel, fs, lp["cutoff_hz"], lp["order"])
+    gyro_f = butter_lowpass(gyro, fs, *_lowpass_for(lp, "gyro"))
+    accel_f = butter_lowpass(accel, fs, *_lowpass_for(lp, "accel"))
     # Ringing of the filter at a stop must not make a stopped wheel roll backwards.
-    u_f = np.maximum(butter_lowpass(u_raw, fs, lp["cutoff_hz"], lp["order"]), 0.0)
+    u_f = np.maximum(butter_lowpass(u_raw, fs, *_lowpass_for(lp, "speed")), 0.0)
 
     slow = np.abs(u_raw) <= st["speed_threshold_mps"]
     # Gyro activity relative to the rate seen while slow, so a large turn-on bias does not hide rest.

@@ -79,6 +79,44 @@ def _write_qa(path: Path, qa: dict[str, Any]) -> None:
     path.write_text(json.dumps(qa, indent=1, sort_keys=True, default=float) + "\n")
 
 
+def _find_topic(src: str, schemas: dict[str, str], wanted: list[str], role: str) -> str:
+    """The one topic carrying one of ``wanted`` schemas (config ``ingest.topics.<role>: null``)."""
+    found = sorted(t for t, sch in schemas.items() if sch in wanted)
+    if len(found) == 1:
+        return found[0]
+    listing = ", ".join(f"{t} [{schemas[t]}]" for t in found) or "none"
+    raise McapIngestError(
+        f"{src}: ingest.topics.{role} is not set and {'several topics' if found else 'no topic'} "
+        f"carry {' or '.join(wanted)}: {listing}; set ingest.topics.{role}"
+    )
+
+
+def gnss_reference(ref: TopicData, origin: list[float] | None) -> dict[str, np.ndarray]:
+    """GNSS fixes → reference table in the survey's local frame (roll and pitch unknown: NaN).
+
+    ``origin`` (lat °, lon °, alt m) is the geodetic position of the survey's local (0, 0); without
+    it the first valid fix is the origin, which suits ATE against the reference but not survey
+    scores. Fixes with status < 0 are dropped. Yaw is the direction of travel between fixes.
+    """
+    from pipeline.core.trajectory_metrics import heading_from_path
+    from pipeline.io.geodesy import fixes_to_enu
+
+    c = ref.columns
+    org = tuple(origin) if origin else None
+    enu, ok, _ = fixes_to_enu(c["latitude"], c["longitude"], c["altitude"], c["status"], org)
+    x, y = enu[:, 1], enu[:, 0]  # NED: north, east
+    yaw = heading_from_path(np.column_stack([x, y])) if x.size >= 2 else np.zeros(x.size)
+    nan = np.full(x.size, np.nan)
+    return {
+        "t_ns": ref.t_ns[ok],
+        "x_m": x,
+        "y_m": y,
+        "yaw_rad": yaw,
+        "roll_rad": nan,
+        "pitch_rad": nan,
+    }
+
+
 def ingest(
     src: str | Path, out_dir: str | Path, params: dict[str, Any], run: dict[str, Any]
 ) -> None:
@@ -102,6 +140,12 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
     opts = {"validate_crcs": params["validate_crcs"], "time_source": params["time_source"]}
     rot = params["imu_mounting_rotation"]
 
+    schemas = {r["topic"]: r["schema"] for r in inspect(src)}
+    topics = {
+        **topics,
+        "imu": topics["imu"] or _find_topic(src, schemas, ["sensor_msgs/msg/Imu"], "imu"),
+        "speed": topics["speed"] or _find_topic(src, schemas, list(_SPEED_FIELDS), "speed"),
+    }
     # Decode only the columns the canonical tables need: memory then follows the output.
     imu = read_topic(src, topics["imu"], fields=["angular_velocity", "linear_acceleration"], **opts)
     if imu.schema_name != "sensor_msgs/msg/Imu":
@@ -121,7 +165,6 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         _provenance(src, sha, imu, {"mounting_rotation_flu_from_sensor": rot}),
     )
 
-    schemas = {r["topic"]: r["schema"] for r in inspect(src)}
     speed_schema = schemas.get(topics["speed"])
     if speed_schema is None:
         raise McapIngestError(
@@ -152,22 +195,29 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         "reference": "none configured",
     }
     if topics.get("reference"):
-        ref = read_topic(src, topics["reference"], fields=["position", "orientation"], **opts)
-        if ref.schema_name != "nav_msgs/msg/Odometry":
-            raise McapIngestError(
-                f"{src}: reference topic {topics['reference']!r} is {ref.schema_name}, expected nav_msgs/msg/Odometry"
-            )
-        pos = ref.columns["position"]
-        x, y = enu_to_ned_position(pos[:, 0], pos[:, 1])
-        psi, phi, theta = quat_enu_flu_to_euler_ned(ref.columns["orientation"])
-        ref_cols = {
-            "t_ns": ref.t_ns,
-            "x_m": x,
-            "y_m": y,
-            "yaw_rad": psi,
-            "roll_rad": phi,
-            "pitch_rad": theta,
-        }
+        ref_schema = schemas.get(topics["reference"])
+        if ref_schema == "sensor_msgs/msg/NavSatFix":
+            fields = ["status", "latitude", "longitude", "altitude"]
+            ref = read_topic(src, topics["reference"], fields=fields, **opts)
+            ref_cols = gnss_reference(ref, params.get("gnss_origin"))
+        else:
+            if ref_schema != "nav_msgs/msg/Odometry":
+                raise McapIngestError(
+                    f"{src}: reference topic {topics['reference']!r} is {ref_schema}, expected "
+                    "nav_msgs/msg/Odometry or sensor_msgs/msg/NavSatFix"
+                )
+            ref = read_topic(src, topics["reference"], fields=["position", "orientation"], **opts)
+            pos = ref.columns["position"]
+            x, y = enu_to_ned_position(pos[:, 0], pos[:, 1])
+            psi, phi, theta = quat_enu_flu_to_euler_ned(ref.columns["orientation"])
+            ref_cols = {
+                "t_ns": ref.t_ns,
+                "x_m": x,
+                "y_m": y,
+                "yaw_rad": psi,
+                "roll_rad": phi,
+                "pitch_rad": theta,
+            }
         ref_prov = _provenance(src, sha, ref)
     write_table(out / "reference.parquet", "reference", ref_cols, ref_prov)
 

@@ -36,8 +36,9 @@ def variants(navigate: dict[str, Any]) -> list[str]:
 def initial_pose(
     policy: str, run: dict[str, Any], survey_cfg: dict[str, Any], reference_path: str | Path
 ) -> Pose2D:
-    """The initial pose under ``policy``: ``survey`` (the run's configured start) or ``reference``."""
-    if policy == "survey":
+    """The initial pose under ``policy``: ``survey`` (the run's configured start; also the starting
+    point of ``se2``, which aligns the finished path afterwards) or ``reference``."""
+    if policy in ("survey", "se2"):
         return start_pose(run, survey_from_config(survey_cfg))
     ref, _ = read_table(reference_path, "reference")
     if ref["t_ns"].size == 0:
@@ -162,6 +163,39 @@ def navigate_run(
         "initial_pose": {"x_m": pose0.x, "y_m": pose0.y, "yaw_rad": pose0.psi},
         "signals_provenance": meta["provenance"],
     }
+    ref = read_table(reference_path, "reference")[0] if params["initial_pose"] == "se2" else None
     for name, path in out.items():
         nav = navigate_variant(name, sig, pose0, params, wheel_ticks)
-        write_path(path, nav, {**prov, "variant": name})
+        extra = {"variant": name}
+        if ref is not None:
+            extra["se2_alignment"] = align_to_reference(nav, ref, params["align_seconds"])
+        write_path(path, nav, {**prov, **extra})
+
+
+def align_to_reference(nav: NavPath, ref: dict[str, np.ndarray], seconds: float) -> dict[str, Any]:
+    """The ``se2`` initial-pose policy: move the whole path by the rigid motion that best fits it
+    to the reference over its first ``seconds`` of motion (Umeyama, no scale), in place."""
+    from pipeline.core.trajectory_metrics import align_se2
+
+    if ref["t_ns"].size == 0:
+        raise ValueError(
+            "navigate.initial_pose = se2 needs a reference trajectory (ingest.topics.reference)"
+        )
+    moving = np.flatnonzero(nav.u > 0.5)
+    if moving.size < 2:
+        raise ValueError("navigate.initial_pose = se2: the path never moves, nothing to align")
+    t0 = nav.t_ns[moving[0]]
+    mask = (nav.t_ns >= t0) & (nav.t_ns <= t0 + int(seconds * 1e9))
+    mask &= (nav.t_ns >= ref["t_ns"][0]) & (nav.t_ns <= ref["t_ns"][-1])
+    ref_xy = np.column_stack(
+        [np.interp(nav.t_ns, ref["t_ns"], ref["x_m"]), np.interp(nav.t_ns, ref["t_ns"], ref["y_m"])]
+    )
+    r, t, yaw = align_se2(np.column_stack([nav.x, nav.y]), ref_xy, mask)
+    xy = np.column_stack([nav.x, nav.y]) @ r.T + t
+    nav.x, nav.y, nav.psi = xy[:, 0].copy(), xy[:, 1].copy(), nav.psi + yaw
+    return {
+        "yaw_rad": float(yaw),
+        "t_m": [float(t[0]), float(t[1])],
+        "samples": int(mask.sum()),
+        "seconds_of_motion": float(seconds),
+    }

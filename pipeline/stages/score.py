@@ -29,6 +29,7 @@ from pipeline.io.tables import read_table
 POLICY_TEXT = {
     "survey": "paths start at the run's surveyed start point and heading (config runs.<run>.start)",
     "reference": "paths start at the reference trajectory's first pose",
+    "se2": "paths start at the surveyed start pose and are then moved by the rigid motion (SE(2)) that best fits the reference over their first navigate.align_seconds of motion",
 }
 
 

@@ -126,7 +126,10 @@ def sweep_run(
     table = pa.table(cols)
     meta = {
         "table": "sweep",
-        "initial_pose_policy": navigate["initial_pose"],
+        # Under the se2 policy the sweep still starts every path at the surveyed pose, unaligned.
+        "initial_pose_policy": "survey"
+        if navigate["initial_pose"] == "se2"
+        else navigate["initial_pose"],
         "lambda_grid": sweep["lambda"],
     }
     table = table.replace_schema_metadata({"motonav": json.dumps(meta, sort_keys=True)})
