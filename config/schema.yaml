@@ -58,7 +58,11 @@ $defs:
         required: [seed]
         properties:
           seed: {type: integer, minimum: 0}
-          laps: {type: number, exclusiveMinimum: 0, default: 1.7}
+          route: {enum: [block, figure_eight, weave], default: block, description: "block: the surveyed block in the run's direction; figure_eight (two tangent circles) and weave are laid out from the run's start pose"}
+          laps: {type: number, exclusiveMinimum: 0, default: 1.7, description: "laps of the block or figure eight, or wavelengths of the weave"}
+          radius_m: {type: number, exclusiveMinimum: 0, default: 25.0, description: "figure eight: radius of each loop"}
+          amplitude_m: {type: number, minimum: 0, default: 3.0, description: "weave: lateral amplitude"}
+          wavelength_m: {type: number, exclusiveMinimum: 0, default: 60.0, description: "weave: wavelength"}
           cruise_speed_mps: {type: number, exclusiveMinimum: 0, default: 8.0}
           rest_start_s: {type: number, minimum: 0, default: 15.0}
           rest_end_s: {type: number, minimum: 0, default: 15.0}

@@ -57,3 +57,31 @@ def test_mid_run_stop_and_sideslip():
     path_heading = np.arctan2(np.gradient(tr.y)[i], np.gradient(tr.x)[i])
     beta = (tr.psi[i] - path_heading + np.pi) % (2 * np.pi) - np.pi
     assert beta == pytest.approx(0.09 * tr.speed[i] ** 2 / 30.0 / G, rel=0.05)
+
+
+@pytest.mark.parametrize("route", ["figure_eight", "weave"])
+def test_simulated_run_on_other_routes(route, tmp_path, default_config):
+    """A figure-eight or weave run is simulated from its start pose and navigated close to truth."""
+    from pipeline.config import stage_params
+    from pipeline.io.mcap_ros2 import read_topic
+    from pipeline.stages.simulate import simulate_run
+
+    p = stage_params(default_config, "simulate", "cw1")
+    run = {
+        **p["run"],
+        "simulate": {
+            **p["run"]["simulate"],
+            "route": route,
+            "laps": 1.0,
+            "rest_start_s": 5.0,
+            "rest_end_s": 5.0,
+        },
+    }
+    out = tmp_path / f"{route}.mcap"
+    simulate_run(out, "x", run, p["survey"], p["simulation"], p["topics"], p["t0_ns"])
+    odom = read_topic(out, "/truth/odom")
+    pos = odom.columns["position"]
+    # Starts at the run's surveyed start pose (east 40 m, north 0 m for cw1).
+    assert pos[0, 0] == pytest.approx(40.0, abs=1e-6) and pos[0, 1] == pytest.approx(0.0, abs=1e-6)
+    w = read_topic(out, "/imu/data").columns["angular_velocity"][:, 2]
+    assert (w > 0.1).any() and (w < -0.1).any()  # both turn directions

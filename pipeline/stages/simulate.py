@@ -16,11 +16,17 @@ from typing import Any
 import numpy as np
 
 from pipeline import __version__
-from pipeline.campaign import imu_model, speed_circuit_model, survey_from_config, vehicle_params
+from pipeline.campaign import (
+    imu_model,
+    speed_circuit_model,
+    start_pose,
+    survey_from_config,
+    vehicle_params,
+)
 from pipeline.frames import FLU_TO_FRD, G, euler_ned_to_quat_enu_flu
 from pipeline.io import cdr
 from pipeline.io.mcap_ros2 import Channel, write_ros2_mcap
-from pipeline.sim.route import add_wander, block_route
+from pipeline.sim.route import add_wander, block_route, figure_eight_route, weave_route
 from pipeline.sim.sensors import (
     simulate_imu,
     wheel_speed_circuit,
@@ -38,15 +44,28 @@ def simulate_run_truth(
     survey = survey_from_config(survey_cfg)
     spec = run["simulate"]
     rng = np.random.default_rng(np.random.SeedSequence([spec["seed"], 0]))
-    route = block_route(
-        survey,
-        run["direction"],
-        laps=spec["laps"],
-        start_along_m=run["start"]["along_m"],
-        lane_offset_m=sim["lane_offset_m"],
-        corner_radius_m=max(survey.corner_radius_m, 8.0),
-        transition_m=sim["corner_transition_m"],
-    )
+    kind = spec["route"]
+    if kind == "block":
+        route = block_route(
+            survey,
+            run["direction"],
+            laps=spec["laps"],
+            start_along_m=run["start"]["along_m"],
+            lane_offset_m=sim["lane_offset_m"],
+            corner_radius_m=max(survey.corner_radius_m, 8.0),
+            transition_m=sim["corner_transition_m"],
+        )
+    else:  # laid out from the run's start pose; scored against its truth rather than the block
+        p0 = start_pose(run, survey)
+        if kind == "figure_eight":
+            route = figure_eight_route(
+                spec["radius_m"], spec["laps"], x0=p0.x, y0=p0.y, psi0=p0.psi
+            )
+        else:
+            length = spec["laps"] * spec["wavelength_m"]
+            route = weave_route(
+                spec["amplitude_m"], spec["wavelength_m"], length, x0=p0.x, y0=p0.y, psi0=p0.psi
+            )
     route = add_wander(route, rng, sim["wander_m"], 60.0)
     rider = RiderParams(
         cruise_speed_mps=spec["cruise_speed_mps"],
