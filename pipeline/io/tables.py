@@ -149,6 +149,11 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
+def empty_columns(name: str) -> dict[str, np.ndarray]:
+    """Zero-row columns of the canonical table ``name`` (a stream the log does not have)."""
+    return {f.name: np.zeros(0, dtype=f.type.to_pandas_dtype()) for f in SCHEMAS[name]}
+
+
 def write_table(
     path: str | Path, name: str, columns: dict[str, np.ndarray], provenance: dict[str, Any]
 ) -> None:

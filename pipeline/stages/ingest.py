@@ -17,7 +17,7 @@ import numpy as np
 
 from pipeline.frames import enu_to_ned_position, quat_enu_flu_to_euler_ned, sensor_to_body_frd
 from pipeline.io.mcap_ros2 import McapIngestError, TopicData, inspect, read_topic
-from pipeline.io.tables import sha256_file, write_table
+from pipeline.io.tables import empty_columns, sha256_file, write_table
 
 #: Where the forward speed sits in each supported speed message type.
 _SPEED_FIELDS = {
@@ -187,8 +187,7 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         _provenance(src, sha, spd),
     )
 
-    ref_cols = {k: np.zeros(0) for k in ("x_m", "y_m", "yaw_rad", "roll_rad", "pitch_rad")}
-    ref_cols["t_ns"] = np.zeros(0, np.int64)
+    ref_cols = empty_columns("reference")
     ref_prov: dict[str, Any] = {
         "source_path": src,
         "source_sha256": sha,
@@ -221,11 +220,7 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         ref_prov = _provenance(src, sha, ref)
     write_table(out / "reference.parquet", "reference", ref_cols, ref_prov)
 
-    wt_cols = {
-        "t_ns": np.zeros(0, np.int64),
-        "count": np.zeros(0, np.int64),
-        "increment_rad": np.zeros(0),
-    }
+    wt_cols = empty_columns("wheel_ticks")
     wt_prov: dict[str, Any] = {
         "source_path": src,
         "source_sha256": sha,
@@ -374,8 +369,7 @@ def ingest_crossbow(
         "malformed_lines": [list(m) for m in log.malformed],
     }
     write_table(out / "speed.parquet", "speed", {"t_ns": t_speed, "speed_mps": speed}, sprov)
-    ref_cols = {k: np.zeros(0) for k in ("x_m", "y_m", "yaw_rad", "roll_rad", "pitch_rad")}
-    ref_cols["t_ns"] = np.zeros(0, np.int64)
+    ref_cols = empty_columns("reference")
     write_table(
         out / "reference.parquet",
         "reference",
@@ -393,11 +387,7 @@ def ingest_crossbow(
             "increment_rad": np.full(log.t_ns.size, float(log.increment_rad)),
         }
     else:
-        wt_cols = {
-            "t_ns": np.zeros(0, np.int64),
-            "count": np.zeros(0, np.int64),
-            "increment_rad": np.zeros(0),
-        }
+        wt_cols = empty_columns("wheel_ticks")
     write_table(out / "wheel_ticks.parquet", "wheel_ticks", wt_cols, sprov)
     qa = {
         "source": str(capture),
