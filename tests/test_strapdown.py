@@ -137,6 +137,7 @@ def consistent_truth(request):
         pitch_per_accel_rad=0.0,
         crown_radius_front_m=0.075,
         crown_radius_rear_m=0.075,
+        sideslip_per_g_rad=0.0,  # the algorithms assume the velocity along the body axis
     )
     truth = simulate_truth(route, veh, RiderParams(rest_start_s=5.0, rest_end_s=5.0), fs_hz=200.0)
     return request.param, veh, truth
