@@ -24,22 +24,14 @@ from types import SimpleNamespace
 
 import pytest
 import yaml
+from _campaigns import tiny_config
 
 from pipeline.archive import EXCLUDED_RESULTS, MANIFEST, PACKAGES, _load_configfiles
 
 ROOT = Path(__file__).resolve().parents[1]
 HAS_RULE = re.search(r"^rule archive:", (ROOT / "Snakefile").read_text(), re.M) is not None
 RUNS = ("a", "b")
-SIM = {"laps": 0.5, "rest_start_s": 10.0, "rest_end_s": 8.0}
-TINY = {
-    "campaign": {"name": "tiny"},
-    "survey": {"corner_radius_m": 10.0},
-    "runs": {
-        "a": {"direction": "cw", "start": {"along_m": 40.0}, "simulate": {"seed": 7, **SIM}},
-        "b": {"direction": "ccw", "start": {"along_m": 50.0}, "simulate": {"seed": 8, **SIM}},
-    },
-    "sweep": {"lambda": {"start": 0.9, "stop": 1.3, "step": 0.1}},
-}
+TINY = tiny_config(laps=0.5)
 OUT = "reports/campaign.tar.gz"
 
 pytestmark = pytest.mark.e2e

@@ -2,14 +2,12 @@
 
 import numpy as np
 import pytest
+from _campaigns import CONSISTENT_VEHICLE, consistent_block_truth
 
-from pipeline.core.geometry import RoundedRectangle
 from pipeline.core.navigate import Pose2D
 from pipeline.core.refined import navigate_refined
 from pipeline.core.roll import roll_model, roll_pendulum
 from pipeline.frames import G
-from pipeline.sim.route import block_route
-from pipeline.sim.vehicle import RiderParams, VehicleParams, simulate_truth
 
 PHI_INC = 2 * np.pi / 48  # 48 ticks per wheel revolution
 R1, R2 = 0.23, 0.09
@@ -99,24 +97,8 @@ def test_roll_iteration_is_self_consistent():
 
 @pytest.fixture(scope="module", params=["cw", "ccw"])
 def truth_and_ticks(request):
-    survey = RoundedRectangle(167.0, 124.0, 7.3, 10.0)
-    route = block_route(
-        survey,
-        request.param,
-        laps=1.0,
-        start_along_m=60.0,
-        lane_offset_m=1.8,
-        corner_radius_m=10.0,
-        transition_m=6.0,
-    )
-    veh = VehicleParams(
-        roll_natural_freq_rad_s=60.0,
-        pitch_per_accel_rad=0.0,
-        crown_radius_front_m=0.075,
-        crown_radius_rear_m=0.075,
-        sideslip_per_g_rad=0.0,  # the algorithms assume the velocity along the body axis
-    )
-    tr = simulate_truth(route, veh, RiderParams(rest_start_s=5.0, rest_end_s=5.0), fs_hz=500.0)
+    veh = CONSISTENT_VEHICLE
+    tr = consistent_block_truth(request.param, fs_hz=500.0)
     # Wheel angle ∫ v / R(φ) dt (R = the sim's rolling radius, E.1); a tick every Φ.
     rate = tr.speed / tr.rolling_radius
     t = tr.t_ns * 1e-9

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from _campaigns import tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEFILE = str(ROOT / "Snakefile")
@@ -32,23 +33,7 @@ PROFILE_SLURM = ROOT / "config" / "profiles" / "slurm"
 pytestmark = pytest.mark.e2e
 
 # Two short simulated runs, as in tests/test_workflow_e2e.py.
-TINY = {
-    "campaign": {"name": "tiny-slurm"},
-    "survey": {"corner_radius_m": 10.0},
-    "runs": {
-        "a": {
-            "direction": "cw",
-            "start": {"along_m": 40.0},
-            "simulate": {"seed": 7, "laps": 1.1, "rest_start_s": 10.0, "rest_end_s": 8.0},
-        },
-        "b": {
-            "direction": "ccw",
-            "start": {"along_m": 50.0},
-            "simulate": {"seed": 8, "laps": 1.1, "rest_start_s": 10.0, "rest_end_s": 8.0},
-        },
-    },
-    "sweep": {"lambda": {"start": 0.9, "stop": 1.3, "step": 0.1}},
-}
+TINY = tiny_config("tiny-slurm")
 
 SUBMITTED = re.compile(r"Job (\d+) has been submitted with SLURM jobid (\d+) \(log: (.+?)\)\.")
 RUN_ID = re.compile(r"SLURM run ID: (\S+)")

@@ -2,15 +2,13 @@
 
 import numpy as np
 import pytest
+from _campaigns import CONSISTENT_VEHICLE, consistent_block_truth
 
-from pipeline.core.geometry import RoundedRectangle
 from pipeline.core.navigate import Pose2D, integrate_position, integrate_yaw, navigate_basic
 from pipeline.core.roll import roll_toroidal
 from pipeline.core.strapdown import navigate_complete, navigate_simplified, strapdown_complete
 from pipeline.core.velocity import speed_from_accel
 from pipeline.frames import G
-from pipeline.sim.route import block_route
-from pipeline.sim.vehicle import RiderParams, VehicleParams, simulate_truth
 
 
 def _time(duration_s: float, fs: float) -> np.ndarray:
@@ -122,24 +120,8 @@ def consistent_truth(request):
     """Noise-free, mutually consistent truth around a block: θ ≡ 0 (no suspension pitch, equal
     crown radii) and a fast rider (roll lag negligible), so ω₃ = ψ̇ cos φ holds to the sim's
     numerical accuracy and the toroidal roll model is the machine's own."""
-    survey = RoundedRectangle(167.0, 124.0, 7.3, 10.0)
-    route = block_route(
-        survey,
-        request.param,
-        laps=1.0,
-        start_along_m=60.0,
-        lane_offset_m=1.8,
-        corner_radius_m=10.0,
-        transition_m=6.0,
-    )
-    veh = VehicleParams(
-        roll_natural_freq_rad_s=60.0,
-        pitch_per_accel_rad=0.0,
-        crown_radius_front_m=0.075,
-        crown_radius_rear_m=0.075,
-        sideslip_per_g_rad=0.0,  # the algorithms assume the velocity along the body axis
-    )
-    truth = simulate_truth(route, veh, RiderParams(rest_start_s=5.0, rest_end_s=5.0), fs_hz=200.0)
+    veh = CONSISTENT_VEHICLE
+    truth = consistent_block_truth(request.param, fs_hz=200.0)
     return request.param, veh, truth
 
 

@@ -11,29 +11,14 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import yaml
+from _campaigns import tiny_config
 
 from pipeline.io.tables import read_table
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEFILE = str(ROOT / "Snakefile")
 
-TINY = {
-    "campaign": {"name": "tiny"},
-    "survey": {"corner_radius_m": 10.0},
-    "runs": {
-        "a": {
-            "direction": "cw",
-            "start": {"along_m": 40.0},
-            "simulate": {"seed": 7, "laps": 1.1, "rest_start_s": 10.0, "rest_end_s": 8.0},
-        },
-        "b": {
-            "direction": "ccw",
-            "start": {"along_m": 50.0},
-            "simulate": {"seed": 8, "laps": 1.1, "rest_start_s": 10.0, "rest_end_s": 8.0},
-        },
-    },
-    "sweep": {"lambda": {"start": 0.9, "stop": 1.3, "step": 0.1}},
-}
+TINY = tiny_config()
 
 
 def snakemake(workdir: Path, *args: str) -> subprocess.CompletedProcess:
@@ -179,38 +164,10 @@ def test_bad_config_stops_before_any_job(tmp_path: Path, patch: dict, expected: 
     assert not (tmp_path / "results").exists() and not (tmp_path / "raw").exists()
 
 
-XBOW = {
-    "campaign": {"name": "tiny-crossbow"},
-    "survey": {"corner_radius_m": 10.0},
-    "runs": {
-        # Same routes as TINY, but logged as raw IMU300CC serial captures plus a companion log on
-        # a host clock 2.5 s ahead of the IMU's (speed for one run, wheel ticks for the other).
-        "a": {
-            "direction": "cw",
-            "start": {"along_m": 40.0},
-            "simulate": {
-                "seed": 7,
-                "laps": 1.1,
-                "rest_start_s": 10.0,
-                "rest_end_s": 8.0,
-                "format": "crossbow",
-            },
-        },
-        "b": {
-            "direction": "ccw",
-            "start": {"along_m": 50.0},
-            "simulate": {
-                "seed": 8,
-                "laps": 1.1,
-                "rest_start_s": 10.0,
-                "rest_end_s": 8.0,
-                "format": "crossbow",
-                "companion": "wheel_ticks",
-            },
-        },
-    },
-    "sweep": {"lambda": {"start": 0.9, "stop": 1.3, "step": 0.1}},
-}
+# The TINY routes, logged as raw IMU300CC serial captures plus a companion log on a host clock
+# 2.5 s ahead of the IMU's (speed for one run, wheel ticks for the other).
+XBOW = tiny_config("tiny-crossbow", format="crossbow")
+XBOW["runs"]["b"]["simulate"]["companion"] = "wheel_ticks"
 
 
 def test_crossbow_campaign_runs_like_mcap(tmp_path: Path):

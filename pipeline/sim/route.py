@@ -158,16 +158,6 @@ def add_wander(
     return RoutePath(s_new, x, y, psi, kappa)
 
 
-def _integrate_curvature(kappa: NDArray, ds: float, x0: float, y0: float, psi0: float) -> RoutePath:
-    """Heading and position from a curvature profile sampled every ``ds`` metres."""
-    s = np.arange(kappa.size) * ds
-    psi = psi0 + np.concatenate([[0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]) * ds)])
-    mid = 0.5 * (psi[1:] + psi[:-1])
-    x = x0 + np.concatenate([[0.0], np.cumsum(np.cos(mid) * ds)])
-    y = y0 + np.concatenate([[0.0], np.cumsum(np.sin(mid) * ds)])
-    return RoutePath(s, x, y, psi, kappa)
-
-
 def figure_eight_route(
     radius_m: float,
     laps: float,

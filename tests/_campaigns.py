@@ -1,0 +1,52 @@
+"""Small campaigns and consistent truths shared by several test modules."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pipeline.core.geometry import RoundedRectangle
+from pipeline.sim.route import block_route
+from pipeline.sim.vehicle import RiderParams, Truth, VehicleParams, simulate_truth
+
+
+def tiny_config(name: str = "tiny", laps: float = 1.1, **simulate: Any) -> dict[str, Any]:
+    """Two short simulated runs of the default block, one each way (seeds 7 and 8)."""
+    sim = {"laps": laps, "rest_start_s": 10.0, "rest_end_s": 8.0, **simulate}
+    return {
+        "campaign": {"name": name},
+        "survey": {"corner_radius_m": 10.0},
+        "runs": {
+            "a": {"direction": "cw", "start": {"along_m": 40.0}, "simulate": {"seed": 7, **sim}},
+            "b": {"direction": "ccw", "start": {"along_m": 50.0}, "simulate": {"seed": 8, **sim}},
+        },
+        "sweep": {"lambda": {"start": 0.9, "stop": 1.3, "step": 0.1}},
+    }
+
+
+#: A machine whose signals are mutually consistent: θ ≡ 0 (no suspension pitch, equal crown
+#: radii), a fast rider (roll lag negligible) and no sideslip (velocity along the body axis), so
+#: ω₃ = ψ̇ cos φ holds to the sim's numerical accuracy and the toroidal roll model is its own.
+CONSISTENT_VEHICLE = VehicleParams(
+    roll_natural_freq_rad_s=60.0,
+    pitch_per_accel_rad=0.0,
+    crown_radius_front_m=0.075,
+    crown_radius_rear_m=0.075,
+    sideslip_per_g_rad=0.0,
+)
+
+
+def consistent_block_truth(direction: str, fs_hz: float) -> Truth:
+    """One lap of the block driven by :data:`CONSISTENT_VEHICLE`."""
+    survey = RoundedRectangle(167.0, 124.0, 7.3, 10.0)
+    route = block_route(
+        survey,
+        direction,
+        laps=1.0,
+        start_along_m=60.0,
+        lane_offset_m=1.8,
+        corner_radius_m=10.0,
+        transition_m=6.0,
+    )
+    return simulate_truth(
+        route, CONSISTENT_VEHICLE, RiderParams(rest_start_s=5.0, rest_end_s=5.0), fs_hz=fs_hz
+    )
