@@ -1,7 +1,7 @@
 """λ-sweep throughput: (sample × λ) pairs per second on one core, scoring included.
 
-Prints the rate of :func:`pipeline.core.sweep.sweep_lambda` on a simulated 1 kHz block run, the
-ratio to the 50 M pairs/s target, and the cost of one single-λ Basic run plus its scoring beside
+Prints the rate of :func:`pipeline.core.sweep.sweep_lambda` on a simulated 1 kHz block run (the
+first, compiling call timed apart), the ratio to the 50 M pairs/s target, and the cost of one single-λ Basic run plus its scoring beside
 it (the peer: what a loop over λ values would cost per λ).
 
     python benchmarks/bench_sweep.py [--minutes 10] [--lambdas 81]
@@ -50,6 +50,11 @@ def main() -> None:
     lambdas = np.linspace(0.8, 1.6, a.lambdas)
     dist = distance_travelled(t, u)
     lap = first_lap_index(dist, survey.perimeter_m)
+    c0 = time.process_time()  # the first call compiles the kernel (or loads numba's cache)
+    sweep_lambda(
+        t[:100], u[:100], w[:100], pose0, lambdas[:2], survey, "cw", dist[:100], None, max_roll=1.0
+    )
+    warm = time.process_time() - c0
     best = np.inf
     for _ in range(a.repeat):
         c0 = time.process_time()
@@ -64,8 +69,9 @@ def main() -> None:
         single = min(single, time.process_time() - c0)
     rate = pairs / best
     print(f"samples {t.size:,} x lambdas {lambdas.size} = {pairs:,} pairs")
+    print(f"first call (numba compile or cache load, not in the rate): {warm:.2f} s")
     print(
-        f"vectorised sweep : {best * 1e3:8.1f} ms CPU  -> {rate / 1e6:7.1f} M pairs/s  ({rate / TARGET:.2f}x the 50 M/s target)"
+        f"compiled sweep   : {best * 1e3:8.1f} ms CPU  -> {rate / 1e6:7.1f} M pairs/s  ({rate / TARGET:.2f}x the 50 M/s target)"
     )
     print(
         f"single-λ run     : {single * 1e3:8.1f} ms CPU  -> {t.size / single / 1e6:7.1f} M pairs/s"

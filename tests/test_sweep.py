@@ -33,7 +33,7 @@ def test_sweep_equals_single_runs(direction):
     lambdas = np.linspace(0.8, 1.6, 9)
     dist = distance_travelled(t, u)
     lap = first_lap_index(dist, survey.perimeter_m)
-    # Small tiles, so the carry of yaw and position across chunks and λ blocks is exercised.
+    # Small λ blocks (4, 4, 1: full SIMD lanes and the scalar remainder) and 13 000 samples (chunks).
     m = sweep_lambda(
         t,
         u,
@@ -45,7 +45,6 @@ def test_sweep_equals_single_runs(direction):
         dist,
         lap,
         max_roll=np.deg2rad(60),
-        block_elements=3000,
         lambda_block=4,
     )
     for i, lam in enumerate(lambdas):
@@ -59,7 +58,7 @@ def test_sweep_equals_single_runs(direction):
             elif isinstance(v, bool):
                 assert m[key][i] == v, key
             else:
-                assert m[key][i] == pytest.approx(v, rel=2e-5, abs=1e-6), key
+                assert m[key][i] == pytest.approx(v, rel=1e-8, abs=1e-9), key
 
 
 def test_sweep_domain_error():
@@ -78,3 +77,52 @@ def test_sweep_domain_error():
             None,
             max_roll=None,
         )
+
+
+def test_sweep_standing_still_scores_the_start_pose():
+    """u = 0: every λ's path stays at the start, so every |XTE| equals its distance (ties in the
+    p95 selection), and a start off the road is an exit at t = 0."""
+    n = 5000
+    t = (np.arange(n) * 1e7).astype(np.int64)
+    survey = RoundedRectangle(167, 124, 7.3, 10.0)
+    a0, b0 = 40.0, -12.0  # 12 m outside the first side
+    x, y = survey.from_local(np.array(a0), np.array(b0))
+    m = sweep_lambda(
+        t,
+        np.zeros(n),
+        np.full(n, 0.3),
+        Pose2D(float(x), float(y), 0.0),
+        np.array([0.9, 1.1, 1.3]),
+        survey,
+        "cw",
+        np.zeros(n),
+        None,
+        max_roll=np.deg2rad(60),
+        lambda_block=2,
+    )
+    for key in ("xte_rms_m", "xte_p95_m", "xte_max_m"):
+        np.testing.assert_allclose(m[key], 12.0, rtol=1e-12)
+    np.testing.assert_array_equal(m["on_road_fraction"], 0.0)
+    np.testing.assert_array_equal(m["time_to_leave_road_s"], 0.0)
+
+
+def test_sweep_p95_is_the_nearest_rank_of_the_scored_path():
+    """A path that crosses the road edge many times: the 95th percentile from the two-pass
+    histogram selection equals np.partition of the single-λ path's |XTE|."""
+    n = 20_000
+    t = (np.arange(n) * 1e7).astype(np.int64)
+    survey = RoundedRectangle(167, 124, 7.3, 10.0)
+    rng = np.random.default_rng(3)
+    w = 0.4 * np.sin(np.arange(n) * 2e-3) + 0.02 * rng.standard_normal(n)
+    u = np.full(n, 6.0)
+    x, y = survey.from_local(np.array(30.0), np.array(0.5))
+    pose0 = Pose2D(float(x), float(y), survey.heading)
+    lambdas = np.array([0.7, 1.0, 1.4])
+    dist = np.arange(n) * 0.06
+    m = sweep_lambda(t, u, w, pose0, lambdas, survey, "cw", dist, None, max_roll=np.deg2rad(60))
+    k95 = int(np.ceil(0.95 * n)) - 1
+    for i, lam in enumerate(lambdas):
+        nav = navigate_basic(t, u, w, pose0, lam=lam)
+        a = np.abs(survey.cross_track_error(nav.x, nav.y, "cw"))
+        assert m["xte_p95_m"][i] == pytest.approx(np.partition(a, k95)[k95], rel=1e-9)
+        assert m["xte_max_m"][i] == pytest.approx(a.max(), rel=1e-9)

@@ -1,23 +1,31 @@
-"""λ sweeps of the Basic Algorithm: every λ of a grid in one vectorised pass, scoring included.
+"""λ sweeps of the Basic Algorithm: every λ of a grid in one compiled pass, scoring included.
 
-The sweep works on (λ block × time chunk) tiles small enough to stay in cache, carrying the yaw
-and position integrals from one chunk to the next, and accumulates the scores as it goes. It
-evaluates exactly the equations of :func:`pipeline.core.navigate.navigate_basic` (eqs. 1–3 and
-the arc-step position integral) with two shortcuts that change nothing at the metre level:
+A sweep evaluates, for each λ, exactly the equations of
+:func:`pipeline.core.navigate.navigate_basic` and the scores of
+:func:`pipeline.core.metrics.xte_scores` on the survey's closed-form signed distance — without
+keeping any path in memory. The λ values of a block are advanced together, sample by sample, in
+a loop compiled by numba (the λ loop innermost, so that it runs in SIMD lanes):
 
-* cos φ = √(1 − s²) with s = λuω/g (eq. 2), so no arcsin is taken;
-* positions are integrated in the survey's own frame, cos ψ and sin ψ evaluated in float32 on a
-  heading carried within ±π from chunk to chunk (absolute error ~1e-6, i.e. micrometres of
-  position over a run), and the arc-step chord factor sinc(Δψ/2) is taken as 1 (the neglected
-  Δψ²/24 is below 1e-5 for the yaw steps of a motorcycle at 100 Hz);
-* the signed distance to the survey is evaluated in float32 on positions relative to the survey
-  origin (resolution ~1e-5 m).
+* cos φ = √(1 − s²) with s = λuω/g (eq. 2, sin φ clipped at ±sin(max_roll)), ψ̇ = ω / cos φ
+  (eq. 3), and the heading integrated by the trapezoidal rule as in ``integrate_yaw``;
+* the heading carried as the unit vector (cos ψ, sin ψ) and turned by each step's Δψ, with
+  cos and sin of the half step from their Taylor series (|Δψ/2| is milliradians; the neglected
+  terms are below 1e-20), so no trigonometric function is evaluated per pair;
+* the position advanced by the arc step d·sinc(Δψ/2) along the mid-step heading, the same
+  chord as ``integrate_position``, in the survey's frame relative to the block's centre.
 
-The scores equal :func:`pipeline.core.metrics.xte_scores` on the full path to a few parts in 1e6.
+Agreement with the single-λ path is at rounding level (scores equal to ~1e-10 relative,
+tests/test_sweep.py), not an approximation. The 95th percentile (nearest rank) is selected exactly without storing the |XTE|
+series: a first pass histograms |XTE| by its float32 exponent and top 7 mantissa bits, a second
+pass recomputes the paths and keeps only the values in the bin that holds the rank, and those
+few are partitioned. Memory is O(λ × bins), independent of the log's length.
 """
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -25,8 +33,159 @@ from pipeline.core.geometry import RoundedRectangle
 from pipeline.core.navigate import Pose2D
 from pipeline.frames import G
 
-TWO_PI = 2.0 * np.pi
-INV_TWO_PI = 1.0 / TWO_PI
+# Histogram keys: the top 16 bits of |XTE| as float32 (sign 0, 8 exponent bits, 7 mantissa
+# bits), so each bin spans 1/128 of an octave. Keys are clipped to [1 µm, 131 km); values
+# outside fall in the edge bins, which only makes those bins wider — selection stays exact.
+_KEY_LO = (127 - 20) << 7  # 2^-20 m
+_KEY_HI = (127 + 17) << 7  # 2^17 m
+N_BINS = _KEY_HI - _KEY_LO
+CHUNK = 2048  # samples per inner block: |XTE| of CHUNK × λ-block stays in L2 between the passes
+METRIC_KEYS = (
+    "xte_rms_m",
+    "xte_p95_m",
+    "xte_max_m",
+    "on_road_fraction",
+    "time_to_leave_road_s",
+    "distance_to_leave_road_m",
+)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _advance(st, n_off, first, lam2, c2, w, quarter_dt, step, cos2_min, ea, eb, rc, hw, i0, i1, xs):
+    """Advance every λ's path from sample i0 − 1 to i1 − 1, writing |XTE| of i0 … i1 − 1 to xs.
+
+    ``st`` rows: ψ̇ at the previous sample, cos ψ, sin ψ, a, b (position from the block's
+    centre along and across its first side), Σ XTE², max |XTE|.
+    """
+    r_prev, za, zb, pa, pb, ss, pk = st[0], st[1], st[2], st[3], st[4], st[5], st[6]
+    k = lam2.shape[0]
+    for i in range(i0, i1):
+        qd = quarter_dt[i - 1]
+        s = step[i - 1]
+        ci = c2[i]
+        wi = w[i]
+        row = xs[i - i0]
+        for j in range(k):
+            r = wi / math.sqrt(max(1.0 - lam2[j] * ci, cos2_min))  # eq. 3 with cos φ from eq. 2
+            h = (r + r_prev[j]) * qd  # half the step's trapezoidal heading change
+            r_prev[j] = r
+            h2 = h * h
+            ch = 1.0 - h2 * (0.5 - h2 * (1.0 / 24.0 - h2 * (1.0 / 720.0 - h2 / 40320.0)))
+            sinc = 1.0 - h2 * (1.0 / 6.0 - h2 * (1.0 / 120.0 - h2 * (1.0 / 5040.0 - h2 / 362880.0)))
+            sh = h * sinc
+            ma = za[j] * ch - zb[j] * sh  # heading at mid step
+            mb = za[j] * sh + zb[j] * ch
+            za[j] = ma * ch - mb * sh  # heading at the step's end
+            zb[j] = ma * sh + mb * ch
+            d = s * sinc  # arc step: chord d·sinc(Δψ/2) along the mid-step heading
+            xa = pa[j] + d * ma
+            xb = pb[j] + d * mb
+            pa[j] = xa
+            pb[j] = xb
+            # Closed-form distance to the rounded box (RoundedRectangle.signed_distance).
+            qa = abs(xa) - ea
+            qb = abs(xb) - eb
+            oa = max(qa, 0.0)
+            ob = max(qb, 0.0)
+            x = abs(math.sqrt(oa * oa + ob * ob) + min(max(qa, qb), 0.0) - rc)
+            row[j] = x
+            ss[j] += x * x
+            pk[j] = max(pk[j], x)
+            off = x > hw
+            n_off[j] += off
+            first[j] = min(first[j], i if off else first[j])
+
+
+@numba.njit(cache=True, nogil=True)
+def _bin_keys(xs, keys32):
+    """Histogram keys of a chunk of |XTE| (see ``_KEY_LO``), written to keys32 (same shape)."""
+    flat = xs.ravel()
+    f32 = np.empty(flat.size, np.float32)
+    for i in range(flat.size):
+        f32[i] = flat[i]
+    bits = f32.view(np.uint32)
+    kf = keys32.ravel()
+    for i in range(flat.size):
+        key = np.int64(bits[i] >> 16) - _KEY_LO
+        kf[i] = min(max(key, 0), N_BINS - 1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _sweep_pass(
+    lam2, c2, w, quarter_dt, step, cos2_min, z0, psi0, x0, ea, eb, rc, hw,
+    hist, target, cand_off, cand, st, n_off, first,
+):  # fmt: skip
+    """One pass over the run for a block of λ: statistics, and the histogram (``target`` < 0)
+    or the candidate values of the bin ``target[j]`` of each λ (written to ``cand``)."""
+    n = c2.shape[0]
+    k = lam2.shape[0]
+    collect = target[0] >= 0
+    for j in range(k):
+        st[0, j] = w[0] / math.sqrt(max(1.0 - lam2[j] * c2[0], cos2_min))
+        st[1, j] = math.cos(psi0)
+        st[2, j] = math.sin(psi0)
+        st[3, j] = z0[0]
+        st[4, j] = z0[1]
+        st[5, j] = x0 * x0
+        st[6, j] = x0
+        n_off[j] = 1 if x0 > hw else 0
+        first[j] = 0 if x0 > hw else n
+    fill = cand_off[:-1].copy()
+    xs = np.empty((CHUNK, k))
+    keys = np.empty((CHUNK, k), np.int64)
+    for i0 in range(0, n, CHUNK):
+        i1 = min(n, i0 + CHUNK)
+        if i0 == 0:
+            xs[0, :] = x0
+            _advance(
+                st,
+                n_off,
+                first,
+                lam2,
+                c2,
+                w,
+                quarter_dt,
+                step,
+                cos2_min,
+                ea,
+                eb,
+                rc,
+                hw,
+                1,
+                i1,
+                xs[1:],
+            )
+        else:
+            _advance(
+                st,
+                n_off,
+                first,
+                lam2,
+                c2,
+                w,
+                quarter_dt,
+                step,
+                cos2_min,
+                ea,
+                eb,
+                rc,
+                hw,
+                i0,
+                i1,
+                xs,
+            )
+        m = i1 - i0
+        _bin_keys(xs[:m], keys[:m])
+        if collect:
+            for i in range(m):
+                for j in range(k):
+                    if keys[i, j] == target[j]:
+                        cand[fill[j]] = xs[i, j]
+                        fill[j] += 1
+        else:
+            for i in range(m):
+                for j in range(k):
+                    hist[j, keys[i, j]] += 1
 
 
 def sweep_lambda(
@@ -41,154 +200,81 @@ def sweep_lambda(
     lap_index: int | None,
     *,
     max_roll: float | None,
-    block_elements: int = 1 << 16,
-    lambda_block: int = 8,
+    lambda_block: int = 32,
 ) -> dict[str, NDArray]:
     """Scores of the Basic Algorithm for each λ in ``lambdas`` (the keys of ``xte_scores``).
 
     ``max_roll`` None raises like :func:`pipeline.core.roll.roll_pendulum` when λuω/g reaches 1;
-    otherwise sin φ is clipped at ±sin(max_roll).
+    otherwise sin φ is clipped at ±sin(max_roll). ``lambda_block`` λ values are advanced together
+    (32 fill the SIMD lanes well; memory is about 0.4 MB per λ of a block).
     """
     from pipeline.core.geometry import _direction_sign
     from pipeline.core.roll import RollDomainError
 
     t_ns = np.asarray(t_ns, dtype=np.int64)
     u = np.asarray(u, dtype=np.float64)
-    w = np.asarray(omega, dtype=np.float64)
+    w = np.ascontiguousarray(omega, dtype=np.float64)
     lambdas = np.asarray(lambdas, dtype=np.float64)
     n, k_all = t_ns.size, lambdas.size
+    if n == 0 or u.size != n or w.size != n:
+        raise ValueError(
+            f"sweep_lambda needs t_ns, u, omega of one non-zero length, got {n}, {u.size}, {w.size}"
+        )
     _direction_sign(direction)  # validates it; the statistics need only |XTE|, the same either way
-    hw = survey.half_width_m
-    cos2_min = np.cos(max_roll) ** 2 if max_roll is not None else 0.0
+    hw = float(survey.half_width_m)
     c = u * w / G  # eq. 2 without λ
     c2 = c * c
+    if max_roll is None:
+        over = np.flatnonzero(np.max(lambdas**2) * c2 >= 1.0) if k_all else np.empty(0, int)
+        if over.size:
+            i = int(over[0])
+            lam_hi = lambdas[np.argmax(np.abs(lambdas))]
+            raise RollDomainError(
+                f"λuω/g = {lam_hi * c[i]:.3f} at sample {i}: |λuω/g| must stay below 1 for eq. 2"
+            )
+        cos2_min = 0.0
+    else:
+        cos2_min = math.cos(max_roll) ** 2
     dt = np.diff(t_ns) * 1e-9
-    half_dt = 0.5 * dt
-    step = 0.5 * (u[1:] + u[:-1]) * dt  # distance per step
-    # Survey frame constants for the closed-form signed distance.
-    f32 = np.float32
-    a0, b0_ = (float(v) for v in survey.to_local(np.array(pose0.x), np.array(pose0.y)))
-    ha, hb, rc = f32(0.5 * survey.length_m), f32(0.5 * survey.width_m), f32(survey.corner_radius_m)
-    ea, eb = ha - rc, hb - rc
+    quarter_dt = 0.25 * dt
+    step = 0.5 * (u[1:] + u[:-1]) * dt  # distance per step, as in integrate_position
+    ha, hb, rc = 0.5 * survey.length_m, 0.5 * survey.width_m, survey.corner_radius_m
+    a0, b0 = (float(v) for v in survey.to_local(np.array(pose0.x), np.array(pose0.y)))
+    z0 = np.array([a0 - ha, b0 - hb])  # from the block's centre
+    x0 = abs(float(survey.signed_distance(np.array(pose0.x), np.array(pose0.y))))
     t_s = (t_ns - t_ns[0]) * 1e-9
-    m = max(16, block_elements // lambda_block)
-
-    out = {
-        key: np.empty(k_all)
-        for key in (
-            "xte_rms_m",
-            "xte_p95_m",
-            "xte_max_m",
-            "on_road_fraction",
-            "time_to_leave_road_s",
-            "distance_to_leave_road_m",
-        )
-    }
+    k95 = int(np.ceil(0.95 * n)) - 1  # nearest rank, as xte_scores
+    out = {key: np.empty(k_all) for key in METRIC_KEYS}
     out["on_road_first_lap"] = np.zeros(k_all, bool)
-    k95 = int(np.ceil(0.95 * n)) - 1
-    for b0 in range(0, k_all, lambda_block):
-        lam = lambdas[b0 : b0 + lambda_block, None]
-        lam2 = lam * lam
-        k = lam.shape[0]
-        absx = np.empty((k, n), np.float32)
-        # Integrate in the survey's own frame (a along its first side, b to its right): the
-        # heading relative to that side is ψ − heading, and no per-sample rotation is needed.
-        psi_c = np.full((k, 1), pose0.psi - survey.heading)
-        a_c = np.full((k, 1), a0)
-        b_c = np.full((k, 1), b0_)
-        sumsq = np.zeros(k)
+    consts = (cos2_min, z0, pose0.psi - survey.heading, x0, ha - rc, hb - rc, rc, hw)
+    for b in range(0, k_all, lambda_block):
+        lam2 = np.ascontiguousarray(lambdas[b : b + lambda_block] ** 2)
+        k = lam2.size
+        st = np.zeros((7, k))
         n_off = np.zeros(k, np.int64)
-        first = np.full(k, -1, np.int64)
-        peak = np.zeros(k, np.float32)
-        # Work buffers reused by every tile: allocating fresh arrays per operation costs more
-        # than the arithmetic (page faults on every large temporary).
-        buf = {name: np.empty((k, m + 1)) for name in ("pd", "dpsi", "psi", "la", "lb", "tmp")}
-        buf32 = {
-            name: np.empty((k, m + 1), np.float32) for name in ("ang", "trig", "qa", "qb", "sd")
-        }
-        for a in range(0, n, m):
-            b = min(n, a + m)
-            lo = max(a - 1, 0)  # steps ending in this chunk start at sample a − 1 (or at 0)
-            ns = b - lo - 1  # steps in this chunk
-            pd = buf["pd"][:, : b - lo]
-            np.multiply(lam2, c2[lo:b], out=pd)
-            np.subtract(1.0, pd, out=pd)  # cos²φ from eq. 2: 1 − (λuω/g)²
-            if max_roll is None:
-                bad = np.argwhere(pd <= 0.0)
-                if bad.size:
-                    i, j = bad[0]
-                    raise RollDomainError(
-                        f"λuω/g = {lam[i, 0] * c[lo + j]:.3f} at sample {lo + j}: |λuω/g| must stay below 1 for eq. 2"
-                    )
-            else:
-                np.maximum(pd, cos2_min, out=pd)
-            np.sqrt(pd, out=pd)
-            np.divide(w[lo:b], pd, out=pd)  # ψ̇ = ω / cos φ, eq. 3
-            dpsi = buf["dpsi"][:, :ns]
-            np.add(pd[:, 1:], pd[:, :-1], out=dpsi)
-            np.multiply(dpsi, half_dt[lo : b - 1], out=dpsi)
-            psi = buf["psi"][:, :ns]
-            np.cumsum(dpsi, axis=1, out=psi)
-            np.add(psi, psi_c, out=psi)
-            last = psi[:, -1:].copy()
-            # Mid-step heading. The carried heading is kept within ±π, so a chunk's angles stay
-            # small enough for float32 (its yaw change is at most tens of radians).
-            tmp = buf["tmp"][:, :ns]
-            np.multiply(dpsi, -0.5, out=tmp)
-            np.add(tmp, psi, out=tmp)
-            ang = buf32["ang"][:, :ns]
-            ang[...] = tmp
-            trig = buf32["trig"][:, :ns]
-            d_step = step[lo : b - 1]
-            off0 = 1 if a == 0 else 0  # the first sample of the run is the initial pose itself
-            for name, fn, carry in (("la", np.cos, a_c), ("lb", np.sin, b_c)):
-                out_arr = buf[name][:, : ns + off0]
-                fn(ang, out=trig)
-                tmp[...] = trig
-                np.multiply(tmp, d_step, out=tmp)
-                np.cumsum(tmp, axis=1, out=out_arr[:, off0:])
-                np.add(out_arr[:, off0:], carry, out=out_arr[:, off0:])
-                if off0:
-                    out_arr[:, :1] = carry
-            la, lb = buf["la"][:, : ns + off0], buf["lb"][:, : ns + off0]
-            psi_c = last - TWO_PI * np.rint(last * INV_TWO_PI)
-            a_c, b_c = la[:, -1:].copy(), lb[:, -1:].copy()
-            # Closed-form signed distance to the centreline (RoundedRectangle.signed_distance), in
-            # float32: positions relative to the block are hundreds of metres, resolved to ~10 µm.
-            L = ns + off0
-            qa, qb, sd = buf32["qa"][:, :L], buf32["qb"][:, :L], buf32["sd"][:, :L]
-            qa[...] = la
-            np.subtract(qa, ha, out=qa)
-            np.abs(qa, out=qa)
-            np.subtract(qa, ea, out=qa)
-            qb[...] = lb
-            np.subtract(qb, hb, out=qb)
-            np.abs(qb, out=qb)
-            np.subtract(qb, eb, out=qb)
-            pa = np.maximum(qa, 0.0, out=buf32["trig"][:, :L])
-            np.multiply(pa, pa, out=pa)
-            np.maximum(qb, 0.0, out=sd)
-            np.multiply(sd, sd, out=sd)
-            np.add(sd, pa, out=sd)
-            np.sqrt(sd, out=sd)
-            np.maximum(qa, qb, out=qa)
-            np.minimum(qa, 0.0, out=qa)
-            np.add(sd, qa, out=sd)
-            np.subtract(sd, rc, out=sd)
-            sumsq += np.einsum("ij,ij->i", sd, sd, dtype=np.float64)
-            ab = np.abs(sd, out=absx[:, a:b])
-            # Road-edge statistics while the tile is in cache: count, first exit, maximum.
-            off = ab > hw
-            n_off += off.sum(axis=1)
-            hit = off.any(axis=1) & (first < 0)
-            first[hit] = a + np.argmax(off[hit], axis=1)
-            np.maximum(peak, ab.max(axis=1), out=peak)
-        left = first >= 0
-        fi = np.maximum(first, 0)
-        sl = slice(b0, b0 + k)
-        out["xte_rms_m"][sl] = np.sqrt(sumsq / n)
-        out["xte_p95_m"][sl] = np.partition(absx, k95, axis=1)[:, k95]
-        out["xte_max_m"][sl] = peak
+        first = np.zeros(k, np.int64)
+        hist = np.zeros((k, N_BINS), np.int64)
+        no_target = np.full(k, -1, np.int64)
+        empty = np.zeros(1)
+        args = (lam2, c2, w, quarter_dt, step, *consts)
+        _sweep_pass(*args, hist, no_target, np.zeros(k + 1, np.int64), empty, st, n_off, first)
+        # The bin holding the k95-th value, and how many values lie below it.
+        cum = np.cumsum(hist, axis=1)
+        target = np.argmax(cum > k95, axis=1).astype(np.int64)
+        rows = np.arange(k)
+        below = cum[rows, target] - hist[rows, target]
+        cand_off = np.concatenate([[0], np.cumsum(hist[rows, target])]).astype(np.int64)
+        cand = np.empty(int(cand_off[-1]))
+        st2, n_off2, first2 = np.zeros((7, k)), np.zeros(k, np.int64), np.zeros(k, np.int64)
+        _sweep_pass(*args, hist, target, cand_off, cand, st2, n_off2, first2)
+        sl = slice(b, b + k)
+        for j in range(k):
+            cj = cand[cand_off[j] : cand_off[j + 1]]
+            out["xte_p95_m"][b + j] = np.partition(cj, k95 - below[j])[k95 - below[j]]
+        left = first < n
+        fi = np.where(left, first, 0)
+        out["xte_rms_m"][sl] = np.sqrt(st[5] / n)
+        out["xte_max_m"][sl] = st[6]
         out["on_road_fraction"][sl] = 1.0 - n_off / n
         out["time_to_leave_road_s"][sl] = np.where(left, t_s[fi], np.nan)
         out["distance_to_leave_road_m"][sl] = np.where(left, dist[fi], np.nan)

@@ -1,6 +1,6 @@
 """Stage ``sweep``: one job per run evaluates the whole parameter space, scored, as a tidy table.
 
-Axes: the λ grid of the pendulum model (one vectorised pass, :func:`pipeline.core.sweep.sweep_lambda`),
+Axes: the λ grid of the pendulum model (one compiled pass, :func:`pipeline.core.sweep.sweep_lambda`),
 every configured roll model and algorithm at the configured settings, and a list of low-pass
 cutoffs (the run is re-conditioned for each). Rows: run, direction, algorithm, roll model, λ,
 cutoff and every metric.
