@@ -107,7 +107,8 @@ def reference_parse(data: bytes, accept_isolated: bool = False) -> list[int]:
     out: list[int] = []
     pos = 0
     while pos + 18 <= n:
-        if out and valid(pos) and link_ok(pos - 18):  # plausible continuation: always taken
+        # plausible continuation of the packet just accepted: always taken
+        if out and pos == out[-1] + 18 and valid(pos) and link_ok(pos - 18):
             out.append(pos)
             pos += 18
             continue

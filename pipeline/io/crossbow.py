@@ -49,10 +49,9 @@ stands in for the checksum, 1/256); its gyro/accel/temperature values are intact
 low byte may be wrong by < 256 ticks (0.2 ms).
 
 Implementation: all checksums are computed at once (16-byte window sums by pairwise doubling in
-uint8 arithmetic, which wraps mod 256 for free, processed in cache-sized chunks). A *run* is a
-maximal chain of links; once entered it is accepted to its end as one block. Only run-to-run
-transitions are resolved per run, with vectorised look-ups; the remaining sequential walk is a
-plain Python loop over run indices, i.e. over discontinuities, not packets.
+uint8 arithmetic, which wraps mod 256 for free, processed in cache-sized chunks). The greedy scan
+is sequential by nature, so it is compiled (numba): one mask look-up and one timer check per
+packet on a chain, a search over the few valid candidates only at discontinuities.
 
 Time base
 ---------
@@ -75,6 +74,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 __all__ = [
@@ -98,7 +98,6 @@ G0 = 9.80665  # m/s² per g (standard gravity, as the brief specifies)
 TIMER_MOD = 65536
 DEFAULT_TICK_S = 0.79e-6
 _CHUNK = 1 << 16  # bytes per chunk in the checksum pass; ~64 KiB keeps all temporaries in L2
-_MEDIAN_SAMPLE = 100_000  # chained pairs used for the median timer step (stride sample above)
 _LINK_TOL = 0.25  # a chain link supports a candidate if its timer step is within ±25 % of median
 _VALID_DIVISORS = (32768, 32767)  # sources disagree (reference doc §3); nothing else is plausible
 
@@ -217,202 +216,148 @@ def _valid_mask(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return out, np.concatenate(found)
 
 
-def _timer_step(tv: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Count-down timer ticks from the packet at offset x to the one at y (mod 65536).
+@numba.njit(cache=True, nogil=True)
+def _link_ok(b: np.ndarray, i: int, med: float) -> bool:
+    """Timer step from the packet at i to the one at i + 18 within ±25 % of the median."""
+    if med <= 0.0:
+        return True
+    t0 = (np.int64(b[i + 15]) << 8) | np.int64(b[i + 16])
+    t1 = (np.int64(b[i + 33]) << 8) | np.int64(b[i + 34])
+    return abs(((t0 - t1) & (TIMER_MOD - 1)) - med) <= _LINK_TOL * med
 
-    ``tv`` is :func:`_timer_view` of the buffer.
+
+@numba.njit(cache=True, nogil=True)
+def _supported(b: np.ndarray, vm: np.ndarray, c: int, med: float) -> bool:
+    """The support rule of the module docstring for the valid candidate at c."""
+    n = b.size
+    j = c + PACKET_LEN
+    if vm[j] and _link_ok(b, c, med):  # vm is False-padded past the last candidate
+        return True
+    if c >= PACKET_LEN and vm[c - PACKET_LEN] and _link_ok(b, c - PACKET_LEN, med):
+        return True
+    return j == n or (j < n and b[j] == HEADER and j + PACKET_LEN > n)
+
+
+@numba.njit(cache=True, nogil=True)
+def _plausible_after(b: np.ndarray, V: np.ndarray, a: int, c: int, med: float) -> bool:
+    """Is the isolated candidate c consistent with the timer of the previous accepted packet a
+    (or, before any, of the next valid candidate at or after c + 18; none: accept)?"""
+    if med <= 0.0:
+        return True
+    if a < 0:
+        k = np.searchsorted(V, c + PACKET_LEN)
+        if k >= V.size:
+            return True
+        a, c = c, V[k]
+    ta = (np.int64(b[a + 15]) << 8) | np.int64(b[a + 16])
+    tc = (np.int64(b[c + 15]) << 8) | np.int64(b[c + 16])
+    d = float((ta - tc) & (TIMER_MOD - 1))
+    # j − 1 packets may be missing in a hole of c − a − 18 bytes; beyond one wrap j is moot.
+    jmax = min(-(-(c - a - PACKET_LEN) // PACKET_LEN) + 1, 1 + int(TIMER_MOD // med))
+    for j in range(1, jmax + 1):
+        # distance of the step from j × median, modulo one wrap (numba's % is Python's)
+        if abs((d - j * med + TIMER_MOD / 2) % TIMER_MOD - TIMER_MOD / 2) <= _LINK_TOL * med:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _link_median(b: np.ndarray, vm: np.ndarray, V: np.ndarray) -> float:
+    """Median timer step over all chained pairs (valid candidates c and c + 18), by counting;
+    0 when there are none, or when fewer than 90 % of them lie within ±25 % of it: the unit's
+    spacing is then irregular, the timer no evidence, and links need only checksums."""
+    counts = np.zeros(TIMER_MOD, np.int64)
+    n = 0
+    for i in range(V.size):
+        c = V[i]
+        if vm[c + PACKET_LEN]:
+            t0 = (np.int64(b[c + 15]) << 8) | np.int64(b[c + 16])
+            t1 = (np.int64(b[c + 33]) << 8) | np.int64(b[c + 34])
+            counts[(t0 - t1) & (TIMER_MOD - 1)] += 1
+            n += 1
+    if n == 0:
+        return 0.0
+    r_lo, r_hi = (n - 1) // 2, n // 2  # float(np.median): mean of these two ranks
+    lo = -1
+    hi = -1
+    cum = 0
+    for v in range(TIMER_MOD):
+        cum += counts[v]
+        if lo < 0 and cum > r_lo:
+            lo = v
+        if cum > r_hi:
+            hi = v
+            break
+    med = (lo + hi) / 2.0
+    inside = 0
+    for v in range(TIMER_MOD):
+        if abs(v - med) <= _LINK_TOL * med:
+            inside += counts[v]
+    return med if inside >= 0.9 * n else 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _greedy_scan(
+    b: np.ndarray, vm: np.ndarray, V: np.ndarray, med: float, accept_isolated: bool, out: np.ndarray
+) -> int:
+    """The greedy scan of the module docstring: the accepted offsets into ``out[:count]``.
+
+    One step per accepted packet on a chain (a mask look-up and a timer check), a search only
+    at discontinuities: the sequential rule compiled, instead of a vectorised approximation.
     """
-    return (tv[x].astype(np.int32) - tv[y]) & (TIMER_MOD - 1)
-
-
-def _timer_view(b: np.ndarray) -> np.ndarray:
-    """``tv[i]`` = the timer word of a packet starting at byte i (zero-copy, unaligned view)."""
-    m = max(b.size - 16, 0)
-    return np.ndarray(shape=(m,), dtype=">u2", buffer=b, offset=15 if m else 0, strides=(1,))
+    n = b.size
+    nv = V.size
+    m = 0
+    pos = 0
+    vi = 0
+    last = -1
+    chained = False  # the previous step accepted a packet, and pos is 18 bytes past it
+    while pos + PACKET_LEN <= n:
+        if chained and vm[pos] and _link_ok(b, pos - PACKET_LEN, med):
+            out[m] = pos
+            m += 1
+            last = pos
+            pos += PACKET_LEN
+            continue
+        while vi < nv and V[vi] < pos:
+            vi += 1
+        if vi >= nv:
+            break
+        c = V[vi]
+        if not _supported(b, vm, c, med):
+            alt = -1
+            k = vi + 1
+            while k < nv and V[k] < c + PACKET_LEN:  # an overlapping supported candidate wins
+                if _supported(b, vm, V[k], med):
+                    alt = V[k]
+                    break
+                k += 1
+            if alt >= 0:
+                c = alt
+            elif not accept_isolated and not _plausible_after(b, V, last, c, med):
+                pos = c + 1
+                chained = False
+                continue
+        out[m] = c
+        m += 1
+        last = c
+        pos = c + PACKET_LEN
+        chained = True
+    return m
 
 
 def _select_packets(
     b: np.ndarray, vm: np.ndarray, V: np.ndarray, accept_isolated: bool = False
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Accepted packets under the module's selection rule.
-
-    Returns ``(offsets, block_start, block_count)``: all accepted offsets (int64, increasing) and
-    the same set as blocks of back-to-back packets.
-    """
-    n = b.size
+) -> np.ndarray:
+    """Offsets (int64, increasing) of the packets accepted under the module's selection rule."""
     if V.size == 0:
-        z = np.zeros(0, np.int64)
-        return z, z, z
-    has_next = vm[V + PACKET_LEN]
-    # End-of-buffer support only concerns the last couple of packets; check those explicitly.
-    end_sup = np.zeros(V.size, bool)
-    for k in np.flatnonzero(V + 2 * PACKET_LEN > n).tolist():
-        nxt = int(V[k]) + PACKET_LEN
-        end_sup[k] = nxt == n or (nxt < n and b[nxt] == HEADER)
-
+        return np.zeros(0, np.int64)
     # Median timer step over chained pairs: a chain link only counts as support when its timer
     # step is plausible. Without this, a false positive one byte into a real packet is
     # "chained" whenever a 1-byte ack follows that packet, and would beat the real packet.
-    bi = _timer_view(b)
-    chained = V[has_next]
-    if chained.size > _MEDIAN_SAMPLE:
-        chained = chained[:: chained.size // _MEDIAN_SAMPLE]
-    med = 0.0
-    if chained.size:
-        steps = _timer_step(bi, chained, chained + PACKET_LEN)
-        med = _median_u16(steps)
-        # Fallback: if the unit's packet spacing is irregular (fewer than 90 % of chained steps
-        # within tolerance) the timer is no evidence at all; links then need only checksums.
-        if np.mean(np.abs(steps - med) <= _LINK_TOL * med) < 0.9:
-            med = 0.0
-
-    # A link joins consecutive packets of a run only if its timer step is plausible too: a
-    # packet that lost a byte still checksums 1 time in 256, but then its "timer" field is
-    # shifted data and the link fails, so the damaged packet does not extend the run.
-    # One timer read for all candidates, reused for every link. The successor c + 18 of a
-    # linked candidate is almost always the next valid candidate (index + 1), so links are
-    # evaluated on neighbouring pairs with contiguous array operations; the few with a false
-    # positive in between are located by search.
-    nv = V.size
-    adj = np.zeros(nv, bool)  # adj[i]: V[i + 1] == V[i] + 18
-    np.equal(np.diff(V), PACKET_LEN, out=adj[:-1])
-    far = np.flatnonzero(has_next & ~adj)
-    far_succ = np.searchsorted(V, V[far] + PACKET_LEN)
-    link = has_next.copy()
-    if med > 0:
-        # timer word of every candidate: two uint8 gathers beat one unaligned big-endian gather
-        tv = b[V + 15].astype(np.int32)
-        tv <<= 8
-        tv |= b[V + 16]
-        step = np.empty(nv, np.int32)
-        np.subtract(tv[:-1], tv[1:], out=step[:-1])
-        step[:-1] &= TIMER_MOD - 1
-        if far.size:
-            step[far] = (tv[far] - tv[far_succ]) & (TIMER_MOD - 1)
-        step[-1] = 0
-        ok = np.abs(step - med) <= _LINK_TOL * med
-        link &= ok
-    # link_from[j]: the candidate 18 bytes before V[j] exists and links to it (backward support;
-    # identical to checking the timer of c - 18 → c again).
-    link_from = np.zeros(nv, bool)
-    link_from[1:] = link[:-1] & adj[:-1]
-    link_from[far_succ] = link[far]
-
-    def supported(ci: np.ndarray) -> np.ndarray:
-        return link[ci] | link_from[ci] | end_sup[ci]
-
-    # Runs: maximal chains of valid candidates spaced exactly 18 apart (same residue mod 18)
-    # joined by plausible links.
-    ends = V[~link]
-    key_scale = np.int64(n + 1)
-    ke = (ends % PACKET_LEN) * key_scale + ends
-    ke.sort()
-    # Each residue class alternates start ≤ end < start ≤ end ..., so the first end at or after
-    # a candidate in its own residue class is the end of its run.
-    run_end = ke % key_scale
-
-    def plausible_pair(a: np.ndarray, c: np.ndarray) -> np.ndarray:
-        """Timer step a → c ≈ j × median for some j in 1..ceil(hole / 18) + 1 (mod wrap)."""
-        d = _timer_step(bi, a, c).astype(np.float64)
-        jmax = np.minimum(-(-(c - a - PACKET_LEN) // PACKET_LEN) + 1, 1 + TIMER_MOD // med)
-        hit = np.zeros(c.size, bool)
-        for j in range(1, int(jmax.max(initial=0)) + 1):
-            r = np.abs((d - j * med + TIMER_MOD / 2) % TIMER_MOD - TIMER_MOD / 2)
-            hit |= (j <= jmax) & (r <= _LINK_TOL * med)
-        return hit
-
-    def plausible_after(prev: np.ndarray, c: np.ndarray) -> np.ndarray:
-        """Is the isolated candidate c consistent with its neighbour's timer?
-
-        The neighbour is the previous accepted packet, or at the start of the capture the next
-        valid candidate at or after c + 18 (none: accept).
-        """
-        if med <= 0:
-            return np.ones(c.size, bool)
-        ok = np.ones(c.size, bool)
-        has = prev >= 0
-        ok[has] = plausible_pair(prev[has], c[has])
-        st = np.flatnonzero(~has)
-        if st.size:
-            k = np.searchsorted(V, c[st] + PACKET_LEN)
-            inb = k < V.size
-            ok[st[inb]] = plausible_pair(c[st[inb]], V[k[inb]])
-        return ok
-
-    def choose(idx: np.ndarray, prev: np.ndarray) -> np.ndarray:
-        """Greedy pick from 'first valid ≥ pos' indices, applying the support preference.
-
-        ``prev`` is the offset of the previously accepted packet (−1 at the start). Returns
-        indices into V; ``V.size`` means "no packet further on".
-        """
-        res = idx.copy()
-        pending = np.flatnonzero(res < V.size)
-        while pending.size:
-            cur = res[pending]
-            un = pending[~supported(cur)]
-            if un.size == 0:
-                break
-            i0 = res[un]
-            c0 = V[i0]
-            best = np.full(un.size, -1, np.int64)
-            for k in range(1, PACKET_LEN):
-                jj = i0 + k
-                cand = np.flatnonzero((best < 0) & (jj < V.size))
-                if cand.size == 0:
-                    break
-                cand = cand[V[jj[cand]] < c0[cand] + PACKET_LEN]
-                if cand.size == 0:
-                    continue
-                hit = cand[supported(jj[cand])]
-                best[hit] = jj[hit]
-            found = best >= 0
-            res[un[found]] = best[found]
-            if accept_isolated:
-                break
-            # An isolated candidate is kept only if its timer fits the previous packet's;
-            # otherwise advance one byte (to the next valid candidate) and apply the rule again.
-            iso = un[~found]
-            keep = plausible_after(prev[iso], V[res[iso]])
-            again = iso[~keep]
-            res[again] = res[again] + 1
-            pending = again[res[again] < V.size]
-        return res
-
-    def run_of(cidx: np.ndarray) -> np.ndarray:
-        c = V[cidx]
-        return np.searchsorted(ke, (c % PACKET_LEN) * key_scale + c)
-
-    # Successor of every run: where the greedy scan goes after accepting the run's last packet.
-    nxt_idx = choose(np.searchsorted(V, run_end + PACKET_LEN), run_end)
-    live = nxt_idx < V.size
-    nxt_run = np.full(run_end.size, -1, np.int64)
-    nxt_entry = np.full(run_end.size, -1, np.int64)
-    nxt_run[live] = run_of(nxt_idx[live])
-    nxt_entry[live] = V[nxt_idx[live]]
-    first = int(choose(np.zeros(1, np.int64), np.full(1, -1, np.int64))[0])
-    if first >= V.size:
-        z = np.zeros(0, np.int64)
-        return z, z, z
-    r = int(run_of(np.array([first]))[0])
-    e = int(V[first])
-
-    # The only sequential part: walk the run graph (one step per discontinuity).
-    nr = nxt_run.tolist()
-    ne = nxt_entry.tolist()
-    path_r: list[int] = []
-    path_e: list[int] = []
-    while r >= 0:
-        path_r.append(r)
-        path_e.append(e)
-        e = ne[r]
-        r = nr[r]
-    pe = np.asarray(path_e, np.int64)
-    pend = run_end[np.asarray(path_r, np.int64)]
-    counts = (pend - pe) // PACKET_LEN + 1
-    first_of = np.cumsum(counts) - counts
-    offs = np.repeat(pe - first_of * PACKET_LEN, counts)
-    offs += np.arange(offs.size, dtype=np.int64) * PACKET_LEN
-    return offs, pe, counts
+    med = _link_median(b, vm, V)
+    out = np.empty(V.size, np.int64)
+    return out[: _greedy_scan(b, vm, V, med, accept_isolated, out)]
 
 
 # --------------------------------------------------------------------------------------------
@@ -437,50 +382,48 @@ def _check_params(mode: str, divisor: int, tick_s: float) -> None:
         raise ValueError("tick_s must be positive")
 
 
-def _runs_from_regions(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """Concatenated byte indices of the regions ``[starts[k], starts[k] + lengths[k])``."""
-    keep = lengths > 0
-    starts, lengths = starts[keep], lengths[keep]
-    total = int(lengths.sum())
-    if total == 0:
-        return np.zeros(0, np.int64)
-    first_of = np.cumsum(lengths) - lengths
-    idx = np.repeat(starts - first_of, lengths)
-    idx += np.arange(total, dtype=np.int64)
-    return idx
+@numba.njit(cache=True, nogil=True)
+def _skipped_regions(b, vm, reg_s, reg_l, nc, min_len):
+    """One pass over the skipped byte regions ``[reg_s[k], reg_s[k] + reg_l[k])``.
 
-
-def _ascii_runs(b: np.ndarray, idx: np.ndarray, min_len: int = 3) -> list[tuple[int, str]]:
-    """Printable runs (0x20..0x7E) of ≥ ``min_len`` bytes among the skipped bytes ``idx``."""
-    if idx.size == 0:
-        return []
-    x = b[idx]
-    pr = (x >= 0x20) & (x <= 0x7E)
-    # A run starts at a printable byte whose predecessor is unprintable or not adjacent in the
-    # buffer (a run never spans an accepted packet).
-    adj = np.zeros(idx.size, bool)
-    adj[1:] = (np.diff(idx) == 1) & pr[:-1]
-    start = pr & ~adj
-    sid = np.cumsum(start) - 1  # run id of every byte (meaningful where pr)
-    st = np.flatnonzero(start)
-    lens = np.bincount(sid[pr], minlength=st.size)
-    keep = np.flatnonzero(lens >= min_len)
-    xb = x.tobytes()  # one copy; slicing Python bytes is far cheaper than one array per run
-    starts = st[keep].tolist()
-    return [
-        (o, xb[a : a + k].decode("ascii"))
-        for o, a, k in zip(idx[st[keep]].tolist(), starts, lens[keep].tolist(), strict=True)
-    ]
-
-
-def _median_u16(x: np.ndarray) -> float:
-    """``float(np.median(x))`` for integers in [0, 65536), exactly, by counting (O(n), no sort)."""
-    counts = np.bincount(x, minlength=TIMER_MOD)
-    cum = np.cumsum(counts)
-    n = int(cum[-1])
-    lo = int(np.searchsorted(cum, (n - 1) // 2, side="right"))  # value of rank (n-1)//2
-    hi = int(np.searchsorted(cum, n // 2, side="right"))  # value of rank n//2
-    return (lo + hi) / 2.0
+    Returns (bytes skipped, header candidates there with a valid checksum, with an invalid one,
+    starts and lengths of printable ASCII runs (0x20..0x7E) of ≥ ``min_len`` bytes). A run never
+    spans two regions: an accepted packet lies between them.
+    """
+    cap = 0
+    for r in range(reg_l.size):
+        cap += reg_l[r] // min_len  # at most this many runs fit
+    starts = np.empty(cap, np.int64)
+    lens = np.empty(cap, np.int64)
+    k = 0
+    total = 0
+    n_valid = 0
+    n_invalid = 0
+    for r in range(reg_s.size):
+        s0 = reg_s[r]
+        e0 = s0 + reg_l[r]
+        total += e0 - s0
+        run = 0
+        for i in range(s0, e0):
+            x = b[i]
+            if x == HEADER and i < nc:
+                if vm[i]:
+                    n_valid += 1
+                else:
+                    n_invalid += 1
+            if 0x20 <= x <= 0x7E:
+                run += 1
+            else:
+                if run >= min_len:
+                    starts[k] = i - run
+                    lens[k] = run
+                    k += 1
+                run = 0
+        if run >= min_len:
+            starts[k] = e0 - run
+            lens[k] = run
+            k += 1
+    return total, n_valid, n_invalid, starts[:k], lens[:k]
 
 
 def _empty_capture(source: str, mode: str, stats: CrossbowStats) -> CrossbowCapture:
@@ -499,30 +442,89 @@ def _empty_capture(source: str, mode: str, stats: CrossbowStats) -> CrossbowCapt
     )
 
 
-def _gather_words(
-    b: np.ndarray, offs: np.ndarray, blk_start: np.ndarray, blk_count: np.ndarray
-) -> np.ndarray:
-    """The 8 data words of every accepted packet as a channel-major ``(8, m)`` int16 array.
-
-    Values are the raw 16-bit patterns; view as uint16 for unsigned fields.
-    """
+@numba.njit(cache=True, nogil=True)
+def _gather_fields(b, offs, scale, signed, out, temp, timer):
+    """Data words 1–6 of every accepted packet times ``scale[k]`` into ``out`` (channel-major
+    ``(6, m)`` float64; big-endian int16 if ``signed`` else uint16), and the temperature and
+    timer words. Outputs are allocated by numpy, which asks for huge pages (half the cost of
+    first touching the memory, the larger part of this copy)."""
     m = offs.size
-    n = b.size
-    # Every window's 8 big-endian words, without copying: byte stride 1 between windows.
-    wview = np.ndarray(
-        shape=(n - PACKET_LEN + 1, 8), dtype=">i2", buffer=b, offset=1, strides=(1, 2)
-    )
-    out = np.empty((8, m), np.int16)
-    if blk_start.size * 256 < m:
-        # Few long blocks (clean data): copy each block straight from the buffer; the copy
-        # does the byte swap and transpose in one pass and avoids a fancy-index gather.
-        pos = 0
-        for s0, k in zip(blk_start.tolist(), blk_count.tolist(), strict=True):
-            np.copyto(out[:, pos : pos + k].T, wview[s0 : s0 + PACKET_LEN * k : PACKET_LEN])
-            pos += k
-    else:
-        np.copyto(out.T, wview[offs])
-    return out
+    for p in range(m):
+        o = offs[p] + 1
+        for k in range(6):
+            w = (np.int64(b[o + 2 * k]) << 8) | np.int64(b[o + 2 * k + 1])
+            if signed and w >= 32768:
+                w -= 65536
+            out[k, p] = w * scale[k]
+        temp[p] = (np.uint16(b[o + 12]) << 8) | np.uint16(b[o + 13])
+        timer[p] = (np.uint16(b[o + 14]) << 8) | np.uint16(b[o + 15])
+
+
+@numba.njit(cache=True, nogil=True)
+def _time_base(timer, offs, tick_ns, t_ns):
+    """The time base of the module docstring: (t_ns, median step, gap indices, missing counts).
+
+    Δticks between accepted packets mod 65536; the median over byte-contiguous positive steps
+    (all positive steps if there are none) by counting; wraps added across holes so that Δ is
+    closest to (round(hole / 18) + 1) × median; gaps where Δ > 1.5 × median. ``t_ns`` (length
+    of ``timer``) is filled.
+    """
+    m = timer.size
+    d = np.empty(max(m - 1, 0), np.int64)
+    counts = np.zeros(TIMER_MOD, np.int64)
+    counts_any = np.zeros(TIMER_MOD, np.int64)
+    n_cont = 0
+    n_any = 0
+    for p in range(m - 1):
+        x = (np.int64(timer[p]) - np.int64(timer[p + 1])) & (TIMER_MOD - 1)
+        d[p] = x
+        if x > 0:
+            counts_any[x] += 1
+            n_any += 1
+            if offs[p + 1] - offs[p] == PACKET_LEN:
+                counts[x] += 1
+                n_cont += 1
+    if n_cont == 0:
+        counts, n_cont = counts_any, n_any
+    med = 0.0
+    if n_cont:
+        # float(np.median): the mean of the values of rank (n − 1) // 2 and n // 2
+        r_lo, r_hi = (n_cont - 1) // 2, n_cont // 2
+        lo = -1
+        hi = -1
+        c = 0
+        for v in range(TIMER_MOD):
+            c += counts[v]
+            if lo < 0 and c > r_lo:
+                lo = v
+            if c > r_hi:
+                hi = v
+                break
+        med = (lo + hi) / 2.0
+    n_gap = 0
+    if med > 0:
+        for p in range(m - 1):
+            hole = offs[p + 1] - offs[p] - PACKET_LEN
+            if hole > 0:
+                expected = (np.rint(hole / PACKET_LEN) + 1.0) * med
+                wraps = max(0.0, np.rint((expected - d[p]) / TIMER_MOD))
+                d[p] += np.int64(wraps) * TIMER_MOD
+            if d[p] > 1.5 * med:
+                n_gap += 1
+    gi = np.empty(n_gap, np.int64)
+    miss = np.empty(n_gap, np.int64)
+    cum = 0
+    g = 0
+    if m:
+        t_ns[0] = 0
+    for p in range(m - 1):
+        cum += d[p]
+        t_ns[p + 1] = np.int64(np.rint(cum * tick_ns))
+        if med > 0 and d[p] > 1.5 * med:
+            gi[g] = p
+            miss[g] = np.int64(np.rint(d[p] / med)) - 1
+            g += 1
+    return med, gi, miss
 
 
 def decode_crossbow(
@@ -547,7 +549,7 @@ def decode_crossbow(
     n = int(b.size)
     stats = CrossbowStats(bytes_total=n)
     vm, valid_offs = _valid_mask(b)
-    offs, blk_start, blk_count = _select_packets(b, vm, valid_offs, accept_isolated)
+    offs = _select_packets(b, vm, valid_offs, accept_isolated)
     m = int(offs.size)
     stats.packets_ok = m
 
@@ -570,58 +572,45 @@ def decode_crossbow(
         hole = np.zeros(0, np.int64)
         reg_s = np.zeros(1, np.int64)
         reg_l = np.array([n - trailing], np.int64)
-    skipped = _runs_from_regions(reg_s.astype(np.int64), reg_l.astype(np.int64))
-    stats.bytes_skipped = int(skipped.size)
-    cand = skipped[(b[skipped] == HEADER) & (skipped < n - (PACKET_LEN - 1))]
-    good = vm[cand]
-    stats.false_positives_rejected = int(good.sum())
-    stats.checksum_failures = int(cand.size - stats.false_positives_rejected)
-    stats.ascii_runs = _ascii_runs(b, skipped)
+    total, n_valid, n_invalid, a_st, a_len = _skipped_regions(
+        b, vm, reg_s.astype(np.int64), reg_l.astype(np.int64), n - (PACKET_LEN - 1), 3
+    )
+    stats.bytes_skipped = int(total)
+    stats.false_positives_rejected = int(n_valid)
+    stats.checksum_failures = int(n_invalid)
+    stats.ascii_runs = [
+        (o, b[o : o + k].tobytes().decode("ascii"))
+        for o, k in zip(a_st.tolist(), a_len.tolist(), strict=True)
+    ]
 
     if m == 0:
         return _empty_capture(source, mode, stats)
 
-    # ---- fields ----
-    words = _gather_words(b, offs, blk_start, blk_count)  # (8, m) native int16, channel-major
-    temperature_c = (words[6].view(np.uint16) * (5.0 / 4096.0) - 1.375) * 44.44
-    timer = words[7].view(np.uint16).copy()
-
-    # Channel-major (F-ordered) (m, 3) outputs: numpy converts long contiguous rows much faster
-    # than many 3-element rows, and each channel's time series is contiguous for later filters.
+    # ---- fields: channel-major (6, m) so each channel's time series is contiguous; the
+    # (m, 3) outputs are its transposes (F-ordered) ----
     if mode == "scaled":
         rate_scale = np.deg2rad(gyro_range_dps * 1.5 / divisor)
         acc_scale = accel_range_g * 1.5 / divisor * G0
-        gyro = np.multiply(words[0:3], rate_scale).T
-        accel = np.multiply(words[3:6], acc_scale).T
-        volts = None
+        scale = np.array([rate_scale] * 3 + [acc_scale] * 3)
+    else:
+        scale = np.full(6, 5.0 / 4096.0)
+    fields = np.empty((6, m))
+    temp_w = np.empty(m, np.uint16)
+    timer = np.empty(m, np.uint16)
+    _gather_fields(b, offs, scale, mode == "scaled", fields, temp_w, timer)
+    temperature_c = (temp_w * (5.0 / 4096.0) - 1.375) * 44.44
+    if mode == "scaled":
+        gyro, accel, volts = fields[0:3].T, fields[3:6].T, None
     else:
         gyro = accel = None
-        volts = np.multiply(words[0:6].view(np.uint16), 5.0 / 4096.0).T
+        volts = fields.T
 
     # ---- time base ----
-    d = np.subtract(timer[:-1], timer[1:], dtype=np.int64)
-    d &= TIMER_MOD - 1
-    contiguous = hole == 0
-    pool = d[contiguous & (d > 0)]
-    if pool.size == 0:
-        pool = d[d > 0]
-    med = _median_u16(pool) if pool.size else 0.0
+    t_ns = np.empty(m, np.int64)
+    med, gi, miss = _time_base(timer, offs, tick_s * 1e9, t_ns)
     if med > 0:
-        hk = np.flatnonzero(hole > 0)
-        if hk.size:
-            k_est = np.rint(hole[hk] / PACKET_LEN)
-            expected = (k_est + 1.0) * med
-            wraps = np.maximum(0.0, np.rint((expected - d[hk]) / TIMER_MOD)).astype(np.int64)
-            d[hk] += wraps * TIMER_MOD
-    tick_ns = tick_s * 1e9
-    cum = np.zeros(m, np.int64)
-    np.cumsum(d, out=cum[1:])
-    t_ns = np.rint(cum * tick_ns).astype(np.int64)
-    if med > 0:
-        gi = np.flatnonzero(d > 1.5 * med)
-        miss = np.rint(d[gi] / med).astype(np.int64) - 1
         stats.gaps = list(zip(t_ns[gi + 1].tolist(), miss.tolist(), strict=True))
-        stats.median_dt_ns = round(med * tick_ns)
+        stats.median_dt_ns = round(med * tick_s * 1e9)
 
     return CrossbowCapture(
         source=source,
