@@ -4,6 +4,9 @@ Why: ingest speed decides whether a campaign reprocesses in seconds or in tens o
 (reference doc §1.2: ≈37 k msg/s with ``mcap_ros2``). All are timed in the same run on the
 same file/payloads so the ratios are meaningful on any machine:
 
+* ours, → canonical Parquet — what the ingest stage does for the IMU topic
+  (:func:`pipeline.stages.ingest.imu_mcap_to_table`): SHA-256 of the file, decode, rotation into
+  the body frame, Parquet write (the issue's "MCAP → canonical Parquet");
 * ours   — :func:`pipeline.io.mcap_ros2.read_topic` end to end (open, index, decompress, CRC check,
   record walk, decode, sort) into numpy columns; once with all 37 Imu floats, once with
   ``fields=("stamp_ns", "angular_velocity", "linear_acceleration")`` (what ingest needs);
@@ -25,17 +28,25 @@ Usage: ``python benchmarks/bench_mcap_ingest.py [--n 200000] [--repeat 7] [--pee
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+# One core, as Snakemake runs a one-thread job: an idle BLAS pool spinning after the frame
+# rotation's matrix product would otherwise bill a second core to the process.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.io import cdr
-from pipeline.io.mcap_ros2 import Channel, read_topic, write_ros2_mcap
+from pipeline.io import cdr  # noqa: E402
+from pipeline.io.mcap_ros2 import Channel, read_topic, write_ros2_mcap  # noqa: E402
+from pipeline.io.tables import read_table, sha256_file  # noqa: E402
+from pipeline.stages.ingest import imu_mcap_to_table  # noqa: E402
 
 TOPIC = "/imu/data"
 SCHEMA = "sensor_msgs/msg/Imu"
@@ -91,7 +102,6 @@ FIELDS = ("stamp_ns", "angular_velocity", "linear_acceleration")
 
 def _chunk_bounds(path: Path, repeat: int) -> tuple[tuple[float, float], tuple[float, float]]:
     """Timings of zstd alone and zstd + CRC32 over the file's chunks (same code path as ours)."""
-    import os
     import zlib
 
     from pipeline.io.mcap_ros2 import _Inflater, _parse_chunk, _summary
@@ -144,6 +154,19 @@ def main(argv: list[str] | None = None) -> int:
         t_all = best_of(lambda: read_topic(path, TOPIC), args.repeat)
         t_sel = best_of(lambda: read_topic(path, TOPIC, fields=FIELDS), args.repeat)
         t_zstd, t_zcrc = _chunk_bounds(path, args.repeat)
+        # What the ingest stage does for the IMU topic: hash the file (provenance), decode the
+        # needed fields, rotate into the body frame, write the canonical Parquet table.
+        rot = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+        out_pq = Path(tmp) / "imu.parquet"
+        opts = {"validate_crcs": True, "time_source": "header"}
+
+        def ingest_to_parquet() -> None:
+            imu_mcap_to_table(str(path), sha256_file(path), TOPIC, out_pq, opts, rot)
+
+        ingest_to_parquet()
+        got, _ = read_table(out_pq, "imu")
+        assert np.array_equal(got["gyro_z"], -cols["angular_velocity"][:, 2])  # FLU → FRD
+        t_pq = best_of(ingest_to_parquet, args.repeat)
 
         # mcap_ros2, end to end
         from mcap.reader import make_reader
@@ -180,6 +203,7 @@ def main(argv: list[str] | None = None) -> int:
 
     n = args.n
     table = [
+        ("ours, ingest → canonical imu.parquet", t_pq),
         ("ours, all columns (e2e)", t_all),
         ("ours, fields=stamp+gyro+accel (e2e)", t_sel),
         ("bound: zstd decompression only", t_zstd),
@@ -190,7 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'':<40} {'msg/s (CPU)':>14} {'msg/s (wall)':>14}")
     for label, (wall, cpu) in table:
         print(f"{label:<40} {n / cpu:>14,.0f} {n / wall:>14,.0f}")
-    for label, (_, cpu) in (("all columns", t_all), ("fields", t_sel)):
+    runs = (("→ canonical Parquet", t_pq), ("all columns", t_all), ("fields", t_sel))
+    for label, (_, cpu) in runs:
         rate = n / cpu
         print(
             f"ours ({label}): {rate / TARGET_RATE:.2f}x the 2 M msg/s target; "

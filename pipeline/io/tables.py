@@ -168,7 +168,11 @@ def write_table(
     schema = schema.with_metadata({"motonav": json.dumps(meta, sort_keys=True)})
     table = pa.Table.from_arrays(arrays, schema=schema)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(table, path, compression="zstd")
+    # Canonical tables are numeric time series whose values hardly repeat: a dictionary is never
+    # kept, and trying one first made the write 5x slower (660 ns per IMU row). Snappy: noisy
+    # floats barely compress (zstd 10.0 MB, snappy 10.8 MB, none 11.2 MB for 200 k IMU rows)
+    # and snappy costs half of zstd (67 vs 123 ns per row; benchmarks/bench_mcap_ingest.py).
+    pq.write_table(table, path, compression="snappy", use_dictionary=False)
 
 
 def read_table(path: str | Path, name: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

@@ -127,6 +127,35 @@ def ingest(
         ingest_mcap(src, out_dir, params)
 
 
+def imu_mcap_to_table(
+    src: str, sha: str, topic: str, out_path: str | Path, opts: dict[str, Any], rot: list
+) -> TopicData:
+    """The IMU topic of an MCAP file → the canonical ``imu`` table in the body frame (FRD).
+
+    ``sha`` is the file's SHA-256 (provenance), ``opts`` the ``read_topic`` options and ``rot``
+    the sensor's mounting rotation. Returns the decoded topic (for its counts and QA).
+    """
+    # Decode only the columns the canonical tables need: memory then follows the output.
+    imu = read_topic(src, topic, fields=["angular_velocity", "linear_acceleration"], **opts)
+    if imu.schema_name != "sensor_msgs/msg/Imu":
+        raise McapIngestError(
+            f"{src}: topic {topic!r} is {imu.schema_name}, expected sensor_msgs/msg/Imu"
+        )
+    gyro = sensor_to_body_frd(imu.columns["angular_velocity"], rot)
+    accel = sensor_to_body_frd(imu.columns["linear_acceleration"], rot)
+    write_table(
+        out_path,
+        "imu",
+        {
+            "t_ns": imu.t_ns,
+            **{f"gyro_{a}": gyro[:, i] for i, a in enumerate("xyz")},
+            **{f"accel_{a}": accel[:, i] for i, a in enumerate("xyz")},
+        },
+        _provenance(src, sha, imu, {"mounting_rotation_flu_from_sensor": rot}),
+    )
+    return imu
+
+
 def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) -> None:
     """Write ``imu.parquet``, ``speed.parquet`` and ``reference.parquet`` for one run.
 
@@ -146,24 +175,7 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         "imu": topics["imu"] or _find_topic(src, schemas, ["sensor_msgs/msg/Imu"], "imu"),
         "speed": topics["speed"] or _find_topic(src, schemas, list(_SPEED_FIELDS), "speed"),
     }
-    # Decode only the columns the canonical tables need: memory then follows the output.
-    imu = read_topic(src, topics["imu"], fields=["angular_velocity", "linear_acceleration"], **opts)
-    if imu.schema_name != "sensor_msgs/msg/Imu":
-        raise McapIngestError(
-            f"{src}: topic {topics['imu']!r} is {imu.schema_name}, expected sensor_msgs/msg/Imu"
-        )
-    gyro = sensor_to_body_frd(imu.columns["angular_velocity"], rot)
-    accel = sensor_to_body_frd(imu.columns["linear_acceleration"], rot)
-    write_table(
-        out / "imu.parquet",
-        "imu",
-        {
-            "t_ns": imu.t_ns,
-            **{f"gyro_{a}": gyro[:, i] for i, a in enumerate("xyz")},
-            **{f"accel_{a}": accel[:, i] for i, a in enumerate("xyz")},
-        },
-        _provenance(src, sha, imu, {"mounting_rotation_flu_from_sensor": rot}),
-    )
+    imu = imu_mcap_to_table(src, sha, topics["imu"], out / "imu.parquet", opts, rot)
 
     speed_schema = schemas.get(topics["speed"])
     if speed_schema is None:
