@@ -102,9 +102,7 @@ FIELDS = ("stamp_ns", "angular_velocity", "linear_acceleration")
 
 def _chunk_bounds(path: Path, repeat: int) -> tuple[tuple[float, float], tuple[float, float]]:
     """Timings of zstd alone and zstd + CRC32 over the file's chunks (same code path as ours)."""
-    import zlib
-
-    from pipeline.io.mcap_ros2 import _Inflater, _parse_chunk, _summary
+    from pipeline.io.mcap_ros2 import _Inflater, _parse_chunk, _summary, crc32
 
     summary = _summary(str(path), os.path.getsize(path))
     raws = []
@@ -121,7 +119,7 @@ def _chunk_bounds(path: Path, repeat: int) -> tuple[tuple[float, float], tuple[f
 
     def zstd_crc() -> None:
         for comp, usize, _, rec in parts:
-            zlib.crc32(inflate(comp, rec, usize))
+            crc32(inflate(comp, rec, usize))
 
     return best_of(zstd_only, repeat), best_of(zstd_crc, repeat)
 

@@ -302,8 +302,9 @@ def _greedy_scan(
 ) -> int:
     """The greedy scan of the module docstring: the accepted offsets into ``out[:count]``.
 
-    One step per accepted packet on a chain (a mask look-up and a timer check), a search only
-    at discontinuities: the sequential rule compiled, instead of a vectorised approximation.
+    One step per accepted packet on a chain (a mask look-up and a timer check), a search over
+    the valid candidates only at discontinuities. ``tests/test_crossbow.py`` holds the same rule
+    as a byte-by-byte oracle.
     """
     n = b.size
     nv = V.size

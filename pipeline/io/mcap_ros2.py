@@ -29,13 +29,16 @@ import io
 import json
 import os
 import struct
-import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
+
+# The chunk and data-section CRC32 (IEEE, as zlib's) at about 27 GB/s with carry-less multiply,
+# against 4.8 GB/s for CPython's zlib here: a fifth of the CRC's cost per message.
+from zlib_ng.zlib_ng import crc32
 
 from pipeline import __version__
 from pipeline.io import cdr
@@ -948,7 +951,7 @@ class _ScanResult:
 def _linear_scan(path: str, size: int, col: _Collector, validate_crcs: bool) -> _ScanResult:
     """One pass over the data section; salvages everything up to the first damaged record."""
     res = _ScanResult()
-    crc = zlib.crc32(MAGIC)
+    crc = crc32(MAGIC)
     pending: tuple[int, bytes] | None = None
     index: dict[int, np.ndarray] = {}
     saw_loose = False
@@ -969,7 +972,7 @@ def _linear_scan(path: str, size: int, col: _Collector, validate_crcs: bool) -> 
             buf = col.inflate(compression, records, usize)
             crc_ok = False
             if ccrc != 0 and validate_crcs:
-                if zlib.crc32(buf) != ccrc:
+                if crc32(buf) != ccrc:
                     raise _BadChunk("chunk CRC mismatch", crc=True)
                 crc_ok = True
             pos = None
@@ -1005,7 +1008,7 @@ def _linear_scan(path: str, size: int, col: _Collector, validate_crcs: bool) -> 
                 p += 9 + ln
                 break
             if validate_crcs:
-                crc = zlib.crc32(body, zlib.crc32(head, crc))
+                crc = crc32(body, crc32(head, crc))
             try:
                 if op == OP_CHUNK:
                     pending = (p, body)
@@ -1104,7 +1107,7 @@ def _indexed_read(path: str, summary: Any, col: _Collector, validate_crcs: bool)
                 buf = col.inflate(compression, records, usize)
                 crc_ok = False
                 if ccrc != 0 and validate_crcs:
-                    if zlib.crc32(buf) != ccrc:
+                    if crc32(buf) != ccrc:
                         raise _BadChunk("chunk CRC mismatch", crc=True)
                     crc_ok = True
                 pos = None
