@@ -78,6 +78,40 @@ def main() -> None:
     )
     print(f"sweep vs a loop of single-λ runs: {single * lambdas.size / best:.2f}x faster")
 
+    # The same run scored against the block given as a surveyed polyline (1° arcs).
+    line = survey.centreline("cw")
+    poly = _LineSurvey(line, survey.half_width_m)
+    c0 = time.process_time()
+    sweep_lambda(t, u, w, pose0, lambdas[:1], poly, "cw", dist, lap, max_roll=1.0)
+    warm = time.process_time() - c0
+    best_p = np.inf
+    for _ in range(a.repeat):
+        c0 = time.process_time()
+        sweep_lambda(t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=np.deg2rad(60))
+        best_p = min(best_p, time.process_time() - c0)
+    c0 = time.process_time()
+    nav = navigate_basic(t, u, w, pose0, lam=1.1)
+    xte_scores(t, line.cross_track_error(nav.x, nav.y)[0], dist, survey.half_width_m, lap)
+    single_p = time.process_time() - c0
+    rate_p = pairs / best_p
+    print(f"polyline survey ({len(line.points)} vertices; first call incl. grid {warm:.2f} s):")
+    print(
+        f"compiled sweep   : {best_p * 1e3:8.1f} ms CPU  -> {rate_p / 1e6:7.1f} M pairs/s  ({rate_p / TARGET:.2f}x the 50 M/s target)"
+    )
+    print(
+        f"single-λ run     : {single_p * 1e3:8.1f} ms CPU  -> {t.size / single_p / 1e6:7.1f} M pairs/s (KD-tree XTE)"
+    )
+
+
+class _LineSurvey:
+    """The block as a surveyed centreline only (what a GeoJSON/CSV survey provides)."""
+
+    def __init__(self, line, half_width_m: float) -> None:
+        self._line, self.half_width_m = line, half_width_m
+
+    def centreline(self, direction: str):
+        return self._line
+
 
 if __name__ == "__main__":
     main()

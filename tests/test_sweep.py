@@ -126,3 +126,68 @@ def test_sweep_p95_is_the_nearest_rank_of_the_scored_path():
         a = np.abs(survey.cross_track_error(nav.x, nav.y, "cw"))
         assert m["xte_p95_m"][i] == pytest.approx(np.partition(a, k95)[k95], rel=1e-9)
         assert m["xte_max_m"][i] == pytest.approx(a.max(), rel=1e-9)
+
+
+class _LineSurvey:
+    """A survey given only as a centreline polyline (the interface of a surveyed file)."""
+
+    def __init__(self, line, half_width_m):
+        self._line, self.half_width_m = line, half_width_m
+
+    def centreline(self, direction):
+        return self._line
+
+
+@pytest.mark.parametrize("direction", ["cw", "ccw"])
+def test_sweep_on_a_polyline_equals_single_runs(direction):
+    """A surveyed polyline (the block's centreline as 1° arcs): the compiled sweep's scores equal
+    navigate_basic + Polyline.cross_track_error for each λ."""
+    block = RoundedRectangle(167, 124, 7.3, 10.0, origin_x=5.0, origin_y=3.0, heading=0.3)
+    route = block_route(
+        block,
+        direction,
+        laps=1.2,
+        start_along_m=40,
+        lane_offset_m=0.5,
+        corner_radius_m=10,
+        transition_m=4,
+    )
+    truth = simulate_truth(route, VehicleParams(), RiderParams(), fs_hz=100)
+    t, u = truth.t_ns, truth.speed
+    w = truth.gyro[:, 2] + 0.004
+    pose0 = Pose2D(truth.x[0], truth.y[0], truth.psi[0])
+    line = block.centreline(direction)
+    survey = _LineSurvey(line, block.half_width_m)
+    lambdas = np.array([0.6, 1.0, 1.2, 1.7])  # 0.6 and 1.7 wander tens of metres off
+    dist = distance_travelled(t, u)
+    lap = first_lap_index(dist, line.length_m())
+    m = sweep_lambda(t, u, w, pose0, lambdas, survey, direction, dist, lap, max_roll=1.0)
+    for i, lam in enumerate(lambdas):
+        nav = navigate_basic(t, u, w, pose0, lam=lam, max_roll=1.0)
+        ref = xte_scores(t, line.cross_track_error(nav.x, nav.y)[0], dist, block.half_width_m, lap)
+        for key, v in ref.items():
+            if isinstance(v, float) and np.isnan(v):
+                assert np.isnan(m[key][i]), key
+            elif isinstance(v, bool):
+                assert m[key][i] == v, key
+            else:
+                assert m[key][i] == pytest.approx(v, rel=1e-8, abs=1e-9), (key, lam)
+
+
+def test_polyline_distance_is_exact_inside_and_outside_the_grid():
+    """Grid candidates never miss the nearest segment: against brute force on points near the
+    line, across cell borders, and far outside the grid (where every segment is measured)."""
+    from pipeline.core.sweep import polyline_distance, polyline_grid
+
+    rng = np.random.default_rng(7)
+    pts = np.cumsum(rng.normal(0, 8, (60, 2)), axis=0)  # a wiggly open line
+    seg, grid, start, cand, cand_d = polyline_grid(pts[:-1], pts[1:], margin_m=20.0, max_cells=5000)
+    lo, hi = pts.min(axis=0) - 60, pts.max(axis=0) + 60
+    q = rng.uniform(lo, hi, (4000, 2))
+    a, d = pts[:-1], pts[1:] - pts[:-1]
+    e = q[:, None, :] - a[None]
+    tt = np.clip(np.einsum("nkj,kj->nk", e, d) / np.einsum("kj,kj->k", d, d), 0, 1)
+    brute = np.sqrt((np.linalg.norm(e - tt[..., None] * d, axis=2) ** 2).min(axis=1))
+    got = np.array([polyline_distance(x, y, seg, grid, start, cand, cand_d) for x, y in q])
+    np.testing.assert_allclose(got, brute, rtol=1e-12, atol=1e-12)
+    assert (cand.size / (start.size - 1)) < len(pts) / 4  # the grid does prune

@@ -262,6 +262,22 @@ def _plausible_after(b: np.ndarray, V: np.ndarray, a: int, c: int, med: float) -
 
 
 @numba.njit(cache=True, nogil=True)
+def _median_of_counts(counts: np.ndarray, n: int) -> float:
+    """``float(np.median(x))`` of the n values whose histogram over 0 … 65535 is ``counts``:
+    the mean of the values of rank (n − 1) // 2 and n // 2, found by counting (no sort)."""
+    r_lo, r_hi = (n - 1) // 2, n // 2
+    lo = -1
+    cum = 0
+    for v in range(counts.size):
+        cum += counts[v]
+        if lo < 0 and cum > r_lo:
+            lo = v
+        if cum > r_hi:
+            return (lo + v) / 2.0
+    return float(lo)
+
+
+@numba.njit(cache=True, nogil=True)
 def _link_median(b: np.ndarray, vm: np.ndarray, V: np.ndarray) -> float:
     """Median timer step over all chained pairs (valid candidates c and c + 18), by counting;
     0 when there are none, or when fewer than 90 % of them lie within ±25 % of it: the unit's
@@ -277,18 +293,7 @@ def _link_median(b: np.ndarray, vm: np.ndarray, V: np.ndarray) -> float:
             n += 1
     if n == 0:
         return 0.0
-    r_lo, r_hi = (n - 1) // 2, n // 2  # float(np.median): mean of these two ranks
-    lo = -1
-    hi = -1
-    cum = 0
-    for v in range(TIMER_MOD):
-        cum += counts[v]
-        if lo < 0 and cum > r_lo:
-            lo = v
-        if cum > r_hi:
-            hi = v
-            break
-    med = (lo + hi) / 2.0
+    med = _median_of_counts(counts, n)
     inside = 0
     for v in range(TIMER_MOD):
         if abs(v - med) <= _LINK_TOL * med:
@@ -487,21 +492,7 @@ def _time_base(timer, offs, tick_ns, t_ns):
                 n_cont += 1
     if n_cont == 0:
         counts, n_cont = counts_any, n_any
-    med = 0.0
-    if n_cont:
-        # float(np.median): the mean of the values of rank (n − 1) // 2 and n // 2
-        r_lo, r_hi = (n_cont - 1) // 2, n_cont // 2
-        lo = -1
-        hi = -1
-        c = 0
-        for v in range(TIMER_MOD):
-            c += counts[v]
-            if lo < 0 and c > r_lo:
-                lo = v
-            if c > r_hi:
-                hi = v
-                break
-        med = (lo + hi) / 2.0
+    med = _median_of_counts(counts, n_cont) if n_cont else 0.0
     n_gap = 0
     if med > 0:
         for p in range(m - 1):

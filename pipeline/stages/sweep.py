@@ -17,23 +17,13 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pipeline.campaign import lambda_grid, survey_from_config
-from pipeline.core.geometry import RoundedRectangle
 from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
-from pipeline.core.navigate import navigate_basic
-from pipeline.core.sweep import sweep_lambda
+from pipeline.core.sweep import METRIC_KEYS, sweep_lambda
 from pipeline.io.tables import read_table
 from pipeline.stages.condition import condition_signals
 from pipeline.stages.navigate import initial_pose, navigate_variant, variants
 
-METRICS = (
-    "xte_rms_m",
-    "xte_p95_m",
-    "xte_max_m",
-    "on_road_fraction",
-    "time_to_leave_road_s",
-    "distance_to_leave_road_m",
-    "on_road_first_lap",
-)
+METRICS = (*METRIC_KEYS, "on_road_first_lap")
 
 
 def sweep_run(
@@ -96,17 +86,10 @@ def sweep_run(
         lap = first_lap_index(dist, survey.perimeter_m)
         duration = (int(t[-1]) - int(t[0])) * 1e-9
         max_roll = np.deg2rad(navigate["max_roll_deg"])
-        if isinstance(survey, RoundedRectangle):
-            m = sweep_lambda(
-                t, u, w, pose0, lambdas, survey, run["direction"], dist, lap, max_roll=max_roll
-            )
-        else:  # a surveyed polyline: no closed-form distance, so one path per λ
-            per = []
-            for lam in lambdas:
-                nav = navigate_basic(t, u, w, pose0, lam=float(lam), max_roll=max_roll)
-                xte = survey.cross_track_error(nav.x, nav.y, run["direction"])
-                per.append(xte_scores(t, xte, dist, survey.half_width_m, lap))
-            m = {key: np.array([p[key] for p in per]) for key in per[0]}
+        # The block's closed-form distance or a surveyed polyline's (through a grid): both exact.
+        m = sweep_lambda(
+            t, u, w, pose0, lambdas, survey, run["direction"], dist, lap, max_roll=max_roll
+        )
         add("basic", "pendulum", lambdas, cutoff, duration, m)
         for name in others:
             nav = navigate_variant(name, sig, pose0, navigate, wt)
