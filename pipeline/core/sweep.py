@@ -129,7 +129,15 @@ def _segment_distance2(px, py, seg, q):
 
 @numba.njit(cache=True, nogil=True)
 def polyline_distance(px, py, seg, grid, start, cand, cand_d):
-    """Distance from (px, py) to the nearest of the segments ``seg``, exactly.
+    """Distance from (px, py) to the nearest of the segments ``seg``, exactly (see
+    :func:`_polyline_distance`)."""
+    return _polyline_distance(px, py, seg, grid, start, cand, cand_d)
+
+
+@numba.njit(inline="always")
+def _polyline_distance(px, py, seg, grid, start, cand, cand_d):
+    """Distance from (px, py) to the nearest of the segments ``seg``, exactly. Inlined in the
+    kernel: a call per pair would pay the arrays' reference counting, most of its cost.
 
     ``grid`` = (x0, y0, cell, nx, ny) and the CSR lists ``start``/``cand``/``cand_d`` from
     :func:`polyline_grid`: inside the grid only the cell's candidates are measured, nearest to
@@ -232,7 +240,7 @@ def _advance_polyline(
         row = xs[i - i0]
         for j in range(k):
             xa, xb = _basic_step(j, lam2, ci, wi, qd, s, cos2_min, r_prev, za, zb, pa, pb)
-            x = polyline_distance(xa, xb, seg, geo, start, cand, cand_d)
+            x = _polyline_distance(xa, xb, seg, geo, start, cand, cand_d)
             _score(i, j, x, row, ss, pk, n_off, first, hw)
 
 
@@ -367,7 +375,10 @@ def sweep_lambda(
         seg, start, cand_seg = np.zeros((0, 5)), np.zeros(1, np.int64), np.zeros(0, np.int64)
         cand_d = np.zeros(0)
     else:
-        seg, grid, start, cand_seg, cand_d = polyline_grid(*survey.centreline(direction).segments())
+        a, b = survey.centreline(direction).segments()
+        if len(a) == 0:
+            raise ValueError("sweep_lambda: the survey's centreline has no segment")
+        seg, grid, start, cand_seg, cand_d = polyline_grid(a, b)
         geo = np.append(grid, hw)
         z0 = np.array([pose0.x, pose0.y], dtype=np.float64)
         psi0 = pose0.psi
