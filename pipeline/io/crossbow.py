@@ -545,7 +545,7 @@ def decode_crossbow(
     m = int(offs.size)
     stats.packets_ok = m
 
-    # ---- bookkeeping over the skipped bytes (few, so gathering them is cheap) ----
+    # ---- bookkeeping over the skipped bytes: the regions between packets, one compiled pass ----
     last_end = int(offs[-1]) + PACKET_LEN if m else 0
     tail_from = max(last_end, n - (PACKET_LEN - 1))
     ff_tail = np.flatnonzero(b[tail_from:] == HEADER)
@@ -561,7 +561,6 @@ def decode_crossbow(
             zip((offs[:-1][hk] + PACKET_LEN).tolist(), hole[hk].tolist(), strict=True)
         )
     else:
-        hole = np.zeros(0, np.int64)
         reg_s = np.zeros(1, np.int64)
         reg_l = np.array([n - trailing], np.int64)
     total, n_valid, n_invalid, a_st, a_len = _skipped_regions(
