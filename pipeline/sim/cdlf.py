@@ -337,16 +337,14 @@ def cdlf_rhs(
     return d, aux
 
 
-def reduced_accelerations(par: CDLFParams, state: NDArray, inp: CDLFInputs) -> tuple[float, float]:
-    """(ψ̈, φ̈) from the corrected closed form of A.22/A.23 (common crown radius only)."""
-    if not np.isclose(par.r_rt, par.r_ft):
-        raise ValueError("the closed form (A.22) needs r_rt == r_ft")
+def _a22_first_row(par: CDLFParams, state: NDArray) -> tuple[float, float, float, float, float]:
+    """The mass matrix (a11, a12, a21, a22) of A.22/A.23 and the ψ̈-row right side b1, which the
+    printed and the corrected forms share; they differ only in b2."""
     rt = par.r_rt
-    phi, u, v, psid, phid, ff, fr = state[PHI], *state[U:]
-    m, b, h, p, ie = par.m, par.b, par.h, par.p, par.I_e
+    phi, u, _, psid, phid, ff, fr = state[PHI], *state[U:]
+    m, h, ie = par.m, par.h, par.I_e
     jj1, jj2, jj3, jj4 = par.J1, par.J2, par.J3, par.J4
     c, s = np.cos(phi), np.sin(phi)
-    f_a = par.drag * u * abs(u)
     a11 = a22 = jj4 * c
     a12 = jj1 + m * h * s * s * (h - rt)
     a21 = jj2 * s * s + jj3 * c * c - h * ie * s * s
@@ -356,6 +354,20 @@ def reduced_accelerations(par: CDLFParams, state: NDArray, inp: CDLFInputs) -> t
         - (jj3 - jj2) * psid**2 * s * c
         - u * ie * psid * c
     )
+    return a11, a12, a21, a22, b1
+
+
+def reduced_accelerations(par: CDLFParams, state: NDArray, inp: CDLFInputs) -> tuple[float, float]:
+    """(ψ̈, φ̈) from the corrected closed form of A.22/A.23 (common crown radius only)."""
+    if not np.isclose(par.r_rt, par.r_ft):
+        raise ValueError("the closed form (A.22) needs r_rt == r_ft")
+    a11, a12, a21, a22, b1 = _a22_first_row(par, state)
+    rt = par.r_rt
+    phi, u, v, psid, phid, ff, fr = state[PHI], *state[U:]
+    m, b, h, p, ie = par.m, par.b, par.h, par.p, par.I_e
+    jj2, jj3, jj4 = par.J2, par.J3, par.J4
+    c, s = np.cos(phi), np.sin(phi)
+    f_a = par.drag * u * abs(u)
     b2 = (
         inp.M_f
         + inp.M_r
@@ -376,21 +388,13 @@ def printed_a22_accelerations(
     par: CDLFParams, state: NDArray, inp: CDLFInputs
 ) -> tuple[float, float]:
     """(ψ̈, φ̈) exactly as A.22/A.23 are printed in the thesis (kept to document the typos)."""
+    a11, a12, a21, a22, b1 = _a22_first_row(par, state)
     rt = par.r_rt
     phi, u, v, psid, phid, ff, fr = state[PHI], *state[U:]
     m, b, h, p, ie = par.m, par.b, par.h, par.p, par.I_e
-    jj1, jj2, jj3, jj4 = par.J1, par.J2, par.J3, par.J4
+    jj2, jj3, jj4 = par.J2, par.J3, par.J4
     c, s = np.cos(phi), np.sin(phi)
     f_a = par.drag * u * abs(u)
-    a11 = a22 = jj4 * c
-    a12 = jj1 + m * h * s * s * (h - rt)
-    a21 = jj2 * s * s + jj3 * c * c - h * ie * s * s
-    b1 = (
-        -h * (fr + ff) * c
-        + m * (par.g - h * phid**2 * c) * s * (h - rt)
-        - (jj3 - jj2) * psid**2 * s * c
-        - u * ie * psid * c
-    )
     b2 = (
         (inp.S_r + inp.S_f - f_a) * (rt - h - ie / m) * s
         + fr * b
