@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -152,6 +153,62 @@ def test_read_variants(tmp_path: Path, variant: str) -> None:
     w = read_topic(p, "/wheel", time_source="log")
     assert_columns_equal(w.columns, wheel)
     assert d.schema_name == IMU and d.topic == "/imu"
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_summary_equals_mcap_library(tmp_path: Path, variant: str) -> None:
+    # Our summary parser (speed) must see exactly what mcap's SeekingReader sees.
+    from pipeline.io.mcap_ros2 import _summary
+
+    p = tmp_path / f"{variant}.mcap"
+    make_file(p, **VARIANTS[variant])
+    ours = _summary(str(p), p.stat().st_size)
+    with open(p, "rb") as fh:
+        ref = SeekingReader(fh).get_summary()
+    if ref is None:
+        assert ours is None
+        return
+    assert ours.chunk_indexes == ref.chunk_indexes
+    assert ours.statistics == ref.statistics
+    assert ours.channels == ref.channels and ours.schemas == ref.schemas
+
+
+def test_damaged_summary_falls_back_to_the_scan(tmp_path: Path) -> None:
+    # A flipped bit in a chunk index would send an indexed reader to a wrong offset; the
+    # summary CRC catches it and the linear scan reads every message.
+    p = tmp_path / "x.mcap"
+    imu, _ = make_file(p)
+    data = bytearray(p.read_bytes())
+    summary_start, _, summary_crc = struct.unpack_from("<QQI", data, len(data) - 8 - 20)
+    assert summary_crc != 0
+    at = summary_start
+    while data[at] != 0x08:  # walk the summary records to the first ChunkIndex
+        at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
+    data[at + 9 + 16] ^= 0x04  # its chunk_start_offset
+    p.write_bytes(bytes(data))
+    d = read_topic(p, "/imu")
+    assert d.stats.messages_read == 3000 and d.stats.crc_failures == 0
+    assert not d.stats.indexed
+    assert_columns_equal(d.columns, imu)
+
+
+def test_message_index_pointing_twice_at_one_record_is_distrusted(tmp_path: Path) -> None:
+    # Two index entries at one offset would decode that message twice (an invented row); the
+    # reader must notice, walk the chunk's records instead, and read each message once.
+    p = tmp_path / "x.mcap"
+    imu, _ = make_file(p)
+    with open(p, "rb") as fh:
+        summary = SeekingReader(fh).get_summary()
+    cid = next(c for c, ch in summary.channels.items() if ch.topic == "/imu")
+    at = summary.chunk_indexes[0].message_index_offsets[cid]
+    data = bytearray(p.read_bytes())
+    entries = at + 9 + 2 + 4  # record header, channel id, byte length of the entries
+    first_offset = data[entries + 8 : entries + 16]
+    data[entries + 16 + 8 : entries + 16 + 16] = first_offset  # entry 1 → entry 0's record
+    p.write_bytes(bytes(data))
+    d = read_topic(p, "/imu")
+    assert d.stats.messages_read == 3000 and d.stats.duplicates == 0
+    assert_columns_equal(d.columns, imu)
 
 
 def test_read_equals_mcap_ros2_decoder(tmp_path: Path) -> None:

@@ -33,6 +33,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numba
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
@@ -234,16 +235,60 @@ def _strided(u8: np.ndarray, start: int, n: int, width: int, stride: int) -> np.
     return np.ndarray((n, width), np.uint8, buffer=u8, offset=start, strides=(stride, 1))
 
 
-def _headers(u8: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, int]:
-    """(n, 31) Message record headers at ``pos`` (opcode, length, channel, sequence, log_time,
-    publish_time) and their common stride (0 if not equally spaced). A zero-copy view when the
-    records are equally spaced (one channel, one payload length), else one gather."""
+_HEAD = 9 + MESSAGE_PREFIX  # a Message record's opcode, length and fixed fields: 31 bytes
+_INDEX_OK, _INDEX_UNSORTED, _INDEX_BAD = 0, 1, 2
+
+
+@numba.njit(cache=True, nogil=True)
+def _scan_message_positions(u8: np.ndarray, pos: np.ndarray) -> tuple[int, int, int, int]:
+    """Check Message records claimed at ``pos`` in a chunk's records ``u8``, in one pass.
+
+    Returns (status, stride, channel, length): status is ``_INDEX_OK``, ``_INDEX_UNSORTED``
+    (offsets not increasing: sort and ask again) or ``_INDEX_BAD`` (an offset outside the
+    buffer, not at a Message opcode, a record length too short for the fixed fields or running
+    past the buffer, or records that overlap: the index cannot be trusted). ``stride`` is the
+    common spacing of the records (0 if they are not equally spaced), ``channel`` their common
+    channel id and ``length`` their common record length (-1 where they differ). Why compiled:
+    these checks were eight numpy passes over strided headers, ≈ 30 ns per message.
+    """
     n = len(pos)
-    if n > 1:
-        stride = int(pos[1] - pos[0])
-        if stride >= 31 and int(pos[-1]) + 31 <= len(u8) and (np.diff(pos) == stride).all():
-            return _strided(u8, int(pos[0]), n, 31, stride), stride
-    return sliding_window_view(u8, 31)[pos], 0
+    size = len(u8)
+    stride = pos[1] - pos[0] if n > 1 else 0
+    cid0 = -1
+    len0 = -1
+    prev_end = 0
+    for i in range(n):
+        p = pos[i]
+        if i > 0 and p <= pos[i - 1]:
+            return _INDEX_UNSORTED, 0, -1, -1
+        if p < prev_end or p > size - _HEAD or u8[p] != OP_MESSAGE:
+            return _INDEX_BAD, 0, -1, -1
+        ln = np.uint64(0)
+        for k in range(8):  # little-endian u64 at p + 1 (one unaligned load once compiled)
+            ln |= np.uint64(u8[p + 1 + k]) << np.uint64(8 * k)
+        if ln < np.uint64(MESSAGE_PREFIX) or ln > np.uint64(size - 9 - p):
+            return _INDEX_BAD, 0, -1, -1
+        prev_end = p + 9 + np.int64(ln)
+        cid = np.int64(u8[p + 9]) | (np.int64(u8[p + 10]) << 8)
+        if i == 0:
+            cid0 = cid
+            len0 = np.int64(ln)
+        else:
+            if cid != cid0:
+                cid0 = -2
+            if np.int64(ln) != len0:
+                len0 = -2
+            if p - pos[i - 1] != stride:
+                stride = 0
+    return _INDEX_OK, stride, max(cid0, -1), max(len0, -1)
+
+
+def _headers(u8: np.ndarray, pos: np.ndarray, stride: int) -> np.ndarray:
+    """(n, 31) Message record headers at ``pos`` (opcode, length, channel, sequence, log_time,
+    publish_time): a zero-copy view when the records are ``stride`` apart, else one gather."""
+    if stride:
+        return _strided(u8, int(pos[0]), len(pos), _HEAD, stride)
+    return sliding_window_view(u8, _HEAD)[pos]
 
 
 def _parse_chunk(body: bytes | memoryview) -> tuple[str, int, int, memoryview]:
@@ -815,29 +860,26 @@ class _Collector:
             if len(u8) and pos is None:
                 raise _BadChunk("chunk records too short")
             return
-        stride = 0
         if pos is not None and len(pos):
-            if int(pos.min()) >= 0 and int(pos.max()) + 9 + MESSAGE_PREFIX <= len(u8):
-                head, stride = _headers(u8, pos)
-                lens = head[:, 1:9].view("<u8")[:, 0]
-                ok = (
-                    (head[:, 0] == OP_MESSAGE).all()
-                    and (lens >= MESSAGE_PREFIX).all()
-                    and (pos + 9 + lens.astype(np.int64) <= len(u8)).all()
-                )
-            else:
-                ok = False
-            if not ok:
-                pos = None
+            status, stride, cid0, len0 = _scan_message_positions(u8, pos)
+            if status == _INDEX_UNSORTED:
+                pos = np.sort(pos)
+                status, stride, cid0, len0 = _scan_message_positions(u8, pos)
+            if status != _INDEX_OK:
+                pos = None  # the index does not match the records: walk them instead
         if pos is None:
             pos = _walk(buf, u8, sliding_window_view(u8, 8), self.on_meta)
             if len(pos) == 0:
                 return
-            head, stride = _headers(u8, pos)
+            status, stride, cid0, len0 = _scan_message_positions(u8, pos)
         if len(pos) == 0:
             return
-        cids = head[:, 9:11].view("<u2")[:, 0]
-        uniq_cids = [int(cids[0])] if (cids == cids[0]).all() else np.unique(cids).tolist()
+        head = _headers(u8, pos, stride)
+        if cid0 >= 0:
+            uniq_cids = [cid0]
+        else:
+            cids = head[:, 9:11].view("<u2")[:, 0]
+            uniq_cids = np.unique(cids).tolist()
         for cid in uniq_cids:
             if not self.wanted(cid):
                 continue
@@ -847,11 +889,12 @@ class _Collector:
                 sel = cids == cid
                 p, h = pos[sel], head[sel]
                 stride = 0
+                len0 = -1
             lens = h[:, 1:9].view("<u8")[:, 0]
             log = h[:, 15:23].view("<u8")[:, 0]
             acc = self.acc[cid]
-            l0 = int(lens[0])
-            same = (lens == l0).all()
+            l0 = len0 if len0 >= 0 else int(lens[0])
+            same = len0 >= 0 or bool((lens == l0).all())
             groups = [l0 - MESSAGE_PREFIX] if same else np.unique(lens - MESSAGE_PREFIX).tolist()
             dlen = None if same else lens.astype(np.int64) - MESSAGE_PREFIX
             for d in groups:
@@ -924,21 +967,122 @@ def _check_file(path: str) -> int:
     return size
 
 
-def _summary(path: str, size: int) -> Any:
-    """The summary section if the file ends in a valid footer + magic, else None."""
-    from mcap.reader import SeekingReader
+OP_STATISTICS, OP_CHUNK_INDEX = 0x0B, 0x08
+_CHUNK_INDEX_HEAD = struct.Struct("<QQQQI")
+_STATISTICS_HEAD = struct.Struct("<QHIIIIQQI")
 
-    if size < 8 + FOOTER_RECORD_SIZE + 8:
+
+def _id_map(body: memoryview, at: int) -> tuple[dict[int, int], int]:
+    """A ``map<uint16, uint64>`` whose byte length (uint32) is at ``at`` → (map, next offset)."""
+    (nbytes,) = _U32.unpack_from(body, at)
+    at += 4
+    if nbytes % 10 or at + nbytes > len(body):
+        raise ValueError("malformed id map")
+    pairs = struct.iter_unpack("<HQ", body[at : at + nbytes])
+    return dict(pairs), at + nbytes
+
+
+def _prefixed_str(body: memoryview, at: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(body, at)
+    at += 4
+    if at + n > len(body):
+        raise ValueError("string overruns record")
+    return bytes(body[at : at + n]).decode(), at + n
+
+
+def _parse_chunk_index(body: memoryview) -> Any:
+    from mcap.records import ChunkIndex
+
+    t0, t1, start, length, _ = _CHUNK_INDEX_HEAD.unpack_from(body, 0)
+    offsets, at = _id_map(body, 32)
+    (index_length,) = struct.unpack_from("<Q", body, at)
+    compression, at = _prefixed_str(body, at + 8)
+    csize, usize = struct.unpack_from("<QQ", body, at)
+    return ChunkIndex(
+        message_start_time=t0,
+        message_end_time=t1,
+        chunk_start_offset=start,
+        chunk_length=length,
+        message_index_offsets=offsets,
+        message_index_length=index_length,
+        compression=compression,
+        compressed_size=csize,
+        uncompressed_size=usize,
+    )
+
+
+def _parse_statistics(body: memoryview) -> Any:
+    from mcap.records import Statistics
+
+    n, schemas, channels, attachments, metadata, chunks, t0, t1, _ = _STATISTICS_HEAD.unpack_from(
+        body, 0
+    )
+    counts, _ = _id_map(body, _STATISTICS_HEAD.size - 4)
+    return Statistics(
+        message_count=n,
+        schema_count=schemas,
+        channel_count=channels,
+        attachment_count=attachments,
+        metadata_count=metadata,
+        chunk_count=chunks,
+        message_start_time=t0,
+        message_end_time=t1,
+        channel_message_counts=counts,
+    )
+
+
+def _summary(path: str, size: int) -> Any:
+    """The summary section (an ``mcap.summary.Summary``) if the file ends in a valid footer +
+    magic and the summary is intact, else None (the caller then scans the data section).
+
+    Parsed here rather than by ``mcap``'s ``SeekingReader.get_summary``, which builds chunk
+    indexes field by field in Python (≈ 30 µs each, 10 ns per message of a 1 MiB-chunk IMU log).
+    Unlike it, the footer's summary CRC is checked: a damaged index would send the reader to
+    wrong offsets, where the linear scan salvages every intact chunk.
+    """
+    from mcap.summary import Summary
+
+    tail = 9 + 20 + 8  # Footer record (opcode, length, 20-byte body) + magic
+    if size < 8 + tail:
         return None
     with open(path, "rb") as fh:
-        fh.seek(size - 8)
-        if fh.read(8) != MAGIC:
+        fh.seek(size - tail)
+        foot = fh.read(tail)
+        if foot[-8:] != MAGIC or foot[0] != OP_FOOTER:
             return None
-        fh.seek(0)
-        try:
-            return SeekingReader(fh).get_summary()
-        except _READ_ERRORS:
+        start, _, crc = struct.unpack_from("<QQI", foot, 9)
+        footer_at = size - tail
+        if start == 0 or not 8 <= start <= footer_at:
             return None
+        fh.seek(start)
+        section = fh.read(footer_at - start)
+    if crc != 0 and crc32(foot[:25], crc32(section)) != crc:
+        return None
+    summary = Summary()
+    body = memoryview(section)
+    p = 0
+    try:
+        while p + 9 <= len(body):
+            op, ln = _REC.unpack_from(body, p)
+            if p + 9 + ln > len(body):
+                return None
+            rec = body[p + 9 : p + 9 + ln]
+            if op == OP_CHUNK_INDEX:
+                summary.chunk_indexes.append(_parse_chunk_index(rec))
+            elif op == OP_SCHEMA:
+                schema = _parse_schema(bytes(rec))
+                summary.schemas[schema.id] = schema
+            elif op == OP_CHANNEL:
+                channel = _parse_channel(bytes(rec))
+                summary.channels[channel.id] = channel
+            elif op == OP_STATISTICS:
+                summary.statistics = _parse_statistics(rec)
+            p += 9 + ln  # attachment / metadata indexes and summary offsets are not needed
+    except (*_READ_ERRORS, ValueError, UnicodeDecodeError):
+        return None
+    if p != len(body):
+        return None
+    return summary
 
 
 class _ScanResult:
@@ -979,7 +1123,7 @@ def _linear_scan(path: str, size: int, col: _Collector, validate_crcs: bool) -> 
             if idx:
                 wanted = [c for c in idx if col.wanted(c)]
                 if wanted and all(c in col.channels for c in idx):
-                    pos = np.sort(np.concatenate([idx[c][:, 1] for c in wanted]).astype(np.int64))
+                    pos = np.concatenate([idx[c][:, 1] for c in wanted]).astype(np.int64)
             col.add_buffer(buf, pos, crc_ok, idx)
         except _BadChunk as exc:
             col.drop_chunk(exc, {c: e for c, e in idx.items() if col.wanted(c)})
@@ -1114,8 +1258,6 @@ def _indexed_read(path: str, summary: Any, col: _Collector, validate_crcs: bool)
                 if offsets and index and all(c in index for c in wanted if c in offsets):
                     off = [e[:, 1] for e in index.values()]
                     pos = (np.concatenate(off) if len(off) > 1 else off[0]).astype(np.int64)
-                    if len(pos) > 1 and not (pos[1:] > pos[:-1]).all():
-                        pos.sort()
                 col.add_buffer(buf, pos, crc_ok, index)
             except _BadChunk as exc:
                 col.drop_chunk(exc, index)
@@ -1139,13 +1281,45 @@ def _finish_stats(t_file_order: np.ndarray | None, t_sorted: np.ndarray, stats: 
         running = np.maximum.accumulate(t_file_order)
         stats.out_of_order = int((t_file_order[1:] < running[:-1]).sum())
     if len(t_sorted) > 1:
-        dt = np.diff(t_sorted)
-        stats.duplicates = int((dt == 0).sum())
-        pos = dt[dt > 0]
-        if len(pos):
-            med = float(np.median(pos))
-            big = np.flatnonzero(dt > GAP_FACTOR * med)
-            stats.gaps = [(int(t_sorted[i]), int(dt[i])) for i in big]
+        duplicates, positive = _positive_spacings(t_sorted)
+        stats.duplicates = int(duplicates)
+        if len(positive):
+            big = _spacings_above(t_sorted, GAP_FACTOR * float(np.median(positive)))
+            stats.gaps = [(int(t_sorted[i]), int(t_sorted[i + 1] - t_sorted[i])) for i in big]
+
+
+# Compiled: numpy needs five passes (diff, two masks, a compress, a comparison) for these,
+# ≈ 10 ns per message; the median stays numpy's selection, faster than numba's.
+@numba.njit(cache=True, nogil=True)
+def _positive_spacings(t: np.ndarray) -> tuple[int, np.ndarray]:
+    """(number of zero spacings, the positive spacings) of sorted times ``t``."""
+    positive = np.empty(max(len(t) - 1, 0), np.int64)
+    k = 0
+    duplicates = 0
+    for i in range(len(t) - 1):
+        d = t[i + 1] - t[i]
+        if d == 0:
+            duplicates += 1
+        elif d > 0:
+            positive[k] = d
+            k += 1
+    return duplicates, positive[:k]
+
+
+@numba.njit(cache=True, nogil=True)
+def _spacings_above(t: np.ndarray, limit: float) -> np.ndarray:
+    """Indices i of sorted times ``t`` with t[i+1] − t[i] > ``limit``."""
+    m = 0
+    for i in range(len(t) - 1):
+        if t[i + 1] - t[i] > limit:
+            m += 1
+    big = np.empty(m, np.int64)
+    m = 0
+    for i in range(len(t) - 1):
+        if t[i + 1] - t[i] > limit:
+            big[m] = i
+            m += 1
+    return big
 
 
 _ENCODINGS = {"cdr": "ros2msg", "json": "jsonschema"}
