@@ -45,6 +45,43 @@ def sensor_to_body_frd(
     return np.asarray(vectors, dtype=np.float64) @ r.T
 
 
+def sensor_to_body_frd_columns(
+    vectors: NDArray[np.float64], r_flu_sensor: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`sensor_to_body_frd` as three contiguous columns (x, y, z), the layout tables want.
+
+    Each body axis is the sum over the sensor axes in order x, y, z, skipping the exact zeros of
+    the rotation; a ±1 coefficient is a copy or a negation. Why: mounting rotations are nearly
+    always axis permutations, so this is one strided pass per column instead of a matrix product
+    plus a strided-to-contiguous copy of each column (3x faster on a 200 k-row IMU table), and
+    an infinite reading on one axis does not turn the others into NaN (inf · 0).
+    """
+    r = FLU_TO_FRD @ check_rotation(r_flu_sensor, "mounting rotation")
+    v = np.asarray(vectors, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"expected (n, 3) vectors, got shape {v.shape}")
+    cols = []
+    for i in range(3):
+        out = np.zeros(len(v))
+        first = True
+        for j in range(3):
+            c = float(r[i, j])
+            if c == 0.0:
+                continue
+            if first:
+                if c == 1.0:
+                    out[:] = v[:, j]
+                elif c == -1.0:
+                    np.negative(v[:, j], out=out)
+                else:
+                    np.multiply(v[:, j], c, out=out)
+                first = False
+            else:
+                out += c * v[:, j]
+        cols.append(out)
+    return cols[0], cols[1], cols[2]
+
+
 def enu_to_ned_position(east: ArrayLike, north: ArrayLike) -> tuple[NDArray, NDArray]:
     """Horizontal ENU position → NED (x north, y east)."""
     return np.asarray(north, dtype=np.float64), np.asarray(east, dtype=np.float64)

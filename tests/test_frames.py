@@ -13,6 +13,7 @@ from pipeline.frames import (
     quat_enu_flu_to_euler_ned,
     rot_nb,
     sensor_to_body_frd,
+    sensor_to_body_frd_columns,
 )
 
 
@@ -65,3 +66,34 @@ def test_check_rotation_rejects_reflection_and_shapes():
         check_rotation(np.diag([1.0, 1.0, -1.0]))
     with pytest.raises(ValueError, match="3x3"):
         check_rotation(np.eye(2))
+
+
+def _random_rotation(rng: np.random.Generator) -> np.ndarray:
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q @ np.diag(np.sign(np.diag(r)))
+    return q if np.linalg.det(q) > 0 else -q
+
+
+def test_columns_form_equals_matrix_product():
+    rng = np.random.default_rng(7)
+    v = rng.normal(size=(500, 3))
+    # Axis permutations with signs (the usual mountings) must come out exactly; a general
+    # rotation to rounding.
+    perm = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    for r, exact in [(np.eye(3), True), (FLU_TO_FRD, True), (perm, True)] + [
+        (_random_rotation(rng), False) for _ in range(5)
+    ]:
+        cols = sensor_to_body_frd_columns(v, r)
+        ref = sensor_to_body_frd(v, r)
+        for i in range(3):
+            assert cols[i].flags.c_contiguous
+            if exact:
+                assert np.array_equal(cols[i], ref[:, i])
+            else:
+                np.testing.assert_allclose(cols[i], ref[:, i], rtol=0, atol=1e-14)
+
+
+def test_columns_form_keeps_other_axes_finite():
+    v = np.array([[np.inf, 0.1, 0.2]])
+    x, y, z = sensor_to_body_frd_columns(v, np.eye(3))
+    assert x[0] == np.inf and y[0] == -0.1 and z[0] == -0.2

@@ -169,10 +169,18 @@ def write_table(
     table = pa.Table.from_arrays(arrays, schema=schema)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     # Canonical tables are numeric time series whose values hardly repeat: a dictionary is never
-    # kept, and trying one first made the write 5x slower (660 ns per IMU row). Snappy: noisy
-    # floats barely compress (zstd 10.0 MB, snappy 10.8 MB, none 11.2 MB for 200 k IMU rows)
-    # and snappy costs half of zstd (67 vs 123 ns per row; benchmarks/bench_mcap_ingest.py).
-    pq.write_table(table, path, compression="snappy", use_dictionary=False)
+    # kept, and trying one first made the write 5x slower (660 ns per IMU row). No compression:
+    # noisy floats barely compress (200 k IMU rows: zstd 10.0 MB, snappy 10.8 MB, none 11.2 MB)
+    # and even snappy costs a quarter of the write (70 vs 56 ns per row to a file here).
+    # Min/max statistics only for the time column, the one anyone filters row groups by: for
+    # the float columns they cost 5 ns per IMU row and would never prune anything.
+    pq.write_table(
+        table,
+        path,
+        compression="none",
+        use_dictionary=False,
+        write_statistics=[f.name for f in schema if f.name == "t_ns"],
+    )
 
 
 def read_table(path: str | Path, name: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

@@ -15,7 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.frames import enu_to_ned_position, quat_enu_flu_to_euler_ned, sensor_to_body_frd
+from pipeline.frames import (
+    enu_to_ned_position,
+    quat_enu_flu_to_euler_ned,
+    sensor_to_body_frd_columns,
+)
 from pipeline.io.mcap_ros2 import McapIngestError, TopicData, inspect, read_topic
 from pipeline.io.tables import empty_columns, sha256_file, write_table
 
@@ -141,15 +145,15 @@ def imu_mcap_to_table(
         raise McapIngestError(
             f"{src}: topic {topic!r} is {imu.schema_name}, expected sensor_msgs/msg/Imu"
         )
-    gyro = sensor_to_body_frd(imu.columns["angular_velocity"], rot)
-    accel = sensor_to_body_frd(imu.columns["linear_acceleration"], rot)
+    gyro = sensor_to_body_frd_columns(imu.columns["angular_velocity"], rot)
+    accel = sensor_to_body_frd_columns(imu.columns["linear_acceleration"], rot)
     write_table(
         out_path,
         "imu",
         {
             "t_ns": imu.t_ns,
-            **{f"gyro_{a}": gyro[:, i] for i, a in enumerate("xyz")},
-            **{f"accel_{a}": accel[:, i] for i, a in enumerate("xyz")},
+            **{f"gyro_{a}": gyro[i] for i, a in enumerate("xyz")},
+            **{f"accel_{a}": accel[i] for i, a in enumerate("xyz")},
         },
         _provenance(src, sha, imu, {"mounting_rotation_flu_from_sensor": rot}),
     )
@@ -329,15 +333,15 @@ def ingest_crossbow(
         )
         speed = np.concatenate([[0.0, 0.0], speed, [0.0, 0.0]])
     rot = xb["mounting_rotation"]
-    gyro = sensor_to_body_frd(cap.gyro, rot)
-    accel = sensor_to_body_frd(cap.accel, rot)
+    gyro = sensor_to_body_frd_columns(cap.gyro, rot)
+    accel = sensor_to_body_frd_columns(cap.accel, rot)
     offset = run.get("clock_offset_ns", "estimate")
     quality = None
     if offset == "estimate":
         # Align speed with the integrated forward accelerometer: both rise at every pull-away and
         # change at every braking, whereas |ω| stays flat until the first corner.
         t_s = cap.t_ns * 1e-9
-        fx = accel[:, 0] - np.median(accel[t_s - t_s[0] < 3.0, 0])
+        fx = accel[0] - np.median(accel[0][t_s - t_s[0] < 3.0])
         v_imu = np.concatenate([[0.0], np.cumsum(0.5 * (fx[1:] + fx[:-1]) * np.diff(t_s))])
         offset, quality = estimate_clock_offset(cap.t_ns, v_imu, t_speed, speed)
     t_imu = cap.t_ns + int(offset)
@@ -367,8 +371,8 @@ def ingest_crossbow(
         "imu",
         {
             "t_ns": t_imu,
-            **{f"gyro_{a}": gyro[:, i] for i, a in enumerate("xyz")},
-            **{f"accel_{a}": accel[:, i] for i, a in enumerate("xyz")},
+            **{f"gyro_{a}": gyro[i] for i, a in enumerate("xyz")},
+            **{f"accel_{a}": accel[i] for i, a in enumerate("xyz")},
         },
         prov,
     )
