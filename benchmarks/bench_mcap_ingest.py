@@ -15,7 +15,8 @@ same file/payloads so the ratios are meaningful on any machine:
 * rosbags — ``Typestore.deserialize_cdr`` on the already-extracted payloads (decode only; file
   reading not included, which flatters rosbags);
 * bounds — zstd decompression alone, and decompression + the chunk CRC32, over the same chunks:
-  no reader that decompresses and verifies can be faster than that on one core.
+  no reader that decompresses and verifies can be faster than that on one core; plus the SHA-256
+  of the file, which the stage needs for provenance.
 
 Each is the best of several repeats. Both wall time and process CPU time are measured; the
 ratios use CPU time (single-threaded code, so CPU time = one core's work) because this machine is
@@ -152,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         t_all = best_of(lambda: read_topic(path, TOPIC), args.repeat)
         t_sel = best_of(lambda: read_topic(path, TOPIC, fields=FIELDS), args.repeat)
         t_zstd, t_zcrc = _chunk_bounds(path, args.repeat)
+        t_sha = best_of(lambda: sha256_file(path), args.repeat)
         # What the ingest stage does for the IMU topic: hash the file (provenance), decode the
         # needed fields, rotate into the body frame, write the canonical Parquet table.
         rot = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
@@ -224,6 +226,15 @@ def main(argv: list[str] | None = None) -> int:
         )
     share = t_zcrc[1] / t_sel[1]
     print(f"zstd + CRC are {share:.0%} of ours (fields); ceiling {n / t_zcrc[1]:,.0f} msg/s")
+    # The stage cannot skip decompression, the CRC check or the provenance hash of its input:
+    # their sum bounds it whatever the decoder and the Parquet writer cost.
+    floor = t_zcrc[1] + t_sha[1]
+    print(
+        f"SHA-256 of the file {t_sha[1] / n * 1e9:.0f} ns/msg; zstd + CRC + SHA-256 alone "
+        f"{floor / n * 1e9:.0f} ns/msg, i.e. no stage can beat {n / floor:,.0f} msg/s "
+        f"= {t_rb[1] / floor:.1f}x rosbags; ours (→ canonical Parquet) spends "
+        f"{t_pq[1] / n * 1e9:.0f} ns/msg, {(t_pq[1] - floor) / n * 1e9:.0f} above that"
+    )
     print(f"benchmark wall time {time.perf_counter() - t_start:.0f} s")
     return 0
 

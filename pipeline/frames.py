@@ -46,7 +46,7 @@ def sensor_to_body_frd(
 
 
 def sensor_to_body_frd_columns(
-    vectors: NDArray[np.float64], r_flu_sensor: ArrayLike
+    vectors: NDArray[np.float64], r_flu_sensor: ArrayLike, *, overwrite: bool = False
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """:func:`sensor_to_body_frd` as three contiguous columns (x, y, z), the layout tables want.
 
@@ -55,11 +55,24 @@ def sensor_to_body_frd_columns(
     always axis permutations, so this is one strided pass per column instead of a matrix product
     plus a strided-to-contiguous copy of each column (3x faster on a 200 k-row IMU table), and
     an infinite reading on one axis does not turn the others into NaN (inf · 0).
+
+    ``overwrite=True`` lets a signed axis permutation work in place on ``vectors`` when its
+    columns are contiguous (a column-major array, as :func:`pipeline.io.mcap_ros2.read_topic`
+    returns): the result is then views of ``vectors``, negated where the sign flips.
     """
     r = FLU_TO_FRD @ check_rotation(r_flu_sensor, "mounting rotation")
     v = np.asarray(vectors, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 3:
         raise ValueError(f"expected (n, 3) vectors, got shape {v.shape}")
+    signed_permutation = bool(np.all((r == 0) | (np.abs(r) == 1))) and bool(
+        np.all(np.count_nonzero(r, axis=1) == 1)
+    )
+    if overwrite and signed_permutation and v.strides[0] == v.itemsize and v.flags.writeable:
+        src = [int(np.flatnonzero(r[i])[0]) for i in range(3)]
+        for i, j in enumerate(src):
+            if r[i, j] < 0:
+                np.negative(v[:, j], out=v[:, j])
+        return v[:, src[0]], v[:, src[1]], v[:, src[2]]
     cols = []
     for i in range(3):
         out = np.zeros(len(v))

@@ -97,3 +97,21 @@ def test_columns_form_keeps_other_axes_finite():
     v = np.array([[np.inf, 0.1, 0.2]])
     x, y, z = sensor_to_body_frd_columns(v, np.eye(3))
     assert x[0] == np.inf and y[0] == -0.1 and z[0] == -0.2
+
+
+def test_columns_form_in_place_for_axis_permutations():
+    rng = np.random.default_rng(8)
+    perm = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    for r in (np.eye(3), perm):
+        v = np.asfortranarray(rng.normal(size=(50, 3)))
+        ref = sensor_to_body_frd(v, r)
+        cols = sensor_to_body_frd_columns(v, r, overwrite=True)
+        for i in range(3):
+            assert np.shares_memory(cols[i], v)  # no copy was made
+            assert np.array_equal(cols[i], ref[:, i])
+    # A general rotation, or a row-major input, is never done in place.
+    v = np.asfortranarray(rng.normal(size=(50, 3)))
+    before = v.copy()
+    r = _random_rotation(rng)
+    cols = sensor_to_body_frd_columns(v, r, overwrite=True)
+    assert np.array_equal(v, before) and not np.shares_memory(cols[0], v)

@@ -27,10 +27,9 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
-import numba
 import numpy as np
 
 NS_PER_S = 1_000_000_000
@@ -75,13 +74,15 @@ class _Field:
     count: int
     paths: tuple[str, ...]
 
-    @property
-    def size(self) -> int:
-        return np.dtype(self.dtype).itemsize
+    # Plain attributes, not properties: the decoder reads them for every chunk.
+    size: int = field(init=False)
+    width: int = field(init=False)
+    nbytes: int = field(init=False)
 
-    @property
-    def width(self) -> int:
-        return max(self.count, 1)
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "size", np.dtype(self.dtype).itemsize)
+        object.__setattr__(self, "width", max(self.count, 1))
+        object.__setattr__(self, "nbytes", self.size * self.width)
 
 
 _Item = _Stamp | _Str | _Field
@@ -211,26 +212,11 @@ def _align(offset: int, size: int) -> int:
 # --------------------------------------------------------------------------------------------
 # Fast path
 # --------------------------------------------------------------------------------------------
-_CDR_LE = np.array([0x00, 0x01], np.uint8)  # encapsulation kind, big-endian u16 on the wire
-
-
-@numba.njit(cache=True, nogil=True)
-def _first_row_differing(rows: np.ndarray, off: int, ref: np.ndarray) -> int:
-    """Index of the first row whose bytes ``off : off + len(ref)`` differ from ``ref``, or -1.
-
-    Compiled: it checks the layout's constants (encapsulation, string lengths) of every row
-    of a strided chunk view in one early-exit pass; numpy needed a compare, a view and a
-    reduction for each (≈ 12 ns per Imu message)."""
-    for i in range(rows.shape[0]):
-        for k in range(len(ref)):
-            if rows[i, off + k] != ref[k]:
-                return i
-    return -1
-
-
 def _check_encapsulation(rows: np.ndarray) -> None:
-    i = _first_row_differing(rows, 0, _CDR_LE)
-    if i >= 0:
+    # bytes 0-1 read as one little-endian u16: CDR_LE ``00 01`` is 0x0100 (one pass, no temps)
+    bad = rows[:, 0:2].view("<u2")[:, 0] != 0x0100
+    if bad.any():
+        i = int(np.argmax(bad))
         kind = int(rows[i, 0]) << 8 | int(rows[i, 1])
         names = {0: "CDR_BE (big-endian)", 2: "PL_CDR_BE", 3: "PL_CDR_LE"}
         label = names.get(kind, "XCDR2" if kind >= 6 else "unknown")
@@ -273,28 +259,12 @@ def decode_rows(
     return out
 
 
-@numba.njit(cache=True, nogil=True)
-def _stamps_ns(rows: np.ndarray, off: int, out: np.ndarray) -> None:
-    """``out[i]`` = sec · 10⁹ + nanosec of the little-endian (int32 sec, uint32 nanosec) stamp
-    at byte ``off`` of each row. Compiled: the numpy form is a cast, a multiply and an add, each
-    a strided pass over the chunk (≈ 9 ns per message against ≈ 1 here)."""
-    for i in range(rows.shape[0]):
-        sec = np.int64(0)
-        nsec = np.int64(0)
-        for k in range(4):
-            sec |= np.int64(rows[i, off + k]) << (8 * k)
-            nsec |= np.int64(rows[i, off + 4 + k]) << (8 * k)
-        if sec >= 2**31:  # int32 two's complement
-            sec -= 2**32
-        out[i] = sec * NS_PER_S + nsec
-
-
 def _copy_field(
-    rows: np.ndarray, off: int, nbytes: int, it: _Item, dst: np.ndarray, where: slice | np.ndarray
+    rows: np.ndarray, off: int, nbytes: int, it: _Field, dst: np.ndarray, where: slice | np.ndarray
 ) -> None:
     """Copy the field at bytes ``off : off + nbytes`` of every row into ``dst[where]``.
 
-    Into a whole contiguous column the field's bytes move as one opaque ``V<nbytes>`` item per
+    Into a whole row-major column the field's bytes move as one opaque ``V<nbytes>`` item per
     row: numpy then runs one copy loop over the rows instead of a loop over the rows with an
     inner loop over the 3 (or 9) numbers, twice as fast on strided chunk views. A byte copy is
     also exactly what decoding a little-endian IEEE field means.
@@ -328,9 +298,10 @@ def _decode_group(
             if "stamp_ns" in keep:
                 sec = rows[:, off : off + 4].view("<i4")[:, 0]
                 nsec = rows[:, off + 4 : off + 8].view("<u4")[:, 0]
-                dst = out["stamp_ns"]
-                if isinstance(where, slice) and where == slice(None) and dst.dtype == np.int64:
-                    _stamps_ns(rows, off, dst)
+                if isinstance(where, slice) and where == slice(None):
+                    dst = out["stamp_ns"]
+                    np.multiply(sec, NS_PER_S, out=dst, dtype=np.int64)
+                    np.add(dst, nsec, out=dst, dtype=np.int64)
                 else:
                     out["stamp_ns"][where] = sec.astype(np.int64) * NS_PER_S + nsec
             off += 8
@@ -338,9 +309,10 @@ def _decode_group(
             off = _align(off, 4)
             if off + 4 > length:
                 raise CdrLayoutError(f"payload too short for length of {it.name}")
-            first = int(_u32_at(rows[:1], off)[0])
-            if _first_row_differing(rows, off, rows[0, off : off + 4].copy()) >= 0:
-                lens = _u32_at(rows, off).astype(np.int64)
+            lens = _u32_at(rows, off)
+            first = int(lens[0])
+            if not (lens == first).all():
+                lens = lens.astype(np.int64)
                 # Same total length, different string split: decode each split on its own.
                 for value in np.unique(lens):
                     sel = np.flatnonzero(lens == value)
@@ -355,7 +327,7 @@ def _decode_group(
                 raise CdrLayoutError(f"{it.name} length {first} overruns payload")
         else:
             off = _align(off, it.size)
-            nbytes = it.size * it.width
+            nbytes = it.nbytes
             if off + nbytes > length:
                 raise CdrLayoutError(f"payload too short for field {it.key}")
             if it.key in keep:
@@ -536,7 +508,7 @@ def encode(
         else:
             off = _align(off, it.size)
             plan.append((it, off))
-            off += it.size * it.width
+            off += it.nbytes
     rows = np.zeros((n, off), np.uint8)
     rows[:, :4] = np.frombuffer(ENCAPSULATION_CDR_LE, np.uint8)
     for it, o in plan:
@@ -562,7 +534,7 @@ def encode(
                 vals = np.asarray(columns[it.key])
                 if vals.shape != shape:
                     raise ValueError(f"{it.key} must have shape {shape}, got {vals.shape}")
-                target = rows[:, o : o + it.size * it.width].view(it.dtype)
+                target = rows[:, o : o + it.nbytes].view(it.dtype)
                 if it.count:
                     target[:] = vals
                 else:

@@ -33,7 +33,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-import numba
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
@@ -239,56 +238,50 @@ _HEAD = 9 + MESSAGE_PREFIX  # a Message record's opcode, length and fixed fields
 _INDEX_OK, _INDEX_UNSORTED, _INDEX_BAD = 0, 1, 2
 
 
-@numba.njit(cache=True, nogil=True)
-def _scan_message_positions(u8: np.ndarray, pos: np.ndarray) -> tuple[int, int, int, int]:
-    """Check Message records claimed at ``pos`` in a chunk's records ``u8``, in one pass.
+def _scan_message_positions(
+    u8: np.ndarray, pos: np.ndarray
+) -> tuple[int, int, int, int, np.ndarray | None]:
+    """Check Message records claimed at ``pos`` in a chunk's records ``u8``.
 
-    Returns (status, stride, channel, length): status is ``_INDEX_OK``, ``_INDEX_UNSORTED``
-    (offsets not increasing: sort and ask again) or ``_INDEX_BAD`` (an offset outside the
-    buffer, not at a Message opcode, a record length too short for the fixed fields or running
-    past the buffer, or records that overlap: the index cannot be trusted). ``stride`` is the
-    common spacing of the records (0 if they are not equally spaced), ``channel`` their common
-    channel id and ``length`` their common record length (-1 where they differ). Why compiled:
-    these checks were eight numpy passes over strided headers, ≈ 30 ns per message.
+    Returns (status, stride, channel, length, headers): status is ``_INDEX_OK``,
+    ``_INDEX_UNSORTED`` (offsets not increasing: sort and ask again) or ``_INDEX_BAD`` (an
+    offset outside the buffer, not at a Message opcode, a record length too short for the fixed
+    fields or running past the buffer, or records that overlap — e.g. two index entries at one
+    record, which would decode it twice: the index cannot be trusted). ``stride`` is the common
+    spacing of the records (0 if not equally spaced), ``channel`` their common channel id and
+    ``length`` their common record length (-1 where they differ); ``headers`` the (n, 31)
+    record headers (a zero-copy view when equally spaced). Vectorised: a few passes over the
+    headers, no Python work per message.
     """
     n = len(pos)
     size = len(u8)
-    stride = pos[1] - pos[0] if n > 1 else 0
-    cid0 = -1
-    len0 = -1
-    prev_end = 0
-    for i in range(n):
-        p = pos[i]
-        if i > 0 and p <= pos[i - 1]:
-            return _INDEX_UNSORTED, 0, -1, -1
-        if p < prev_end or p > size - _HEAD or u8[p] != OP_MESSAGE:
-            return _INDEX_BAD, 0, -1, -1
-        ln = np.uint64(0)
-        for k in range(8):  # little-endian u64 at p + 1 (one unaligned load once compiled)
-            ln |= np.uint64(u8[p + 1 + k]) << np.uint64(8 * k)
-        if ln < np.uint64(MESSAGE_PREFIX) or ln > np.uint64(size - 9 - p):
-            return _INDEX_BAD, 0, -1, -1
-        prev_end = p + 9 + np.int64(ln)
-        cid = np.int64(u8[p + 9]) | (np.int64(u8[p + 10]) << 8)
-        if i == 0:
-            cid0 = cid
-            len0 = np.int64(ln)
-        else:
-            if cid != cid0:
-                cid0 = -2
-            if np.int64(ln) != len0:
-                len0 = -2
-            if p - pos[i - 1] != stride:
-                stride = 0
-    return _INDEX_OK, stride, max(cid0, -1), max(len0, -1)
-
-
-def _headers(u8: np.ndarray, pos: np.ndarray, stride: int) -> np.ndarray:
-    """(n, 31) Message record headers at ``pos`` (opcode, length, channel, sequence, log_time,
-    publish_time): a zero-copy view when the records are ``stride`` apart, else one gather."""
-    if stride:
-        return _strided(u8, int(pos[0]), len(pos), _HEAD, stride)
-    return sliding_window_view(u8, _HEAD)[pos]
+    if n > 1:
+        step = np.diff(pos)
+        if not (step > 0).all():
+            return _INDEX_UNSORTED, 0, -1, -1, None
+    if int(pos[0]) < 0 or int(pos[-1]) > size - _HEAD:
+        return _INDEX_BAD, 0, -1, -1, None
+    stride = int(pos[1] - pos[0]) if n > 1 else 0
+    if n > 1 and not (step == stride).all():
+        stride = 0
+    head = (
+        _strided(u8, int(pos[0]), n, _HEAD, stride)
+        if stride
+        else sliding_window_view(u8, _HEAD)[pos]
+    )
+    lens = head[:, 1:9].view("<u8")[:, 0]
+    room = (size - 9 - pos).astype(np.uint64)  # ≥ 22: every pos ≤ size - 31
+    if not (
+        (head[:, 0] == OP_MESSAGE).all()
+        and (lens >= MESSAGE_PREFIX).all()
+        and (lens <= room).all()
+        and (n < 2 or (step >= 9 + lens[:-1].astype(np.int64)).all())  # no overlap
+    ):
+        return _INDEX_BAD, 0, -1, -1, None
+    cids = head[:, 9:11].view("<u2")[:, 0]
+    cid0 = int(cids[0]) if (cids == cids[0]).all() else -1
+    len0 = int(lens[0]) if (lens == lens[0]).all() else -1
+    return _INDEX_OK, stride, cid0, len0, head
 
 
 def _parse_chunk(body: bytes | memoryview) -> tuple[str, int, int, memoryview]:
@@ -486,8 +479,11 @@ class _Acc:
             self.spec = dict(spec)
             if self.expected:
                 self.cap = int(self.expected)
+                # Column-major: each component of a vector field is one contiguous column, as
+                # the canonical tables store it (no copy to write it, rotations in place).
                 self.cols = {
-                    k: np.empty((self.cap, *shape), dt) for k, (dt, shape) in self.spec.items()
+                    k: np.empty((self.cap, *shape), dt, order="F")
+                    for k, (dt, shape) in self.spec.items()
                 }
         if not self.pieces and self.pre_fill + n <= self.cap:
             a = self.pre_fill
@@ -861,20 +857,21 @@ class _Collector:
                 raise _BadChunk("chunk records too short")
             return
         if pos is not None and len(pos):
-            status, stride, cid0, len0 = _scan_message_positions(u8, pos)
+            status, stride, cid0, len0, head = _scan_message_positions(u8, pos)
             if status == _INDEX_UNSORTED:
                 pos = np.sort(pos)
-                status, stride, cid0, len0 = _scan_message_positions(u8, pos)
+                status, stride, cid0, len0, head = _scan_message_positions(u8, pos)
             if status != _INDEX_OK:
                 pos = None  # the index does not match the records: walk them instead
         if pos is None:
             pos = _walk(buf, u8, sliding_window_view(u8, 8), self.on_meta)
             if len(pos) == 0:
                 return
-            status, stride, cid0, len0 = _scan_message_positions(u8, pos)
+            status, stride, cid0, len0, head = _scan_message_positions(u8, pos)
+            if status != _INDEX_OK:  # cannot happen: the walker checked every record
+                raise _BadChunk("walked records fail their own check")
         if len(pos) == 0:
             return
-        head = _headers(u8, pos, stride)
         if cid0 >= 0:
             uniq_cids = [cid0]
         else:
@@ -1281,45 +1278,13 @@ def _finish_stats(t_file_order: np.ndarray | None, t_sorted: np.ndarray, stats: 
         running = np.maximum.accumulate(t_file_order)
         stats.out_of_order = int((t_file_order[1:] < running[:-1]).sum())
     if len(t_sorted) > 1:
-        duplicates, positive = _positive_spacings(t_sorted)
-        stats.duplicates = int(duplicates)
-        if len(positive):
-            big = _spacings_above(t_sorted, GAP_FACTOR * float(np.median(positive)))
-            stats.gaps = [(int(t_sorted[i]), int(t_sorted[i + 1] - t_sorted[i])) for i in big]
-
-
-# Compiled: numpy needs five passes (diff, two masks, a compress, a comparison) for these,
-# ≈ 10 ns per message; the median stays numpy's selection, faster than numba's.
-@numba.njit(cache=True, nogil=True)
-def _positive_spacings(t: np.ndarray) -> tuple[int, np.ndarray]:
-    """(number of zero spacings, the positive spacings) of sorted times ``t``."""
-    positive = np.empty(max(len(t) - 1, 0), np.int64)
-    k = 0
-    duplicates = 0
-    for i in range(len(t) - 1):
-        d = t[i + 1] - t[i]
-        if d == 0:
-            duplicates += 1
-        elif d > 0:
-            positive[k] = d
-            k += 1
-    return duplicates, positive[:k]
-
-
-@numba.njit(cache=True, nogil=True)
-def _spacings_above(t: np.ndarray, limit: float) -> np.ndarray:
-    """Indices i of sorted times ``t`` with t[i+1] − t[i] > ``limit``."""
-    m = 0
-    for i in range(len(t) - 1):
-        if t[i + 1] - t[i] > limit:
-            m += 1
-    big = np.empty(m, np.int64)
-    m = 0
-    for i in range(len(t) - 1):
-        if t[i + 1] - t[i] > limit:
-            big[m] = i
-            m += 1
-    return big
+        dt = np.diff(t_sorted)
+        stats.duplicates = int((dt == 0).sum())
+        pos = dt[dt > 0]
+        if len(pos):
+            med = float(np.median(pos))
+            big = np.flatnonzero(dt > GAP_FACTOR * med)
+            stats.gaps = [(int(t_sorted[i]), int(dt[i])) for i in big]
 
 
 _ENCODINGS = {"cdr": "ros2msg", "json": "jsonschema"}

@@ -137,7 +137,8 @@ def imu_mcap_to_table(
     """The IMU topic of an MCAP file → the canonical ``imu`` table in the body frame (FRD).
 
     ``sha`` is the file's SHA-256 (provenance), ``opts`` the ``read_topic`` options and ``rot``
-    the sensor's mounting rotation. Returns the decoded topic (for its counts and QA).
+    the sensor's mounting rotation. Returns the decoded topic (for its counts and QA) without
+    its vector columns, which were rotated in place into the table.
     """
     # Decode only the columns the canonical tables need: memory then follows the output.
     imu = read_topic(src, topic, fields=["angular_velocity", "linear_acceleration"], **opts)
@@ -145,8 +146,9 @@ def imu_mcap_to_table(
         raise McapIngestError(
             f"{src}: topic {topic!r} is {imu.schema_name}, expected sensor_msgs/msg/Imu"
         )
-    gyro = sensor_to_body_frd_columns(imu.columns["angular_velocity"], rot)
-    accel = sensor_to_body_frd_columns(imu.columns["linear_acceleration"], rot)
+    # In place: the decoded columns are ours and not used in the sensor frame afterwards.
+    gyro = sensor_to_body_frd_columns(imu.columns.pop("angular_velocity"), rot, overwrite=True)
+    accel = sensor_to_body_frd_columns(imu.columns.pop("linear_acceleration"), rot, overwrite=True)
     write_table(
         out_path,
         "imu",
