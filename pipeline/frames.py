@@ -51,7 +51,7 @@ def sensor_to_body_frd_columns(
     """:func:`sensor_to_body_frd` as three contiguous columns (x, y, z), the layout tables want.
 
     Each body axis is the sum over the sensor axes in order x, y, z, skipping the exact zeros of
-    the rotation; a ±1 coefficient is a copy or a negation. Why: mounting rotations are nearly
+    the rotation, so a ±1 coefficient gives exactly ±x. Why: mounting rotations are nearly
     always axis permutations, so this is one strided pass per column instead of a matrix product
     plus a strided-to-contiguous copy of each column (3x faster on a 200 k-row IMU table), and
     an infinite reading on one axis does not turn the others into NaN (inf · 0).
@@ -75,22 +75,11 @@ def sensor_to_body_frd_columns(
         return v[:, src[0]], v[:, src[1]], v[:, src[2]]
     cols = []
     for i in range(3):
-        out = np.zeros(len(v))
-        first = True
-        for j in range(3):
-            c = float(r[i, j])
-            if c == 0.0:
-                continue
-            if first:
-                if c == 1.0:
-                    out[:] = v[:, j]
-                elif c == -1.0:
-                    np.negative(v[:, j], out=out)
-                else:
-                    np.multiply(v[:, j], c, out=out)
-                first = False
-            else:
-                out += c * v[:, j]
+        # A row of a rotation is a unit vector: never all zero. x · (±1) is exact.
+        (j0, *rest) = [j for j in range(3) if r[i, j] != 0.0]
+        out = np.multiply(v[:, j0], r[i, j0])
+        for j in rest:
+            out += r[i, j] * v[:, j]
         cols.append(out)
     return cols[0], cols[1], cols[2]
 
