@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -129,12 +130,10 @@ class TableError(ValueError):
     """A table does not match its canonical schema."""
 
 
-def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(chunk):
-            h.update(block)
-    return h.hexdigest()
+def sha256_file(path: str | Path) -> str:
+    """Hex SHA-256 of a file, read in blocks into one reused buffer (no file-sized memory)."""
+    with open(path, "rb", buffering=0) as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def _jsonable(obj: Any) -> Any:
@@ -167,20 +166,32 @@ def write_table(
     meta = {"table": name, "schema_version": SCHEMA_VERSION, "provenance": _jsonable(provenance)}
     schema = schema.with_metadata({"motonav": json.dumps(meta, sort_keys=True)})
     table = pa.Table.from_arrays(arrays, schema=schema)
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     # Canonical tables are numeric time series whose values hardly repeat: a dictionary is never
     # kept, and trying one first made the write 5x slower (660 ns per IMU row). No compression:
     # noisy floats barely compress (200 k IMU rows: zstd 10.0 MB, snappy 10.8 MB, none 11.2 MB)
     # and even snappy costs a quarter of the write (70 vs 56 ns per row to a file here).
     # Min/max statistics only for the time column, the one anyone filters row groups by: for
     # the float columns they cost 5 ns per IMU row and would never prune anything.
-    pq.write_table(
-        table,
-        path,
-        compression="none",
-        use_dictionary=False,
-        write_statistics=[f.name for f in schema if f.name == "t_ns"],
-    )
+    #
+    # Written to a temporary name and renamed, so no reader ever sees half a table. The old
+    # table is unlinked first rather than replaced or truncated: ext4 (auto_da_alloc) forces an
+    # immediate write-back of a file written over another one, which made a rewrite 1.5x slower
+    # (36 vs 23 ns per IMU row).
+    part = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        pq.write_table(
+            table,
+            part,
+            compression="none",
+            use_dictionary=False,
+            write_statistics=[f.name for f in schema if f.name == "t_ns"],
+        )
+        path.unlink(missing_ok=True)
+        part.rename(path)
+    finally:
+        part.unlink(missing_ok=True)
 
 
 def read_table(path: str | Path, name: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
