@@ -16,8 +16,10 @@ from pipeline.io import cdr
 from pipeline.io.mcap_ros2 import (
     Channel,
     McapIngestError,
+    TopicRequest,
     inspect,
     read_topic,
+    read_topics,
     write_ros2_mcap,
 )
 
@@ -209,6 +211,77 @@ def test_message_index_pointing_twice_at_one_record_is_distrusted(tmp_path: Path
     d = read_topic(p, "/imu")
     assert d.stats.messages_read == 3000 and d.stats.duplicates == 0
     assert_columns_equal(d.columns, imu)
+
+
+def _same_topic_data(a, b) -> None:
+    assert a.topic == b.topic and a.schema_name == b.schema_name
+    assert sorted(a.columns) == sorted(b.columns)
+    assert_columns_equal(a.columns, b.columns)
+    np.testing.assert_array_equal(a.t_ns, b.t_ns)
+    assert a.stats == b.stats
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_read_topics_equals_reading_one_by_one(tmp_path: Path, variant: str) -> None:
+    p = tmp_path / f"{variant}.mcap"
+    make_file(p, **VARIANTS[variant])
+    imu_req = TopicRequest("/imu", fields=["angular_velocity"])
+    wheel_req = TopicRequest("/wheel", time_source="log")
+    both = read_topics(p, [imu_req, wheel_req])
+    _same_topic_data(both[0], read_topic(p, "/imu", fields=["angular_velocity"]))
+    _same_topic_data(both[1], read_topic(p, "/wheel", time_source="log"))
+
+
+def test_read_topics_decompresses_each_chunk_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pipeline.io import mcap_ros2
+
+    p = tmp_path / "x.mcap"
+    make_file(p)
+    with open(p, "rb") as fh:
+        n_chunks = len(SeekingReader(fh).get_summary().chunk_indexes)
+    calls = []
+    real = mcap_ros2._Inflater.__call__
+
+    def counting(self, compression, data, usize):
+        calls.append(usize)
+        return real(self, compression, data, usize)
+
+    monkeypatch.setattr(mcap_ros2._Inflater, "__call__", counting)
+    read_topics(p, [TopicRequest("/imu"), TopicRequest("/wheel", time_source="log")])
+    assert len(calls) == n_chunks  # both topics share every chunk: one pass reads each once
+    calls.clear()
+    read_topic(p, "/imu")
+    read_topic(p, "/wheel", time_source="log")
+    assert len(calls) == 2 * n_chunks
+
+
+def test_read_topics_refuses_a_channel_asked_for_twice(tmp_path: Path) -> None:
+    p = tmp_path / "x.mcap"
+    make_file(p)
+    with pytest.raises(McapIngestError, match="selected by 2 requests"):
+        read_topics(p, [TopicRequest("/imu"), TopicRequest(schema_name=IMU)])
+
+
+def test_read_topics_counts_a_bad_chunk_for_each_topic_in_it(tmp_path: Path) -> None:
+    p = tmp_path / "bad.mcap"
+    _, wheel = make_file(p)
+    imu_counts = _complete_chunk_counts(p, "/imu")
+    wheel_counts = _complete_chunk_counts(p, "/wheel")
+    start, (end, n_imu) = imu_counts[0][0], imu_counts[1]
+    n_wheel = wheel_counts[1][1]
+    assert n_imu and n_wheel
+    data = bytearray(p.read_bytes())
+    data[(start + end) // 2] ^= 0x20  # inside chunk 1, which holds both topics
+    p.write_bytes(bytes(data))
+    d_imu, d_wheel = read_topics(
+        p, [TopicRequest("/imu"), TopicRequest("/wheel", time_source="log")]
+    )
+    assert (d_imu.stats.chunks_dropped, d_imu.stats.messages_dropped) == (1, n_imu)
+    assert (d_wheel.stats.chunks_dropped, d_wheel.stats.messages_dropped) == (1, n_wheel)
+    assert d_imu.stats.messages_read == 3000 - n_imu
+    assert d_wheel.stats.messages_read == len(wheel["stamp_ns"]) - n_wheel
 
 
 def test_read_equals_mcap_ros2_decoder(tmp_path: Path) -> None:

@@ -728,10 +728,14 @@ class _Collector:
         keep_log: bool = True,
     ) -> None:
         self.path = path
-        self.want = want  # callable(channel, schema) -> bool
+        # callable(channel, schema) -> falsy (not wanted), True, or (fields, keep_log) for it
+        self.want = want
         self.times_only = times_only
         self.fields = fields
         self.keep_log = keep_log or times_only
+        self.fields_of: dict[int, Sequence[str] | None] = {}
+        self.keep_log_of: dict[int, bool] = {}
+        self.drops: list[frozenset[int] | None] = []  # per dropped chunk: its wanted channels
         self.schemas: dict[int, Any] = {}
         self.channels: dict[int, Any] = {}
         self.acc: dict[int, _Acc] = {}
@@ -755,8 +759,11 @@ class _Collector:
         if ch is None:
             return False
         if cid not in self.acc:
-            if not self.want(ch, self.schemas.get(ch.schema_id)):
+            spec = self.want(ch, self.schemas.get(ch.schema_id))
+            if not spec:
                 return False
+            if spec is not True:
+                self.fields_of[cid], self.keep_log_of[cid] = spec
             self.acc[cid] = _Acc(self.expected.get(cid))
         return True
 
@@ -782,7 +789,7 @@ class _Collector:
             ch = self.channels[cid]
             schema = self.schemas[ch.schema_id]
             where = f"{self.path}: topic {ch.topic!r}"
-            fields = self.fields
+            fields = self.fields_of.get(cid, self.fields)
             if fields is not None:
                 fields = [f for f in fields if f != "log_time_ns"]
             if ch.message_encoding == "json":
@@ -824,10 +831,11 @@ class _Collector:
         if codec.kind == "json":
             msgs = codec.parse(cdr.rows_to_payloads(np.ascontiguousarray(rows)))
         spec = dict(codec.spec)
-        if self.keep_log:
+        keep_log = self.keep_log_of.get(cid, self.keep_log)
+        if keep_log:
             spec["_log"] = (np.dtype(np.int64), ())
         win = acc.window(spec, n)
-        if self.keep_log:
+        if keep_log:
             win["_log"][:] = log
         acc.note_order(order, n)
         acc.fill += n
@@ -941,6 +949,7 @@ class _Collector:
     def drop_chunk(self, exc: _BadChunk, index: dict[int, np.ndarray]) -> None:
         self.chunks_dropped += 1
         self.crc_failures += 1
+        self.drops.append(frozenset(index) if index else None)  # None: channels unknown
         for cid, entries in index.items():
             self.dropped[cid] = self.dropped.get(cid, 0) + len(entries)
 
@@ -1309,6 +1318,45 @@ def _check_encodings(path: str, ch: Any, schema: Any) -> None:
         )
 
 
+@dataclass(frozen=True)
+class TopicRequest:
+    """One topic to read with :func:`read_topics`: the arguments of :func:`read_topic`."""
+
+    topic: str | None = None
+    schema_name: str | None = None
+    time_source: Literal["header", "log"] = "header"
+    fields: Sequence[str] | None = None
+
+
+class _Route:
+    """A request being served: its checked options and the channels it selected."""
+
+    def __init__(self, path: str, req: TopicRequest) -> None:
+        if req.topic is None and req.schema_name is None:
+            raise McapIngestError(f"{path}: give a topic or a schema_name")
+        if req.time_source not in ("header", "log"):
+            raise ValueError(f"time_source must be 'header' or 'log', got {req.time_source!r}")
+        if isinstance(req.fields, str):
+            raise TypeError("fields must be a sequence of column names, not a string")
+        self.req = req
+        self.tcol = "stamp_ns" if req.time_source == "header" else "log_time_ns"
+        self.sel: list[str] | None = None
+        if req.fields is not None:
+            self.sel = list(dict.fromkeys([*req.fields, self.tcol]))
+        self.keep_log = self.sel is None or "log_time_ns" in self.sel
+        self.cids: list[int] = []
+
+    def matches(self, ch: Any, schema: Any) -> bool:
+        topic, schema_name = self.req.topic, self.req.schema_name
+        if topic is not None:
+            if ch.topic != topic:
+                return False
+            return schema_name is None or (
+                schema is not None and cdr_name_equal(schema.name, schema_name)
+            )
+        return schema is not None and cdr_name_equal(schema.name, schema_name)
+
+
 def read_topic(
     path: str | os.PathLike[str],
     topic: str | None = None,
@@ -1332,31 +1380,40 @@ def read_topic(
     few hundred MB. The time-source column (``stamp_ns`` or ``log_time_ns``) is always decoded
     and returned, since it is ``t_ns``. Unknown names raise :class:`McapIngestError`.
     """
+    req = TopicRequest(topic, schema_name, time_source, fields)
+    return read_topics(path, [req], validate_crcs=validate_crcs)[0]
+
+
+def read_topics(
+    path: str | os.PathLike[str],
+    requests: Sequence[TopicRequest],
+    *,
+    validate_crcs: bool = True,
+) -> list[TopicData]:
+    """Several topics of one MCAP in one pass: :func:`read_topic` for each request, in order.
+
+    Every chunk holding a requested topic is read, CRC-checked and decompressed once, however
+    many of the requested topics it interleaves; reading them one by one decompresses each
+    shared chunk once per topic. A channel selected by two requests is an error. Damage stats
+    are per topic: a dropped chunk counts for the topics its MessageIndex lists (for all of
+    them when the chunk has none).
+    """
     spath = os.fspath(path)
-    if topic is None and schema_name is None:
-        raise McapIngestError(f"{spath}: give a topic or a schema_name")
-    if time_source not in ("header", "log"):
-        raise ValueError(f"time_source must be 'header' or 'log', got {time_source!r}")
-    if isinstance(fields, str):
-        raise TypeError("fields must be a sequence of column names, not a string")
+    routes = [_Route(spath, r) for r in requests]
     size = _check_file(spath)
-    tcol = "stamp_ns" if time_source == "header" else "log_time_ns"
-    sel: list[str] | None = None
-    if fields is not None:
-        sel = list(dict.fromkeys([*fields, tcol]))
 
-    def want(ch: Any, schema: Any) -> bool:
-        if topic is not None:
-            if ch.topic != topic:
-                return False
-            return schema_name is None or (
-                schema is not None and cdr_name_equal(schema.name, schema_name)
+    def want(ch: Any, schema: Any) -> tuple[list[str] | None, bool] | None:
+        hits = [r for r in routes if r.matches(ch, schema)]
+        if not hits:
+            return None
+        if len(hits) > 1:
+            raise McapIngestError(
+                f"{spath}: topic {ch.topic!r} is selected by {len(hits)} requests; ask once"
             )
-        return schema is not None and cdr_name_equal(schema.name, schema_name)
+        hits[0].cids.append(ch.id)
+        return hits[0].sel, hits[0].keep_log
 
-    keep_log = sel is None or "log_time_ns" in sel
-    col = _Collector(spath, want, fields=sel, keep_log=keep_log)
-    stats = ReadStats()
+    col = _Collector(spath, want)
     summary = _summary(spath, size)
     scan: _ScanResult | None = None
     if summary is not None and summary.statistics is not None:
@@ -1364,11 +1421,14 @@ def read_topic(
         col.expected.update(
             {c: n for c, n in summary.statistics.channel_message_counts.items() if n}
         )
-    if summary is not None and summary.chunk_indexes and summary.channels:
+    indexed = summary is not None and bool(summary.chunk_indexes) and bool(summary.channels)
+    if indexed:
         col.schemas.update(summary.schemas)
         col.channels.update(summary.channels)
-        _check_selection(spath, topic, schema_name, col, truncated=None)
-        stats.indexed = True
+        for cid in col.channels:
+            col.wanted(cid)
+        for r in routes:
+            _check_selection(spath, r.req.topic, r.req.schema_name, col, r.cids, truncated=None)
         wanted = sorted(col.acc)
         if not all(c in col.expected for c in wanted):
             counts = _index_counts(spath, summary, wanted)
@@ -1381,11 +1441,29 @@ def read_topic(
         _indexed_read(spath, summary, col, validate_crcs)
     else:
         scan = _linear_scan(spath, size, col, validate_crcs)
+        for cid in col.channels:
+            col.wanted(cid)
+        for r in routes:
+            _check_selection(spath, r.req.topic, r.req.schema_name, col, r.cids, truncated=scan)
+    return [_topic_result(spath, col, r, indexed, scan, validate_crcs) for r in routes]
+
+
+def _topic_result(
+    spath: str,
+    col: _Collector,
+    route: _Route,
+    indexed: bool,
+    scan: _ScanResult | None,
+    validate_crcs: bool,
+) -> TopicData:
+    """One request's columns (file order, then sorted by time) and damage stats."""
+    topic, time_source, sel = route.req.topic, route.req.time_source, route.sel
+    tcol, keep_log = route.tcol, route.keep_log
+    stats = ReadStats(indexed=indexed)
+    if scan is not None:
         stats.truncated = scan.truncated
         stats.stopped_at_offset = scan.stopped_at
-        _check_selection(spath, topic, schema_name, col, truncated=scan)
-
-    cids = sorted(c for c in col.acc)
+    cids = sorted(route.cids)
     names = {col._schema_name(c) for c in cids}
     if len(names) > 1:
         raise McapIngestError(f"{spath}: topic {topic!r} carries several schemas {sorted(names)}")
@@ -1449,8 +1527,9 @@ def read_topic(
         if target in columns and alias not in columns and (sel is None or alias in sel):
             columns[alias] = columns[target]
     stats.messages_read = len(t)
-    stats.chunks_dropped = col.chunks_dropped
-    stats.crc_failures = col.crc_failures
+    mine = set(cids)
+    stats.chunks_dropped = sum(1 for d in col.drops if d is None or d & mine)
+    stats.crc_failures = stats.chunks_dropped
     stats.fast_path = generic == 0 and codec.kind == "cdr"
     if scan is not None and scan.data_crc_failed:
         stats.crc_failures += 1
@@ -1488,14 +1567,14 @@ def _check_selection(
     topic: str | None,
     schema_name: str | None,
     col: _Collector,
+    cids: list[int],
     truncated: _ScanResult | None,
 ) -> None:
-    for cid in col.channels:
-        col.wanted(cid)
+    """``cids``: the channels one request selected (after ``col.wanted`` saw every channel)."""
     note = ""
     if truncated is not None and truncated.truncated:
         note = f" (file truncated; reading stopped at byte offset {truncated.stopped_at})"
-    if not col.acc:
+    if not cids:
         what = f"topic {topic!r}" if topic is not None else f"no topic with schema {schema_name!r}"
         if topic is not None and schema_name is not None:
             what += f" with schema {schema_name!r}"
@@ -1503,13 +1582,13 @@ def _check_selection(
         raise McapIngestError(
             f"{path}: {prefix}{what}{note}; topics in file: {_topics_listing(col)}"
         )
-    topics = sorted({col.channels[c].topic for c in col.acc})
+    topics = sorted({col.channels[c].topic for c in cids})
     if len(topics) > 1:
         raise McapIngestError(
             f"{path}: schema {schema_name!r} is carried by several topics {topics}; "
             "pass topic= to choose one"
         )
-    for cid in col.acc:
+    for cid in cids:
         ch = col.channels[cid]
         if ch.schema_id not in col.schemas:
             raise McapIngestError(

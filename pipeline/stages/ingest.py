@@ -20,7 +20,14 @@ from pipeline.frames import (
     quat_enu_flu_to_euler_ned,
     sensor_to_body_frd_columns,
 )
-from pipeline.io.mcap_ros2 import McapIngestError, TopicData, inspect, read_topic
+from pipeline.io.mcap_ros2 import (
+    McapIngestError,
+    TopicData,
+    TopicRequest,
+    inspect,
+    read_topic,
+    read_topics,
+)
 from pipeline.io.tables import empty_columns, sha256_file, write_table
 
 #: Where the forward speed sits in each supported speed message type.
@@ -131,22 +138,35 @@ def ingest(
         ingest_mcap(src, out_dir, params)
 
 
+_IMU_FIELDS = ("angular_velocity", "linear_acceleration")
+
+
 def imu_mcap_to_table(
     src: str, sha: str, topic: str, out_path: str | Path, opts: dict[str, Any], rot: list
 ) -> TopicData:
     """The IMU topic of an MCAP file → the canonical ``imu`` table in the body frame (FRD).
 
+    The stage's IMU work on its own (``benchmarks/bench_mcap_ingest.py`` times it):
+    :func:`ingest_mcap` reads every topic in one pass and writes with :func:`write_imu_table`.
     ``sha`` is the file's SHA-256 (provenance), ``opts`` the ``read_topic`` options and ``rot``
-    the sensor's mounting rotation. Returns the decoded topic (for its counts and QA) without
-    its vector columns, which were rotated in place into the table.
+    the sensor's mounting rotation. Returns the decoded topic, as :func:`write_imu_table` left it.
     """
     # Decode only the columns the canonical tables need: memory then follows the output.
-    imu = read_topic(src, topic, fields=["angular_velocity", "linear_acceleration"], **opts)
+    imu = read_topic(src, topic, fields=list(_IMU_FIELDS), **opts)
+    write_imu_table(src, sha, imu, out_path, rot)
+    return imu
+
+
+def write_imu_table(src: str, sha: str, imu: TopicData, out_path: str | Path, rot: list) -> None:
+    """Write the decoded IMU topic as the canonical ``imu`` table in the body frame (FRD).
+
+    The vector columns are rotated in place and removed from ``imu`` (its counts and stats stay
+    for the QA table): they are not used in the sensor frame afterwards.
+    """
     if imu.schema_name != "sensor_msgs/msg/Imu":
         raise McapIngestError(
-            f"{src}: topic {topic!r} is {imu.schema_name}, expected sensor_msgs/msg/Imu"
+            f"{src}: topic {imu.topic!r} is {imu.schema_name}, expected sensor_msgs/msg/Imu"
         )
-    # In place: the decoded columns are ours and not used in the sensor frame afterwards.
     gyro = sensor_to_body_frd_columns(imu.columns.pop("angular_velocity"), rot, overwrite=True)
     accel = sensor_to_body_frd_columns(imu.columns.pop("linear_acceleration"), rot, overwrite=True)
     write_table(
@@ -159,7 +179,6 @@ def imu_mcap_to_table(
         },
         _provenance(src, sha, imu, {"mounting_rotation_flu_from_sensor": rot}),
     )
-    return imu
 
 
 def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) -> None:
@@ -181,8 +200,9 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         "imu": topics["imu"] or _find_topic(src, schemas, ["sensor_msgs/msg/Imu"], "imu"),
         "speed": topics["speed"] or _find_topic(src, schemas, list(_SPEED_FIELDS), "speed"),
     }
-    imu = imu_mcap_to_table(src, sha, topics["imu"], out / "imu.parquet", opts, rot)
 
+    # Check what each topic is before reading, then read them all in one pass: they share
+    # chunks, which would otherwise be read and decompressed once per topic.
     speed_schema = schemas.get(topics["speed"])
     if speed_schema is None:
         raise McapIngestError(
@@ -193,10 +213,43 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
             f"{src}: topic {topics['speed']!r} is {speed_schema}; speed must be one of {sorted(_SPEED_FIELDS)}"
         )
     key, col = _SPEED_FIELDS[speed_schema]
-    speed_opts = dict(opts)
-    if speed_schema == "std_msgs/msg/Float64":  # no header: only the log time exists
-        speed_opts["time_source"] = "log"
-    spd = read_topic(src, topics["speed"], fields=[key], **speed_opts)
+    # std_msgs/Float64 has no header: only the log time exists.
+    speed_time = "log" if speed_schema == "std_msgs/msg/Float64" else opts["time_source"]
+    requests = {
+        "imu": TopicRequest(topics["imu"], None, opts["time_source"], list(_IMU_FIELDS)),
+        "speed": TopicRequest(topics["speed"], None, speed_time, [key]),
+    }
+    ref_schema = None
+    if topics.get("reference"):
+        ref_schema = schemas.get(topics["reference"])
+        if ref_schema == "sensor_msgs/msg/NavSatFix":
+            ref_fields = ["status", "latitude", "longitude", "altitude"]
+        elif ref_schema == "nav_msgs/msg/Odometry":
+            ref_fields = ["position", "orientation"]
+        else:
+            raise McapIngestError(
+                f"{src}: reference topic {topics['reference']!r} is {ref_schema}, expected "
+                "nav_msgs/msg/Odometry or sensor_msgs/msg/NavSatFix"
+            )
+        requests["reference"] = TopicRequest(
+            topics["reference"], None, opts["time_source"], ref_fields
+        )
+    if topics.get("wheel_ticks"):
+        requests["wheel_ticks"] = TopicRequest(
+            topics["wheel_ticks"], None, opts["time_source"], ["count", "increment_rad"]
+        )
+    got = dict(
+        zip(
+            requests,
+            read_topics(src, list(requests.values()), validate_crcs=opts["validate_crcs"]),
+            strict=True,
+        )
+    )
+
+    imu = got["imu"]
+    write_imu_table(src, sha, imu, out / "imu.parquet", rot)
+
+    spd = got["speed"]
     u = spd.columns[key] if col is None else spd.columns[key][:, col]
     write_table(
         out / "speed.parquet",
@@ -211,19 +264,11 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         "source_sha256": sha,
         "reference": "none configured",
     }
-    if topics.get("reference"):
-        ref_schema = schemas.get(topics["reference"])
+    if "reference" in got:
+        ref = got["reference"]
         if ref_schema == "sensor_msgs/msg/NavSatFix":
-            fields = ["status", "latitude", "longitude", "altitude"]
-            ref = read_topic(src, topics["reference"], fields=fields, **opts)
             ref_cols = gnss_reference(ref, params.get("gnss_origin"))
         else:
-            if ref_schema != "nav_msgs/msg/Odometry":
-                raise McapIngestError(
-                    f"{src}: reference topic {topics['reference']!r} is {ref_schema}, expected "
-                    "nav_msgs/msg/Odometry or sensor_msgs/msg/NavSatFix"
-                )
-            ref = read_topic(src, topics["reference"], fields=["position", "orientation"], **opts)
             pos = ref.columns["position"]
             x, y = enu_to_ned_position(pos[:, 0], pos[:, 1])
             psi, phi, theta = quat_enu_flu_to_euler_ned(ref.columns["orientation"])
@@ -244,9 +289,8 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         "source_sha256": sha,
         "wheel_ticks": "none configured",
     }
-    wt = None
-    if topics.get("wheel_ticks"):
-        wt = read_topic(src, topics["wheel_ticks"], fields=["count", "increment_rad"], **opts)
+    wt = got.get("wheel_ticks")
+    if wt is not None:
         if wt.schema_name != "motonav_msgs/msg/WheelTicks":
             raise McapIngestError(
                 f"{src}: wheel-tick topic {topics['wheel_ticks']!r} is {wt.schema_name}, expected motonav_msgs/msg/WheelTicks"
