@@ -1291,7 +1291,7 @@ def _finish_stats(t_file_order: np.ndarray | None, t_sorted: np.ndarray, stats: 
         stats.duplicates = int((dt == 0).sum())
         pos = dt[dt > 0]
         if len(pos):
-            med = float(np.median(pos))
+            med = float(np.median(pos, overwrite_input=True))  # pos is ours: no third copy
             big = np.flatnonzero(dt > GAP_FACTOR * med)
             stats.gaps = [(int(t_sorted[i]), int(dt[i])) for i in big]
 
