@@ -55,18 +55,19 @@ def main() -> None:
         t[:100], u[:100], w[:100], pose0, lambdas[:2], survey, "cw", dist[:100], None, max_roll=1.0
     )
     warm = time.process_time() - c0
-    best = np.inf
-    for _ in range(a.repeat):
-        c0 = time.process_time()
-        sweep_lambda(t, u, w, pose0, lambdas, survey, "cw", dist, lap, max_roll=np.deg2rad(60))
-        best = min(best, time.process_time() - c0)
+    best = _best_cpu(
+        lambda: sweep_lambda(
+            t, u, w, pose0, lambdas, survey, "cw", dist, lap, max_roll=np.deg2rad(60)
+        ),
+        a.repeat,
+    )
     pairs = t.size * lambdas.size
-    single = np.inf
-    for _ in range(a.repeat):
-        c0 = time.process_time()
+
+    def single_run() -> None:
         nav = navigate_basic(t, u, w, pose0, lam=1.1)
         xte_scores(t, survey.cross_track_error(nav.x, nav.y, "cw"), dist, survey.half_width_m, lap)
-        single = min(single, time.process_time() - c0)
+
+    single = _best_cpu(single_run, a.repeat)
     rate = pairs / best
     print(f"samples {t.size:,} x lambdas {lambdas.size} = {pairs:,} pairs")
     print(f"first call (numba compile or cache load, not in the rate): {warm:.2f} s")
@@ -84,11 +85,12 @@ def main() -> None:
     c0 = time.process_time()
     sweep_lambda(t, u, w, pose0, lambdas[:1], poly, "cw", dist, lap, max_roll=1.0)
     warm = time.process_time() - c0
-    best_p = np.inf
-    for _ in range(a.repeat):
-        c0 = time.process_time()
-        sweep_lambda(t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=np.deg2rad(60))
-        best_p = min(best_p, time.process_time() - c0)
+    best_p = _best_cpu(
+        lambda: sweep_lambda(
+            t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=np.deg2rad(60)
+        ),
+        a.repeat,
+    )
     c0 = time.process_time()
     nav = navigate_basic(t, u, w, pose0, lam=1.1)
     xte_scores(t, line.cross_track_error(nav.x, nav.y)[0], dist, survey.half_width_m, lap)
@@ -101,6 +103,16 @@ def main() -> None:
     print(
         f"single-λ run     : {single_p * 1e3:8.1f} ms CPU  -> {t.size / single_p / 1e6:7.1f} M pairs/s (KD-tree XTE)"
     )
+
+
+def _best_cpu(fn, repeat: int) -> float:
+    """Best CPU seconds of ``repeat`` calls of ``fn``."""
+    best = np.inf
+    for _ in range(repeat):
+        c0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - c0)
+    return best
 
 
 class _LineSurvey:

@@ -12,24 +12,39 @@ from pipeline.sim.route import block_route
 from pipeline.sim.vehicle import RiderParams, VehicleParams, simulate_truth
 
 
-@pytest.mark.parametrize("direction", ["cw", "ccw"])
-def test_sweep_equals_single_runs(direction):
-    survey = RoundedRectangle(167, 124, 7.3, 10.0, origin_x=5.0, origin_y=3.0, heading=0.3)
+def _block_run(direction: str, laps: float, rider: RiderParams, bias: float):
+    """The campaign block driven ``laps`` times at 100 Hz, with a gyro bias so λ moves the score:
+    (block, t, u, w, initial pose)."""
+    block = RoundedRectangle(167, 124, 7.3, 10.0, origin_x=5.0, origin_y=3.0, heading=0.3)
     route = block_route(
-        survey,
+        block,
         direction,
-        laps=1.3,
+        laps=laps,
         start_along_m=40,
         lane_offset_m=0.5,
         corner_radius_m=10,
         transition_m=4,
     )
-    truth = simulate_truth(
-        route, VehicleParams(), RiderParams(rest_start_s=5, rest_end_s=5), fs_hz=100
-    )
-    t, u = truth.t_ns, truth.speed
-    w = truth.gyro[:, 2] + 0.002  # a gyro bias, so that λ changes the score
+    truth = simulate_truth(route, VehicleParams(), rider, fs_hz=100)
     pose0 = Pose2D(truth.x[0], truth.y[0], truth.psi[0])
+    return block, truth.t_ns, truth.speed, truth.gyro[:, 2] + bias, pose0
+
+
+def _assert_scores_equal(sweep: dict, i: int, ref: dict, lam: float) -> None:
+    """Row ``i`` of the sweep's scores against one single-λ run's :func:`xte_scores`."""
+    for key, v in ref.items():
+        if isinstance(v, float) and np.isnan(v):
+            assert np.isnan(sweep[key][i]), key
+        elif isinstance(v, bool):
+            assert sweep[key][i] == v, key
+        else:
+            assert sweep[key][i] == pytest.approx(v, rel=1e-8, abs=1e-9), (key, lam)
+
+
+@pytest.mark.parametrize("direction", ["cw", "ccw"])
+def test_sweep_equals_single_runs(direction):
+    rider = RiderParams(rest_start_s=5, rest_end_s=5)
+    survey, t, u, w, pose0 = _block_run(direction, 1.3, rider, bias=0.002)
     lambdas = np.linspace(0.8, 1.6, 9)
     dist = distance_travelled(t, u)
     lap = first_lap_index(dist, survey.perimeter_m)
@@ -52,13 +67,7 @@ def test_sweep_equals_single_runs(direction):
         ref = xte_scores(
             t, survey.cross_track_error(nav.x, nav.y, direction), dist, survey.half_width_m, lap
         )
-        for key, v in ref.items():
-            if isinstance(v, float) and np.isnan(v):
-                assert np.isnan(m[key][i]), key
-            elif isinstance(v, bool):
-                assert m[key][i] == v, key
-            else:
-                assert m[key][i] == pytest.approx(v, rel=1e-8, abs=1e-9), key
+        _assert_scores_equal(m, i, ref, lam)
 
 
 def test_sweep_domain_error():
@@ -142,20 +151,7 @@ class _LineSurvey:
 def test_sweep_on_a_polyline_equals_single_runs(direction):
     """A surveyed polyline (the block's centreline as 1° arcs): the compiled sweep's scores equal
     navigate_basic + Polyline.cross_track_error for each λ."""
-    block = RoundedRectangle(167, 124, 7.3, 10.0, origin_x=5.0, origin_y=3.0, heading=0.3)
-    route = block_route(
-        block,
-        direction,
-        laps=1.2,
-        start_along_m=40,
-        lane_offset_m=0.5,
-        corner_radius_m=10,
-        transition_m=4,
-    )
-    truth = simulate_truth(route, VehicleParams(), RiderParams(), fs_hz=100)
-    t, u = truth.t_ns, truth.speed
-    w = truth.gyro[:, 2] + 0.004
-    pose0 = Pose2D(truth.x[0], truth.y[0], truth.psi[0])
+    block, t, u, w, pose0 = _block_run(direction, 1.2, RiderParams(), bias=0.004)
     line = block.centreline(direction)
     survey = _LineSurvey(line, block.half_width_m)
     lambdas = np.array([0.6, 1.0, 1.2, 1.7])  # 0.6 and 1.7 wander tens of metres off
@@ -165,13 +161,7 @@ def test_sweep_on_a_polyline_equals_single_runs(direction):
     for i, lam in enumerate(lambdas):
         nav = navigate_basic(t, u, w, pose0, lam=lam, max_roll=1.0)
         ref = xte_scores(t, line.cross_track_error(nav.x, nav.y)[0], dist, block.half_width_m, lap)
-        for key, v in ref.items():
-            if isinstance(v, float) and np.isnan(v):
-                assert np.isnan(m[key][i]), key
-            elif isinstance(v, bool):
-                assert m[key][i] == v, key
-            else:
-                assert m[key][i] == pytest.approx(v, rel=1e-8, abs=1e-9), (key, lam)
+        _assert_scores_equal(m, i, ref, lam)
 
 
 def test_polyline_distance_is_exact_inside_and_outside_the_grid():
