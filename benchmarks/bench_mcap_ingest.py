@@ -5,8 +5,9 @@ Why: ingest speed decides whether a campaign reprocesses in seconds or in tens o
 same file/payloads so the ratios are meaningful on any machine:
 
 * ours, → canonical Parquet — what the ingest stage does for the IMU topic
-  (:func:`pipeline.stages.ingest.imu_mcap_to_table`): SHA-256 of the file, decode, rotation into
-  the body frame, Parquet write (the issue's "MCAP → canonical Parquet");
+  (:func:`pipeline.stages.ingest.imu_mcap_to_table`): SHA-256 of the file (fed by the reader's
+  own reads), decode, rotation into the body frame, Parquet write (the issue's "MCAP →
+  canonical Parquet");
 * ours   — :func:`pipeline.io.mcap_ros2.read_topic` end to end (open, index, decompress, CRC check,
   record walk, decode, sort) into numpy columns; once with all 37 Imu floats, once with
   ``fields=("stamp_ns", "angular_velocity", "linear_acceleration")`` (what ingest needs);
@@ -84,10 +85,12 @@ def make_imu(n: int, seed: int = 0) -> dict[str, np.ndarray]:
     }
 
 
-def best_of(fn, repeat: int) -> tuple[float, float]:
-    """(best wall seconds, best CPU seconds) over ``repeat`` runs."""
+def best_of(fn, repeat: int, setup=None) -> tuple[float, float]:
+    """(best wall seconds, best CPU seconds) over ``repeat`` runs; ``setup`` runs untimed before each."""
     wall = cpu = float("inf")
     for _ in range(repeat):
+        if setup is not None:
+            setup()
         t, c = time.perf_counter(), time.process_time()
         fn()
         wall = min(wall, time.perf_counter() - t)
@@ -154,19 +157,22 @@ def main(argv: list[str] | None = None) -> int:
         t_sel = best_of(lambda: read_topic(path, TOPIC, fields=FIELDS), args.repeat)
         t_zstd, t_zcrc = _chunk_bounds(path, args.repeat)
         t_sha = best_of(lambda: sha256_file(path), args.repeat)
-        # What the ingest stage does for the IMU topic: hash the file (provenance), decode the
-        # needed fields, rotate into the body frame, write the canonical Parquet table.
+        # What the ingest stage does for the IMU topic: hash the file (provenance, fed by the
+        # same reads), decode the needed fields, rotate into the body frame, write the
+        # canonical Parquet table. The previous repeat's output is removed untimed, as
+        # Snakemake removes a job's outputs before running it.
         rot = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
         out_pq = Path(tmp) / "imu.parquet"
         opts = {"validate_crcs": True, "time_source": "header"}
 
         def ingest_to_parquet() -> None:
-            imu_mcap_to_table(str(path), sha256_file(path), TOPIC, out_pq, opts, rot)
+            imu_mcap_to_table(str(path), TOPIC, out_pq, opts, rot)
 
         ingest_to_parquet()
-        got, _ = read_table(out_pq, "imu")
+        got, meta = read_table(out_pq, "imu")
         assert np.array_equal(got["gyro_z"], -cols["angular_velocity"][:, 2])  # FLU → FRD
-        t_pq = best_of(ingest_to_parquet, args.repeat)
+        assert meta["provenance"]["source_sha256"] == sha256_file(path)
+        t_pq = best_of(ingest_to_parquet, args.repeat, setup=lambda: out_pq.unlink())
 
         # mcap_ros2, end to end
         from mcap.reader import make_reader

@@ -194,6 +194,107 @@ def test_damaged_summary_falls_back_to_the_scan(tmp_path: Path) -> None:
     assert_columns_equal(d.columns, imu)
 
 
+class _CountingFile:
+    """A binary file that counts the bytes read through it."""
+
+    total = 0
+
+    def __init__(self, path, mode="rb", buffering=-1):
+        self._f = open(path, mode, buffering=0)  # unbuffered: count what reaches the reader
+        self.name = self._f.name
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self._f.close()
+
+    def seek(self, *a):
+        return self._f.seek(*a)
+
+    def read(self, n=-1):
+        b = self._f.read(n)
+        _CountingFile.total += len(b)
+        return b
+
+    def readinto(self, mv):
+        k = self._f.readinto(mv)
+        _CountingFile.total += k
+        return k
+
+
+def _flip_middle_of_chunk_1(p: Path) -> None:
+    counts = _complete_chunk_counts(p, "/imu")
+    data = bytearray(p.read_bytes())
+    data[(counts[0][0] + counts[1][0]) // 2] ^= 0x20
+    p.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("damage", ["none", "cut", "flip", "summary"])
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_digest_is_the_files_sha256_from_one_read(
+    tmp_path: Path, variant: str, damage: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The stage's provenance hash comes from the reads that decode: it must equal hashing the
+    # file on its own, whatever was skipped (the other topic's chunks), damaged or cut off —
+    # and the file must be read about once, not once for decoding and once for hashing.
+    import hashlib
+
+    from pipeline.io import mcap_ros2
+
+    p = tmp_path / f"{variant}.mcap"
+    make_file(p, **VARIANTS[variant])
+    if damage == "cut":
+        p.write_bytes(p.read_bytes()[: p.stat().st_size * 6 // 10])
+    elif damage == "flip" and variant != "unchunked":
+        _flip_middle_of_chunk_1(p)
+    elif damage == "summary":
+        data = bytearray(p.read_bytes())
+        data[-8 - 20 - 9 - 1] ^= 0x01  # inside the summary section, just before the footer
+        p.write_bytes(bytes(data))
+    want = hashlib.sha256(p.read_bytes()).hexdigest()
+    size = p.stat().st_size
+    monkeypatch.setattr(mcap_ros2, "open", _CountingFile, raising=False)
+    for requests in (
+        [TopicRequest("/wheel", time_source="log")],
+        [TopicRequest("/imu"), TopicRequest("/wheel", time_source="log")],
+    ):
+        _CountingFile.total = 0
+        h = hashlib.sha256()
+        read_topics(p, requests, digest=h)
+        assert h.hexdigest() == want
+        # Once, plus the magic, the footer and the summary, read first to find the chunks
+        # (0.5 % of these files); hashing in a pass of its own would read 2x the file.
+        assert _CountingFile.total <= size + size // 50 + 4096
+
+
+def test_digest_covers_chunks_the_reader_skips(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # IMU first, wheel ticks an hour later: no chunk holds both, so reading the wheel topic
+    # skips every IMU chunk — which the hash must still cover.
+    import hashlib
+
+    imu, wheel = imu_columns(3000), wheel_columns(300)
+    wheel["stamp_ns"] = wheel["stamp_ns"] + 3600 * 10**9
+    p = tmp_path / "apart.mcap"
+    chans = [
+        Channel("/imu", IMU, cdr.encode(IMU, frame_id="imu_link", **imu), imu["stamp_ns"]),
+        Channel("/wheel", WHEEL, cdr.encode(WHEEL, frame_id="w", **wheel), wheel["stamp_ns"]),
+    ]
+    write_ros2_mcap(p, chans, chunk_size=32 * 1024)
+    calls = []
+    from pipeline.io import mcap_ros2
+
+    real = mcap_ros2._Collector.add_buffer
+    monkeypatch.setattr(mcap_ros2._Collector, "add_buffer", lambda *a: calls.append(1) or real(*a))
+    h = hashlib.sha256()
+    d = read_topics(p, [TopicRequest("/wheel")], digest=h)[0]
+    assert d.stats.messages_read == 300 and d.stats.indexed
+    assert len(calls) < len(_complete_chunk_counts(p, "/imu"))  # IMU chunks were skipped
+    assert h.hexdigest() == hashlib.sha256(p.read_bytes()).hexdigest()
+
+
 def test_message_index_pointing_twice_at_one_record_is_distrusted(tmp_path: Path) -> None:
     # Two index entries at one offset would decode that message twice (an invented row); the
     # reader must notice, walk the chunk's records instead, and read each message once.

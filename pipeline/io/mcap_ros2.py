@@ -1091,6 +1091,50 @@ def _summary(path: str, size: int) -> Any:
     return summary
 
 
+class _FileDigest:
+    """Feeds a hash (``hashlib`` object, or None) with every byte of a file, once and in order,
+    mostly from the reads the reader makes anyway.
+
+    Why: the ingest stage records the SHA-256 of its input, and hashing the file in a pass of
+    its own reads every byte twice — from disk, for a log that is not in the page cache. Bytes
+    the reader skips (unwanted chunks, index records, the summary) are read here when a later
+    read or :meth:`finish` passes them; reads that go back (the footer, read first) are ignored.
+    """
+
+    def __init__(self, h: Any, size: int) -> None:
+        self.h = h
+        self.size = size
+        self.at = 0  # bytes [0, at) hashed
+
+    def saw(self, offset: int, data: bytes | memoryview) -> None:
+        """``data`` was just read at ``offset``: hash what of it is next."""
+        if self.h is None or offset > self.at:
+            return
+        end = min(offset + len(data), self.size)
+        if end > self.at:
+            self.h.update(memoryview(data)[self.at - offset : end - offset])
+            self.at = end
+
+    def catch_up(self, fh: Any, offset: int) -> None:
+        """Hash the file up to ``offset`` (moves ``fh``'s position; callers seek afterwards)."""
+        offset = min(offset, self.size)  # a damaged index may point past the end
+        if self.h is None or offset <= self.at:
+            return
+        block = bytearray(min(1 << 20, offset - self.at))
+        fh.seek(self.at)
+        while self.at < offset:
+            k = fh.readinto(memoryview(block)[: min(len(block), offset - self.at)])
+            if not k:
+                raise McapIngestError(
+                    f"{getattr(fh, 'name', '?')}: file shrank while read (ended at byte "
+                    f"{self.at}, expected {self.size})"
+                )
+            self.saw(self.at, memoryview(block)[:k])
+
+    def finish(self, fh: Any) -> None:
+        self.catch_up(fh, self.size)
+
+
 class _ScanResult:
     truncated = False
     stopped_at: int | None = None
@@ -1098,7 +1142,9 @@ class _ScanResult:
     data_crc_failed = False
 
 
-def _linear_scan(path: str, size: int, col: _Collector, validate_crcs: bool) -> _ScanResult:
+def _linear_scan(
+    path: str, size: int, col: _Collector, validate_crcs: bool, digest: _FileDigest
+) -> _ScanResult:
     """One pass over the data section; salvages everything up to the first damaged record."""
     res = _ScanResult()
     crc = crc32(MAGIC)
@@ -1135,10 +1181,12 @@ def _linear_scan(path: str, size: int, col: _Collector, validate_crcs: bool) -> 
             col.drop_chunk(exc, {c: e for c, e in idx.items() if col.wanted(c)})
 
     with open(path, "rb", buffering=1 << 20) as fh:
+        digest.catch_up(fh, 8)
         fh.seek(8)
         p = 8
         while True:
             head = fh.read(9)
+            digest.saw(p, head)
             if len(head) < 9:
                 res.truncated, res.stopped_at = True, p
                 break
@@ -1147,6 +1195,7 @@ def _linear_scan(path: str, size: int, col: _Collector, validate_crcs: bool) -> 
                 res.truncated, res.stopped_at = True, p
                 break
             body = fh.read(ln)
+            digest.saw(p + 9, body)
             if op != OP_MESSAGE_INDEX:
                 flush_chunk(True)
             if op == OP_DATA_END:
@@ -1186,6 +1235,7 @@ def _linear_scan(path: str, size: int, col: _Collector, validate_crcs: bool) -> 
             if size - p < FOOTER_RECORD_SIZE + 8 or fh.read(8) != MAGIC:
                 # Data section complete but the summary/footer is missing or cut.
                 res.truncated, res.stopped_at = True, p
+        digest.finish(fh)
     if saw_loose:
         col.flush_loose(res.data_crc_checked and not res.data_crc_failed)
     return res
@@ -1219,22 +1269,24 @@ def _index_counts(path: str, summary: Any, wanted: list[int]) -> dict[int, int]:
     return counts
 
 
-def _indexed_read(path: str, summary: Any, col: _Collector, validate_crcs: bool) -> bool:
-    """Read only the chunks holding wanted channels. Returns False if the index is unusable."""
+def _indexed_read(
+    path: str, summary: Any, col: _Collector, validate_crcs: bool, digest: _FileDigest
+) -> None:
+    """Read only the chunks holding wanted channels (and, for ``digest``, the rest once)."""
     wanted = [cid for cid in summary.channels if col.wanted(cid)]
-    if not wanted:
-        return True
     rawbuf = bytearray()
     with open(path, "rb") as fh:
         for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
             offsets = ci.message_index_offsets
-            if offsets and not any(c in offsets for c in wanted):
+            if not wanted or (offsets and not any(c in offsets for c in wanted)):
                 continue
+            digest.catch_up(fh, ci.chunk_start_offset)
             fh.seek(ci.chunk_start_offset)
             need = ci.chunk_length + ci.message_index_length
             if len(rawbuf) < need:
                 rawbuf = bytearray(max(need, len(rawbuf) * 5 // 4))
             raw = memoryview(rawbuf)[: fh.readinto(memoryview(rawbuf)[:need])]
+            digest.saw(ci.chunk_start_offset, raw)
             index: dict[int, np.ndarray] = {}
             try:
                 for c in wanted:
@@ -1267,7 +1319,7 @@ def _indexed_read(path: str, summary: Any, col: _Collector, validate_crcs: bool)
                 col.add_buffer(buf, pos, crc_ok, index)
             except _BadChunk as exc:
                 col.drop_chunk(exc, index)
-    return True
+        digest.finish(fh)
 
 
 # ============================================================================================
@@ -1389,6 +1441,7 @@ def read_topics(
     requests: Sequence[TopicRequest],
     *,
     validate_crcs: bool = True,
+    digest: Any = None,
 ) -> list[TopicData]:
     """Several topics of one MCAP in one pass: :func:`read_topic` for each request, in order.
 
@@ -1397,6 +1450,9 @@ def read_topics(
     shared chunk once per topic. A channel selected by two requests is an error. Damage stats
     are per topic: a dropped chunk counts for the topics its MessageIndex lists (for all of
     them when the chunk has none).
+
+    ``digest`` (a ``hashlib`` object, e.g. ``hashlib.sha256()``) is fed the whole file, every
+    byte once and in order, from the same reads: the file's hash without a second pass over it.
     """
     spath = os.fspath(path)
     routes = [_Route(spath, r) for r in requests]
@@ -1414,6 +1470,7 @@ def read_topics(
         return hits[0].sel, hits[0].keep_log
 
     col = _Collector(spath, want)
+    fed = _FileDigest(digest, size)
     summary = _summary(spath, size)
     scan: _ScanResult | None = None
     if summary is not None and summary.statistics is not None:
@@ -1438,9 +1495,9 @@ def read_topics(
             col.acc[c].expected = col.expected.get(c) or None
         for c in wanted:  # refuse undecodable channels before reading any chunk
             col.validate(c)
-        _indexed_read(spath, summary, col, validate_crcs)
+        _indexed_read(spath, summary, col, validate_crcs, fed)
     else:
-        scan = _linear_scan(spath, size, col, validate_crcs)
+        scan = _linear_scan(spath, size, col, validate_crcs, fed)
         for cid in col.channels:
             col.wanted(cid)
         for r in routes:
@@ -1628,7 +1685,7 @@ def inspect(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
                     p += 9 + ln
     else:
         col = _Collector(spath, lambda ch, s: True, times_only=True)
-        _linear_scan(spath, size, col, validate_crcs=False)
+        _linear_scan(spath, size, col, False, _FileDigest(None, size))
         channels, schemas = col.channels, col.schemas
         for cid, acc in col.acc.items():
             times[cid] = [acc.result()[0]["_log"]] if acc.fill else []

@@ -9,6 +9,7 @@ dropped or invalid packets and messages, salvage, time span and clock offset, pe
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,6 @@ from pipeline.io.mcap_ros2 import (
     TopicData,
     TopicRequest,
     inspect,
-    read_topic,
     read_topics,
 )
 from pipeline.io.tables import empty_columns, sha256_file, write_table
@@ -142,18 +142,20 @@ _IMU_FIELDS = ("angular_velocity", "linear_acceleration")
 
 
 def imu_mcap_to_table(
-    src: str, sha: str, topic: str, out_path: str | Path, opts: dict[str, Any], rot: list
+    src: str, topic: str, out_path: str | Path, opts: dict[str, Any], rot: list
 ) -> TopicData:
     """The IMU topic of an MCAP file → the canonical ``imu`` table in the body frame (FRD).
 
     The stage's IMU work on its own (``benchmarks/bench_mcap_ingest.py`` times it):
     :func:`ingest_mcap` reads every topic in one pass and writes with :func:`write_imu_table`.
-    ``sha`` is the file's SHA-256 (provenance), ``opts`` the ``read_topic`` options and ``rot``
+    ``opts`` are the :class:`TopicRequest` options (``time_source``) and ``validate_crcs``, ``rot``
     the sensor's mounting rotation. Returns the decoded topic, as :func:`write_imu_table` left it.
     """
     # Decode only the columns the canonical tables need: memory then follows the output.
-    imu = read_topic(src, topic, fields=list(_IMU_FIELDS), **opts)
-    write_imu_table(src, sha, imu, out_path, rot)
+    req = TopicRequest(topic, None, opts["time_source"], list(_IMU_FIELDS))
+    h = hashlib.sha256()  # the provenance hash, fed by the same reads as the decoder
+    (imu,) = read_topics(src, [req], validate_crcs=opts["validate_crcs"], digest=h)
+    write_imu_table(src, h.hexdigest(), imu, out_path, rot)
     return imu
 
 
@@ -189,7 +191,6 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
     """
     src = str(src)
     out = Path(out_dir)
-    sha = sha256_file(src)
     topics = params["topics"]
     opts = {"validate_crcs": params["validate_crcs"], "time_source": params["time_source"]}
     rot = params["imu_mounting_rotation"]
@@ -238,13 +239,13 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         requests["wheel_ticks"] = TopicRequest(
             topics["wheel_ticks"], None, opts["time_source"], ["count", "increment_rad"]
         )
-    got = dict(
-        zip(
-            requests,
-            read_topics(src, list(requests.values()), validate_crcs=opts["validate_crcs"]),
-            strict=True,
-        )
+    # The provenance hash is fed by the reads that decode: the file is read once, not twice.
+    h = hashlib.sha256()
+    results = read_topics(
+        src, list(requests.values()), validate_crcs=opts["validate_crcs"], digest=h
     )
+    got = dict(zip(requests, results, strict=True))
+    sha = h.hexdigest()
 
     imu = got["imu"]
     write_imu_table(src, sha, imu, out / "imu.parquet", rot)
