@@ -46,8 +46,9 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.io import cdr  # noqa: E402
+from pipeline.io.digest import sha256_file  # noqa: E402
 from pipeline.io.mcap_ros2 import Channel, read_topic, write_ros2_mcap  # noqa: E402
-from pipeline.io.tables import read_table, sha256_file  # noqa: E402
+from pipeline.io.tables import read_table  # noqa: E402
 from pipeline.stages.ingest import imu_mcap_to_table  # noqa: E402
 
 TOPIC = "/imu/data"

@@ -45,6 +45,8 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
+from pipeline.io.digest import sha256_file
+
 FORMAT = "motonav-campaign-archive/1"
 META_DIR = "campaign"
 MANIFEST = "MANIFEST.json"
@@ -80,7 +82,6 @@ NON_CODE_DIRS = {
     "raw",
     META_DIR,
 }
-_CHUNK = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -102,14 +103,6 @@ class Entry:
         if self.data is not None:
             return hashlib.sha256(self.data).hexdigest()
         return sha256_file(self.source)
-
-
-def sha256_file(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(_CHUNK):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _git(code_dir: Path, *args: str) -> str | None:

@@ -835,3 +835,59 @@ def test_json_float64_with_data_and_bad_json(tmp_path: Path) -> None:
         w.finish()
     with pytest.raises(McapIngestError, match="not valid JSON"):
         read_topic(p, "/v", time_source="log")
+
+
+def _records(lengths: list[int], cids: list[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A chunk's records: Message records with these record lengths; their offsets."""
+    out, pos = bytearray(), []
+    for i, ln in enumerate(lengths):
+        pos.append(len(out))
+        cid = cids[i] if cids else 1
+        out += struct.pack("<BQHIQQ", 0x05, ln, cid, i, i, i) + bytes(ln - 22)
+    return np.frombuffer(bytes(out), np.uint8), np.array(pos, np.int64)
+
+
+def _poke(u8: np.ndarray, at: list[int], length: int) -> np.ndarray:
+    """A copy of ``u8`` with a Message opcode and record ``length`` written at each of ``at``."""
+    out = u8.copy()
+    for a in at:
+        out[a : a + 9] = np.frombuffer(struct.pack("<BQ", 0x05, length), np.uint8)
+    return out
+
+
+def test_scan_message_positions_checks_every_record() -> None:
+    # The index check is the guard against decoding a message twice or reading garbage: each
+    # kind of bad index must be refused, on the equal-spacing shortcut and the general path.
+    from pipeline.io.mcap_ros2 import (
+        _INDEX_BAD,
+        _INDEX_OK,
+        _INDEX_UNSORTED,
+        _scan_message_positions,
+    )
+
+    u8, pos = _records([60] * 8)
+    status, stride, cid, length, head = _scan_message_positions(u8, pos)
+    assert (status, stride, cid, length) == (_INDEX_OK, 69, 1, 60) and head.shape == (8, 31)
+    # Equally spaced, each a valid Message header, but closer than a record: they overlap.
+    fake = _poke(u8, [10, 20, 30], 60)
+    assert _scan_message_positions(fake, np.array([0, 10, 20, 30]))[0] == _INDEX_BAD
+    # Equally spaced, the last record running past the buffer.
+    assert _scan_message_positions(u8[:-1], pos)[0] == _INDEX_BAD
+    # A position not at a Message opcode.
+    assert _scan_message_positions(u8, pos + 1)[0] == _INDEX_BAD
+    # Two entries at one record, and an order that is not increasing.
+    assert _scan_message_positions(u8, np.r_[pos[:3], pos[2:]])[0] == _INDEX_UNSORTED
+    assert _scan_message_positions(u8, pos[::-1].copy())[0] == _INDEX_UNSORTED
+    # Mixed lengths and channels (the general path): fine, and refused when one overlaps.
+    u8, pos = _records([60, 40, 60, 90, 22], cids=[1, 2, 1, 1, 2])
+    status, stride, cid, length, _ = _scan_message_positions(u8, pos)
+    assert (status, stride, cid, length) == (_INDEX_OK, 0, -1, -1)
+    inside = int(pos[1]) + 20  # a valid-looking header inside record 1 (40 bytes long)
+    bad = pos.copy()
+    bad[2] = inside
+    assert _scan_message_positions(_poke(u8, [inside], 22), bad)[0] == _INDEX_BAD
+    # A record length too short for the Message fields, on either path.
+    u8, pos = _records([60] * 3)
+    assert _scan_message_positions(_poke(u8, [int(pos[1])], 21), pos)[0] == _INDEX_BAD
+    u8, pos = _records([60, 40, 30])
+    assert _scan_message_positions(_poke(u8, [int(pos[1])], 21), pos)[0] == _INDEX_BAD

@@ -10,7 +10,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from pipeline.io import tables
-from pipeline.io.tables import read_table, sha256_file, write_table
+from pipeline.io.digest import sha256_file
+from pipeline.io.tables import read_table, write_table
 
 
 def _speed(n: int, scale: float) -> dict[str, np.ndarray]:

@@ -255,32 +255,42 @@ def _scan_message_positions(
     """
     n = len(pos)
     size = len(u8)
+    stride = 0
     if n > 1:
         step = np.diff(pos)
-        if not (step > 0).all():
-            return _INDEX_UNSORTED, 0, -1, -1, None
+        stride = int(step[0])
+        if stride <= 0 or not (step == stride).all():
+            stride = 0
+            if not (step > 0).all():
+                return _INDEX_UNSORTED, 0, -1, -1, None
     if int(pos[0]) < 0 or int(pos[-1]) > size - _HEAD:
         return _INDEX_BAD, 0, -1, -1, None
-    stride = int(pos[1] - pos[0]) if n > 1 else 0
-    if n > 1 and not (step == stride).all():
-        stride = 0
     head = (
         _strided(u8, int(pos[0]), n, _HEAD, stride)
         if stride
         else sliding_window_view(u8, _HEAD)[pos]
     )
     lens = head[:, 1:9].view("<u8")[:, 0]
-    room = (size - 9 - pos).astype(np.uint64)  # ≥ 22: every pos ≤ size - 31
-    if not (
-        (head[:, 0] == OP_MESSAGE).all()
-        and (lens >= MESSAGE_PREFIX).all()
-        and (lens <= room).all()
-        and (n < 2 or (step >= 9 + lens[:-1].astype(np.int64)).all())  # no overlap
-    ):
+    len0 = int(lens[0])
+    if not (lens == len0).all():
+        len0 = -1
+    if not (head[:, 0] == OP_MESSAGE).all():
+        return _INDEX_BAD, 0, -1, -1, None
+    if len0 >= 0 and (n == 1 or stride):
+        # One record length at one spacing (the usual chunk of one sensor): the bounds and
+        # overlap checks hold for all records if they hold for the last and the spacing.
+        ok = MESSAGE_PREFIX <= len0 <= size - 9 - int(pos[-1]) and (n == 1 or stride >= 9 + len0)
+    else:
+        room = (size - 9 - pos).astype(np.uint64)  # ≥ 22: every pos ≤ size - 31
+        ok = bool(
+            (lens >= MESSAGE_PREFIX).all()
+            and (lens <= room).all()
+            and (n < 2 or (step >= 9 + lens[:-1].astype(np.int64)).all())  # no overlap
+        )
+    if not ok:
         return _INDEX_BAD, 0, -1, -1, None
     cids = head[:, 9:11].view("<u2")[:, 0]
     cid0 = int(cids[0]) if (cids == cids[0]).all() else -1
-    len0 = int(lens[0]) if (lens == lens[0]).all() else -1
     return _INDEX_OK, stride, cid0, len0, head
 
 

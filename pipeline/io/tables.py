@@ -9,7 +9,6 @@ provenance give the same bytes.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from pathlib import Path
@@ -126,14 +125,11 @@ SCHEMAS: dict[str, pa.Schema] = {
 }
 
 
+_WRITE_BATCH_ROWS = 1 << 16
+
+
 class TableError(ValueError):
     """A table does not match its canonical schema."""
-
-
-def sha256_file(path: str | Path) -> str:
-    """Hex SHA-256 of a file, read in blocks into one reused buffer (no file-sized memory)."""
-    with open(path, "rb", buffering=0) as f:
-        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def _jsonable(obj: Any) -> Any:
@@ -175,6 +171,9 @@ def write_table(
     # Min/max statistics only for the time column, the one anyone filters row groups by: for
     # the float columns they cost 5 ns per IMU row and would never prune anything.
     #
+    # Values go to the page encoder 64 Ki rows at a time, not 1 Ki (the default): a quarter of
+    # the write's CPU (20 → 15.5 ns per IMU row); pages are still cut near 1 MiB.
+    #
     # Written to a temporary name and renamed, so no reader ever sees half a table. The old
     # table is unlinked first rather than replaced or truncated: ext4 (auto_da_alloc) forces an
     # immediate write-back of a file written over another one, which made a rewrite 1.5x slower
@@ -187,6 +186,7 @@ def write_table(
             compression="none",
             use_dictionary=False,
             write_statistics=[f.name for f in schema if f.name == "t_ns"],
+            write_batch_size=_WRITE_BATCH_ROWS,
         )
         path.unlink(missing_ok=True)
         part.rename(path)

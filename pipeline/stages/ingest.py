@@ -21,6 +21,7 @@ from pipeline.frames import (
     quat_enu_flu_to_euler_ned,
     sensor_to_body_frd_columns,
 )
+from pipeline.io.digest import sha256_file
 from pipeline.io.mcap_ros2 import (
     McapIngestError,
     TopicData,
@@ -28,7 +29,7 @@ from pipeline.io.mcap_ros2 import (
     inspect,
     read_topics,
 )
-from pipeline.io.tables import empty_columns, sha256_file, write_table
+from pipeline.io.tables import empty_columns, write_table
 
 #: Where the forward speed sits in each supported speed message type.
 _SPEED_FIELDS = {
