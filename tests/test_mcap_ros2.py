@@ -635,6 +635,34 @@ def test_inspect(tmp_path: Path, variant: str) -> None:
     assert os.path.getsize(p) > 0
 
 
+def test_inspect_cut_off_log_reads_times_from_the_message_indexes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A recorder that lost power leaves no summary, but a MessageIndex after every chunk: the
+    # listing must count what the complete chunks hold without decompressing each of them.
+    from pipeline.io import mcap_ros2
+
+    src = tmp_path / "src.mcap"
+    make_file(src, n=3000)
+    cut = src.stat().st_size * 7 // 10
+    p = tmp_path / "cut.mcap"
+    p.write_bytes(src.read_bytes()[:cut])
+    imu_chunks = _complete_chunk_counts(src, "/imu")
+    wheel_chunks = _complete_chunk_counts(src, "/wheel")
+    inflated = []
+    real = mcap_ros2._Inflater.__call__
+    monkeypatch.setattr(mcap_ros2._Inflater, "__call__", lambda *a: inflated.append(1) or real(*a))
+    info = {r["topic"]: r for r in inspect(p)}
+    assert info["/imu"]["message_count"] == sum(n for end, n in imu_chunks if end <= cut)
+    assert info["/wheel"]["message_count"] == sum(n for end, n in wheel_chunks if end <= cut)
+    assert info["/imu"]["t_start_ns"] == T0 + 100
+    assert info["/imu"]["rate_hz"] == pytest.approx(400.0, rel=1e-3)
+    complete = sum(1 for end, _ in imu_chunks if end <= cut)
+    assert complete > 10 and len(inflated) <= 2  # the first chunk (channels), the cut one
+    # Equal to what decoding every message says.
+    assert info["/imu"]["message_count"] == read_topic(p, "/imu").stats.messages_read
+
+
 # ----------------------------------------------------------------------------- fields / memory
 IMU_FIELDS = ["stamp_ns", "angular_velocity", "linear_acceleration"]
 

@@ -860,6 +860,15 @@ class _Collector:
                 f"{self.path}: topic {self.channels[cid].topic!r}: {exc}"
             ) from exc
 
+    def add_times(self, cid: int, log: np.ndarray) -> None:
+        """Log times of channel ``cid``'s messages from a MessageIndex (``times_only``)."""
+        acc = self.acc[cid]
+        n = len(log)
+        acc.window({"_log": (np.dtype(np.int64), ())}, n)["_log"][:] = log
+        acc.note_order(None, n)
+        acc.fill += n
+        acc.count += n
+
     def add_buffer(
         self, buf: bytes, pos: np.ndarray | None, crc_ok: bool, index: dict[int, np.ndarray]
     ) -> None:
@@ -1172,6 +1181,14 @@ def _linear_scan(
         idx, pending, index = (index if index_complete else {}), None, {}
         # Skip chunks whose MessageIndex shows only known, unwanted channels.
         if idx and all(c in col.channels for c in idx) and not any(col.wanted(c) for c in idx):
+            return
+        if col.times_only and idx and all(c in col.channels for c in idx):
+            # Listing a cut-off log (inspect): its MessageIndex records already hold every
+            # message's log time, as the summary's would. Decompress only chunks that may
+            # bring a new Channel record, not every chunk of the file.
+            for c, entries in idx.items():
+                if col.wanted(c):
+                    col.add_times(c, entries[:, 0])
             return
         try:
             compression, usize, ccrc, records = _parse_chunk(body)
@@ -1666,7 +1683,9 @@ def _check_selection(
 def inspect(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """Per-topic overview: topic, schema, message_count, rate_hz, t_start_ns, t_end_ns (log time).
 
-    Uses the summary's MessageIndex records when present (no decompression), else a full scan.
+    Uses the MessageIndex records (no decompression): the summary's, else those after each
+    chunk, found by a scan — which decompresses a chunk only when its channels are not known yet,
+    or when it has no MessageIndex (files written without one: then every chunk).
     """
     spath = os.fspath(path)
     size = _check_file(spath)
@@ -1725,7 +1744,9 @@ __all__ = [
     "McapIngestError",
     "ReadStats",
     "TopicData",
+    "TopicRequest",
     "inspect",
     "read_topic",
+    "read_topics",
     "write_ros2_mcap",
 ]
