@@ -1,4 +1,4 @@
-"""Benchmark: peak memory of ingesting a long 1 kHz ``sensor_msgs/Imu`` MCAP with ``fields``.
+"""Benchmark: peak memory of ingesting a long 1 kHz ``sensor_msgs/Imu`` MCAP (reader and stage).
 
 Target (issue 4): a one-hour 1 kHz Imu log (3.6 M messages, zstd chunks, noisy values) read into
 the columns ``stamp_ns``, ``angular_velocity``, ``linear_acceleration`` peaks under 1 GB RSS, and
@@ -7,7 +7,9 @@ the peak grows linearly with duration.
 Method: two files (default 30 and 60 min) are written *streaming*, one block of messages at a
 time (``cdr.encode`` per block → ``mcap.writer.Writer.add_message``), so the generator never
 holds more than one block. Each file is then read by a fresh subprocess that imports motonav,
-calls :func:`pipeline.io.mcap_ros2.read_topic` with ``fields`` and reports its own peak RSS
+calls :func:`pipeline.io.mcap_ros2.read_topic` with ``fields`` — and once more a fresh one that
+runs the whole IMU stage, :func:`pipeline.stages.ingest.imu_mcap_to_table` (read, SHA-256,
+rotation, canonical Parquet write) — and reports its own peak RSS
 (``/proc/self/status`` VmHWM, cross-checked with ``getrusage(RUSAGE_SELF).ru_maxrss``) and the
 RSS right after the imports (the interpreter + numpy baseline). The output columns themselves are
 56 B/message (int64 stamp + 2 × 3 float64).
@@ -51,16 +53,26 @@ def status(key):
 sys.path.insert(0, sys.argv[1])
 import numpy as np
 from pipeline.io.mcap_ros2 import read_topic
+if sys.argv[5] == "stage":
+    import tempfile
+    from pathlib import Path
+    from pipeline.stages.ingest import imu_mcap_to_table
 base = status("VmRSS")
 t = time.perf_counter()
-d = read_topic(sys.argv[2], sys.argv[3], fields=json.loads(sys.argv[4]))
+if sys.argv[5] == "stage":  # the whole IMU stage: also rotation and the Parquet write
+    with tempfile.TemporaryDirectory() as tmp:
+        opts = {"validate_crcs": True, "time_source": "header"}
+        rot = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+        d = imu_mcap_to_table(sys.argv[2], sys.argv[3], Path(tmp) / "imu.parquet", opts, rot)
+        out_mb = (d.t_ns.nbytes + 6 * 8 * len(d.t_ns)) / 2**20
+else:
+    d = read_topic(sys.argv[2], sys.argv[3], fields=json.loads(sys.argv[4]))
+    out_mb = sum(v.nbytes for v in d.columns.values()) / 2**20
 secs = time.perf_counter() - t
-out_mb = sum(v.nbytes for v in d.columns.values()) / 2**20
 print(json.dumps({
     "n": int(d.stats.messages_read), "secs": secs, "baseline_mb": base,
     "hwm_mb": status("VmHWM"), "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     "output_mb": out_mb, "crc_checked": d.stats.crc_checked, "fast_path": d.stats.fast_path,
-    "columns": sorted(d.columns),
 }))
 """
 
@@ -114,9 +126,20 @@ def write_imu_mcap(path: Path, n: int, rate_hz: float, seed: int = 0) -> None:
         w.finish()
 
 
-def measure(path: Path, fields: tuple[str, ...] = FIELDS) -> dict:
+def measure(path: Path, mode: str, fields: tuple[str, ...] = FIELDS) -> dict:
+    """Peak RSS of a fresh process that reads ``path`` (``mode="read"``: ``read_topic`` into the
+    columns) or runs the IMU ingest stage on it (``"stage"``: also rotation + Parquet write)."""
     res = subprocess.run(
-        [sys.executable, "-c", _CHILD, str(ROOT), str(path), TOPIC, json.dumps(list(fields))],
+        [
+            sys.executable,
+            "-c",
+            _CHILD,
+            str(ROOT),
+            str(path),
+            TOPIC,
+            json.dumps(list(fields)),
+            mode,
+        ],
         check=True,
         capture_output=True,
         text=True,
@@ -134,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         d = args.keep or Path(tmp)
         d.mkdir(parents=True, exist_ok=True)
-        results = []
+        results: dict[str, list[dict]] = {"read": [], "stage": []}
         for minutes in args.minutes:
             n = round(minutes * 60 * args.rate)
             path = d / f"imu_{minutes:g}min.mcap"
@@ -142,34 +165,41 @@ def main(argv: list[str] | None = None) -> int:
             if not path.exists():
                 write_imu_mcap(path, n, args.rate)
             gen = time.perf_counter() - t
-            r = measure(path)
-            assert r["n"] == n and r["crc_checked"] and r["fast_path"], r
-            r.update(minutes=minutes, file_mb=path.stat().st_size / 1e6, gen_s=gen)
-            results.append(r)
-            print(
-                f"{minutes:>5g} min, {n / 1e6:.2f} M msgs, file {r['file_mb']:.0f} MB zstd "
-                f"(written in {gen:.0f} s): peak RSS {r['hwm_mb']:.0f} MB "
-                f"(ru_maxrss {r['maxrss_mb']:.0f} MB, baseline after imports "
-                f"{r['baseline_mb']:.0f} MB, output columns {r['output_mb']:.0f} MB), "
-                f"read in {r['secs']:.1f} s = {n / r['secs'] / 1e6:.2f} M msg/s wall"
-            )
-            per_m = (r["hwm_mb"] - r["baseline_mb"]) / (n / 1e6)
-            print(f"        {per_m:.1f} MB per million messages above the baseline")
-        a, b = results
-        ratio = b["hwm_mb"] / a["hwm_mb"]
-        ratio_net = (b["hwm_mb"] - b["baseline_mb"]) / (a["hwm_mb"] - a["baseline_mb"])
-        dur = b["minutes"] / a["minutes"]
-        print(
-            f"peak ratio {b['minutes']:g}/{a['minutes']:g} min: {ratio:.2f} total, "
-            f"{ratio_net:.2f} above baseline (duration ratio {dur:.2f}; equal means linear)"
-        )
-        longest = max(results, key=lambda r: r["minutes"])
-        print(
-            f"headroom vs {LIMIT_MB:.0f} MB at {longest['minutes']:g} min: "
-            f"{LIMIT_MB - longest['hwm_mb']:.0f} MB (peak is {longest['hwm_mb'] / LIMIT_MB:.0%} "
-            "of the limit)"
-        )
+            for mode, label in (("read", "read_topic"), ("stage", "IMU stage → Parquet")):
+                r = measure(path, mode)
+                assert r["n"] == n and r["crc_checked"] and r["fast_path"], r
+                r.update(minutes=minutes, file_mb=path.stat().st_size / 1e6, gen_s=gen)
+                results[mode].append(r)
+                print(
+                    f"{minutes:>5g} min, {n / 1e6:.2f} M msgs, file {r['file_mb']:.0f} MB zstd "
+                    f"(written in {gen:.0f} s), {label}: peak RSS {r['hwm_mb']:.0f} MB "
+                    f"(ru_maxrss {r['maxrss_mb']:.0f} MB, baseline after imports "
+                    f"{r['baseline_mb']:.0f} MB, output columns {r['output_mb']:.0f} MB), "
+                    f"in {r['secs']:.1f} s = {n / r['secs'] / 1e6:.2f} M msg/s wall"
+                )
+                per_m = (r["hwm_mb"] - r["baseline_mb"]) / (n / 1e6)
+                print(f"        {per_m:.1f} MB per million messages above the baseline")
+        for mode in ("read", "stage"):
+            _summarise(mode, results[mode])
     return 0
+
+
+def _summarise(mode: str, results: list[dict]) -> None:
+    """The linearity and the headroom of one mode's two sizes."""
+    a, b = results
+    ratio = b["hwm_mb"] / a["hwm_mb"]
+    ratio_net = (b["hwm_mb"] - b["baseline_mb"]) / (a["hwm_mb"] - a["baseline_mb"])
+    dur = b["minutes"] / a["minutes"]
+    print(
+        f"{mode}: peak ratio {b['minutes']:g}/{a['minutes']:g} min: {ratio:.2f} total, "
+        f"{ratio_net:.2f} above baseline (duration ratio {dur:.2f}; equal means linear)"
+    )
+    longest = max(results, key=lambda r: r["minutes"])
+    print(
+        f"{mode}: headroom vs {LIMIT_MB:.0f} MB at {longest['minutes']:g} min: "
+        f"{LIMIT_MB - longest['hwm_mb']:.0f} MB (peak is {longest['hwm_mb'] / LIMIT_MB:.0%} "
+        "of the limit)"
+    )
 
 
 if __name__ == "__main__":
