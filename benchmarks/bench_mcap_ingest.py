@@ -19,12 +19,13 @@ same file/payloads so the ratios are meaningful on any machine:
   no reader that decompresses and verifies can be faster than that on one core; plus the SHA-256
   of the file, which the stage needs for provenance.
 
-Each is the best of several repeats. Both wall time and process CPU time are measured; the
+Each is the best of several repeats, as many for the peers as for ours (a best of fewer runs
+would be a slower best, flattering the ratios). Both wall time and process CPU time are measured; the
 ratios use CPU time (single-threaded code, so CPU time = one core's work) because this machine is
 shared and wall time includes waiting for a core. Targets (issue 4): ≥ 2 M msg/s, ≥ 50× mcap_ros2,
 ≥ 20× rosbags.
 
-Usage: ``python benchmarks/bench_mcap_ingest.py [--n 200000] [--repeat 7] [--peer-repeat 3]``
+Usage: ``python benchmarks/bench_mcap_ingest.py [--n 200000] [--repeat 7] [--peer-repeat 7]``
 """
 
 from __future__ import annotations
@@ -133,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=200_000, help="number of Imu messages")
     ap.add_argument("--repeat", type=int, default=7, help="best of this many runs (ours)")
-    ap.add_argument("--peer-repeat", type=int, default=3, help="best of this many runs (peers)")
+    ap.add_argument("--peer-repeat", type=int, default=7, help="best of this many runs (peers)")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
 
