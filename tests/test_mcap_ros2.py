@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import struct
 from pathlib import Path
@@ -223,11 +224,13 @@ class _CountingFile:
         return k
 
 
-def _flip_middle_of_chunk_1(p: Path) -> None:
+def _flip_middle_of_chunk_1(p: Path) -> int:
+    """Flip a bit in the middle of the second chunk's record; its /imu message count."""
     counts = _complete_chunk_counts(p, "/imu")
     data = bytearray(p.read_bytes())
     data[(counts[0][0] + counts[1][0]) // 2] ^= 0x20
     p.write_bytes(bytes(data))
+    return counts[1][1]
 
 
 @pytest.mark.parametrize("damage", ["none", "cut", "flip", "summary"])
@@ -238,15 +241,13 @@ def test_digest_is_the_files_sha256_from_one_read(
     # The stage's provenance hash comes from the reads that decode: it must equal hashing the
     # file on its own, whatever was skipped (the other topic's chunks), damaged or cut off —
     # and the file must be read about once, not once for decoding and once for hashing.
-    import hashlib
-
     from pipeline.io import mcap_ros2
 
     p = tmp_path / f"{variant}.mcap"
     make_file(p, **VARIANTS[variant])
     if damage == "cut":
         p.write_bytes(p.read_bytes()[: p.stat().st_size * 6 // 10])
-    elif damage == "flip" and variant != "unchunked":
+    elif damage == "flip" and variant != "unchunked":  # (an unchunked file has no chunk)
         _flip_middle_of_chunk_1(p)
     elif damage == "summary":
         data = bytearray(p.read_bytes())
@@ -273,8 +274,6 @@ def test_digest_covers_chunks_the_reader_skips(
 ) -> None:
     # IMU first, wheel ticks an hour later: no chunk holds both, so reading the wheel topic
     # skips every IMU chunk — which the hash must still cover.
-    import hashlib
-
     imu, wheel = imu_columns(3000), wheel_columns(300)
     wheel["stamp_ns"] = wheel["stamp_ns"] + 3600 * 10**9
     p = tmp_path / "apart.mcap"
@@ -524,11 +523,7 @@ def test_truncation_unchunked_and_random_cuts(tmp_path: Path) -> None:
 def test_flipped_byte_in_chunk(tmp_path: Path, compression: str, index: str) -> None:
     p = tmp_path / "bad.mcap"
     imu, _ = make_file(p, compression=compression, **VARIANTS[index])
-    counts = _complete_chunk_counts(p, "/imu")
-    start, (end, n_bad) = counts[0][0], counts[1]
-    data = bytearray(p.read_bytes())
-    data[(start + end) // 2] ^= 0x20  # middle of chunk 1's record
-    p.write_bytes(bytes(data))
+    n_bad = _flip_middle_of_chunk_1(p)
     d = read_topic(p, "/imu")
     assert d.stats.crc_failures == 1 and d.stats.chunks_dropped == 1
     assert d.stats.messages_read == 3000 - n_bad
