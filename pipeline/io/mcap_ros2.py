@@ -725,24 +725,15 @@ def _arr(v: Any, k: int, fill: Any) -> list[Any]:
 class _Collector:
     """Decides which channels are wanted and decodes their messages chunk by chunk.
 
-    ``fields`` (None = all) are the columns to keep; ``keep_log`` whether to keep log times
-    (``times_only`` keeps nothing else: :func:`inspect`).
+    ``want(channel, schema)`` says, for each channel, whether it is read: falsy (no), True (all
+    columns and the log times) or ``(fields, keep_log)`` — the columns to keep (None = all) and
+    whether to keep log times. ``times_only`` keeps log times and nothing else (:func:`inspect`).
     """
 
-    def __init__(
-        self,
-        path: str,
-        want: Any,
-        times_only: bool = False,
-        fields: Sequence[str] | None = None,
-        keep_log: bool = True,
-    ) -> None:
+    def __init__(self, path: str, want: Any, times_only: bool = False) -> None:
         self.path = path
-        # callable(channel, schema) -> falsy (not wanted), True, or (fields, keep_log) for it
         self.want = want
         self.times_only = times_only
-        self.fields = fields
-        self.keep_log = keep_log or times_only
         self.fields_of: dict[int, Sequence[str] | None] = {}
         self.keep_log_of: dict[int, bool] = {}
         self.drops: list[frozenset[int] | None] = []  # per dropped chunk: its wanted channels
@@ -750,8 +741,6 @@ class _Collector:
         self.channels: dict[int, Any] = {}
         self.acc: dict[int, _Acc] = {}
         self.expected: dict[int, int] = {}
-        self.chunks_dropped = 0
-        self.crc_failures = 0
         self.dropped: dict[int, int] = {}
         self.inflate = _Inflater()
 
@@ -799,7 +788,7 @@ class _Collector:
             ch = self.channels[cid]
             schema = self.schemas[ch.schema_id]
             where = f"{self.path}: topic {ch.topic!r}"
-            fields = self.fields_of.get(cid, self.fields)
+            fields = self.fields_of.get(cid)
             if fields is not None:
                 fields = [f for f in fields if f != "log_time_ns"]
             if ch.message_encoding == "json":
@@ -841,7 +830,7 @@ class _Collector:
         if codec.kind == "json":
             msgs = codec.parse(cdr.rows_to_payloads(np.ascontiguousarray(rows)))
         spec = dict(codec.spec)
-        keep_log = self.keep_log_of.get(cid, self.keep_log)
+        keep_log = self.keep_log_of.get(cid, True)
         if keep_log:
             spec["_log"] = (np.dtype(np.int64), ())
         win = acc.window(spec, n)
@@ -966,8 +955,6 @@ class _Collector:
             acc.count += len(loose)
 
     def drop_chunk(self, exc: _BadChunk, index: dict[int, np.ndarray]) -> None:
-        self.chunks_dropped += 1
-        self.crc_failures += 1
         self.drops.append(frozenset(index) if index else None)  # None: channels unknown
         for cid, entries in index.items():
             self.dropped[cid] = self.dropped.get(cid, 0) + len(entries)
@@ -1497,6 +1484,14 @@ def read_topics(
         return hits[0].sel, hits[0].keep_log
 
     col = _Collector(spath, want)
+
+    def check_selections(truncated: _ScanResult | None) -> None:
+        """Once every channel is known: each request must have found its topic."""
+        for cid in col.channels:
+            col.wanted(cid)
+        for r in routes:
+            _check_selection(spath, r.req.topic, r.req.schema_name, col, r.cids, truncated)
+
     fed = _FileDigest(digest, size)
     summary = _summary(spath, size)
     scan: _ScanResult | None = None
@@ -1509,10 +1504,7 @@ def read_topics(
     if indexed:
         col.schemas.update(summary.schemas)
         col.channels.update(summary.channels)
-        for cid in col.channels:
-            col.wanted(cid)
-        for r in routes:
-            _check_selection(spath, r.req.topic, r.req.schema_name, col, r.cids, truncated=None)
+        check_selections(None)
         wanted = sorted(col.acc)
         if not all(c in col.expected for c in wanted):
             counts = _index_counts(spath, summary, wanted)
@@ -1525,10 +1517,7 @@ def read_topics(
         _indexed_read(spath, summary, col, validate_crcs, fed)
     else:
         scan = _linear_scan(spath, size, col, validate_crcs, fed)
-        for cid in col.channels:
-            col.wanted(cid)
-        for r in routes:
-            _check_selection(spath, r.req.topic, r.req.schema_name, col, r.cids, truncated=scan)
+        check_selections(scan)
     return [_topic_result(spath, col, r, indexed, scan, validate_crcs) for r in routes]
 
 
