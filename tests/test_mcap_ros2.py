@@ -537,6 +537,26 @@ def test_flipped_byte_in_chunk(tmp_path: Path, compression: str, index: str) -> 
     assert d.stats.gaps  # the hole shows up as a gap
 
 
+@pytest.mark.parametrize("index", ["indexed", "no_index"])
+def test_damaged_compression_name_drops_only_that_chunk(tmp_path: Path, index: str) -> None:
+    """A chunk whose compression field no longer names a codec is dropped and counted; the
+    chunks around it are salvaged (one bad byte must not make the whole log unreadable)."""
+    p = tmp_path / "bad.mcap"
+    imu, _ = make_file(p, **VARIANTS[index])
+    counts = _complete_chunk_counts(p, "/imu")
+    data = bytearray(p.read_bytes())
+    at = data.index(b"zstd", counts[0][0])  # the second chunk's compression field
+    assert at < counts[1][0]
+    data[at + 1] = ord("X")
+    p.write_bytes(bytes(data))
+    d = read_topic(p, "/imu")
+    assert d.stats.chunks_dropped == 1 and d.stats.crc_failures == 1
+    assert d.stats.messages_read == 3000 - counts[1][1]
+    assert d.stats.messages_dropped == (counts[1][1] if index == "indexed" else 0)
+    idx = np.searchsorted(imu["stamp_ns"], d.t_ns)
+    np.testing.assert_array_equal(d.columns["angular_velocity"], imu["angular_velocity"][idx])
+
+
 def test_crc_not_validated_when_disabled(tmp_path: Path) -> None:
     p = tmp_path / "x.mcap"
     make_file(p, compression="none")

@@ -348,8 +348,10 @@ class _Inflater:
             elif compression == "":
                 out = data
             else:
-                raise McapIngestError(f"unsupported chunk compression {compression!r}")
-        except McapIngestError:
+                # Not a damage we can tell from a writer we do not know; either way the chunk
+                # cannot be read: dropped and counted like a CRC failure, the rest salvaged.
+                raise _BadChunk(f"unsupported chunk compression {compression!r}")
+        except _BadChunk:
             raise
         except Exception as exc:  # zstandard.ZstdError, lz4 RuntimeError, ...
             raise _BadChunk(f"decompression failed: {exc}") from exc
@@ -419,7 +421,12 @@ def _walk(buf: bytes, u8: np.ndarray, w8: np.ndarray, on_meta: Any) -> np.ndarra
                 continue
             singles.append(p)
         elif op in (OP_SCHEMA, OP_CHANNEL):
-            on_meta(op, buf[p + 9 : nxt])
+            try:
+                on_meta(op, buf[p + 9 : nxt])
+            except _READ_ERRORS as exc:  # e.g. a name that is not UTF-8: the chunk is damaged
+                raise _BadChunk(
+                    f"malformed record (opcode {op}) at chunk offset {p}: {exc}"
+                ) from exc
         p = nxt
     if singles:
         runs.append(np.asarray(singles, np.int64))
@@ -548,9 +555,11 @@ class _CdrCodec:
 
     kind = "cdr"
 
-    def __init__(self, schema_name: str, schema_text: str, fields: Sequence[str] | None) -> None:
+    def __init__(self, schema_name: str, schema_data: bytes, fields: Sequence[str] | None) -> None:
         self.name = schema_name
-        self.text = schema_text
+        # The schema text is only read by the generic decoder: the fast path knows the layout
+        # by name, so a damaged text (not UTF-8, say) costs nothing until the fallback needs it.
+        self.data = schema_data
         self.all_spec = cdr.columns_of(schema_name)
         self.spec = cdr.columns_of(schema_name, fields)
         self.aliases: dict[str, str] = {}
@@ -565,8 +574,14 @@ class _CdrCodec:
             cdr.decode_rows(self.name, rows, out=cols)
             return False
         except cdr.CdrLayoutError:
+            try:
+                text = self.data.decode()
+            except UnicodeDecodeError as exc:
+                raise cdr.CdrEncodingError(
+                    f"schema text of {self.name!r} is not UTF-8 (byte {exc.start})"
+                ) from exc
             payloads = cdr.rows_to_payloads(np.ascontiguousarray(rows))
-            cdr.decode_generic(self.name, self.text, payloads, out=cols)
+            cdr.decode_generic(self.name, text, payloads, out=cols)
             return True
 
 
@@ -795,7 +810,7 @@ class _Collector:
                 acc.codec = _JsonCodec(schema.name, fields, where)
             else:
                 try:
-                    acc.codec = _CdrCodec(schema.name, schema.data.decode(), fields)
+                    acc.codec = _CdrCodec(schema.name, bytes(schema.data), fields)
                 except cdr.CdrEncodingError as exc:
                     raise McapIngestError(f"{where}: {exc}") from exc
         return acc.codec
@@ -949,7 +964,9 @@ class _Collector:
                 by_len.setdefault(len(d), []).append(i)
             for d, idx in by_len.items():
                 rows = np.frombuffer(b"".join(loose[i][1] for i in idx), np.uint8)
-                log = np.array([loose[i][0] for i in idx], np.int64)
+                # MCAP log times are u64; kept as int64 ns like the chunked path's view does
+                # (a time past 2262, only ever seen in damaged records, wraps negative).
+                log = np.array([loose[i][0] for i in idx], np.uint64).view(np.int64)
                 rank = None if len(by_len) == 1 else np.asarray(idx, np.int64)
                 self.add_rows(cid, rows.reshape(len(idx), d), log, rank, crc_ok)
             acc.count += len(loose)
@@ -1669,6 +1686,23 @@ def _check_selection(
             )
 
 
+def _index_times(path: str, summary: Any) -> dict[int, list[np.ndarray]]:
+    """Log times per channel from the MessageIndex records the summary points at."""
+    times: dict[int, list[np.ndarray]] = {}
+    with open(path, "rb") as fh:
+        for ci in summary.chunk_indexes:
+            fh.seek(ci.chunk_start_offset + ci.chunk_length)
+            raw = fh.read(ci.message_index_length)
+            p = 0
+            while p + 9 <= len(raw):
+                op, ln = _REC.unpack_from(raw, p)
+                if op == OP_MESSAGE_INDEX:
+                    cid, entries = _parse_message_index(raw[p + 9 : p + 9 + ln])
+                    times.setdefault(cid, []).append(entries[:, 0].astype(np.int64))
+                p += 9 + ln
+    return times
+
+
 def inspect(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """Per-topic overview: topic, schema, message_count, rate_hz, t_start_ns, t_end_ns (log time).
 
@@ -1690,18 +1724,11 @@ def inspect(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     )
     if use_index:
         channels, schemas = dict(summary.channels), dict(summary.schemas)
-        with open(spath, "rb") as fh:
-            for ci in summary.chunk_indexes:
-                fh.seek(ci.chunk_start_offset + ci.chunk_length)
-                raw = fh.read(ci.message_index_length)
-                p = 0
-                while p + 9 <= len(raw):
-                    op, ln = _REC.unpack_from(raw, p)
-                    if op == OP_MESSAGE_INDEX:
-                        cid, entries = _parse_message_index(raw[p + 9 : p + 9 + ln])
-                        times.setdefault(cid, []).append(entries[:, 0].astype(np.int64))
-                    p += 9 + ln
-    else:
+        try:
+            times = _index_times(spath, summary)
+        except _READ_ERRORS:  # a damaged MessageIndex: list what a scan of the records finds
+            use_index = False
+    if not use_index:
         col = _Collector(spath, lambda ch, s: True, times_only=True)
         _linear_scan(spath, size, col, False, _FileDigest(None, size))
         channels, schemas = col.channels, col.schemas
