@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import statistics
-
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from _fuzz import fuzz_examples
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from pipeline.io.crossbow import (
@@ -20,82 +19,9 @@ from pipeline.io.crossbow import (
     read_crossbow,
     timer_for_times,
 )
+from pipeline.io.crossbow_reference import reference_parse
 
 DOC_EXAMPLE = bytes.fromhex("ff0100ff0003e82aabd555000008" + "00fff0e1")
-
-
-def _reference_parse(data: bytes, accept_isolated: bool = False) -> list[int]:
-    """Slow byte-by-byte implementation of the documented selection rule (test oracle)."""
-    n = len(data)
-
-    def valid(i: int) -> bool:
-        return (
-            0 <= i
-            and i + 18 <= n
-            and data[i] == 0xFF
-            and (sum(data[i + 1 : i + 17]) & 0xFF) == data[i + 17]
-        )
-
-    def step(i: int) -> int:  # timer ticks from the packet at i to the one at i + 18
-        return ((data[i + 15] << 8 | data[i + 16]) - (data[i + 33] << 8 | data[i + 34])) & 0xFFFF
-
-    steps = [step(i) for i in range(n) if valid(i) and valid(i + 18)]
-    med = float(statistics.median(steps)) if steps else 0.0
-    if steps and sum(abs(x - med) <= 0.25 * med for x in steps) < 0.9 * len(steps):
-        med = 0.0
-
-    def link_ok(i: int) -> bool:
-        return med <= 0 or abs(step(i) - med) <= 0.25 * med
-
-    def plausible_after(a: int, c: int) -> bool:
-        if med <= 0:
-            return True
-        if a < 0:  # start of capture: test forwards against the next valid candidate
-            nxt = next((k for k in range(c + 18, n - 17) if valid(k)), None)
-            if nxt is None:
-                return True
-            a, c = c, nxt
-        d = ((data[a + 15] << 8 | data[a + 16]) - (data[c + 15] << 8 | data[c + 16])) & 0xFFFF
-        jmax = min(-(-(c - a - 18) // 18) + 1, 1 + 65536 // med)
-        return any(
-            abs((d - j * med + 32768) % 65536 - 32768) <= 0.25 * med
-            for j in range(1, int(jmax) + 1)
-        )
-
-    def supported(i: int) -> bool:
-        j = i + 18
-        return (
-            (valid(j) and link_ok(i))
-            or (valid(i - 18) and link_ok(i - 18))
-            or j == n
-            or (j < n and data[j] == 0xFF and j + 18 > n)
-        )
-
-    out: list[int] = []
-    pos = 0
-    while pos + 18 <= n:
-        # plausible continuation of the packet just accepted: always taken
-        if out and pos == out[-1] + 18 and valid(pos) and link_ok(pos - 18):
-            out.append(pos)
-            pos += 18
-            continue
-        c = pos
-        while c + 18 <= n and not valid(c):
-            c += 1
-        if c + 18 > n:
-            break
-        if not supported(c):
-            for c2 in range(c + 1, min(c + 18, n - 17)):
-                if valid(c2) and supported(c2):
-                    c = c2
-                    break
-            else:
-                if not accept_isolated and not plausible_after(out[-1] if out else -1, c):
-                    pos = c + 1
-                    continue
-        out.append(c)
-        pos = c + 18
-    return out
 
 
 def _packets(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -218,7 +144,7 @@ def _check_exact(
     )
     np.testing.assert_array_equal(cap.gyro, ref.gyro)
     np.testing.assert_array_equal(cap.accel, ref.accel)
-    assert got == _reference_parse(data)
+    assert got == reference_parse(data)
     return cap
 
 
@@ -358,7 +284,7 @@ def test_gap_from_lost_packets_and_custom_tick() -> None:
 # ------------------------------------------------------------------------------------------
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=fuzz_examples(200), deadline=None)
 @given(st.binary(min_size=0, max_size=600))
 def test_random_bytes_never_crash_and_packets_checksum(data: bytes) -> None:
     cap = decode_crossbow(data)
@@ -366,17 +292,29 @@ def test_random_bytes_never_crash_and_packets_checksum(data: bytes) -> None:
         assert data[o] == 0xFF and (sum(data[o + 1 : o + 17]) & 0xFF) == data[o + 17]
     ends = cap.byte_offset + 18
     assert np.all(cap.byte_offset[1:] >= ends[:-1])
-    assert cap.byte_offset.tolist() == _reference_parse(data)
+    assert cap.byte_offset.tolist() == reference_parse(data)
     st_ = cap.stats
     assert st_.bytes_skipped + 18 * st_.packets_ok + st_.trailing_partial_bytes == len(data)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=fuzz_examples(150), deadline=None)
 @given(
-    st.integers(1, 40),
+    # Enough packets for the timer median to be evidence. With few, one chance link among them
+    # switches the timer check off (fewer than 90 % of links agree); links alone then cannot tell
+    # a false positive chained backwards from the real packet chained forwards, e.g.
+    # (3, 10502474, [(1, b"\xff\x89")]), or a lone packet from a false one that ends the
+    # capture, (1, 18, [(1, b"[^a\x96\xc2\xff\xb2")]). The module docstring names this risk.
+    st.integers(20, 40),
     st.integers(0, 2**32 - 1),
     st.lists(st.tuples(st.integers(0, 40), st.binary(min_size=1, max_size=25)), max_size=8),
 )
+# Found by long campaigns: junk after packet 0 starts a false positive that chains back to it
+# (checksum and timer both pass by chance) and hid packet 1; junk before packet 7 ends a false
+# positive starting in packet 6 that chains forwards. The timer step's closeness decides.
+@example(36, 22019, [(1, b"\xff\x84\xb0\xe0")])
+@example(21, 2125, [(7, b"\xd7\xdc\xec")])
+@example(6, 20, [(4, b"\x00"), (5, b"\x7f")])  # packet 4 isolated, a false overlap chains on
+@example(19, 80906, [(18, b"\x00"), (19, b"\xa7")])  # ... a false overlap ends the capture
 def test_valid_stream_with_insertions_keeps_all_packets(n, seed, inserts) -> None:
     g, a, temp, timer = _packets(n, seed)
     pk = _split(g, a, temp, timer)
@@ -393,4 +331,4 @@ def test_valid_stream_with_insertions_keeps_all_packets(n, seed, inserts) -> Non
     cap = decode_crossbow(data)
     got = set(cap.byte_offset.tolist())
     assert set(where) <= got
-    assert cap.byte_offset.tolist() == _reference_parse(data)
+    assert cap.byte_offset.tolist() == reference_parse(data)

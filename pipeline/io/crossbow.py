@@ -26,27 +26,44 @@ valid candidate ``c`` is *supported* when any of:
 * a truncated packet header (0xFF with fewer than 17 bytes after it) sits at ``c + 18``.
 
 Greedy scan. After accepting ``a``, if ``a`` links to ``a + 18``, accept ``a + 18`` (a chain is
-followed without further search). Otherwise set ``pos = a + 18`` (``pos = 0`` at the start) and
-let ``c`` be the first valid candidate with ``c >= pos``: if ``c`` is supported, accept it;
-otherwise, if a supported valid candidate ``c'`` exists with ``c < c' < c + 18`` (overlapping
-``c``), accept the first such ``c'``; otherwise ``c`` is *isolated*. With
-``accept_isolated=True`` accept it. With ``accept_isolated=False`` (default) accept it only if
-its timer step from the previously accepted packet ``a`` is within ±25 % of ``j`` × median for
-some ``j`` in ``1 .. ceil(h / 18) + 1`` (``h`` = bytes between them, so ``j − 1`` packets may
-be missing), or if the timer check is off; otherwise reject it and continue the scan at
-``c + 1``. Before any accepted packet the same test is made forwards, against the next valid
-candidate at or after ``c + 18`` (if there is none, ``c`` is accepted).
+followed without further search) — unless ``a + 18`` has no forward link while a valid candidate
+``c'`` overlapping it (``a + 18 < c' < a + 36``) links forward to ``c' + 18`` with a timer step
+closer to the median than that of ``a → a + 18``: then accept the first such ``c'``. Otherwise
+set ``pos = a + 18`` (``pos = 0`` at the start) and let ``c`` be the first valid candidate with
+``c >= pos``: if ``c`` is supported, accept it; otherwise, if a supported valid candidate ``c'``
+exists with ``c < c' < c + 18`` (overlapping ``c``), accept the first such ``c'`` — unless
+``c``'s timer step from the previously accepted packet is closer to a multiple of the median
+(the ``j`` of the isolated test below) than the steps of ``c'``'s links are to the median (a
+``c'`` supported only by the end of the buffer has no timer evidence): then accept ``c``;
+otherwise ``c`` is *isolated*. With ``accept_isolated=True`` accept it. With
+``accept_isolated=False`` (default) accept it only if its timer step from the previously
+accepted packet ``a`` is within ±25 % of ``j`` × median for some ``j`` in ``1 .. ceil(h / 18) +
+1`` (``h`` = bytes between them, so ``j − 1`` packets may be missing), or if the timer check is
+off; otherwise reject it and continue the scan at ``c + 1``. Before any accepted packet the same
+test is made forwards, against the next valid candidate at or after ``c + 18`` (if there is
+none, ``c`` is accepted).
 
-Why the two refinements over "chained beats isolated": (1) a false positive one byte into a
-real packet is chained whenever a 1-byte ack follows that packet; its "timer" is shifted data,
-so the timer check rejects the link. (2) A damaged packet (one byte lost) still checksums once
-in 256 and would be accepted as an isolated packet with wrong values; its "timer" is then
-usually implausible. The cost is an occasional genuine packet lost when both neighbours are
-damaged and its timer step is irregular — set ``accept_isolated=True`` to get the brief's
-plain rule. Known residual
-risk: a packet that lost its *checksum or timer-low byte* can still pass (the next header 0xFF
-stands in for the checksum, 1/256); its gyro/accel/temperature values are intact, but its timer
-low byte may be wrong by < 256 ticks (0.2 ms).
+Why the refinements over "chained beats isolated": (1) a false positive one byte into a real
+packet is chained whenever a 1-byte ack follows that packet; its "timer" is shifted data, so the
+timer check rejects the link. (1b) Junk after a packet can start a false positive (its checksum
+matches once in 256) whose shifted-data "timer" passes the ±25 % check by chance (about 1 in
+10): it chains back to the packet before the junk and would hide the real packet it overlaps,
+which chains on forwards. The mirror case (junk *before* a packet, a false positive starting in
+the packet before and chaining forwards into the real one), and a real packet isolated by
+damage on both sides against an overlapping false positive with a chance link, look alike by
+links alone; the timer tells them apart: a real unit's steps sit within a few ticks of the
+median (or of a multiple of it across a hole), a chance link anywhere in ±25 %. (These cases
+were found by the hypothesis fuzz test; on the 3 %-disturbed benchmark capture they cut the
+intact packets missed from 16 to 6 and the false packets accepted from 19 to 9 in 1.97 M.)
+(2) A damaged packet (one byte lost) still checksums once in 256 and would be accepted as an
+isolated packet with wrong values; its "timer" is then usually implausible. The cost is an
+occasional genuine packet lost when both neighbours are damaged and its timer step is irregular
+— set ``accept_isolated=True`` to get the brief's plain rule. Known residual risk: a packet
+that lost its *checksum or timer-low byte* can still pass (the next header 0xFF stands in for
+the checksum, 1/256); its gyro/accel/temperature values are intact, but its timer low byte may
+be wrong by < 256 ticks (0.2 ms). And a capture of only a few packets gives the timer no
+median to trust: links alone then decide, and a false positive chained to a neighbour can
+replace the real packet it overlaps.
 
 Implementation: all checksums are computed at once (16-byte window sums by pairwise doubling in
 uint8 arithmetic, which wraps mod 256 for free, processed in cache-sized chunks). The greedy scan
@@ -227,6 +244,17 @@ def _link_ok(b: np.ndarray, i: int, med: float) -> bool:
 
 
 @numba.njit(cache=True, nogil=True)
+def _link_dev(b: np.ndarray, i: int, med: float) -> float:
+    """Distance in ticks of the timer step from the packet at i to the one at i + 18 from the
+    median (0 when the timer check is off)."""
+    if med <= 0.0:
+        return 0.0
+    t0 = (np.int64(b[i + 15]) << 8) | np.int64(b[i + 16])
+    t1 = (np.int64(b[i + 33]) << 8) | np.int64(b[i + 34])
+    return abs(((t0 - t1) & (TIMER_MOD - 1)) - med)
+
+
+@numba.njit(cache=True, nogil=True)
 def _supported(b: np.ndarray, vm: np.ndarray, c: int, med: float) -> bool:
     """The support rule of the module docstring for the valid candidate at c."""
     n = b.size
@@ -236,6 +264,22 @@ def _supported(b: np.ndarray, vm: np.ndarray, c: int, med: float) -> bool:
     if c >= PACKET_LEN and vm[c - PACKET_LEN] and _link_ok(b, c - PACKET_LEN, med):
         return True
     return j == n or (j < n and b[j] == HEADER and j + PACKET_LEN > n)
+
+
+@numba.njit(cache=True, nogil=True)
+def _after_dev(b: np.ndarray, a: int, c: int, med: float) -> float:
+    """Distance in ticks of the timer step from packet a to candidate c from the nearest j ×
+    median, over the j that fit the bytes between them (med > 0)."""
+    ta = (np.int64(b[a + 15]) << 8) | np.int64(b[a + 16])
+    tc = (np.int64(b[c + 15]) << 8) | np.int64(b[c + 16])
+    d = float((ta - tc) & (TIMER_MOD - 1))
+    # j − 1 packets may be missing in a hole of c − a − 18 bytes; beyond one wrap j is moot.
+    jmax = min(-(-(c - a - PACKET_LEN) // PACKET_LEN) + 1, 1 + int(TIMER_MOD // med))
+    best = np.inf
+    for j in range(1, jmax + 1):
+        # distance of the step from j × median, modulo one wrap (numba's % is Python's)
+        best = min(best, abs((d - j * med + TIMER_MOD / 2) % TIMER_MOD - TIMER_MOD / 2))
+    return best
 
 
 @numba.njit(cache=True, nogil=True)
@@ -249,16 +293,20 @@ def _plausible_after(b: np.ndarray, V: np.ndarray, a: int, c: int, med: float) -
         if k >= V.size:
             return True
         a, c = c, V[k]
-    ta = (np.int64(b[a + 15]) << 8) | np.int64(b[a + 16])
-    tc = (np.int64(b[c + 15]) << 8) | np.int64(b[c + 16])
-    d = float((ta - tc) & (TIMER_MOD - 1))
-    # j − 1 packets may be missing in a hole of c − a − 18 bytes; beyond one wrap j is moot.
-    jmax = min(-(-(c - a - PACKET_LEN) // PACKET_LEN) + 1, 1 + int(TIMER_MOD // med))
-    for j in range(1, jmax + 1):
-        # distance of the step from j × median, modulo one wrap (numba's % is Python's)
-        if abs((d - j * med + TIMER_MOD / 2) % TIMER_MOD - TIMER_MOD / 2) <= _LINK_TOL * med:
-            return True
-    return False
+    return _after_dev(b, a, c, med) <= _LINK_TOL * med
+
+
+@numba.njit(cache=True, nogil=True)
+def _support_dev(b: np.ndarray, vm: np.ndarray, c: int, med: float) -> float:
+    """How close the timer evidence for the supported candidate c is: the smallest distance from
+    the median of its links' steps (inf when only the end of the buffer supports it: no timer
+    evidence, so any plausible timer step of a rival is closer)."""
+    best = np.inf
+    if vm[c + PACKET_LEN] and _link_ok(b, c, med):
+        best = _link_dev(b, c, med)
+    if c >= PACKET_LEN and vm[c - PACKET_LEN] and _link_ok(b, c - PACKET_LEN, med):
+        best = min(best, _link_dev(b, c - PACKET_LEN, med))
+    return best
 
 
 @numba.njit(cache=True, nogil=True)
@@ -317,13 +365,29 @@ def _greedy_scan(
     pos = 0
     vi = 0
     last = -1
-    chained = False  # the previous step accepted a packet, and pos is 18 bytes past it
+    # The packet accepted last links to pos (18 bytes past it). Carried from step to step, so a
+    # chain costs one mask look-up and one timer check per packet.
+    linked = False
     while pos + PACKET_LEN <= n:
-        if chained and vm[pos] and _link_ok(b, pos - PACKET_LEN, med):
-            out[m] = pos
+        if linked:
+            c = pos
+            linked = vm[pos + PACKET_LEN] and _link_ok(b, pos, med)
+            if not linked:
+                # The chain ends at pos: an overlapping candidate that goes on, by a closer timer
+                # step than the one into pos, is the real packet.
+                dev = _link_dev(b, pos - PACKET_LEN, med)
+                k = np.searchsorted(V, pos + 1)
+                while k < nv and V[k] < pos + PACKET_LEN:
+                    q = V[k]
+                    if vm[q + PACKET_LEN] and _link_ok(b, q, med) and _link_dev(b, q, med) < dev:
+                        c = q
+                        linked = True
+                        break
+                    k += 1
+            out[m] = c
             m += 1
-            last = pos
-            pos += PACKET_LEN
+            last = c
+            pos = c + PACKET_LEN
             continue
         while vi < nv and V[vi] < pos:
             vi += 1
@@ -339,16 +403,18 @@ def _greedy_scan(
                     break
                 k += 1
             if alt >= 0:
-                c = alt
+                # ... unless c follows the last packet's timer more closely than alt's link.
+                keep = last >= 0 and med > 0.0
+                if not (keep and _after_dev(b, last, c, med) < _support_dev(b, vm, alt, med)):
+                    c = alt
             elif not accept_isolated and not _plausible_after(b, V, last, c, med):
                 pos = c + 1
-                chained = False
                 continue
         out[m] = c
         m += 1
         last = c
         pos = c + PACKET_LEN
-        chained = True
+        linked = vm[pos] and _link_ok(b, c, med)
     return m
 
 
