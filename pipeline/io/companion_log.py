@@ -18,13 +18,17 @@ UTF-8 text, ``\\n`` line endings::
    ``wheel_ticks``, ``increment_rad`` (wheel angle per tick, radians) is required. Unknown keys
    are kept in ``CompanionLog.meta``.
 3. A CSV header: ``t_ns,speed_mps`` (speed) or ``t_ns,count`` (wheel_ticks).
-4. Rows: ``t_ns`` is a decimal int64 in nanoseconds; ``speed_mps`` a float in m/s (written
-   as ``%.9g``); ``count`` a decimal int, the cumulative tick count.
-   Blank lines are ignored. Later ``#`` lines are comments.
+4. Rows: ``t_ns`` is a decimal int64 in nanoseconds; ``speed_mps`` a finite float in m/s
+   (written as ``%.9g``, read as Python's ``float`` reads it); ``count`` a decimal int64, the
+   cumulative tick count. Decimal means ASCII digits with an optional sign (``[+-]?[0-9]+``; no
+   ``_`` separators, no other scripts' digits, which Python's ``int`` would take). Fields and
+   lines are stripped of ASCII whitespace only. Blank lines are ignored. Later ``#`` lines are
+   comments.
 
-A row that does not parse (wrong field count, non-numeric, non-finite speed) is skipped, and
-counted and reported with file name and line number in ``CompanionLog.malformed`` and via a
-:class:`CompanionLogWarning`; it is never dropped silently. A wrong first line, missing or bad
+A row that does not parse (wrong field count, non-numeric, out of the int64 range, non-finite
+speed, bytes that are not UTF-8) is skipped, and counted and reported with file name and line
+number in ``CompanionLog.malformed`` and via a :class:`CompanionLogWarning`; it is never
+dropped silently. A wrong first line, missing or bad
 ``kind``, missing ``increment_rad``, or a wrong CSV header raises :class:`CompanionLogError`.
 The writer is byte-reproducible: same inputs, same bytes.
 """
@@ -33,6 +37,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import warnings
 from dataclasses import dataclass, field
 
@@ -50,6 +55,20 @@ __all__ = [
 
 MAGIC = "# motonav companion log v1"
 _COLUMNS = {"speed": ("t_ns", "speed_mps"), "wheel_ticks": ("t_ns", "count")}
+_DECIMAL = re.compile(r"[+-]?[0-9]+\Z", re.ASCII)
+_INT64 = (-(2**63), 2**63 - 1)
+_WS = " \t\n\r\v\f"  # blank is ASCII whitespace only (str.strip would also eat U+0085, U+00A0 …)
+
+
+def _int64(field: str) -> int:
+    """A decimal int64 field (the spec's definition), else ValueError saying why."""
+    f = field.strip(_WS)
+    if not _DECIMAL.match(f):
+        raise ValueError(f"not a decimal integer: {field!r}")
+    v = int(f)
+    if not _INT64[0] <= v <= _INT64[1]:
+        raise ValueError(f"{f} is outside the int64 range")
+    return v
 
 
 class CompanionLogError(ValueError):
@@ -115,7 +134,9 @@ def write_companion_log(
 def read_companion_log(path: str | os.PathLike[str]) -> CompanionLog:
     """Read a v1 companion log; malformed rows are skipped, counted and warned about."""
     p = os.fspath(path)
-    with open(p, encoding="utf-8", newline="") as fh:
+    # Bytes that are not UTF-8 (a damaged file) become lone surrogates: the line holding them
+    # then fails to parse and is counted like any malformed row, instead of losing the file.
+    with open(p, encoding="utf-8", errors="surrogateescape", newline="") as fh:
         text = fh.read()
     lines = text.split("\n")
     if not lines or lines[0].rstrip("\r") != MAGIC:
@@ -124,7 +145,13 @@ def read_companion_log(path: str | os.PathLike[str]) -> CompanionLog:
     meta: dict[str, str] = {}
     i = 1
     while i < len(lines) and lines[i].startswith("#"):
-        body = lines[i][1:].strip()
+        # Header values travel on into provenance: undecodable bytes there are shown escaped.
+        body = (
+            lines[i][1:]
+            .strip()
+            .encode("utf-8", "surrogateescape")
+            .decode("utf-8", "backslashreplace")
+        )
         if ":" in body:
             k, _, val = body.partition(":")
             meta[k.strip()] = val.strip()
@@ -151,9 +178,9 @@ def read_companion_log(path: str | os.PathLike[str]) -> CompanionLog:
     ts: list[int] = []
     vs: list[float] | list[int] = []
     bad: list[tuple[int, str]] = []
-    parse_v = float if kind == "speed" else int
+    parse_v = float if kind == "speed" else _int64
     for ln in range(i, len(lines)):
-        s = lines[ln].strip()
+        s = lines[ln].strip(_WS)
         if not s or s.startswith("#"):
             continue
         parts = s.split(",")
@@ -161,7 +188,7 @@ def read_companion_log(path: str | os.PathLike[str]) -> CompanionLog:
             bad.append((ln + 1, f"expected 2 fields, got {len(parts)}"))
             continue
         try:
-            t = int(parts[0])
+            t = _int64(parts[0])
             v = parse_v(parts[1])
         except ValueError as exc:
             bad.append((ln + 1, str(exc)))
