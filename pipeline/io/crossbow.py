@@ -234,16 +234,6 @@ def _valid_mask(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @numba.njit(cache=True, nogil=True)
-def _link_ok(b: np.ndarray, i: int, med: float) -> bool:
-    """Timer step from the packet at i to the one at i + 18 within ±25 % of the median."""
-    if med <= 0.0:
-        return True
-    t0 = (np.int64(b[i + 15]) << 8) | np.int64(b[i + 16])
-    t1 = (np.int64(b[i + 33]) << 8) | np.int64(b[i + 34])
-    return abs(((t0 - t1) & (TIMER_MOD - 1)) - med) <= _LINK_TOL * med
-
-
-@numba.njit(cache=True, nogil=True)
 def _link_dev(b: np.ndarray, i: int, med: float) -> float:
     """Distance in ticks of the timer step from the packet at i to the one at i + 18 from the
     median (0 when the timer check is off)."""
@@ -252,6 +242,12 @@ def _link_dev(b: np.ndarray, i: int, med: float) -> float:
     t0 = (np.int64(b[i + 15]) << 8) | np.int64(b[i + 16])
     t1 = (np.int64(b[i + 33]) << 8) | np.int64(b[i + 34])
     return abs(((t0 - t1) & (TIMER_MOD - 1)) - med)
+
+
+@numba.njit(cache=True, nogil=True)
+def _link_ok(b: np.ndarray, i: int, med: float) -> bool:
+    """Timer step from the packet at i to the one at i + 18 within ±25 % of the median."""
+    return med <= 0.0 or _link_dev(b, i, med) <= _LINK_TOL * med
 
 
 @numba.njit(cache=True, nogil=True)

@@ -33,11 +33,11 @@ def reference_parse(data: bytes, accept_isolated: bool = False) -> list[int]:
     if steps and sum(abs(x - med) <= 0.25 * med for x in steps) < 0.9 * len(steps):
         med = 0.0
 
-    def link_ok(i: int) -> bool:
-        return med <= 0 or abs(step(i) - med) <= 0.25 * med
-
     def dev(i: int) -> float:  # how far the step from i to i + 18 is from the median
         return abs(step(i) - med) if med > 0 else 0.0
+
+    def link_ok(i: int) -> bool:
+        return med <= 0 or dev(i) <= 0.25 * med
 
     def after_dev(a: int, c: int) -> float:  # step a → c from the nearest j × median
         d = ((data[a + 15] << 8 | data[a + 16]) - (data[c + 15] << 8 | data[c + 16])) & 0xFFFF
