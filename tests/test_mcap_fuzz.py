@@ -134,7 +134,7 @@ def _read_damaged(path: Path, imu: dict, wheel: dict) -> None:
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 @given(variant=st.sampled_from(sorted(VARIANTS)), edits=st.lists(EDITS, min_size=1, max_size=3))
-# Cases this test found (each raised an uncaught exception before its fix):
+# Cases this test found (each failed before its fix):
 @example("uncompressed_chunks", [("insert", 1516, b"\x00\x00\x00\x01\x80")])  # schema name
 @example("uncompressed_chunks", [("insert", 1188, b"\x00")])  # in a chunk, not UTF-8
 @example("unchunked", [("overwrite", 1263, b"\x80")])  # schema text not UTF-8, fast path
