@@ -19,7 +19,7 @@ from pipeline.io.crossbow import (
     read_crossbow,
     timer_for_times,
 )
-from pipeline.io.crossbow_reference import reference_parse
+from pipeline.io.crossbow_reference import reference_parse, timer_median
 
 DOC_EXAMPLE = bytes.fromhex("ff0100ff0003e82aabd555000008" + "00fff0e1")
 
@@ -299,12 +299,7 @@ def test_random_bytes_never_crash_and_packets_checksum(data: bytes) -> None:
 
 @settings(max_examples=fuzz_examples(150), deadline=None)
 @given(
-    # Enough packets for the timer median to be evidence. With few, one chance link among them
-    # switches the timer check off (fewer than 90 % of links agree); links alone then cannot tell
-    # a false positive chained backwards from the real packet chained forwards, e.g.
-    # (3, 10502474, [(1, b"\xff\x89")]), or a lone packet from a false one that ends the
-    # capture, (1, 18, [(1, b"[^a\x96\xc2\xff\xb2")]). The module docstring names this risk.
-    st.integers(20, 40),
+    st.integers(1, 40),
     st.integers(0, 2**32 - 1),
     st.lists(st.tuples(st.integers(0, 40), st.binary(min_size=1, max_size=25)), max_size=8),
 )
@@ -315,6 +310,7 @@ def test_random_bytes_never_crash_and_packets_checksum(data: bytes) -> None:
 @example(21, 2125, [(7, b"\xd7\xdc\xec")])
 @example(6, 20, [(4, b"\x00"), (5, b"\x7f")])  # packet 4 isolated, a false overlap chains on
 @example(19, 80906, [(18, b"\x00"), (19, b"\xa7")])  # ... a false overlap ends the capture
+@example(29, 56971068, [(1, b"\xff\x05\x1c!\x7f\x05\x1c!\x7f")])  # false one after packet 0
 def test_valid_stream_with_insertions_keeps_all_packets(n, seed, inserts) -> None:
     g, a, temp, timer = _packets(n, seed)
     pk = _split(g, a, temp, timer)
@@ -330,5 +326,11 @@ def test_valid_stream_with_insertions_keeps_all_packets(n, seed, inserts) -> Non
     data, where = _assemble(pieces)
     cap = decode_crossbow(data)
     got = set(cap.byte_offset.tolist())
-    assert set(where) <= got
+    if timer_median(data) > 0:
+        # Without a timer median (few packets, one chance link among them: fewer than 90 % of
+        # links agree) links alone cannot tell a false positive chained backwards from the real
+        # packet chained forwards, e.g. (3, 10502474, [(1, b"\xff\x89")]), or a lone packet
+        # from a false one that ends the capture, (1, 18, [(1, b"[^a\x96\xc2\xff\xb2")]).
+        # The module docstring names this risk.
+        assert set(where) <= got
     assert cap.byte_offset.tolist() == reference_parse(data)

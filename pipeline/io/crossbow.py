@@ -40,8 +40,8 @@ otherwise ``c`` is *isolated*. With ``accept_isolated=True`` accept it. With
 accepted packet ``a`` is within ±25 % of ``j`` × median for some ``j`` in ``1 .. ceil(h / 18) +
 1`` (``h`` = bytes between them, so ``j − 1`` packets may be missing), or if the timer check is
 off; otherwise reject it and continue the scan at ``c + 1``. Before any accepted packet the same
-test is made forwards, against the next valid candidate at or after ``c + 18`` (if there is
-none, ``c`` is accepted).
+test is made forwards, against the next *supported* valid candidate at or after ``c + 18`` (if
+there is none, ``c`` is accepted).
 
 Why the refinements over "chained beats isolated": (1) a false positive one byte into a real
 packet is chained whenever a 1-byte ack follows that packet; its "timer" is shifted data, so the
@@ -279,13 +279,18 @@ def _after_dev(b: np.ndarray, a: int, c: int, med: float) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
-def _plausible_after(b: np.ndarray, V: np.ndarray, a: int, c: int, med: float) -> bool:
+def _plausible_after(
+    b: np.ndarray, vm: np.ndarray, V: np.ndarray, a: int, c: int, med: float
+) -> bool:
     """Is the isolated candidate c consistent with the timer of the previous accepted packet a
-    (or, before any, of the next valid candidate at or after c + 18; none: accept)?"""
+    (or, before any, of the next supported valid candidate at or after c + 18; none: accept)?"""
     if med <= 0.0:
         return True
     if a < 0:
+        # Not merely the next valid candidate: junk after the first packet may hold a false one.
         k = np.searchsorted(V, c + PACKET_LEN)
+        while k < V.size and not _supported(b, vm, V[k], med):
+            k += 1
         if k >= V.size:
             return True
         a, c = c, V[k]
@@ -403,7 +408,7 @@ def _greedy_scan(
                 keep = last >= 0 and med > 0.0
                 if not (keep and _after_dev(b, last, c, med) < _support_dev(b, vm, alt, med)):
                     c = alt
-            elif not accept_isolated and not _plausible_after(b, V, last, c, med):
+            elif not accept_isolated and not _plausible_after(b, vm, V, last, c, med):
                 pos = c + 1
                 continue
         out[m] = c

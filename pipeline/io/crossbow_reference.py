@@ -10,28 +10,42 @@ from __future__ import annotations
 
 import statistics
 
-__all__ = ["reference_parse"]
+__all__ = ["reference_parse", "timer_median"]
+
+
+def _valid(data: bytes, i: int) -> bool:
+    return (
+        0 <= i
+        and i + 18 <= len(data)
+        and data[i] == 0xFF
+        and (sum(data[i + 1 : i + 17]) & 0xFF) == data[i + 17]
+    )
+
+
+def _step(data: bytes, i: int) -> int:  # timer ticks from the packet at i to the one at i + 18
+    return ((data[i + 15] << 8 | data[i + 16]) - (data[i + 33] << 8 | data[i + 34])) & 0xFFFF
+
+
+def timer_median(data: bytes) -> float:
+    """The median timer step over all links, or 0 when fewer than 90 % of the links lie within
+    ±25 % of it (the timer check is then off and links alone decide)."""
+    steps = [_step(data, i) for i in range(len(data)) if _valid(data, i) and _valid(data, i + 18)]
+    med = float(statistics.median(steps)) if steps else 0.0
+    if steps and sum(abs(x - med) <= 0.25 * med for x in steps) < 0.9 * len(steps):
+        med = 0.0
+    return med
 
 
 def reference_parse(data: bytes, accept_isolated: bool = False) -> list[int]:
     """Offsets of the packets the selection rule accepts, found byte by byte (slow)."""
     n = len(data)
+    med = timer_median(data)
 
     def valid(i: int) -> bool:
-        return (
-            0 <= i
-            and i + 18 <= n
-            and data[i] == 0xFF
-            and (sum(data[i + 1 : i + 17]) & 0xFF) == data[i + 17]
-        )
+        return _valid(data, i)
 
-    def step(i: int) -> int:  # timer ticks from the packet at i to the one at i + 18
-        return ((data[i + 15] << 8 | data[i + 16]) - (data[i + 33] << 8 | data[i + 34])) & 0xFFFF
-
-    steps = [step(i) for i in range(n) if valid(i) and valid(i + 18)]
-    med = float(statistics.median(steps)) if steps else 0.0
-    if steps and sum(abs(x - med) <= 0.25 * med for x in steps) < 0.9 * len(steps):
-        med = 0.0
+    def step(i: int) -> int:
+        return _step(data, i)
 
     def dev(i: int) -> float:  # how far the step from i to i + 18 is from the median
         return abs(step(i) - med) if med > 0 else 0.0
@@ -47,8 +61,8 @@ def reference_parse(data: bytes, accept_isolated: bool = False) -> list[int]:
     def plausible_after(a: int, c: int) -> bool:
         if med <= 0:
             return True
-        if a < 0:  # start of capture: test forwards against the next valid candidate
-            nxt = next((k for k in range(c + 18, n - 17) if valid(k)), None)
+        if a < 0:  # start of capture: test forwards against the next supported candidate
+            nxt = next((k for k in range(c + 18, n - 17) if valid(k) and supported(k)), None)
             if nxt is None:
                 return True
             a, c = c, nxt
