@@ -327,8 +327,8 @@ def test_valid_stream_with_insertions_keeps_all_packets(n, seed, inserts) -> Non
     cap = decode_crossbow(data)
     got = set(cap.byte_offset.tolist())
     if timer_median(data) > 0:
-        # Without a timer median (few packets, one chance link among them: fewer than 90 % of
-        # links agree) links alone cannot tell a false positive chained backwards from the real
+        # Without a timer median (few packets, one chance pair among them: fewer than 90 % of
+        # the pairs agree) links alone cannot tell a false positive chained backwards from the real
         # packet chained forwards, e.g. (3, 10502474, [(1, b"\xff\x89")]), or a lone packet
         # from a false one that ends the capture, (1, 18, [(1, b"[^a\x96\xc2\xff\xb2")]).
         # The module docstring names this risk.

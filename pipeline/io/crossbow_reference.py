@@ -27,8 +27,9 @@ def _step(data: bytes, i: int) -> int:  # timer ticks from the packet at i to th
 
 
 def timer_median(data: bytes) -> float:
-    """The median timer step over all links, or 0 when fewer than 90 % of the links lie within
-    ±25 % of it (the timer check is then off and links alone decide)."""
+    """The median timer step over all pairs of valid candidates 18 bytes apart, or 0 when fewer
+    than 90 % of the pairs lie within ±25 % of it (the timer check is then off: every pair is a
+    link, and links alone decide)."""
     steps = [_step(data, i) for i in range(len(data)) if _valid(data, i) and _valid(data, i + 18)]
     med = float(statistics.median(steps)) if steps else 0.0
     if steps and sum(abs(x - med) <= 0.25 * med for x in steps) < 0.9 * len(steps):
