@@ -251,14 +251,25 @@ def _link_ok(b: np.ndarray, i: int, med: float) -> bool:
 
 
 @numba.njit(cache=True, nogil=True)
+def _support_dev(b: np.ndarray, vm: np.ndarray, c: int, med: float) -> float:
+    """How close the timer evidence of candidate c's links is: the smallest distance from the
+    median of their steps; inf without a link (then only the end of the buffer can support c:
+    no timer evidence, so any plausible timer step of a rival is closer)."""
+    best = np.inf
+    if vm[c + PACKET_LEN] and _link_ok(b, c, med):  # vm is False-padded past the last candidate
+        best = _link_dev(b, c, med)
+    if c >= PACKET_LEN and vm[c - PACKET_LEN] and _link_ok(b, c - PACKET_LEN, med):
+        best = min(best, _link_dev(b, c - PACKET_LEN, med))
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
 def _supported(b: np.ndarray, vm: np.ndarray, c: int, med: float) -> bool:
     """The support rule of the module docstring for the valid candidate at c."""
+    if _support_dev(b, vm, c, med) < np.inf:  # a link forward or backward
+        return True
     n = b.size
     j = c + PACKET_LEN
-    if vm[j] and _link_ok(b, c, med):  # vm is False-padded past the last candidate
-        return True
-    if c >= PACKET_LEN and vm[c - PACKET_LEN] and _link_ok(b, c - PACKET_LEN, med):
-        return True
     return j == n or (j < n and b[j] == HEADER and j + PACKET_LEN > n)
 
 
@@ -295,19 +306,6 @@ def _plausible_after(
             return True
         a, c = c, V[k]
     return _after_dev(b, a, c, med) <= _LINK_TOL * med
-
-
-@numba.njit(cache=True, nogil=True)
-def _support_dev(b: np.ndarray, vm: np.ndarray, c: int, med: float) -> float:
-    """How close the timer evidence for the supported candidate c is: the smallest distance from
-    the median of its links' steps (inf when only the end of the buffer supports it: no timer
-    evidence, so any plausible timer step of a rival is closer)."""
-    best = np.inf
-    if vm[c + PACKET_LEN] and _link_ok(b, c, med):
-        best = _link_dev(b, c, med)
-    if c >= PACKET_LEN and vm[c - PACKET_LEN] and _link_ok(b, c - PACKET_LEN, med):
-        best = min(best, _link_dev(b, c - PACKET_LEN, med))
-    return best
 
 
 @numba.njit(cache=True, nogil=True)

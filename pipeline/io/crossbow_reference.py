@@ -74,14 +74,9 @@ def reference_parse(data: bytes, accept_isolated: bool = False) -> list[int]:
         devs += [dev(i - 18)] if valid(i - 18) and link_ok(i - 18) else []
         return min(devs) if devs else float("inf")
 
-    def supported(i: int) -> bool:
+    def supported(i: int) -> bool:  # a link forward or backward, or the end of the buffer
         j = i + 18
-        return (
-            (valid(j) and link_ok(i))
-            or (valid(i - 18) and link_ok(i - 18))
-            or j == n
-            or (j < n and data[j] == 0xFF and j + 18 > n)
-        )
+        return support_dev(i) < float("inf") or j == n or (j < n and data[j] == 0xFF and j + 18 > n)
 
     out: list[int] = []
     pos = 0
