@@ -5,7 +5,7 @@ Why: ingest speed decides whether a campaign reprocesses in seconds or in tens o
 same file/payloads so the ratios are meaningful on any machine:
 
 * ours, → canonical Parquet — what the ingest stage does for the IMU topic
-  (:func:`pipeline.stages.ingest.imu_mcap_to_table`): SHA-256 of the file (fed by the reader's
+  (:func:`pipeline.stages.ingest.imu_mcap_to_table`): BLAKE3 of the file (fed by the reader's
   own reads), decode, rotation into the body frame, Parquet write (the issue's "MCAP →
   canonical Parquet");
 * ours   — :func:`pipeline.io.mcap_ros2.read_topic` end to end (open, index, decompress, CRC check,
@@ -16,8 +16,9 @@ same file/payloads so the ratios are meaningful on any machine:
 * rosbags — ``Typestore.deserialize_cdr`` on the already-extracted payloads (decode only; file
   reading not included, which flatters rosbags);
 * bounds — zstd decompression alone, and decompression + the chunk CRC32, over the same chunks:
-  no reader that decompresses and verifies can be faster than that on one core; plus the SHA-256
-  of the file, which the stage needs for provenance.
+  no reader that decompresses and verifies can be faster than that on one core; plus the BLAKE3
+  of the file, which the stage needs for provenance (and, for comparison, the SHA-256 it used
+  before: see :mod:`pipeline.io.digest`).
 
 Each is the best of several repeats, as many for the peers as for ours (a best of fewer runs
 would be a slower best, flattering the ratios). Both wall time and process CPU time are measured; the
@@ -47,7 +48,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.io import cdr  # noqa: E402
-from pipeline.io.digest import sha256_file  # noqa: E402
+from pipeline.io.digest import sha256_file, source_hash_file  # noqa: E402
 from pipeline.io.mcap_ros2 import Channel, read_topic, write_ros2_mcap  # noqa: E402
 from pipeline.io.tables import read_table  # noqa: E402
 from pipeline.stages.ingest import imu_mcap_to_table  # noqa: E402
@@ -158,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         t_all = best_of(lambda: read_topic(path, TOPIC), args.repeat)
         t_sel = best_of(lambda: read_topic(path, TOPIC, fields=FIELDS), args.repeat)
         t_zstd, t_zcrc = _chunk_bounds(path, args.repeat)
+        t_b3 = best_of(lambda: source_hash_file(path), args.repeat)
         t_sha = best_of(lambda: sha256_file(path), args.repeat)
         # What the ingest stage does for the IMU topic: hash the file (provenance, fed by the
         # same reads), decode the needed fields, rotate into the body frame, write the
@@ -173,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         ingest_to_parquet()
         got, meta = read_table(out_pq, "imu")
         assert np.array_equal(got["gyro_z"], -cols["angular_velocity"][:, 2])  # FLU → FRD
-        assert meta["provenance"]["source_sha256"] == sha256_file(path)
+        assert meta["provenance"]["source_blake3"] == source_hash_file(path)
         t_pq = best_of(ingest_to_parquet, args.repeat, setup=lambda: out_pq.unlink())
 
         # mcap_ros2, end to end
@@ -236,12 +238,18 @@ def main(argv: list[str] | None = None) -> int:
     print(f"zstd + CRC are {share:.0%} of ours (fields); ceiling {n / t_zcrc[1]:,.0f} msg/s")
     # The stage cannot skip decompression, the CRC check or the provenance hash of its input:
     # their sum bounds it whatever the decoder and the Parquet writer cost.
-    floor = t_zcrc[1] + t_sha[1]
+    floor = t_zcrc[1] + t_b3[1]
     print(
-        f"SHA-256 of the file {t_sha[1] / n * 1e9:.0f} ns/msg; zstd + CRC + SHA-256 alone "
-        f"{floor / n * 1e9:.0f} ns/msg, i.e. no stage can beat {n / floor:,.0f} msg/s "
-        f"= {t_rb[1] / floor:.1f}x rosbags; ours (→ canonical Parquet) spends "
-        f"{t_pq[1] / n * 1e9:.0f} ns/msg, {(t_pq[1] - floor) / n * 1e9:.0f} above that"
+        f"BLAKE3 of the file {t_b3[1] / n * 1e9:.0f} ns/msg (SHA-256: {t_sha[1] / n * 1e9:.0f}); "
+        f"zstd + CRC + BLAKE3 alone {floor / n * 1e9:.0f} ns/msg, i.e. no stage can beat "
+        f"{n / floor:,.0f} msg/s = {t_rb[1] / floor:.1f}x rosbags; ours (→ canonical Parquet) "
+        f"spends {t_pq[1] / n * 1e9:.0f} ns/msg, {(t_pq[1] - floor) / n * 1e9:.0f} above that"
+    )
+    # What the hash choice is worth: the same stage with SHA-256 would pay the difference.
+    with_sha = t_pq[1] + t_sha[1] - t_b3[1]
+    print(
+        f"with SHA-256 as the provenance hash the stage would spend ≈ {with_sha / n * 1e9:.0f} "
+        f"ns/msg: ≈ {t_rb[1] / with_sha:.1f}x rosbags"
     )
     print(f"benchmark wall time {time.perf_counter() - t_start:.0f} s")
     return 0

@@ -15,8 +15,10 @@ folder, ``<campaign name>/``, laid out as a workflow folder that runs as it is::
     campaign/config.json                 the validated config that ran (schema defaults filled in)
     campaign/configfiles/...             the YAML files it came from, as given
     campaign/git-diff-HEAD.patch         only for a dirty work tree: ``git diff --binary HEAD``
-    MANIFEST.json                        commit, dirty state, package versions, raw-input sha256,
-                                         and every file above with its size and sha256
+    MANIFEST.json                        commit, dirty state, package versions, the sha256 and
+                                         blake3 of each raw input (blake3 is what the tables'
+                                         provenance names), and every file above with its size
+                                         and sha256
 
 The archive is a function of those files alone: names sorted, mtime fixed (``SOURCE_DATE_EPOCH``,
 else the commit time, else 0), uid/gid 0, no user or group names, mode 0644 or 0755, gzip with no
@@ -45,7 +47,7 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
-from pipeline.io.digest import sha256_file
+from pipeline.io.digest import SOURCE_HASH, sha256_file, source_hash_file
 
 FORMAT = "motonav-campaign-archive/1"
 META_DIR = "campaign"
@@ -273,6 +275,7 @@ def collect(
                 "path": given,
                 "archived_as": arc,
                 "sha256": sha,
+                SOURCE_HASH: source_hash_file(src),
                 "size": src.stat().st_size,
                 "produced_by": "rule simulate" if "simulate" in config["runs"][run] else "config",
             }

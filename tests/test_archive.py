@@ -22,11 +22,13 @@ import tarfile
 from pathlib import Path
 from types import SimpleNamespace
 
+import blake3
 import pytest
 import yaml
 from _campaigns import tiny_config
 
 from pipeline.archive import EXCLUDED_RESULTS, MANIFEST, PACKAGES, _load_configfiles
+from pipeline.io.tables import read_table
 
 ROOT = Path(__file__).resolve().parents[1]
 HAS_RULE = re.search(r"^rule archive:", (ROOT / "Snakefile").read_text(), re.M) is not None
@@ -133,11 +135,15 @@ def test_manifest_lists_every_file_with_its_sha256(archived):
     assert not any(k.startswith(("results/logs/", "results/benchmarks/")) for k in files)
     assert not any(k.endswith(".tar.gz") for k in files)
 
-    # raw inputs: the sha256 of every log the config names
+    # raw inputs: the sha256 of every log the config names, and the BLAKE3 the tables name
     for r in RUNS:
         raw = m["raw_inputs"][r]["log"]
         assert raw["path"] == f"raw/simulated/{r}.mcap" and raw["produced_by"] == "rule simulate"
-        assert raw["sha256"] == sha256((archived.wd / raw["path"]).read_bytes())
+        data = (archived.wd / raw["path"]).read_bytes()
+        assert raw["sha256"] == sha256(data)
+        assert raw["blake3"] == blake3.blake3(data).hexdigest()
+        imu_meta = read_table(archived.wd / f"results/{r}/imu.parquet", "imu")[1]
+        assert imu_meta["provenance"]["source_blake3"] == raw["blake3"]
 
     # the validated config that ran (schema defaults filled in, run order kept) and its YAML
     cfg = json.loads(files["campaign/config.json"])

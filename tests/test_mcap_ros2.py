@@ -7,6 +7,7 @@ import os
 import struct
 from pathlib import Path
 
+import blake3
 import numpy as np
 import pytest
 from mcap.reader import SeekingReader, make_reader
@@ -14,6 +15,7 @@ from mcap.writer import IndexType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
 from pipeline.io import cdr
+from pipeline.io.digest import source_hasher
 from pipeline.io.mcap_ros2 import (
     Channel,
     McapIngestError,
@@ -235,7 +237,7 @@ def _flip_middle_of_chunk_1(p: Path) -> int:
 
 @pytest.mark.parametrize("damage", ["none", "cut", "flip", "summary"])
 @pytest.mark.parametrize("variant", list(VARIANTS))
-def test_digest_is_the_files_sha256_from_one_read(
+def test_digest_is_the_files_hash_from_one_read(
     tmp_path: Path, variant: str, damage: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # The stage's provenance hash comes from the reads that decode: it must equal hashing the
@@ -253,7 +255,7 @@ def test_digest_is_the_files_sha256_from_one_read(
         data = bytearray(p.read_bytes())
         data[-8 - 20 - 9 - 1] ^= 0x01  # inside the summary section, just before the footer
         p.write_bytes(bytes(data))
-    want = hashlib.sha256(p.read_bytes()).hexdigest()
+    want = blake3.blake3(p.read_bytes()).hexdigest()
     size = p.stat().st_size
     monkeypatch.setattr(mcap_ros2, "open", _CountingFile, raising=False)
     for requests in (
@@ -261,7 +263,7 @@ def test_digest_is_the_files_sha256_from_one_read(
         [TopicRequest("/imu"), TopicRequest("/wheel", time_source="log")],
     ):
         _CountingFile.total = 0
-        h = hashlib.sha256()
+        h = source_hasher()  # the stage's provenance hash
         read_topics(p, requests, digest=h)
         assert h.hexdigest() == want
         # Once, plus the magic, the footer and the summary, read first to find the chunks

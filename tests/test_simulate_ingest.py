@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
+import blake3
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -72,12 +72,12 @@ def test_ingest_writes_canonical_tables_with_provenance(sim_cw, tmp_path, defaul
     imu, meta = read_table(tmp_path / "imu.parquet", "imu")
     assert meta["provenance"]["messages_read"] == imu["t_ns"].size > 0
     assert meta["provenance"]["messages_dropped"] == 0
-    # The hash the reader fed while decoding is the file's SHA-256, in every table.
-    want = hashlib.sha256(Path(out).read_bytes()).hexdigest()
-    assert meta["provenance"]["source_sha256"] == want
+    # The hash the reader fed while decoding is the file's BLAKE3, in every table.
+    want = blake3.blake3(Path(out).read_bytes()).hexdigest()
+    assert meta["provenance"]["source_blake3"] == want
     for name in ("speed", "reference", "wheel_ticks"):
         assert (
-            read_table(tmp_path / f"{name}.parquet", name)[1]["provenance"]["source_sha256"] == want
+            read_table(tmp_path / f"{name}.parquet", name)[1]["provenance"]["source_blake3"] == want
         )
     assert SCHEMAS["imu"].field("gyro_z").metadata[b"unit"] == b"rad/s"
     # At rest the specific force of a level vehicle is (0, 0, -g) in FRD.

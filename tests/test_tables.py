@@ -5,12 +5,13 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+import blake3
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
 from pipeline.io import tables
-from pipeline.io.digest import sha256_file
+from pipeline.io.digest import sha256_file, source_hash_file
 from pipeline.io.tables import read_table, write_table
 
 
@@ -21,11 +22,11 @@ def _speed(n: int, scale: float) -> dict[str, np.ndarray]:
 def test_round_trip_and_time_statistics_only(tmp_path: Path) -> None:
     p = tmp_path / "speed.parquet"
     cols = _speed(1000, 7.0)
-    write_table(p, "speed", cols, {"source_sha256": "ab"})
+    write_table(p, "speed", cols, {"source_blake3": "ab"})
     got, meta = read_table(p, "speed")
     np.testing.assert_array_equal(got["t_ns"], cols["t_ns"])
     np.testing.assert_array_equal(got["speed_mps"], cols["speed_mps"])
-    assert meta["provenance"] == {"source_sha256": "ab"}
+    assert meta["provenance"] == {"source_blake3": "ab"}
     rg = pq.ParquetFile(p).metadata.row_group(0)
     stats = {rg.column(i).path_in_schema: rg.column(i).is_stats_set for i in range(rg.num_columns)}
     assert stats == {"t_ns": True, "speed_mps": False}
@@ -57,11 +58,17 @@ def test_failed_write_keeps_the_old_table(tmp_path: Path, monkeypatch: pytest.Mo
     assert sorted(x.name for x in tmp_path.iterdir()) == ["speed.parquet"]
 
 
-def test_sha256_file_matches_hashlib(tmp_path: Path) -> None:
+def test_file_hashes_match_one_shot_hashes(tmp_path: Path) -> None:
+    # 3 MiB + 17 bytes: whole blocks and a short last one.
     p = tmp_path / "blob.bin"
     data = np.random.default_rng(0).integers(0, 256, 3 * 2**20 + 17, dtype=np.uint8).tobytes()
     p.write_bytes(data)
     assert sha256_file(p) == hashlib.sha256(data).hexdigest()
+    assert source_hash_file(p) == blake3.blake3(data).hexdigest()
     empty = tmp_path / "empty.bin"
     empty.write_bytes(b"")
     assert sha256_file(empty) == hashlib.sha256(b"").hexdigest()
+    # the published BLAKE3 hash of the empty input
+    assert source_hash_file(empty) == (
+        "af1349b9f5f9a1a6a0404dea36dcc9499bcb25c9adc112b7cc9a93cae41f3262"
+    )

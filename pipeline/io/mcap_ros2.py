@@ -1115,8 +1115,8 @@ def _summary(path: str, size: int) -> Any:
 
 
 class _FileDigest:
-    """Feeds a hash (``hashlib`` object, or None) with every byte of a file, once and in order,
-    mostly from the reads the reader makes anyway.
+    """Feeds a hash (an object with ``update``, or None) with every byte of a file, once and in
+    order, mostly from the reads the reader makes anyway.
 
     Why: the ingest stage records the SHA-256 of its input, and hashing the file in a pass of
     its own reads every byte twice — from disk, for a log that is not in the page cache. Bytes
@@ -1482,7 +1482,7 @@ def read_topics(
     are per topic: a dropped chunk counts for the topics its MessageIndex lists (for all of
     them when the chunk has none).
 
-    ``digest`` (a ``hashlib`` object, e.g. ``hashlib.sha256()``) is fed the whole file, every
+    ``digest`` (a hash object with ``update``, e.g. :func:`pipeline.io.digest.source_hasher`) is fed the whole file, every
     byte once and in order, from the same reads: the file's hash without a second pass over it.
     """
     spath = os.fspath(path)

@@ -2,9 +2,9 @@
 
 Every stage reads and writes these tables only. Field metadata carries ``unit``, ``frame`` and a
 ``description``; the file metadata key ``motonav`` holds JSON with the table name, the schema
-version and the provenance of the data (source file and sha256, reader, messages read/dropped,
-and whatever the producing stage adds). Writing is deterministic: the same columns and
-provenance give the same bytes.
+version and the provenance of the data (source file and its BLAKE3 hash, reader, messages
+read/dropped, and whatever the producing stage adds). Writing is deterministic: the same columns
+and provenance give the same bytes.
 """
 
 from __future__ import annotations

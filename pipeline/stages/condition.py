@@ -63,7 +63,7 @@ def condition_run(
         "stage": "condition",
         **{k: summary[k] for k in ("lowpass", "bias_method", "gyro_bias_rad_s", "speed_source")},
     }
-    prov["imu_source_sha256"] = imu_meta["provenance"].get("source_sha256")
+    prov["imu_source_blake3"] = imu_meta["provenance"].get("source_blake3")
     write_table(out_signals, "signals", cols, prov)
     Path(out_json).write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
 

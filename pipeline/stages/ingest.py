@@ -9,7 +9,6 @@ dropped or invalid packets and messages, salvage, time span and clock offset, pe
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,7 @@ from pipeline.frames import (
     quat_enu_flu_to_euler_ned,
     sensor_to_body_frd_columns,
 )
-from pipeline.io.digest import sha256_file
+from pipeline.io.digest import source_hash_file, source_hasher
 from pipeline.io.mcap_ros2 import (
     McapIngestError,
     TopicData,
@@ -41,12 +40,12 @@ _SPEED_FIELDS = {
 
 
 def _provenance(
-    src: str, sha: str, data: TopicData, extra: dict[str, Any] | None = None
+    src: str, src_hash: str, data: TopicData, extra: dict[str, Any] | None = None
 ) -> dict[str, Any]:
     s = data.stats
     prov = {
         "source_path": src,
-        "source_sha256": sha,
+        "source_blake3": src_hash,
         "reader": "pipeline.io.mcap_ros2 ("
         + ("vectorised CDR fast path" if s.fast_path else "generic decoder")
         + ")",
@@ -154,13 +153,15 @@ def imu_mcap_to_table(
     """
     # Decode only the columns the canonical tables need: memory then follows the output.
     req = TopicRequest(topic, None, opts["time_source"], list(_IMU_FIELDS))
-    h = hashlib.sha256()  # the provenance hash, fed by the same reads as the decoder
+    h = source_hasher()  # the provenance hash, fed by the same reads as the decoder
     (imu,) = read_topics(src, [req], validate_crcs=opts["validate_crcs"], digest=h)
     write_imu_table(src, h.hexdigest(), imu, out_path, rot)
     return imu
 
 
-def write_imu_table(src: str, sha: str, imu: TopicData, out_path: str | Path, rot: list) -> None:
+def write_imu_table(
+    src: str, src_hash: str, imu: TopicData, out_path: str | Path, rot: list
+) -> None:
     """Write the decoded IMU topic as the canonical ``imu`` table in the body frame (FRD).
 
     The vector columns are rotated in place and removed from ``imu`` (its counts and stats stay
@@ -180,7 +181,7 @@ def write_imu_table(src: str, sha: str, imu: TopicData, out_path: str | Path, ro
             **{f"gyro_{a}": gyro[i] for i, a in enumerate("xyz")},
             **{f"accel_{a}": accel[i] for i, a in enumerate("xyz")},
         },
-        _provenance(src, sha, imu, {"mounting_rotation_flu_from_sensor": rot}),
+        _provenance(src, src_hash, imu, {"mounting_rotation_flu_from_sensor": rot}),
     )
 
 
@@ -241,15 +242,15 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
             topics["wheel_ticks"], None, opts["time_source"], ["count", "increment_rad"]
         )
     # The provenance hash is fed by the reads that decode: the file is read once, not twice.
-    h = hashlib.sha256()
+    h = source_hasher()
     results = read_topics(
         src, list(requests.values()), validate_crcs=opts["validate_crcs"], digest=h
     )
     got = dict(zip(requests, results, strict=True))
-    sha = h.hexdigest()
+    src_hash = h.hexdigest()
 
     imu = got["imu"]
-    write_imu_table(src, sha, imu, out / "imu.parquet", rot)
+    write_imu_table(src, src_hash, imu, out / "imu.parquet", rot)
 
     spd = got["speed"]
     u = spd.columns[key] if col is None else spd.columns[key][:, col]
@@ -257,13 +258,13 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         out / "speed.parquet",
         "speed",
         {"t_ns": spd.t_ns, "speed_mps": u},
-        _provenance(src, sha, spd),
+        _provenance(src, src_hash, spd),
     )
 
     ref_cols = empty_columns("reference")
     ref_prov: dict[str, Any] = {
         "source_path": src,
-        "source_sha256": sha,
+        "source_blake3": src_hash,
         "reference": "none configured",
     }
     if "reference" in got:
@@ -282,13 +283,13 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
                 "roll_rad": phi,
                 "pitch_rad": theta,
             }
-        ref_prov = _provenance(src, sha, ref)
+        ref_prov = _provenance(src, src_hash, ref)
     write_table(out / "reference.parquet", "reference", ref_cols, ref_prov)
 
     wt_cols = empty_columns("wheel_ticks")
     wt_prov: dict[str, Any] = {
         "source_path": src,
-        "source_sha256": sha,
+        "source_blake3": src_hash,
         "wheel_ticks": "none configured",
     }
     wt = got.get("wheel_ticks")
@@ -302,7 +303,7 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
             "count": wt.columns["count"].astype(np.int64),
             "increment_rad": wt.columns["increment_rad"],
         }
-        wt_prov = _provenance(src, sha, wt)
+        wt_prov = _provenance(src, src_hash, wt)
     write_table(out / "wheel_ticks.parquet", "wheel_ticks", wt_cols, wt_prov)
 
     def qa_of(d: TopicData) -> dict[str, Any]:
@@ -394,7 +395,7 @@ def ingest_crossbow(
         offset, quality = estimate_clock_offset(cap.t_ns, v_imu, t_speed, speed)
     t_imu = cap.t_ns + int(offset)
     st = cap.stats
-    cap_sha, log_sha = sha256_file(capture), sha256_file(companion)
+    cap_hash, log_hash = source_hash_file(capture), source_hash_file(companion)
     clock = {
         "clock_offset_ns": int(offset),
         "estimated": quality is not None,
@@ -402,7 +403,7 @@ def ingest_crossbow(
     }
     prov = {
         "source_path": str(capture),
-        "source_sha256": cap_sha,
+        "source_blake3": cap_hash,
         "reader": "pipeline.io.crossbow (18-byte scaled-mode packets)",
         "messages_read": st.packets_ok,
         "messages_dropped": st.checksum_failures,
@@ -426,7 +427,7 @@ def ingest_crossbow(
     )
     sprov = {
         "source_path": str(companion),
-        "source_sha256": log_sha,
+        "source_blake3": log_hash,
         "reader": f"pipeline.io.companion_log ({log.kind})",
         "messages_read": int(log.t_ns.size),
         "messages_dropped": log.n_malformed,
@@ -440,7 +441,7 @@ def ingest_crossbow(
         ref_cols,
         {
             "source_path": str(capture),
-            "source_sha256": cap_sha,
+            "source_blake3": cap_hash,
             "reference": "none in a Crossbow capture",
         },
     )
