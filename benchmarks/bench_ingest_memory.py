@@ -8,7 +8,7 @@ Method: two files (default 30 and 60 min) are written *streaming*, one block of 
 time (``cdr.encode`` per block → ``mcap.writer.Writer.add_message``), so the generator never
 holds more than one block. Each file is then read by a fresh subprocess that imports motonav,
 calls :func:`pipeline.io.mcap_ros2.read_topic` with ``fields`` — and once more a fresh one that
-runs the whole IMU stage, :func:`pipeline.stages.ingest.imu_mcap_to_table` (read, SHA-256,
+runs the whole IMU stage, :func:`pipeline.stages.ingest.imu_mcap_to_table` (read, BLAKE3,
 rotation, canonical Parquet write) — and reports its own peak RSS
 (``/proc/self/status`` VmHWM, cross-checked with ``getrusage(RUSAGE_SELF).ru_maxrss``) and the
 RSS right after the imports (the interpreter + numpy baseline). The output columns themselves are

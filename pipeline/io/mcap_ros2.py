@@ -1118,8 +1118,8 @@ class _FileDigest:
     """Feeds a hash (an object with ``update``, or None) with every byte of a file, once and in
     order, mostly from the reads the reader makes anyway.
 
-    Why: the ingest stage records the SHA-256 of its input, and hashing the file in a pass of
-    its own reads every byte twice — from disk, for a log that is not in the page cache. Bytes
+    Why: the ingest stage records the hash of its input (BLAKE3), and hashing the file in a pass
+    of its own reads every byte twice — from disk, for a log that is not in the page cache. Bytes
     the reader skips (unwanted chunks, index records, the summary) are read here when a later
     read or :meth:`finish` passes them; reads that go back (the footer, read first) are ignored.
     """
