@@ -21,10 +21,14 @@ same file/payloads so the ratios are meaningful on any machine:
   before: see :mod:`pipeline.io.digest`).
 
 Each is the best of several repeats, as many for the peers as for ours (a best of fewer runs
-would be a slower best, flattering the ratios). Both wall time and process CPU time are measured; the
-ratios use CPU time (single-threaded code, so CPU time = one core's work) because this machine is
-shared and wall time includes waiting for a core. Targets (issue 4): ≥ 2 M msg/s, ≥ 50× mcap_ros2,
-≥ 20× rosbags.
+would be a slower best, flattering the ratios). The repeats are interleaved: each round runs
+every case once, so ours and the peers sample the same stretch of the machine's speed. (Timed in
+blocks, ours' seven runs fit in half a second and the peers' in tens of seconds: a slow phase of
+a shared host could then hold all of ours and none of a peer's, and the ratio to rosbags spread
+over ±8 % between runs.) Both wall time and process CPU time are measured; the ratios use CPU
+time (single-threaded code, so CPU time = one core's work) because this machine is shared and
+wall time includes waiting for a core. Targets (issue 4): ≥ 2 M msg/s, ≥ 50× mcap_ros2, ≥ 20×
+rosbags.
 
 Usage: ``python benchmarks/bench_mcap_ingest.py [--n 200000] [--repeat 7] [--peer-repeat 7]``
 """
@@ -36,6 +40,7 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 # One core, as Snakemake runs a one-thread job: an idle BLAS pool spinning after the frame
@@ -88,17 +93,25 @@ def make_imu(n: int, seed: int = 0) -> dict[str, np.ndarray]:
     }
 
 
-def best_of(fn, repeat: int, setup=None) -> tuple[float, float]:
-    """(best wall seconds, best CPU seconds) over ``repeat`` runs; ``setup`` runs untimed before each."""
-    wall = cpu = float("inf")
-    for _ in range(repeat):
-        if setup is not None:
-            setup()
-        t, c = time.perf_counter(), time.process_time()
-        fn()
-        wall = min(wall, time.perf_counter() - t)
-        cpu = min(cpu, time.process_time() - c)
-    return wall, cpu
+def best_interleaved(cases: dict, rounds: dict[str, int]) -> dict[str, tuple[float, float]]:
+    """(best wall seconds, best CPU seconds) of each case, over interleaved rounds.
+
+    ``cases`` maps a name to ``fn`` or ``(fn, setup)`` (``setup`` runs untimed before each run);
+    round ``r`` runs, in order, every case with ``rounds[name] > r``.
+    """
+    best = {name: (float("inf"), float("inf")) for name in cases}
+    for r in range(max(rounds.values())):
+        for name, case in cases.items():
+            if rounds[name] <= r:
+                continue
+            fn, setup = case if isinstance(case, tuple) else (case, None)
+            if setup is not None:
+                setup()
+            t, c = time.perf_counter(), time.process_time()
+            fn()
+            wall, cpu = time.perf_counter() - t, time.process_time() - c
+            best[name] = (min(best[name][0], wall), min(best[name][1], cpu))
+    return best
 
 
 TARGET_RATE = 2_000_000
@@ -107,8 +120,8 @@ TARGET_VS_ROSBAGS = 20.0
 FIELDS = ("stamp_ns", "angular_velocity", "linear_acceleration")
 
 
-def _chunk_bounds(path: Path, repeat: int) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Timings of zstd alone and zstd + CRC32 over the file's chunks (same code path as ours)."""
+def _chunk_bounds(path: Path) -> tuple[Callable[[], None], Callable[[], None]]:
+    """zstd alone and zstd + CRC32 over the file's chunks (same code path as ours), to time."""
     from pipeline.io.mcap_ros2 import _Inflater, _parse_chunk, _summary, crc32
 
     summary = _summary(str(path), os.path.getsize(path))
@@ -128,7 +141,7 @@ def _chunk_bounds(path: Path, repeat: int) -> tuple[tuple[float, float], tuple[f
         for comp, usize, _, rec in parts:
             crc32(inflate(comp, rec, usize))
 
-    return best_of(zstd_only, repeat), best_of(zstd_crc, repeat)
+    return zstd_only, zstd_crc
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -156,11 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         assert set(sub.columns) == set(FIELDS)
         assert np.array_equal(sub.columns["linear_acceleration"], cols["linear_acceleration"])
         del res, sub
-        t_all = best_of(lambda: read_topic(path, TOPIC), args.repeat)
-        t_sel = best_of(lambda: read_topic(path, TOPIC, fields=FIELDS), args.repeat)
-        t_zstd, t_zcrc = _chunk_bounds(path, args.repeat)
-        t_b3 = best_of(lambda: source_hash_file(path), args.repeat)
-        t_sha = best_of(lambda: sha256_file(path), args.repeat)
+        zstd_only, zstd_crc = _chunk_bounds(path)
         # What the ingest stage does for the IMU topic: hash the file (provenance, fed by the
         # same reads), decode the needed fields, rotate into the body frame, write the
         # canonical Parquet table. The previous repeat's output is removed untimed, as
@@ -176,7 +185,6 @@ def main(argv: list[str] | None = None) -> int:
         got, meta = read_table(out_pq, "imu")
         assert np.array_equal(got["gyro_z"], -cols["angular_velocity"][:, 2])  # FLU → FRD
         assert meta["provenance"]["source_blake3"] == source_hash_file(path)
-        t_pq = best_of(ingest_to_parquet, args.repeat, setup=lambda: out_pq.unlink())
 
         # mcap_ros2, end to end
         from mcap.reader import make_reader
@@ -194,8 +202,6 @@ def main(argv: list[str] | None = None) -> int:
                     accel.append((a.x, a.y, a.z))
             return len(stamps)
 
-        t_peer = best_of(run_mcap_ros2, args.peer_repeat)
-
         # rosbags, decode only over the same payloads
         from rosbags.typesys import Stores, get_typestore
 
@@ -209,7 +215,21 @@ def main(argv: list[str] | None = None) -> int:
                 out.append(m.angular_velocity.z)
             return len(out)
 
-        t_rb = best_of(run_rosbags, args.peer_repeat)
+        cases = {
+            "pq": (ingest_to_parquet, lambda: out_pq.unlink()),
+            "all": lambda: read_topic(path, TOPIC),
+            "sel": lambda: read_topic(path, TOPIC, fields=FIELDS),
+            "zstd": zstd_only,
+            "zcrc": zstd_crc,
+            "b3": lambda: source_hash_file(path),
+            "sha": lambda: sha256_file(path),
+            "peer": run_mcap_ros2,
+            "rb": run_rosbags,
+        }
+        rounds = {k: args.peer_repeat if k in ("peer", "rb") else args.repeat for k in cases}
+        t = best_interleaved(cases, rounds)
+        t_pq, t_all, t_sel, t_zstd, t_zcrc = (t[k] for k in ("pq", "all", "sel", "zstd", "zcrc"))
+        t_b3, t_sha, t_peer, t_rb = (t[k] for k in ("b3", "sha", "peer", "rb"))
 
     n = args.n
     table = [
