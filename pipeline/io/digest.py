@@ -1,9 +1,9 @@
 """File hashes for provenance: BLAKE3 for the raw logs a table is made from, SHA-256 for archives.
 
 Why two: the ingest stages hash every byte of a raw log as they read it, so the hash is part of
-the cost of ingest. SHA-256 runs at 1.2 GB/s on one core here even with SHA-NI, a fifth of the
-MCAP ingest's time (67 of 341 ns per Imu message); BLAKE3, as cryptographic, runs at 6.5 GB/s
-(14 ns). A table's ``source_blake3`` is checked with ``b3sum FILE``. The archive manifest keeps
+the cost of ingest. SHA-256 runs at 1.2 GB/s on one core here even with SHA-NI: 62-69 ns of the
+MCAP ingest's ≈ 310-340 ns per Imu message (``benchmarks/bench_mcap_ingest.py``). BLAKE3, as
+cryptographic, runs at 6.5 GB/s on a warm file, 19-28 ns per message in that benchmark. A table's ``source_blake3`` is checked with ``b3sum FILE``. The archive manifest keeps
 SHA-256 for every file, which ``sha256sum -c`` checks on any machine, and adds the BLAKE3 of each
 raw input so a table's provenance can be matched to the archived log.
 """

@@ -1482,8 +1482,9 @@ def read_topics(
     are per topic: a dropped chunk counts for the topics its MessageIndex lists (for all of
     them when the chunk has none).
 
-    ``digest`` (a hash object with ``update``, e.g. :func:`pipeline.io.digest.source_hasher`) is fed the whole file, every
-    byte once and in order, from the same reads: the file's hash without a second pass over it.
+    ``digest`` (a hash object with ``update``, e.g. :func:`pipeline.io.digest.source_hasher`) is
+    fed the whole file, every byte once and in order, from the same reads: the file's hash without
+    a second pass over it.
     """
     spath = os.fspath(path)
     routes = [_Route(spath, r) for r in requests]
