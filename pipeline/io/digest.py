@@ -20,8 +20,6 @@ if TYPE_CHECKING:
 #: name of the raw-log hash in provenance: the key is ``source_<SOURCE_HASH>``.
 SOURCE_HASH = "blake3"
 
-_BLOCK = 1 << 20
-
 
 def source_hasher() -> blake3.blake3:
     """A fresh hash object for a raw log (``update``/``hexdigest``, like ``hashlib``'s).
@@ -40,13 +38,8 @@ def source_hash_file(path: str | Path) -> str:
     The MCAP ingest does not call this: :func:`pipeline.io.mcap_ros2.read_topics` feeds the
     hash from the reads that decode (``digest=``), so a log is read once.
     """
-    h = source_hasher()
-    buf = bytearray(_BLOCK)
-    view = memoryview(buf)
     with open(path, "rb", buffering=0) as f:
-        while k := f.readinto(buf):
-            h.update(view[:k])
-    return h.hexdigest()
+        return hashlib.file_digest(f, source_hasher).hexdigest()
 
 
 def sha256_file(path: str | Path) -> str:
