@@ -11,10 +11,10 @@ changed float from a good one, so only the structure is checked there.
 
 from __future__ import annotations
 
-import hashlib
 from functools import cache
 from pathlib import Path
 
+import blake3
 import numpy as np
 from _fuzz import fuzz_examples
 from hypothesis import HealthCheck, example, given, settings
@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 from test_mcap_ros2 import IMU, VARIANTS, WHEEL, imu_columns, wheel_columns
 
 from pipeline.io import cdr
+from pipeline.io.digest import source_hasher
 from pipeline.io.mcap_ros2 import (
     Channel,
     McapIngestError,
@@ -111,15 +112,16 @@ def _read_damaged(path: Path, imu: dict, wheel: dict) -> None:
             assert str(path) in str(exc), f"error does not name the file: {exc}"
             continue
         _check_rows(path, d, want)
+    h = source_hasher()  # the stage's provenance hash, fed by the reads that decode
     try:
-        both = read_topics(
-            path, [TopicRequest("/imu"), TopicRequest("/wheel")], digest=hashlib.sha256()
-        )
+        both = read_topics(path, [TopicRequest("/imu"), TopicRequest("/wheel")], digest=h)
     except McapIngestError as exc:
         assert str(path) in str(exc), f"error does not name the file: {exc}"
     else:
         for d, want in zip(both, (imu, wheel), strict=True):
             _check_rows(path, d, want)
+        # whatever was skipped or damaged, the hash covers the whole file as it is on disk
+        assert h.hexdigest() == blake3.blake3(path.read_bytes()).hexdigest()
     try:
         listing = inspect(path)
     except McapIngestError as exc:
