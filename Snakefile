@@ -6,7 +6,15 @@ import shlex
 
 from snakemake.utils import validate
 
-from pipeline.workflow import SIMULATED_DIR, check_runs, params_json, path_variants, run_inputs, variant_args
+from pipeline.workflow import (
+    SIMULATED_DIR,
+    check_runs,
+    params_json,
+    path_variants,
+    run_inputs,
+    simulation_sections,
+    variant_args,
+)
 
 
 if not config:
@@ -20,6 +28,21 @@ check_runs(config)
 
 RUNS = list(config["runs"])
 SIM_RUNS = [r for r in RUNS if "simulate" in config["runs"][r]]
+# Simulation-only sections (model tracking, error-analysis Monte Carlo, the λ(u, ω) table fitted
+# to the simulated truth) run for a simulated campaign, or when asked for.
+SIM_SECTIONS = simulation_sections(config)
+SIM_INPUTS = (
+    {
+        "tracking": "results/model_tracking.json",
+        "tracking_figure": "reports/model_tracking.png",
+        "errors": "results/error_analysis.json",
+        "errors_figure": "reports/error_growth.png",
+        "lambda_table": "results/lambda_table.json",
+        "lambda_figure": "reports/lambda_table.png",
+    }
+    if SIM_SECTIONS
+    else {}
+)
 VARIANTS = path_variants(config)
 # The map figures show the thesis's contrast: Basic against the roll-blind path (Figs. 1, 15).
 MAP_VARIANTS = [v for v in ("noroll", "basic") if v in VARIANTS] or VARIANTS[:1]
@@ -103,6 +126,7 @@ rule condition:
         imu="results/{run}/imu.parquet",
         speed="results/{run}/speed.parquet",
         wheel_ticks="results/{run}/wheel_ticks.parquet",
+        reference="results/{run}/reference.parquet",
     output:
         signals="results/{run}/signals.parquet",
         summary="results/{run}/condition.json",
@@ -118,7 +142,8 @@ rule condition:
         "results/benchmarks/condition/{run}.tsv"
     shell:
         "motonav condition --params {params.p:q} --imu {input.imu} --speed {input.speed}"
-        " --wheel-ticks {input.wheel_ticks} --out {output.signals} --summary {output.summary} 2> {log}"
+        " --wheel-ticks {input.wheel_ticks} --reference {input.reference} --out {output.signals}"
+        " --summary {output.summary} 2> {log}"
 
 
 rule navigate:
@@ -367,16 +392,12 @@ rule report_montage:
 
 rule report_campaign:
     input:
+        unpack(lambda wc: SIM_INPUTS),
         metrics=expand("results/{run}/metrics.json", run=RUNS),
         signals_figures=expand("reports/{run}/signals.png", run=RUNS),
         algorithm_figures=expand("reports/{run}/algorithms.png", run=RUNS),
-        tracking="results/model_tracking.json",
-        tracking_figure="reports/model_tracking.png",
-        errors="results/error_analysis.json",
-        errors_figure="reports/error_growth.png",
-        lambda_table="results/lambda_table.json",
-        lambda_figure="reports/lambda_table.png",
         qa=expand("results/{run}/qa.json", run=RUNS),
+        conditions=expand("results/{run}/condition.json", run=RUNS),
         montage="reports/campaign_paths.png",
         figures=expand("reports/{run}/paths.png", run=RUNS),
         sweep_table="results/sweep_lambda.parquet",
@@ -389,6 +410,14 @@ rule report_campaign:
         metrics=lambda wc, input: " ".join(f"--metrics {m}" for m in input.metrics),
         figures=lambda wc, input: " ".join(f"--figure {f}" for f in input.figures),
         qa=lambda wc, input: " ".join(f"--qa {f}" for f in input.qa),
+        conditions=lambda wc, input: " ".join(f"--condition {f}" for f in input.conditions),
+        extra_json=lambda wc, input: " ".join(
+            input[k] for k in ("tracking", "errors", "lambda_table") if k in SIM_INPUTS
+        ),
+        extra_figures=lambda wc, input: " ".join(
+            [*input.signals_figures, *input.algorithm_figures]
+            + [input[k] for k in ("tracking_figure", "errors_figure", "lambda_figure") if k in SIM_INPUTS]
+        ),
     log:
         "results/logs/report_campaign.log",
     threads: 1
@@ -397,9 +426,8 @@ rule report_campaign:
         runtime=5,
     shell:
         "motonav report-campaign --params {params.p:q} {params.metrics} {params.figures} {params.qa}"
-        " --montage {input.montage} --extra-json {input.tracking} {input.errors} {input.lambda_table}"
-        " --extra-figure {input.signals_figures} {input.algorithm_figures} {input.tracking_figure}"
-        " {input.errors_figure} {input.lambda_figure}"
+        " {params.conditions} --montage {input.montage} --extra-json {params.extra_json}"
+        " --extra-figure {params.extra_figures}"
         " --sweep-table {input.sweep_table} --sweep-figure {input.sweep_figure} --out-dir reports"
         " --out-table {output.table} 2> {log}"
 

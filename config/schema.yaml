@@ -7,12 +7,32 @@ type: object
 additionalProperties: false
 required: [runs]
 $defs:
+  survey:
+    description: The surveyed block (thesis Sect. 5.3); positions in local east/north metres.
+    type: object
+    additionalProperties: false
+    properties:
+      type: {enum: [rectangle, file, none], default: rectangle, description: "rectangle: the parameters below; file: a surveyed centreline (GeoJSON LineString/Polygon or CSV east_m,north_m in local metres); none: no surveyed road (no survey metrics: they are absent, not zeros)"}
+      path: {type: string, description: "survey file for type file"}
+      length_m: {type: number, exclusiveMinimum: 0, default: 167.0}
+      width_m: {type: number, exclusiveMinimum: 0, default: 124.0}
+      road_width_m: {type: number, exclusiveMinimum: 0, default: 7.3}
+      corner_radius_m: {type: number, minimum: 0, default: 0.0}
+      origin_en_m: {type: array, items: {type: number}, minItems: 2, maxItems: 2, default: [0.0, 0.0]}
+      heading_deg: {type: number, default: 90.0}
   rotation:
     description: 3x3 rotation matrix (row-major rows) mapping IMU-message vectors into the vehicle's REP-103 FLU frame.
     type: array
     minItems: 3
     maxItems: 3
     items: {type: array, minItems: 3, maxItems: 3, items: {type: number}}
+  stream_clock_offsets:
+    description: For MCAP logs - offset [ns] added to each stream's time stamps to put it on the IMU's clock, or "estimate" to find it by cross-correlation (yaw gyro against the reference's course rate; forward accelerometer against d(speed)/dt, else speed against the reference's speed). 0 = the streams share the IMU's clock.
+    type: object
+    additionalProperties: false
+    properties:
+      speed: {anyOf: [{type: integer}, {const: estimate}], default: 0}
+      reference: {anyOf: [{type: integer}, {const: estimate}], default: 0}
   lowpass_override:
     description: Per-signal Butterworth settings; a missing key takes the common value.
     type: object
@@ -25,6 +45,18 @@ $defs:
     additionalProperties: false
     required: [direction]
     properties:
+      topics:
+        description: This run's topics (override ingest.topics key by key), for logs from different loggers in one campaign.
+        type: object
+        additionalProperties: false
+        properties:
+          imu: {type: [string, "null"]}
+          speed: {type: [string, "null"]}
+          reference: {type: [string, "null"]}
+          wheel_ticks: {type: [string, "null"]}
+      survey:
+        $ref: "#/$defs/survey"
+        description: This run's own surveyed road (runs on different roads in one campaign); default the campaign's survey.
       direction:
         description: Direction the block is driven, seen from above (sets the sign of the cross-track error).
         enum: [cw, ccw]
@@ -38,6 +70,12 @@ $defs:
       companion_log:
         description: For format crossbow - the companion speed / wheel-tick log (pipeline/io/companion_log.py gives the format).
         type: string
+      imu_mounting_rotation:
+        description: This run's IMU mounting (overrides ingest.imu_mounting_rotation) - a rotation or "estimate".
+        anyOf: [{$ref: "#/$defs/rotation"}, {const: estimate}]
+      stream_clock_offsets:
+        $ref: "#/$defs/stream_clock_offsets"
+        description: This run's stream clock offsets (overrides ingest.stream_clock_offsets).
       clock_offset_ns:
         description: For format crossbow - host-clock time of the capture's first packet (t_host = t_imu + offset), or "estimate" to find it by cross-correlating motion onset.
         anyOf: [{type: integer}, {const: estimate}]
@@ -78,19 +116,9 @@ properties:
       name: {type: string, default: campaign}
       description: {type: string, default: ""}
   survey:
-    description: The surveyed block (thesis Sect. 5.3); positions in local east/north metres.
-    type: object
-    additionalProperties: false
-    default: {}
-    properties:
-      type: {enum: [rectangle, file], default: rectangle, description: "rectangle: the parameters below; file: a surveyed centreline (GeoJSON LineString/Polygon or CSV east_m,north_m in local metres)"}
-      path: {type: string, description: "survey file for type file"}
-      length_m: {type: number, exclusiveMinimum: 0, default: 167.0}
-      width_m: {type: number, exclusiveMinimum: 0, default: 124.0}
-      road_width_m: {type: number, exclusiveMinimum: 0, default: 7.3}
-      corner_radius_m: {type: number, minimum: 0, default: 0.0}
-      origin_en_m: {type: array, items: {type: number}, minItems: 2, maxItems: 2, default: [0.0, 0.0]}
-      heading_deg: {type: number, default: 90.0}
+    $ref: "#/$defs/survey"
+    description: The campaign's surveyed road (a run may name its own, runs.<run>.survey). Without one, runs are scored against their reference only.
+    default: {type: none}
   runs:
     description: Runs of the campaign, keyed by a run id (letters, digits, - and _).
     type: object
@@ -113,8 +141,14 @@ properties:
           wheel_ticks: {type: [string, "null"], default: null, description: "motonav_msgs/msg/WheelTicks topic (rear-wheel tick times, for the Refined Algorithm), or null"}
       time_source: {enum: [header, log], default: header, description: "Time stamp to use: the message header stamp or the MCAP log time."}
       imu_mounting_rotation:
-        $ref: "#/$defs/rotation"
+        description: IMU-message frame -> vehicle FLU, or "estimate" (roll and pitch from the mean specific force, yaw from forward acceleration against d(speed)/dt; reported in qa.json).
+        anyOf: [{$ref: "#/$defs/rotation"}, {const: estimate}]
         default: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+      stream_clock_offsets:
+        $ref: "#/$defs/stream_clock_offsets"
+        default: {speed: 0, reference: 0}
+      clock_offset_max_s: {type: number, exclusiveMinimum: 0, default: 3.0, description: "largest clock offset an estimate searches"}
+      clock_offset_min_quality: {type: number, minimum: 0, maximum: 1, default: 0.6, description: "an estimated clock offset whose peak correlation is lower is refused (offset 0, reported in qa.json)"}
       validate_crcs: {type: boolean, default: true}
       gnss_origin:
         description: Geodetic position [lat deg, lon deg, alt m] of the survey's local (0, 0), for a NavSatFix reference; null = the first valid fix.
@@ -155,9 +189,34 @@ properties:
           accel: {$ref: "#/$defs/lowpass_override"}
           speed: {$ref: "#/$defs/lowpass_override"}
       bias:
-        description: "Gyro bias: initial = mean over the initial rest interval (the thesis); interpolated = mean over every rest interval, interpolated in time between them."
-        enum: [initial, interpolated]
+        description: "Gyro bias: initial = mean over the initial rest interval (the thesis); interpolated = mean over every rest interval (start, middle or end of the log), interpolated in time between them; auto = interpolated where the log has a rest, else course (with a reference) or median; course = fitted to the reference's course rate over motion (eqs. 1-3); median = median of the yaw gyro over motion; none; or {method: fixed, value_rad_s: b or [bx, by, bz]}, {method: window, t_s: [a, b]} (mean over seconds a..b after the first sample). The method used and its uncertainty are in condition.json."
         default: interpolated
+        anyOf:
+          - enum: [initial, interpolated, auto, course, median, none]
+          - type: object
+            additionalProperties: false
+            required: [method, value_rad_s]
+            properties:
+              method: {const: fixed}
+              value_rad_s:
+                anyOf: [{type: number}, {type: array, items: {type: number}, minItems: 3, maxItems: 3}]
+          - type: object
+            additionalProperties: false
+            required: [method, t_s]
+            properties:
+              method: {const: window}
+              t_s: {type: array, items: {type: number, minimum: 0}, minItems: 2, maxItems: 2}
+      use_reference:
+        description: "Use the reference trajectory (a real log's GNSS) to find rest (where it can tell, it overrides the speed signal), to check the speed signal (motion at rest, dropouts, scale) and for bias: course. Never for a simulated truth: that hands the estimator the answer."
+        type: boolean
+        default: false
+      reference_window_s: {type: number, exclusiveMinimum: 0, default: 1.0, description: "central-difference window for the reference's speed and course"}
+      speed_check:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          at_rest: {enum: [flag, zero], default: zero, description: "speed that reads motion while the reference and the gyro agree the vehicle stands (a stale logger value): flag = report only; zero = report and set it to 0 (needs use_reference)"}
       speed_source:
         description: "Forward speed the navigation uses: circuit = the logged speed, residual at rest suppressed (Fig. 16); accel = integrated forward accelerometer with the rest adjustment (Fig. 11); ticks = wheel ticks (E.3)."
         enum: [circuit, accel, ticks]
@@ -173,6 +232,8 @@ properties:
           min_duration_s: {type: number, exclusiveMinimum: 0, default: 3.0}
           trim_s: {type: number, minimum: 0, default: 0.5}
           max_start_s: {type: number, minimum: 0, default: 5.0, description: "The initial rest interval must begin this soon after the first sample."}
+          reference_speed_threshold_mps: {type: number, minimum: 0, default: 0.3, description: "with use_reference: the reference stands below this speed (GNSS jitter is a few dm/s)"}
+          adaptive_gyro_threshold: {type: boolean, default: false, description: "rest threshold = 4 x the quietest decile of the gyro activity while slow, between gyro_threshold_rad_s and 0.2 rad/s: follows the idle floor of an engine that runs through the stops"}
   navigate:
     type: object
     additionalProperties: false
@@ -180,8 +241,11 @@ properties:
     properties:
       lambda: {type: number, exclusiveMinimum: 0, default: 1.1, description: "λ of eq. 2"}
       max_roll_deg: {type: number, exclusiveMinimum: 0, maximum: 89, default: 60.0, description: "sin φ is clipped here (counted in the path metadata)"}
-      initial_pose: {enum: [survey, reference, se2], default: survey, description: "survey: the run's configured start; reference: the reference trajectory's first pose; se2: start at the survey pose, then move the path by the rigid motion that best fits the reference over its first align_seconds of motion"}
+      initial_pose: {enum: [survey, reference, se2], default: survey, description: "survey: the run's configured start; reference: the reference's position and course at its first moment of steady motion (the path starts there); se2: start at the survey pose, then move the path by the rigid motion that best fits the reference over its first align_seconds of motion"}
       align_seconds: {type: number, exclusiveMinimum: 0, default: 30.0, description: "for initial_pose se2: seconds of motion the fit uses"}
+      start_speed_mps: {type: number, exclusiveMinimum: 0, default: 1.5, description: "for initial_pose reference: the reference moves steadily once its speed stays above this ..."}
+      start_hold_s: {type: number, minimum: 0, default: 3.0, description: "... for this long; the path starts there"}
+      start_course_window_s: {type: number, exclusiveMinimum: 0, default: 1.0, description: "for initial_pose reference: the start heading is the reference's course over this window (central difference)"}
       algorithms:
         description: Algorithms to run on every run (thesis Flowcharts 1-4 and the roll-blind baseline).
         type: array
@@ -243,6 +307,14 @@ properties:
       align_seconds: {type: [number, "null"], exclusiveMinimum: 0, default: 30.0, description: "se2 alignment uses the first this many seconds (null = the whole run)"}
       drift_segments_m: {type: array, items: {type: number, exclusiveMinimum: 0}, default: [100.0, 200.0, 400.0], description: "KITTI-style drift segment lengths along the reference"}
       corner_window_m: {type: number, exclusiveMinimum: 0, default: 25.0, description: "half-length of the centreline window around each corner for corner cutting"}
+      window:
+        description: "Score only the path's first max_s seconds and max_m metres (from its start: the first moment of steady motion under navigate.initial_pose reference); null = no limit."
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          max_s: {type: [number, "null"], exclusiveMinimum: 0, default: null}
+          max_m: {type: [number, "null"], exclusiveMinimum: 0, default: null}
   sweep:
     type: object
     additionalProperties: false
@@ -261,11 +333,21 @@ properties:
         type: array
         items: {type: number, exclusiveMinimum: 0}
         default: []
+      objective:
+        description: "What the best lambda minimises: xte = XTE RMS against the survey; position = mean position error against the reference (in score.window); auto = xte where the runs have a survey, else position."
+        enum: [auto, xte, position]
+        default: auto
       algorithms:
         description: Algorithms scored beside the lambda grid (every roll model of navigate.roll_models for basic); empty = navigate.algorithms.
         type: array
         items: {enum: [basic, noroll, simplified, complete, refined]}
         default: []
+  report:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      simulation_sections: {enum: [auto, "on", "off"], default: auto, description: "model tracking, the error-analysis Monte Carlo and the lambda(u, omega) table fitted to the truth: auto = when the campaign has a simulated run"}
   error_analysis:
     description: Appendix E - the gyro budget of eq. E.17 and Monte-Carlo error growth.
     type: object

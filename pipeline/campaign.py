@@ -74,12 +74,17 @@ class SurveyedPolyline:
         return p[turn > self._corner_angle]
 
 
-def survey_from_config(survey: dict[str, Any]) -> RoundedRectangle | SurveyedPolyline:
-    """The ``survey`` config section as a geometry in NED.
+def survey_from_config(
+    survey: dict[str, Any] | None,
+) -> RoundedRectangle | SurveyedPolyline | None:
+    """The ``survey`` config section as a geometry in NED, or None where there is no survey.
 
     ``type: rectangle`` (east/north origin and compass heading) gives a :class:`RoundedRectangle`;
-    ``type: file`` reads a surveyed polyline or polygon (GeoJSON or CSV, local metres).
+    ``type: file`` reads a surveyed polyline or polygon (GeoJSON or CSV, local metres);
+    ``type: none`` (the default when a config has no ``survey``) gives None.
     """
+    if not survey or survey.get("type", "rectangle") == "none":
+        return None
     if survey.get("type", "rectangle") == "file":
         if not survey.get("path"):
             raise ValueError("config key survey.path: needed when survey.type is file")

@@ -40,6 +40,16 @@ def main(argv: list[str] | None = None) -> int:
         sp.add_argument("--run", help="run id (with --config)")
         return sp
 
+    sp = sub.add_parser(
+        "init",
+        help="write a campaign config for real logs (topics, rest, bias, clock offsets, mounting)",
+    )
+    sp.add_argument("logs", nargs="+", help="MCAP logs (or Crossbow captures with --companion)")
+    sp.add_argument("-o", "--out", help="config file to write (default: print it)")
+    sp.add_argument(
+        "--companion", action="append", default=[], help="companion log of a Crossbow capture"
+    )
+    sp.add_argument("--name", help="campaign name (default: the first log's folder)")
     sp = add("simulate", "write a simulated run as ROS 2 MCAP")
     sp.add_argument("--out", required=True)
     sp = add(
@@ -56,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--out", required=True)
     sp.add_argument("--summary", required=True)
     sp.add_argument("--wheel-ticks")
+    sp.add_argument("--reference", help="reference table (read when condition.use_reference)")
     sp = add("navigate", "signals -> path tables (Basic, No-roll, Simplified, Complete, Refined)")
     sp.add_argument("--signals", required=True)
     sp.add_argument("--reference", required=True)
@@ -109,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--sweep-table", required=True)
     sp.add_argument("--sweep-figure", required=True)
     sp.add_argument("--qa", action="append", default=[])
+    sp.add_argument("--condition", action="append", default=[], help="condition.json per run")
     sp.add_argument("--montage")
     sp.add_argument(
         "--extra-json",
@@ -197,6 +209,19 @@ def _dispatch(args: argparse.Namespace) -> int:
                 f"{r['topic']:<28} {r['schema']:<40} {r['message_count']:>9} {r['rate_hz'] or 0:>9.2f} {span:>9.2f}"
             )
         return 0
+    if args.cmd == "init":
+        from pipeline.init_campaign import init_campaign
+
+        text = init_campaign(
+            args.logs,
+            args.out,
+            args.companion,
+            args.name,
+            echo=lambda line: print(line, file=sys.stderr if not args.out else sys.stdout),
+        )
+        if not args.out:
+            print(text, end="")
+        return 0
     if args.cmd == "archive":
         from pipeline.archive import run as archive
 
@@ -245,6 +270,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             prm["condition"],
             args.wheel_ticks,
             prm["wheel_radius_m"],
+            args.reference,
         )
     elif args.cmd == "navigate":
         from pipeline.stages.navigate import navigate_run
@@ -290,6 +316,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             prm["sweep"],
             prm["condition"],
             prm["wheel_radius_m"],
+            prm.get("score"),
         )
     elif args.cmd == "report-run":
         from pipeline.report.figures import figure_run_paths
@@ -354,7 +381,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             if not sep:
                 raise ValueError(f"expected RUN:ALGO=PATH, got {item!r}")
             paths.setdefault(run, {}).update(_pairs([rest]))
-        figure_campaign_montage(prm["runs"], paths, args.out, prm["survey"])
+        figure_campaign_montage(prm["runs"], paths, args.out, prm["survey"], prm.get("run_surveys"))
     elif args.cmd == "report-sweep":
         from pipeline.report.figures import sweep_table_and_figure
 
@@ -371,6 +398,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             prm,
             args.out_table,
             qa=args.qa,
+            conditions=args.condition,
             montage=args.montage,
             extra_json=args.extra_json,
             extra_figures=args.extra_figure,

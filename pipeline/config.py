@@ -23,6 +23,11 @@ def load_config(path: str | Path, schema: str | Path | None = None) -> dict[str,
     return copy.deepcopy(cfg)
 
 
+def run_survey(cfg: dict[str, Any], run_id: str) -> dict[str, Any]:
+    """The survey a run is scored on: its own ``runs.<run>.survey``, else the campaign's."""
+    return cfg["runs"][run_id].get("survey") or cfg["survey"]
+
+
 def run_index(cfg: dict[str, Any], run_id: str) -> int:
     return list(cfg["runs"]).index(run_id)
 
@@ -45,7 +50,11 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
     if stage == "lambda-table":
         return {"runs": cfg["runs"], "survey": cfg["survey"], "navigate": cfg["navigate"]}
     if stage == "report-montage":
-        return {"runs": cfg["runs"], "survey": cfg["survey"]}
+        return {
+            "runs": cfg["runs"],
+            "survey": cfg["survey"],
+            "run_surveys": {r: run_survey(cfg, r) for r in cfg["runs"]},
+        }
     if stage == "report-campaign":
         return {
             "campaign": cfg["campaign"],
@@ -58,7 +67,12 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
     if run_id is None or run_id not in cfg["runs"]:
         raise ValueError(f"stage {stage}: give --run, one of {sorted(cfg['runs'])}")
     run = cfg["runs"][run_id]
-    base = {"run_id": run_id, "run": run, "survey": cfg["survey"], "navigate": cfg["navigate"]}
+    base = {
+        "run_id": run_id,
+        "run": run,
+        "survey": run_survey(cfg, run_id),
+        "navigate": cfg["navigate"],
+    }
     if stage == "ingest":
         from pipeline.workflow import companion_log, run_format
 
@@ -83,6 +97,7 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
             "sweep": cfg["sweep"],
             "condition": cfg["condition"],
             "wheel_radius_m": cfg["ingest"]["wheel_radius_m"],
+            "score": cfg["score"],
         }
     return base
 

@@ -56,6 +56,15 @@ def check_runs(config: dict[str, Any]) -> None:
         )
 
 
+def simulation_sections(config: dict[str, Any]) -> bool:
+    """Whether the simulation-only jobs and report sections run (``report.simulation_sections``:
+    ``auto`` = when the campaign has a simulated run)."""
+    want = config.get("report", {}).get("simulation_sections", "auto")
+    if want == "auto":
+        return any("simulate" in r for r in config["runs"].values())
+    return want == "on"
+
+
 def path_variants(config: dict[str, Any]) -> list[str]:
     """Names of the path variants every run gets (see :mod:`pipeline.stages.navigate`)."""
     from pipeline.stages.navigate import variants

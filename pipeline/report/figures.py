@@ -34,8 +34,24 @@ def _save(fig: plt.Figure, out: str | Path) -> None:
     plt.close(fig)
 
 
-def draw_survey(ax: plt.Axes, survey: RoundedRectangle, direction: str = "cw") -> None:
-    """The road as a grey band (centreline ± half width) with a dashed centreline; east right, north up."""
+def reference_label(meta: dict[str, Any] | None) -> str:
+    """What the reference is, from its provenance: GNSS fixes are a reference, not the truth."""
+    schema = ((meta or {}).get("provenance") or {}).get("schema", "")
+    if schema == "sensor_msgs/msg/NavSatFix":
+        return "reference (GNSS)"
+    return "truth (reference)"
+
+
+def draw_survey(ax: plt.Axes, survey: RoundedRectangle | None, direction: str = "cw") -> None:
+    """The road as a grey band (centreline ± half width) with a dashed centreline; east right, north up.
+
+    Without a survey only the axes: metres east and north of the local origin (the GNSS origin
+    for a NavSatFix reference)."""
+    ax.set_aspect("equal")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    if survey is None:
+        return
     line = survey.centreline(direction).points
     closed = np.vstack([line, line[:1]])
     d = np.diff(closed, axis=0)
@@ -66,7 +82,8 @@ def figure_run_paths(
 ) -> None:
     """Map of every path over the road, cross-track error against time, and roll against time."""
     survey = survey_from_config(survey_cfg)
-    ref, _ = read_table(reference, "reference")
+    ref, ref_meta = read_table(reference, "reference")
+    ref_style = {**STYLE["reference"], "label": reference_label(ref_meta)}
     fig = plt.figure(figsize=(12, 6.2), layout="constrained")
     gs = fig.add_gridspec(2, 2, width_ratios=[1.25, 1])
     ax = fig.add_subplot(gs[:, 0])
@@ -74,12 +91,16 @@ def figure_run_paths(
     ax_r = fig.add_subplot(gs[1, 1], sharex=ax_x)
     draw_survey(ax, survey, run["direction"])
     t0 = None
+    pose = None
     if ref["t_ns"].size:
-        ax.plot(ref["y_m"], ref["x_m"], **STYLE["reference"])
+        ax.plot(ref["y_m"], ref["x_m"], **ref_style)
         t0 = int(ref["t_ns"][0])
-        ax_r.plot((ref["t_ns"] - t0) * 1e-9, np.rad2deg(ref["roll_rad"]), **STYLE["reference"])
+        if np.isfinite(ref["roll_rad"]).any():
+            ax_r.plot((ref["t_ns"] - t0) * 1e-9, np.rad2deg(ref["roll_rad"]), **ref_style)
     for algo, p in paths.items():
         cols, meta = read_table(p, "path")
+        if not cols["t_ns"].size:  # a skipped variant (its reason is in metrics.json)
+            continue
         t0 = int(cols["t_ns"][0]) if t0 is None else t0
         st = dict(STYLE.get(algo, {"label": algo}))
         lam = meta["provenance"].get("lambda")
@@ -87,8 +108,15 @@ def figure_run_paths(
             st["label"] = f"Basic, λ = {lam:g}"
         ax.plot(cols["y_m"], cols["x_m"], **st)
         ts = (cols["t_ns"] - t0) * 1e-9
-        xte = survey.cross_track_error(cols["x_m"], cols["y_m"], run["direction"])
-        ax_x.plot(ts, xte, **st)
+        if survey is not None:
+            xte = survey.cross_track_error(cols["x_m"], cols["y_m"], run["direction"])
+            ax_x.plot(ts, xte, **st)
+        elif ref["t_ns"].size:
+            err = np.hypot(
+                cols["x_m"] - np.interp(cols["t_ns"], ref["t_ns"], ref["x_m"]),
+                cols["y_m"] - np.interp(cols["t_ns"], ref["t_ns"], ref["y_m"]),
+            )
+            ax_x.plot(ts, err, **st)
         if algo != "noroll":
             ax_r.plot(ts, np.rad2deg(cols["roll_rad"]), **st)
         pose = meta["provenance"].get("initial_pose")
@@ -101,17 +129,23 @@ def figure_run_paths(
             mfc="white",
             mec="k",
             ls="",
-            label="start (survey)",
+            label="start (survey)"
+            if meta["provenance"].get("initial_pose_policy") != "reference"
+            else "start (reference, first steady motion)",
         )
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, frameon=False, fontsize=9)
     ax.set_title(
         f"Run {run_id} ({'clockwise' if run['direction'] == 'cw' else 'counter-clockwise'})"
     )
-    hw = survey.half_width_m
-    ax_x.axhspan(-hw, hw, color="0.9", zorder=0)
-    ax_x.set_ylim(-4 * hw, 4 * hw)
-    ax_x.set_ylabel("cross-track error [m]\n(+ right of travel)")
-    ax_x.set_title(f"road edge at ±{hw:g} m (grey band)", fontsize=9)
+    if survey is not None:
+        hw = survey.half_width_m
+        ax_x.axhspan(-hw, hw, color="0.9", zorder=0)
+        ax_x.set_ylim(-4 * hw, 4 * hw)
+        ax_x.set_ylabel("cross-track error [m]\n(+ right of travel)")
+        ax_x.set_title(f"road edge at ±{hw:g} m (grey band)", fontsize=9)
+    else:
+        ax_x.set_ylabel(f"distance to the {reference_label(ref_meta)} [m]")
+        ax_x.set_title("no survey: position error against the reference", fontsize=9)
     ax_r.set_ylabel("roll φ [deg] (+ right side down)")
     ax_r.set_xlabel("time [s]")
     for a in (ax_x, ax_r):
@@ -187,9 +221,12 @@ def figure_campaign_montage(
     paths: dict[str, dict[str, str]],
     out: str,
     survey_cfg: dict[str, Any],
+    run_surveys: dict[str, dict[str, Any]] | None = None,
 ) -> None:
-    """Thesis Fig. 15: every run's paths over the survey, clockwise runs left, counter-clockwise right."""
-    survey = survey_from_config(survey_cfg)
+    """Thesis Fig. 15: every run's paths over the survey, clockwise runs left, counter-clockwise right.
+
+    ``run_surveys`` gives each run's own survey (default: the campaign's)."""
+    run_surveys = run_surveys or {}
     cw = [r for r in runs if runs[r]["direction"] == "cw"]
     ccw = [r for r in runs if runs[r]["direction"] == "ccw"]
     nrow = max(len(cw), len(ccw), 1)
@@ -201,11 +238,14 @@ def figure_campaign_montage(
                 ax.axis("off")
                 continue
             run = group[row]
+            survey = survey_from_config(run_surveys.get(run, survey_cfg))
             draw_survey(ax, survey, runs[run]["direction"])
             for algo, p in paths[run].items():
-                cols, _ = read_table(p, "path" if algo != "reference" else "reference")
+                cols, meta = read_table(p, "path" if algo != "reference" else "reference")
                 if cols["t_ns"].size:
                     st = dict(STYLE.get(algo, {"label": algo}))
+                    if algo == "reference":
+                        st["label"] = reference_label(meta)
                     ax.plot(cols["y_m"], cols["x_m"], **st)
             ax.set_title(f"{run} ({'clockwise' if col == 0 else 'counter-clockwise'})", fontsize=10)
     h, lab = axes[0, 0].get_legend_handles_labels()
@@ -401,9 +441,11 @@ def figure_run_algorithms(
     """Thesis Figs. 12, 13 and 14 for one run: Euler angles from the gyros, roll of every
     algorithm against the truth, and Basic against Simplified over the survey."""
     survey = survey_from_config(survey_cfg)
-    ref, _ = read_table(reference, "reference")
+    ref, ref_meta = read_table(reference, "reference")
+    ref_name = reference_label(ref_meta)
     cols = {k: read_table(p, "path")[0] for k, p in paths.items()}
-    t0 = int(next(iter(cols.values()))["t_ns"][0])
+    cols = {k: c for k, c in cols.items() if c["t_ns"].size}  # skipped variants drawn nowhere
+    t0 = int(next(iter(cols.values()))["t_ns"][0]) if cols else 0
     fig = plt.figure(figsize=(12, 9), layout="constrained")
     gs = fig.add_gridspec(2, 2)
     ax_psi = fig.add_subplot(gs[0, 0])
@@ -418,8 +460,9 @@ def figure_run_algorithms(
     }
     if ref["t_ns"].size:
         tr = (ref["t_ns"] - t0) * 1e-9
-        ax_psi.plot(tr, np.rad2deg(np.unwrap(ref["yaw_rad"])), color="0.1", lw=2, label="truth")
-        ax_phi.plot(tr, np.rad2deg(ref["roll_rad"]), color="0.1", lw=2, label="truth")
+        ax_psi.plot(tr, np.rad2deg(np.unwrap(ref["yaw_rad"])), color="0.1", lw=2, label=ref_name)
+        if np.isfinite(ref["roll_rad"]).any():
+            ax_phi.plot(tr, np.rad2deg(ref["roll_rad"]), color="0.1", lw=2, label=ref_name)
     for name, c in cols.items():
         color = palette.get(name, None)
         lw = 1.3 if name in palette else 0.8
@@ -439,7 +482,7 @@ def figure_run_algorithms(
     ax_psi.legend(fontsize=7, ncol=2)
     draw_survey(ax_map, survey, run["direction"])
     if ref["t_ns"].size:
-        ax_map.plot(ref["y_m"], ref["x_m"], color="0.1", lw=1, label="truth")
+        ax_map.plot(ref["y_m"], ref["x_m"], color="0.1", lw=1, label=ref_name)
     for name in ("basic", "simplified"):
         if name in cols:
             ax_map.plot(

@@ -31,6 +31,7 @@ METRIC_COLUMNS = [
     ("corner_cut_area_mean_m2", "corner cut, mean area [m²]", "{:.1f}"),
     ("corner_cut_peak_max_m", "corner cut, peak [m]", "{:.2f}"),
     ("position_error_rms_m", "ATE RMS [m]", "{:.2f}"),
+    ("position_error_mean_m", "mean pos. error [m]", "{:.2f}"),
     ("position_error_final_m", "final pos. error [m]", "{:.2f}"),
     ("drift_100m_pct", "drift 100 m [%]", "{:.2f}"),
     ("drift_400m_pct", "drift 400 m [%]", "{:.2f}"),
@@ -41,6 +42,7 @@ SUMMARY_COLUMNS = [
     ("xte_rms_m", "mean XTE RMS [m]", "{:.2f}"),
     ("on_road_fraction", "mean time on road", "{:.1%}"),
     ("position_error_rms_m", "mean ATE RMS [m]", "{:.2f}"),
+    ("position_error_mean_m", "mean position error [m]", "{:.2f}"),
     ("roll_error_rms_deg", "mean roll error RMS [°]", "{:.2f}"),
     ("drift_400m_pct", "mean drift 400 m [%]", "{:.2f}"),
 ]
@@ -64,20 +66,34 @@ def _fmt(v: Any, f: str | None) -> str:
     return f.format(v) if f else str(v)
 
 
-def best_lambda(sweep: dict[str, list]) -> list[dict[str, Any]]:
-    """Best λ (smallest XTE RMS) per run, per direction (mean RMS over its runs) and overall."""
+def best_lambda(sweep: dict[str, list], objective: str = "xte_rms_m") -> list[dict[str, Any]]:
+    """Best λ (smallest ``objective``) per run, per direction (mean over its runs) and overall.
+
+    Each row says whether the optimum lies on the grid's edge (then the grid does not contain
+    the optimum, and the number is a bound, not a result)."""
     lam = np.array(sweep["lambda"])
-    rms = np.array(sweep["xte_rms_m"], dtype=float)
+    val = np.array(sweep[objective], dtype=float)
     runs = np.array(sweep["run"])
     dirs = np.array(sweep["direction"])
     grid = np.unique(lam)
     rows = []
+
+    def row(scope: str, g: np.ndarray, v: np.ndarray) -> dict[str, Any] | None:
+        if not np.isfinite(v).any():
+            return None
+        i = int(np.nanargmin(v))
+        return {
+            "scope": scope,
+            "best_lambda": float(g[i]),
+            "objective": float(v[i]),
+            "xte_rms_m": float(v[i]),
+            "on_grid_edge": bool(g[i] in (grid.min(), grid.max())),
+        }
+
     for r in dict.fromkeys(sweep["run"]):
         m = runs == r
-        i = int(np.argmin(rms[m]))
-        rows.append(
-            {"scope": f"run {r}", "best_lambda": float(lam[m][i]), "xte_rms_m": float(rms[m][i])}
-        )
+        if (b := row(f"run {r}", lam[m], val[m])) is not None:
+            rows.append(b)
     for label, mask in [
         ("clockwise runs", dirs == "cw"),
         ("counter-clockwise runs", dirs == "ccw"),
@@ -85,10 +101,56 @@ def best_lambda(sweep: dict[str, list]) -> list[dict[str, Any]]:
     ]:
         if not mask.any():
             continue
-        mean = np.array([rms[mask & (lam == g)].mean() for g in grid])
-        i = int(np.nanargmin(mean))
-        rows.append({"scope": label, "best_lambda": float(grid[i]), "xte_rms_m": float(mean[i])})
+        mean = np.array([np.nanmean(val[mask & (lam == g)]) for g in grid])
+        if (b := row(label, grid, mean)) is not None:
+            rows.append(b)
     return rows
+
+
+def best_lambda_cv(sweep: dict[str, list], objective: str) -> list[dict[str, Any]]:
+    """Leave-one-run-out: the λ best on the other runs (mean objective), scored on the held-out
+    run beside that run's own best, so the campaign's λ is not judged on the run it was fitted to."""
+    lam = np.array(sweep["lambda"])
+    val = np.array(sweep[objective], dtype=float)
+    runs = np.array(sweep["run"])
+    grid = np.unique(lam)
+    ids = list(dict.fromkeys(sweep["run"]))
+    out = []
+    if len(ids) < 2:
+        return out
+    for r in ids:
+        other = runs != r
+        mean = np.array([np.nanmean(val[other & (lam == g)]) for g in grid])
+        if not np.isfinite(mean).any():
+            continue
+        g = grid[int(np.nanargmin(mean))]
+        held = val[(runs == r) & (lam == g)]
+        own = val[runs == r]
+        if not held.size or not np.isfinite(own).any():
+            continue
+        out.append(
+            {
+                "held_out": r,
+                "lambda_from_others": float(g),
+                "objective_held_out": float(held[0]),
+                "objective_own_best": float(np.nanmin(own)),
+            }
+        )
+    return out
+
+
+OBJECTIVES = {
+    "xte": ("xte_rms_m", "XTE RMS [m]"),
+    "position": ("position_error_mean_m", "mean position error [m]"),
+}
+
+
+def sweep_objective(sweep: dict[str, list], wanted: str) -> str:
+    """``sweep.objective`` resolved: ``auto`` = xte where the sweep has survey scores."""
+    if wanted != "auto":
+        return wanted
+    xte = np.array(sweep.get("xte_rms_m", []), dtype=float)
+    return "xte" if np.isfinite(xte).any() else "position"
 
 
 def _img(src: str, out: Path, alt: str, caption: str) -> str:
@@ -118,6 +180,7 @@ def campaign_report(
     out_table: str | None = None,
     *,
     qa: list[str] = (),
+    conditions: list[str] = (),
     montage: str | None = None,
     extra_json: list[str] = (),
     extra_figures: list[str] = (),
@@ -145,7 +208,20 @@ def campaign_report(
         for i, (a, m) in enumerate(zip(sweep["algorithm"], sweep["roll_model"], strict=True))
         if (a, m) == ("basic", "pendulum")
     ]
-    best = best_lambda({k: [v[i] for i in grid] for k, v in sweep.items()})
+    basic_sweep = {k: [v[i] for i in grid] for k, v in sweep.items()}
+    objective = sweep_objective(basic_sweep, params["sweep"].get("objective", "auto"))
+    obj_key, obj_label = OBJECTIVES[objective]
+    if obj_key not in basic_sweep:
+        basic_sweep[obj_key] = [float("nan")] * len(grid)
+    best = best_lambda(basic_sweep, obj_key)
+    cv = best_lambda_cv(basic_sweep, obj_key)
+    has_survey = any(r.get("xte_rms_m") is not None for r in rows)
+    gnss = any(
+        (json.loads(Path(q).read_text()).get("reference") or {}).get("schema")
+        == "sensor_msgs/msg/NavSatFix"
+        for q in qa
+    )
+    ref_name = "the GNSS reference" if gnss else "the reference trajectory"
     camp = params["campaign"]
     policy = runs[0]["initial_pose_policy_text"] if runs else ""
     algos = list(dict.fromkeys(r["algorithm"] for r in rows))
@@ -160,7 +236,24 @@ def campaign_report(
     lap_ok = {
         a: sum(1 for r in rows if r["algorithm"] == a and r.get("on_road_first_lap")) for a in algos
     }
-    if "basic" in lap_ok and "noroll" in lap_ok:
+    if not has_survey:
+        h.append(
+            "<p><strong>No survey</strong>: these runs are scored against "
+            f"{ref_name} only (position error after the stated initial pose); no road, so no "
+            "cross-track, on-road or corner metrics.</p>"
+        )
+    skipped = [
+        (run["run"], a, why) for run in runs for a, why in run.get("skipped_variants", {}).items()
+    ]
+    if skipped:
+        h.append(
+            "<p class='note'>Variants skipped (they could not run; the others scored):</p><ul>"
+        )
+        h += [
+            f"<li>{html.escape(r)} / {html.escape(a)}: {html.escape(w)}</li>" for r, a, w in skipped
+        ]
+        h.append("</ul>")
+    if has_survey and "basic" in lap_ok and "noroll" in lap_ok:
         h.append(
             f"<p><strong>Basic</strong> (λ = {params['navigate']['lambda']:g}) stayed on the road through the "
             f"first full lap in {lap_ok['basic']} of {n_runs} runs; the roll-blind <strong>No-roll</strong> path "
@@ -173,33 +266,57 @@ def campaign_report(
         + ". ATE uses alignment "
         f"<code>{html.escape(str(runs[0].get('ate_alignment', 'none')) if runs else '')}</code>.</p>",
     ]
+    summary_cols = [c for c in SUMMARY_COLUMNS if any(r.get(c[0]) is not None for r in rows)]
+    metric_cols = [c for c in METRIC_COLUMNS if any(r.get(c[0]) is not None for r in rows)]
     srows, scls = [], []
     for a in algos:
         sel = [r for r in rows if r["algorithm"] == a]
-        cells = [html.escape(a), f"{lap_ok[a]} / {len(sel)}"]
-        for k, _, f in SUMMARY_COLUMNS:
+        cells = [html.escape(a)] + ([f"{lap_ok[a]} / {len(sel)}"] if has_survey else [])
+        for k, _, f in summary_cols:
             vals = [r[k] for r in sel if isinstance(r.get(k), int | float) and r.get(k) is not None]
             cells.append(html.escape(_fmt(float(np.mean(vals)) if vals else None, f)))
         srows.append(cells)
         scls.append(a.split("-")[0])
     h += _table(
-        ["algorithm", "on road through lap 1", *[t for _, t, _ in SUMMARY_COLUMNS]], srows, scls
+        [
+            "algorithm",
+            *(["on road through lap 1"] if has_survey else []),
+            *[t for _, t, _ in summary_cols],
+        ],
+        srows,
+        scls,
     )
     h += [
         "<h2>Every metric of every run</h2>",
-        "<p class='note'>Signed cross-track error (XTE) to the surveyed centreline, positive to the right of travel; "
-        f"on road = |XTE| ≤ half the road width ({params['survey']['road_width_m'] / 2:g} m). Statistics over the "
-        "whole run, rest included. Along-track error: how far ahead (+) of the reference the path is when the "
-        "reference completes its first lap. Corner cut: signed area between path and centreline around each corner, "
-        "positive inside the turn (mean over passes). ATE, drift (KITTI-style, % of segment length) and roll error "
-        "are against the reference trajectory. The <em>reference</em> rows score the truth itself.</p>",
     ]
+    h += (
+        [
+            "<p class='note'>Signed cross-track error (XTE) to the surveyed centreline, positive to the right of travel; "
+            f"on road = |XTE| ≤ half the road width ({params['survey']['road_width_m'] / 2:g} m). Statistics over the "
+            "whole run, rest included. Along-track error: how far ahead (+) of the reference the path is when the "
+            "reference completes its first lap. Corner cut: signed area between path and centreline around each corner, "
+            "positive inside the turn (mean over passes). ATE, drift (KITTI-style, % of segment length) and roll error "
+            "are against the reference trajectory. The <em>reference</em> rows score the truth itself.</p>",
+        ]
+        if has_survey
+        else [
+            f"<p class='note'>Position error against {ref_name}, interpolated to the path's "
+            "time stamps, from the path's start (the reference's first moment of steady motion) "
+            "for at most <code>score.window</code>; drift KITTI-style in % of segment length.</p>"
+        ]
+    )
     mrows, mcls = [], []
     for r in rows:
-        mrows.append([html.escape(_fmt(r.get(k), f)) for k, _, f in METRIC_COLUMNS])
+        mrows.append([html.escape(_fmt(r.get(k), f)) for k, _, f in metric_cols])
         mcls.append(r["algorithm"].split("-")[0])
-    h += _table([t for _, t, _ in METRIC_COLUMNS], mrows, mcls)
-    h.append("<h2>Paths over the survey</h2>")
+    h += _table([t for _, t, _ in metric_cols], mrows, mcls)
+    if conditions:
+        h.extend(
+            condition_table(
+                [json.loads(Path(c).read_text()) | {"run": Path(c).parent.name} for c in conditions]
+            )
+        )
+    h.append("<h2>Paths over the survey</h2>" if has_survey else f"<h2>Paths over {ref_name}</h2>")
     if montage:
         h.append(
             _img(
@@ -207,7 +324,10 @@ def campaign_report(
                 out,
                 "all runs over the survey",
                 "Every run over the surveyed road, clockwise runs "
-                "left and counter-clockwise right (thesis Fig. 15): truth (black), Basic (blue), No-roll (red).",
+                "left and counter-clockwise right (thesis Fig. 15): truth (black), Basic (blue), No-roll (red)."
+                if has_survey
+                else f"Every run in metres east and north of the local origin: {ref_name} (black), "
+                "Basic (blue), No-roll (red).",
             )
         )
     for fpath in figures:
@@ -219,7 +339,10 @@ def campaign_report(
                 out,
                 f"paths of run {run}",
                 f"Run {html.escape(run)}: truth, Basic and No-roll paths "
-                "over the road (thesis Fig. 1); cross-track error and roll against time.",
+                "over the road (thesis Fig. 1); cross-track error and roll against time."
+                if has_survey
+                else f"Run {html.escape(run)}: {ref_name}, Basic and No-roll paths; position "
+                "error and roll against time.",
             )
         )
         for name, cap in (
@@ -244,7 +367,8 @@ def campaign_report(
     h.append(
         "<p class='note'>Basic Algorithm evaluated over the λ grid "
         f"{params['sweep']['lambda']['start']:g}…{params['sweep']['lambda']['stop']:g} step "
-        f"{params['sweep']['lambda']['step']:g}; best = smallest XTE RMS (mean over runs for a direction). "
+        f"{params['sweep']['lambda']['step']:g}; best = smallest {html.escape(obj_label)} "
+        f"(<code>sweep.objective: {objective}</code>; mean over runs for a direction). "
         + (
             f"The simulated machine's toroidal tyres imply λ = tan φ / tan φ₀ = {tl:.3f} at 0.3 g (steady turn)."
             if tl
@@ -253,11 +377,43 @@ def campaign_report(
         + "</p>"
     )
     brows = [
-        [html.escape(b["scope"]), f"{b['best_lambda']:.2f}", f"{b['xte_rms_m']:.2f}"] for b in best
+        [
+            html.escape(b["scope"]),
+            f"{b['best_lambda']:.2f}" + (" (grid edge!)" if b["on_grid_edge"] else ""),
+            f"{b['objective']:.2f}",
+        ]
+        for b in best
     ]
     if tl:
         brows.append(["tyre geometry (simulator, steady turn)", f"{tl:.3f}", "–"])
-    h += _table(["scope", "best λ", "XTE RMS at best λ [m]"], brows)
+    h += _table(["scope", "best λ", f"{obj_label} at best λ"], brows)
+    if any(b["on_grid_edge"] for b in best):
+        h.append(
+            "<p class='note'><strong>Warning:</strong> a best λ on the edge of the grid is a bound, "
+            "not an optimum: widen <code>sweep.lambda</code>.</p>"
+        )
+    if cv:
+        h.append(
+            "<p class='note'>Leave-one-run-out: λ chosen on the other runs, scored on the held-out "
+            "run, beside that run's own best (what fitting λ on the scored run would flatter).</p>"
+        )
+        h += _table(
+            [
+                "held-out run",
+                "λ from the others",
+                f"{obj_label}, held out",
+                f"{obj_label}, own best",
+            ],
+            [
+                [
+                    html.escape(c["held_out"]),
+                    f"{c['lambda_from_others']:.2f}",
+                    f"{c['objective_held_out']:.2f}",
+                    f"{c['objective_own_best']:.2f}",
+                ]
+                for c in cv
+            ],
+        )
     h.append(
         _img(
             sweep_figure,
@@ -388,12 +544,50 @@ def campaign_report(
     (out / "index.html").write_text("\n".join(h) + "\n")
 
 
+def condition_table(conds: list[dict[str, Any]]) -> list[str]:
+    """Per run: how the gyro bias was got (method, uncertainty), rest found, speed checks."""
+    h = [
+        "<h2>Bias and rest per run</h2>",
+        "<table><tr><th>run</th><th>bias method</th><th>yaw-gyro bias [rad/s]</th>"
+        "<th>± [rad/s]</th><th>rest intervals [s]</th><th>speed at rest set to 0 [s]</th>"
+        "<th>reference / speed scale</th></tr>",
+    ]
+    for c in conds:
+        b = c.get("gyro_bias_rad_s")
+        bz = b[-1] if b and isinstance(b[0], list) else (b or [None])[-1]
+        bz = bz[2] if isinstance(bz, list) else bz
+        chk = c.get("speed_check") or {}
+        rests = (
+            ", ".join(f"{a:.1f}–{e:.1f}" for a, e in c.get("stationary_intervals_s", [])) or "none"
+        )
+        h.append(
+            "<tr>"
+            + "".join(
+                f"<td class='l'>{html.escape(str(v))}</td>"
+                for v in (
+                    c["run"],
+                    c.get("bias_method"),
+                    _fmt(bz, "{:.4f}"),
+                    _fmt(c.get("bias_sigma_rad_s"), "{:.4f}"),
+                    rests,
+                    _fmt(chk.get("speed_while_reference_and_imu_stand_s"), "{:.1f}"),
+                    _fmt(chk.get("scale_reference_over_speed"), "{:.3f}"),
+                )
+            )
+            + "</tr>"
+        )
+    h.append("</table>")
+    return h
+
+
 QA_COLUMNS = [
     ("samples", "samples", "{:d}"),
     ("rate_hz", "rate [Hz]", "{:.2f}"),
+    ("rate_mean_hz", "mean rate [Hz]", "{:.2f}"),
     ("span_s", "span [s]", "{:.1f}"),
     ("gaps", "gaps", "{:d}"),
     ("largest_gap_s", "largest gap [s]", "{:.3f}"),
+    ("gaps_over_0_5s", "gaps > 0.5 s", "{:d}"),
     ("dropped", "dropped", "{}"),
     ("invalid", "invalid / checksum failures", "{}"),
     ("salvage", "salvage", "{}"),
@@ -406,7 +600,23 @@ def qa_table(qas: list[dict[str, Any]]) -> list[str]:
     h[-1] += "".join(f"<th>{html.escape(t)}</th>" for _, t, _ in QA_COLUMNS) + "<th>clock</th></tr>"
     for q in qas:
         clock = q.get("clock_offset")
-        if isinstance(clock, dict):
+        if isinstance(clock, dict) and "clock_offset_ns" not in clock:
+            clock_txt = "; ".join(
+                f"{k}: {v['offset_s']:+.3f} s"
+                + (f" (quality {v['quality']:.2f})" if "quality" in v else "")
+                + ("" if v.get("applied") else " not applied")
+                if "offset_s" in v
+                else f"{k}: {v.get('reason', 'none')}"
+                for k, v in sorted(clock.items())
+            )
+            m = q.get("mounting") or {}
+            if m.get("method") == "estimate":
+                clock_txt += "; mounting " + (
+                    f"roll {m['roll_deg']:.1f}°, pitch {m['pitch_deg']:.1f}°"
+                    if m.get("applied")
+                    else "not estimated"
+                )
+        elif isinstance(clock, dict):
             how = "estimated" if clock.get("estimated") else "configured"
             clock_txt = f"offset {clock['clock_offset_ns'] * 1e-9:.3f} s ({how}"
             clock_txt += (

@@ -67,7 +67,8 @@ def _provenance(
 
 
 def stream_qa(t_ns: np.ndarray, **extra: Any) -> dict[str, Any]:
-    """Rate, span and gaps (spacing > 5× the median) of one time-stamped stream."""
+    """Rate (median and mean), span and gaps (spacing > 5× the median, > 0.5 s, > 2 s) of one
+    time-stamped stream."""
     t = np.asarray(t_ns, dtype=np.int64)
     qa: dict[str, Any] = {"samples": int(t.size)}
     if t.size >= 2:
@@ -81,6 +82,11 @@ def stream_qa(t_ns: np.ndarray, **extra: Any) -> dict[str, Any]:
             gap_total_s=float(dt[big].sum() * 1e-9),
             largest_gap_s=float(dt.max() * 1e-9) if big.any() else 0.0,
             non_increasing_stamps=int((dt <= 0).sum()),
+            # The median spacing hides an irregular stream (a phone's 42 Hz IMU reads 50 Hz
+            # by its median): the mean rate and gaps by absolute thresholds say what it is.
+            rate_mean_hz=(t.size - 1) / ((int(t[-1]) - int(t[0])) * 1e-9) if t[-1] > t[0] else None,
+            gaps_over_0_5s=int((dt > 500_000_000).sum()),
+            gaps_over_2s=int((dt > 2_000_000_000).sum()),
         )
     qa.update(extra)
     return qa
@@ -128,6 +134,21 @@ def gnss_reference(ref: TopicData, origin: list[float] | None) -> dict[str, np.n
     }
 
 
+def odometry_reference(ref: TopicData) -> dict[str, np.ndarray]:
+    """``nav_msgs/Odometry`` poses (ENU, FLU) → reference table (NED position, Euler angles)."""
+    pos = ref.columns["position"]
+    x, y = enu_to_ned_position(pos[:, 0], pos[:, 1])
+    psi, phi, theta = quat_enu_flu_to_euler_ned(ref.columns["orientation"])
+    return {
+        "t_ns": ref.t_ns,
+        "x_m": x,
+        "y_m": y,
+        "yaw_rad": psi,
+        "roll_rad": phi,
+        "pitch_rad": theta,
+    }
+
+
 def ingest(
     src: str | Path, out_dir: str | Path, params: dict[str, Any], run: dict[str, Any]
 ) -> None:
@@ -135,7 +156,7 @@ def ingest(
     if run.get("format", "mcap") == "crossbow":
         ingest_crossbow(src, run["companion_log"], out_dir, params, run)
     else:
-        ingest_mcap(src, out_dir, params)
+        ingest_mcap(src, out_dir, params, run)
 
 
 _IMU_FIELDS = ("angular_velocity", "linear_acceleration")
@@ -161,11 +182,12 @@ def imu_mcap_to_table(
 
 def write_imu_table(
     src: str, src_hash: str, imu: TopicData, out_path: str | Path, rot: list
-) -> None:
+) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
     """Write the decoded IMU topic as the canonical ``imu`` table in the body frame (FRD).
 
     The vector columns are rotated in place and removed from ``imu`` (its counts and stats stay
-    for the QA table): they are not used in the sensor frame afterwards.
+    for the QA table): they are not used in the sensor frame afterwards. Returns the body-FRD
+    (gyro, accel) columns.
     """
     if imu.schema_name != "sensor_msgs/msg/Imu":
         raise McapIngestError(
@@ -183,19 +205,30 @@ def write_imu_table(
         },
         _provenance(src, src_hash, imu, {"mounting_rotation_flu_from_sensor": rot}),
     )
+    return gyro, accel
 
 
-def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) -> None:
+def ingest_mcap(
+    src: str | Path,
+    out_dir: str | Path,
+    params: dict[str, Any],
+    run: dict[str, Any] | None = None,
+) -> None:
     """Write ``imu.parquet``, ``speed.parquet`` and ``reference.parquet`` for one run.
 
-    ``params`` is the ``ingest`` config section. The reference table is empty (with its
-    provenance saying why) when no reference topic is configured.
+    ``params`` is the ``ingest`` config section, ``run`` the run's section (its
+    ``imu_mounting_rotation`` and ``stream_clock_offsets`` override the campaign's). The
+    reference table is empty (with its provenance saying why) when no reference topic is
+    configured. A mounting or clock offset of ``estimate`` is found from the log itself
+    (:mod:`pipeline.stages.alignment`) and reported in ``qa.json``.
     """
     src = str(src)
     out = Path(out_dir)
-    topics = params["topics"]
+    run = run or {}
+    topics = {**params["topics"], **(run.get("topics") or {})}
     opts = {"validate_crcs": params["validate_crcs"], "time_source": params["time_source"]}
-    rot = params["imu_mounting_rotation"]
+    rot = run.get("imu_mounting_rotation", params["imu_mounting_rotation"])
+    offsets_wanted = run.get("stream_clock_offsets", params["stream_clock_offsets"])
 
     schemas = {r["topic"]: r["schema"] for r in inspect(src)}
     topics = {
@@ -250,15 +283,50 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
     src_hash = h.hexdigest()
 
     imu = got["imu"]
-    write_imu_table(src, src_hash, imu, out / "imu.parquet", rot)
-
     spd = got["speed"]
     u = spd.columns[key] if col is None else spd.columns[key][:, col]
+    mounting_qa: dict[str, Any] = {"method": "given", "rotation_flu_from_sensor": rot}
+    if rot == "estimate":
+        from pipeline.stages.alignment import estimate_mounting
+
+        if imu.schema_name != "sensor_msgs/msg/Imu":
+            raise McapIngestError(
+                f"{src}: topic {imu.topic!r} is {imu.schema_name}, expected sensor_msgs/msg/Imu"
+            )
+        rot, mounting_qa = estimate_mounting(
+            imu.t_ns,
+            imu.columns["linear_acceleration"],
+            imu.columns["angular_velocity"],
+            spd.t_ns,
+            u,
+        )
+        rot = rot or [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    frd = write_imu_table(src, src_hash, imu, out / "imu.parquet", rot)
+
+    ref_table = None
+    if "reference" in got and ref_schema == "sensor_msgs/msg/NavSatFix":
+        ref_table = gnss_reference(got["reference"], params.get("gnss_origin"))
+    elif "reference" in got:
+        ref_table = odometry_reference(got["reference"])
+    offsets = {"speed": 0, "reference": 0}
+    offsets_qa: dict[str, Any] | str = "single clock (MCAP): no offsets configured"
+    if any(v != 0 for v in offsets_wanted.values()):
+        from pipeline.stages.alignment import estimate_clock_offsets
+
+        offsets, offsets_qa = estimate_clock_offsets(
+            offsets_wanted,
+            {"t_ns": imu.t_ns, "gyro_z": frd[0][2], "accel_x": frd[1][0]},
+            {"t_ns": spd.t_ns, "speed_mps": u},
+            ref_table,
+            max_lag_s=params["clock_offset_max_s"],
+            min_quality=params["clock_offset_min_quality"],
+        )
+    spd_t = spd.t_ns + np.int64(offsets["speed"]) if offsets["speed"] else spd.t_ns
     write_table(
         out / "speed.parquet",
         "speed",
-        {"t_ns": spd.t_ns, "speed_mps": u},
-        _provenance(src, src_hash, spd),
+        {"t_ns": spd_t, "speed_mps": u},
+        _provenance(src, src_hash, spd, {"clock_offset_ns": offsets["speed"]}),
     )
 
     ref_cols = empty_columns("reference")
@@ -267,23 +335,13 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         "source_blake3": src_hash,
         "reference": "none configured",
     }
-    if "reference" in got:
-        ref = got["reference"]
-        if ref_schema == "sensor_msgs/msg/NavSatFix":
-            ref_cols = gnss_reference(ref, params.get("gnss_origin"))
-        else:
-            pos = ref.columns["position"]
-            x, y = enu_to_ned_position(pos[:, 0], pos[:, 1])
-            psi, phi, theta = quat_enu_flu_to_euler_ned(ref.columns["orientation"])
-            ref_cols = {
-                "t_ns": ref.t_ns,
-                "x_m": x,
-                "y_m": y,
-                "yaw_rad": psi,
-                "roll_rad": phi,
-                "pitch_rad": theta,
-            }
-        ref_prov = _provenance(src, src_hash, ref)
+    if ref_table is not None:
+        ref_cols = ref_table
+        if offsets["reference"]:
+            ref_cols = {**ref_cols, "t_ns": ref_cols["t_ns"] + np.int64(offsets["reference"])}
+        ref_prov = _provenance(
+            src, src_hash, got["reference"], {"clock_offset_ns": offsets["reference"]}
+        )
     write_table(out / "reference.parquet", "reference", ref_cols, ref_prov)
 
     wt_cols = empty_columns("wheel_ticks")
@@ -326,10 +384,11 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
         "format": "mcap",
         "imu": qa_of(imu),
         "speed": qa_of(spd),
-        "clock_offset": "single clock (MCAP)",
+        "clock_offset": offsets_qa,
+        "mounting": mounting_qa,
     }
     if topics.get("reference"):
-        qa["reference"] = qa_of(ref)
+        qa["reference"] = qa_of(got["reference"])
     if wt is not None:
         qa["wheel_ticks"] = qa_of(wt)
     _write_qa(out / "qa.json", qa)

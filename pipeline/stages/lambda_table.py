@@ -91,7 +91,9 @@ def lambda_table_cv(
         lam_c = best_constant(train)
         tables = {target: fit(train, target) for target in ("roll", "yaw")}
         sig = data[held][0]
-        pose0 = initial_pose(navigate["initial_pose"], cfg_runs[held], survey_cfg, data[held][2])
+        pose0, _ = initial_pose(
+            navigate["initial_pose"], cfg_runs[held], survey_cfg, data[held][2], navigate
+        )
         dist = distance_travelled(sig["t_ns"], sig["speed_mps"])
         lap = first_lap_index(dist, survey.perimeter_m)
         row: dict[str, Any] = {

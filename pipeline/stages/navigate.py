@@ -34,18 +34,85 @@ def variants(navigate: dict[str, Any]) -> list[str]:
 
 
 def initial_pose(
-    policy: str, run: dict[str, Any], survey_cfg: dict[str, Any], reference_path: str | Path
-) -> Pose2D:
-    """The initial pose under ``policy``: ``survey`` (the run's configured start; also the starting
-    point of ``se2``, which aligns the finished path afterwards) or ``reference``."""
+    policy: str,
+    run: dict[str, Any],
+    survey_cfg: dict[str, Any] | None,
+    reference_path: str | Path,
+    params: dict[str, Any] | None = None,
+) -> tuple[Pose2D, int | None]:
+    """The initial pose under ``policy`` and the time [ns] the path starts (None: the first sample).
+
+    ``survey`` (the run's configured start; also the starting point of ``se2``, which aligns the
+    finished path afterwards) or ``reference``: the reference's position at the first moment of
+    steady motion, heading along its course there (:func:`reference_start`). ``params`` is the
+    ``navigate`` section (its ``start_*`` keys; defaults when None).
+    """
     if policy in ("survey", "se2"):
-        return start_pose(run, survey_from_config(survey_cfg))
+        survey = survey_from_config(survey_cfg) if survey_cfg else None
+        if (
+            survey is None
+            and not {"east_m", "north_m", "heading_deg"} <= (run.get("start") or {}).keys()
+        ):
+            raise ValueError(
+                f"navigate.initial_pose={policy} needs a survey (or an explicit runs.<run>.start "
+                "pose); without one use initial_pose: reference"
+            )
+        return start_pose(run, survey), None
     ref, _ = read_table(reference_path, "reference")
     if ref["t_ns"].size == 0:
         raise ValueError(
             f"navigate.initial_pose=reference, but {reference_path} holds no reference trajectory"
         )
-    return Pose2D(float(ref["x_m"][0]), float(ref["y_m"][0]), float(ref["yaw_rad"][0]))
+    pose, t0, _ = reference_start(ref, params or {})
+    return pose, t0
+
+
+def reference_start(
+    ref: dict[str, np.ndarray], params: dict[str, Any]
+) -> tuple[Pose2D, int, dict[str, Any]]:
+    """Pose and time where a reference trajectory first moves steadily.
+
+    The start is the first moment its speed (central difference over ``start_course_window_s``)
+    stays above ``start_speed_mps`` for ``start_hold_s``; the heading is its course over that
+    window, never the yaw of fixes at rest (GNSS course at rest is noise). A reference that
+    never moves steadily is an error: there is no pose to start a path from.
+    """
+    from pipeline.core.motion import reference_velocity, steady_motion_start
+
+    window = float(params.get("start_course_window_s", 1.0))
+    v_min = float(params.get("start_speed_mps", 1.5))
+    hold = float(params.get("start_hold_s", 3.0))
+    tr = ref["t_ns"]
+    step = 10_000_000  # a 100 Hz grid: the start is found to 10 ms
+    grid = np.arange(int(tr[0]), int(tr[-1]) + 1, step, dtype=np.int64)
+    speed, course, ok = reference_velocity(tr, ref["x_m"], ref["y_m"], grid, window)
+    i = steady_motion_start(grid, speed, ok, v_min, hold)
+    if i is None:
+        raise ValueError(
+            f"navigate.initial_pose=reference: the reference never moves faster than {v_min} m/s "
+            f"for {hold} s (its top speed is {float(speed[ok].max()) if ok.any() else 0.0:.2f} m/s)"
+            "; there is no moment of steady motion to start from"
+        )
+    t0 = int(grid[i])
+    trf = (tr - tr[0]).astype(np.float64)
+    x0 = float(np.interp(t0 - tr[0], trf, ref["x_m"]))
+    y0 = float(np.interp(t0 - tr[0], trf, ref["y_m"]))
+    info = {
+        "t_start_ns": t0,
+        "speed_mps": float(speed[i]),
+        "rule": f"first {hold} s above {v_min} m/s; course over {window} s",
+    }
+    return Pose2D(x0, y0, float(course[i])), t0, info
+
+
+def from_start(sig: dict[str, np.ndarray], t_start_ns: int | None) -> dict[str, np.ndarray]:
+    """The signal rows from ``t_start_ns`` on (all of them for None)."""
+    if t_start_ns is None:
+        return sig
+    keep = sig["t_ns"] >= t_start_ns
+    if keep.sum() < 2:
+        raise ValueError("the path's start lies after the end of the IMU signals")
+    return {k: v[keep] for k, v in sig.items()}
 
 
 def level_attitude(accel_at_rest: np.ndarray) -> tuple[float, float]:
@@ -57,6 +124,13 @@ def level_attitude(accel_at_rest: np.ndarray) -> tuple[float, float]:
     phi = float(np.arctan2(-fy, -fz))
     theta = float(np.arctan2(fx, np.hypot(fy, fz)))
     return phi, theta
+
+
+def read_table_schema_empty() -> dict[str, np.ndarray]:
+    """Columns of an empty ``path`` table (a skipped variant)."""
+    from pipeline.io.tables import empty_columns
+
+    return empty_columns("path")
 
 
 def write_path(path: str | Path, nav: NavPath, provenance: dict[str, Any]) -> None:
@@ -103,6 +177,11 @@ def navigate_variant(
     if name == "simplified":
         # The thesis built both paths of Fig. 14 from the adjusted accelerometer speed (Fig. 11).
         speed = sig["speed_accel_mps"] if params["simplified_speed"] == "accel" else u
+        if not np.isfinite(speed).all():
+            raise ValueError(
+                "simplified: the accelerometer speed needs a rest interval to anchor it and the "
+                "log has none (navigate.simplified_speed: signals uses the speed signal)"
+            )
         nav = navigate_simplified(t, gyro, speed, pose0)
         nav.info["speed"] = params["simplified_speed"]
         return nav
@@ -155,17 +234,26 @@ def navigate_run(
 ) -> None:
     """Run every variant in ``out`` (variant → output path); ``params`` is the ``navigate`` section."""
     sig, meta = read_table(signals_path, "signals")
-    pose0 = initial_pose(params["initial_pose"], run, survey_cfg, reference_path)
+    pose0, t_start = initial_pose(params["initial_pose"], run, survey_cfg, reference_path, params)
+    sig = from_start(sig, t_start)
     wheel_ticks = read_table(wheel_ticks_path, "wheel_ticks")[0] if wheel_ticks_path else None
     prov = {
         "stage": "navigate",
         "initial_pose_policy": params["initial_pose"],
         "initial_pose": {"x_m": pose0.x, "y_m": pose0.y, "yaw_rad": pose0.psi},
+        "path_start_ns": t_start,
         "signals_provenance": meta["provenance"],
     }
     ref = read_table(reference_path, "reference")[0] if params["initial_pose"] == "se2" else None
     for name, path in out.items():
-        nav = navigate_variant(name, sig, pose0, params, wheel_ticks)
+        try:
+            nav = navigate_variant(name, sig, pose0, params, wheel_ticks)
+        except ValueError as e:
+            # One variant that cannot run (a missing signal) must not cost the others: it is
+            # written empty, with the reason, and the score stage reports it as skipped.
+            empty = read_table_schema_empty()
+            write_table(path, "path", empty, {**prov, "variant": name, "skipped": str(e)})
+            continue
         extra = {"variant": name}
         if ref is not None:
             extra["se2_alignment"] = align_to_reference(nav, ref, params["align_seconds"])

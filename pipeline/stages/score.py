@@ -28,7 +28,7 @@ from pipeline.io.tables import read_table
 
 POLICY_TEXT = {
     "survey": "paths start at the run's surveyed start point and heading (config runs.<run>.start)",
-    "reference": "paths start at the reference trajectory's first pose",
+    "reference": "paths start at the reference's position and course at its first moment of steady motion (navigate.start_speed_mps for navigate.start_hold_s)",
     "se2": "paths start at the surveyed start pose and are then moved by the rigid motion (SE(2)) that best fits the reference over their first navigate.align_seconds of motion",
 }
 
@@ -46,19 +46,42 @@ def _corner_summary(rows: list[dict]) -> dict[str, float | None]:
 def score_path(
     cols: dict, ref: dict, survey: Any, direction: str, score: dict[str, Any]
 ) -> tuple[dict, list]:
-    """All metrics of one path; returns (flat metrics row, per-corner-pass rows)."""
+    """All metrics of one path; returns (flat metrics row, per-corner-pass rows).
+
+    Survey metrics (cross-track error, laps, corners) only where there is a survey; reference
+    metrics (ATE, mean and final position error, drift, roll error) only where there is a
+    reference. A path that never moves scores nothing: a path standing still is exactly on
+    a road it never drives, and that is not a result.
+    """
+    cols = score_window(cols, score.get("window") or {})
     t = cols["t_ns"]
+    if t.size < 2:
+        raise ValueError("the path has fewer than 2 samples in the scoring window")
     xy = np.column_stack([cols["x_m"], cols["y_m"]])
+    if not np.isfinite(xy).all():
+        raise ValueError(
+            f"the path has {int((~np.isfinite(xy)).any(axis=1).sum())} non-finite positions"
+        )
     dist = distance_travelled(t, cols["speed_mps"])
-    lap = first_lap_index(dist, survey.perimeter_m)
-    xte = survey.cross_track_error(cols["x_m"], cols["y_m"], direction)
-    row: dict[str, Any] = dict(xte_scores(t, xte, dist, survey.half_width_m, lap))
-    row["first_lap_time_s"] = None if lap is None else (int(t[lap]) - int(t[0])) * 1e-9
+    extent = float(np.hypot(*(xy.max(axis=0) - xy.min(axis=0))))
+    if dist[-1] < 1.0 or extent < 1.0:
+        raise ValueError(
+            f"the path never moves (distance travelled {dist[-1]:.2f} m, extent {extent:.2f} m): "
+            "nothing to score"
+        )
+    row: dict[str, Any] = {}
+    corners: list = []
+    line = None
+    if survey is not None:
+        lap = first_lap_index(dist, survey.perimeter_m)
+        xte = survey.cross_track_error(cols["x_m"], cols["y_m"], direction)
+        row.update(xte_scores(t, xte, dist, survey.half_width_m, lap))
+        row["first_lap_time_s"] = None if lap is None else (int(t[lap]) - int(t[0])) * 1e-9
+        line = survey.centreline(direction)
+        corners = corner_cutting(xy, line, survey.corners(), score["corner_window_m"], t_ns=t)
+        row.update(_corner_summary(corners))
     row["duration_s"] = (int(t[-1]) - int(t[0])) * 1e-9
     row["distance_m"] = float(dist[-1])
-    line = survey.centreline(direction)
-    corners = corner_cutting(xy, line, survey.corners(), score["corner_window_m"], t_ns=t)
-    row.update(_corner_summary(corners))
     if ref["t_ns"].size:
         ref_xy = np.column_stack([ref["x_m"], ref["y_m"]])
         a = ate(
@@ -75,6 +98,7 @@ def score_path(
             position_error_final_m=a["final_m"],
             ate_alignment=a["alignment"],
         )
+        row["position_error_mean_m"] = a["mean_m"]
         ref_on_t = np.column_stack(
             [np.interp(t, ref["t_ns"], ref["x_m"]), np.interp(t, ref["t_ns"], ref["y_m"])]
         )
@@ -83,16 +107,32 @@ def score_path(
         for seg, d in drift.items():
             row[f"drift_{seg:g}m_pct"] = d["translation_pct"]
             row[f"yaw_drift_{seg:g}m_deg_per_100m"] = d["rotation_deg_per_100m"]
-        laps = along_track_error_at_laps(t, xy, ref["t_ns"], ref_xy, line)
+        if line is not None:
+            laps = along_track_error_at_laps(t, xy, ref["t_ns"], ref_xy, line)
         if np.isfinite(ref["roll_rad"]).all():
             row["roll_error_rms_deg"] = float(
                 np.rad2deg(roll_rms_error(t, cols["roll_rad"], ref["t_ns"], ref["roll_rad"]))
             )
-    else:
+    elif line is not None:
         laps = along_track_error_at_distance_laps(xy, dist, line)
-    row["along_track_error_laps_m"] = [r["along_track_error_m"] for r in laps]
-    row["along_track_error_lap1_m"] = laps[0]["along_track_error_m"] if laps else None
+    if line is not None:
+        row["along_track_error_laps_m"] = [r["along_track_error_m"] for r in laps]
+        row["along_track_error_lap1_m"] = laps[0]["along_track_error_m"] if laps else None
     return row, corners
+
+
+def score_window(cols: dict, window: dict[str, Any]) -> dict:
+    """The path's rows within ``score.window``: at most ``max_s`` seconds and ``max_m`` metres
+    from its first row (the first moment of steady motion under ``initial_pose: reference``)."""
+    t = cols["t_ns"]
+    keep = np.ones(t.size, bool)
+    if window.get("max_s") is not None:
+        keep &= (t - t[0]) <= round(window["max_s"] * 1e9)
+    if window.get("max_m") is not None:
+        keep &= distance_travelled(t, cols["speed_mps"]) <= window["max_m"]
+    if keep.all():
+        return cols
+    return {k: v[keep] for k, v in cols.items()}
 
 
 def score_paths(
@@ -109,28 +149,46 @@ def score_paths(
     survey = survey_from_config(survey_cfg)
     rows, corner_rows = [], []
     ref, _ = read_table(reference_path, "reference")
+    if survey is None and not ref["t_ns"].size:
+        raise ValueError(
+            f"run {run_id}: no survey (config key survey) and no reference trajectory "
+            f"({reference_path}): there is nothing to score the paths against"
+        )
+    skipped = {}
     for algo, p in paths.items():
         cols, meta = read_table(p, "path")
-        row, corners = score_path(cols, ref, survey, run["direction"], score)
+        prov = meta["provenance"]
+        base = {"run": run_id, "direction": run["direction"], "algorithm": algo}
+        if prov.get("skipped"):
+            skipped[algo] = prov["skipped"]
+            continue
+        try:
+            row, corners = score_path(cols, ref, survey, run["direction"], score)
+        except ValueError as e:
+            skipped[algo] = str(e)
+            continue
         if algo in ("noroll", "complete", "simplified") or not np.isfinite(
-            meta["provenance"].get("lambda") or np.nan
+            prov.get("lambda") or np.nan
         ):
             lam = None
         else:
-            lam = meta["provenance"].get("lambda")
+            lam = prov.get("lambda")
         rows.append(
             {
-                "run": run_id,
-                "direction": run["direction"],
-                "algorithm": algo,
+                **base,
                 "lambda": lam,
-                "roll_model": meta["provenance"].get("roll_model"),
-                "roll_clipped_samples": meta["provenance"].get("roll_clipped", 0),
+                "roll_model": prov.get("roll_model"),
+                "roll_clipped_samples": prov.get("roll_clipped", 0),
                 **row,
             }
         )
         corner_rows += [{"algorithm": algo, **c} for c in corners]
-    if ref["t_ns"].size:
+    if not rows:
+        raise ValueError(
+            f"run {run_id}: no path variant could be scored: "
+            + "; ".join(f"{a}: {r}" for a, r in skipped.items())
+        )
+    if ref["t_ns"].size and survey is not None:
         # The truth itself against the survey: how far the rider's line is from the centreline.
         speed = np.concatenate(
             [
@@ -163,11 +221,15 @@ def score_paths(
         "initial_pose_policy": params["initial_pose"],
         "initial_pose_policy_text": POLICY_TEXT[params["initial_pose"]],
         "xte_sign": "positive to the right of the direction of travel",
-        "on_road": f"|XTE| <= {survey.half_width_m} m (half the road width)",
+        "on_road": f"|XTE| <= {survey.half_width_m} m (half the road width)"
+        if survey is not None
+        else "no survey: no survey metrics",
         "ate_alignment": score["alignment"],
         "corner_cutting": "signed area between path and centreline within ±corner_window_m of each corner, positive inside the turn",
         "survey": survey_cfg,
         "metrics": rows,
+        "skipped_variants": skipped,
+        "score_window": score.get("window") or {},
         "corners": corner_rows,
     }
     Path(out_json).write_text(json.dumps(_clean(out), indent=1, sort_keys=True) + "\n")

@@ -21,9 +21,41 @@ from pipeline.core.metrics import distance_travelled, first_lap_index, xte_score
 from pipeline.core.sweep import METRIC_KEYS, sweep_lambda
 from pipeline.io.tables import read_table
 from pipeline.stages.condition import condition_signals
-from pipeline.stages.navigate import initial_pose, navigate_variant, variants
+from pipeline.stages.navigate import from_start, initial_pose, navigate_variant, variants
 
 METRICS = (*METRIC_KEYS, "on_road_first_lap")
+#: Scores against the reference trajectory (NaN where the run has none), per λ and variant.
+REFERENCE_METRICS = ("position_error_mean_m", "position_error_rms_m", "position_error_final_m")
+
+
+def _reference_scores(
+    nav_t: np.ndarray, x: np.ndarray, y: np.ndarray, u: np.ndarray, ref: dict, score: dict
+) -> dict[str, float]:
+    """Mean, RMS and final position error against the reference, in the score stage's window
+    and alignment (:func:`pipeline.stages.score.score_window`, :func:`ate`)."""
+    from pipeline.core.trajectory_metrics import ate
+    from pipeline.stages.score import score_window
+
+    nan = dict.fromkeys(REFERENCE_METRICS, float("nan"))
+    if not ref["t_ns"].size:
+        return nan
+    c = score_window({"t_ns": nav_t, "x_m": x, "y_m": y, "speed_mps": u}, score.get("window") or {})
+    try:
+        a = ate(
+            c["t_ns"],
+            np.column_stack([c["x_m"], c["y_m"]]),
+            ref["t_ns"],
+            np.column_stack([ref["x_m"], ref["y_m"]]),
+            alignment=score["alignment"],
+            align_seconds=score["align_seconds"],
+        )
+    except ValueError:
+        return nan
+    return {
+        "position_error_mean_m": a["mean_m"],
+        "position_error_rms_m": a["rmse_m"],
+        "position_error_final_m": a["final_m"],
+    }
 
 
 def sweep_run(
@@ -36,13 +68,24 @@ def sweep_run(
     sweep: dict[str, Any],
     condition: dict[str, Any],
     wheel_radius_m: float,
+    score: dict[str, Any] | None = None,
 ) -> None:
-    """``tables``: paths of the run's ``imu``, ``speed``, ``wheel_ticks`` and ``reference`` tables."""
+    """``tables``: paths of the run's ``imu``, ``speed``, ``wheel_ticks`` and ``reference`` tables.
+
+    Survey metrics (the compiled pass) where the run has a survey; reference metrics (position
+    error, per λ by :func:`navigate_basic`) where it has a reference; NaN columns otherwise.
+    """
+    from pipeline.core.navigate import navigate_basic
+
     imu, _ = read_table(tables["imu"], "imu")
     spd, _ = read_table(tables["speed"], "speed")
     wt, _ = read_table(tables["wheel_ticks"], "wheel_ticks")
+    ref, _ = read_table(tables["reference"], "reference")
+    score = score or {"window": {}, "alignment": "none", "align_seconds": None}
     survey = survey_from_config(survey_cfg)
-    pose0 = initial_pose(navigate["initial_pose"], run, survey_cfg, tables["reference"])
+    pose0, t_start = initial_pose(
+        navigate["initial_pose"], run, survey_cfg, tables["reference"], navigate
+    )
     lambdas = lambda_grid(sweep["lambda"])
     cutoffs = sweep["cutoff_hz"] or [condition["lowpass"]["cutoff_hz"]]
     others = [
@@ -61,6 +104,7 @@ def sweep_run(
             "cutoff_hz",
             "duration_s",
             *METRICS,
+            *REFERENCE_METRICS,
         )
     }
 
@@ -75,29 +119,62 @@ def sweep_run(
         cols["lambda"] += lam.tolist()
         cols["cutoff_hz"] += [float(cutoff)] * k
         cols["duration_s"] += [duration] * k
-        for key in METRICS:
-            cols[key] += np.atleast_1d(m[key]).tolist()
+        for key in (*METRICS, *REFERENCE_METRICS):
+            v = m.get(key, np.nan if key != "on_road_first_lap" else False)
+            cols[key] += np.broadcast_to(np.atleast_1d(v), (k,)).tolist()
 
     for cutoff in cutoffs:
         cond = {**condition, "lowpass": {**condition["lowpass"], "cutoff_hz": float(cutoff)}}
-        sig, _ = condition_signals(imu, spd, wt, cond, wheel_radius_m)
+        sig, _ = condition_signals(
+            imu,
+            spd,
+            wt,
+            cond,
+            wheel_radius_m,
+            ref if cond.get("use_reference") and ref["t_ns"].size >= 2 else None,
+        )
+        sig = from_start(sig, t_start)
         t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
         dist = distance_travelled(t, u)
-        lap = first_lap_index(dist, survey.perimeter_m)
         duration = (int(t[-1]) - int(t[0])) * 1e-9
         max_roll = np.deg2rad(navigate["max_roll_deg"])
-        # The block's closed-form distance or a surveyed polyline's (through a grid): both exact.
-        m = sweep_lambda(
-            t, u, w, pose0, lambdas, survey, run["direction"], dist, lap, max_roll=max_roll
-        )
+        if survey is not None:
+            lap = first_lap_index(dist, survey.perimeter_m)
+            # The block's closed-form distance or a surveyed polyline's (through a grid): exact.
+            m = sweep_lambda(
+                t, u, w, pose0, lambdas, survey, run["direction"], dist, lap, max_roll=max_roll
+            )
+        else:
+            m = {key: np.full(lambdas.size, np.nan) for key in METRIC_KEYS}
+            m["on_road_first_lap"] = np.zeros(lambdas.size, bool)
+        if ref["t_ns"].size:
+            per = [
+                _reference_scores(
+                    t,
+                    (nav := navigate_basic(t, u, w, pose0, lam=float(lam), max_roll=max_roll)).x,
+                    nav.y,
+                    nav.u,
+                    ref,
+                    score,
+                )
+                for lam in lambdas
+            ]
+            for key in REFERENCE_METRICS:
+                m[key] = np.array([p[key] for p in per])
         add("basic", "pendulum", lambdas, cutoff, duration, m)
         for name in others:
-            nav = navigate_variant(name, sig, pose0, navigate, wt)
-            d = distance_travelled(nav.t_ns, nav.u)
-            xte = survey.cross_track_error(nav.x, nav.y, run["direction"])
-            sc = xte_scores(
-                nav.t_ns, xte, d, survey.half_width_m, first_lap_index(d, survey.perimeter_m)
-            )
+            try:
+                nav = navigate_variant(name, sig, pose0, navigate, wt)
+            except ValueError:
+                continue  # the navigate stage reports why (skipped_variants in metrics.json)
+            sc: dict[str, Any] = {}
+            if survey is not None:
+                d = distance_travelled(nav.t_ns, nav.u)
+                xte = survey.cross_track_error(nav.x, nav.y, run["direction"])
+                sc = xte_scores(
+                    nav.t_ns, xte, d, survey.half_width_m, first_lap_index(d, survey.perimeter_m)
+                )
+            sc.update(_reference_scores(nav.t_ns, nav.x, nav.y, nav.u, ref, score))
             algo, _, model = name.partition("-")
             model = model or nav.info.get("roll_model", "none")
             lam = (

@@ -1,0 +1,169 @@
+"""Real logs end to end: ``motonav init`` → ``snakemake`` on a folder of MCAP logs, scored against GNSS.
+
+    python benchmarks/bench_real_logs.py FOLDER [--workdir DIR] [--max-s 100]
+
+For every ``*.mcap`` in FOLDER it writes a config with ``motonav init`` (untouched afterwards),
+runs the workflow on it with Snakemake, and scores the Basic path it wrote
+(``results/<run>/path_basic.parquet``) against the log's own GNSS fixes, read here again from the
+raw log (times as logged, positions in local east/north metres of the first fix): the mean
+distance over the first ``--max-s`` seconds of the path (it starts at the first moment of steady
+motion, at the GNSS position and course there), ending at the last fix.
+
+Beside it, the naive bar of the logs' README, computed here from the raw log in the same run:
+a plain Basic Algorithm (λ = 1.1, no filtering, no bias removal, speed as logged), started at
+the first moment the GNSS speed exceeds 1.5 m/s (plus 10 IMU samples), with position and heading
+from GNSS there (heading from a 1 s central difference), scored the same way. It is printed over
+its own window (the README's definition) and over ours (the same seconds as our path), and the
+ratio naive / ours is over the same window. Nothing here reads the config's answers: the score
+uses only the raw log and the path file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.core.navigate import Pose2D, navigate_basic
+from pipeline.io.geodesy import fixes_to_enu
+from pipeline.io.mcap_ros2 import TopicRequest, inspect, read_topics
+from pipeline.io.tables import read_table
+
+
+def raw_streams(path: str) -> dict[str, np.ndarray]:
+    """IMU yaw rate (FLU z, as logged), speed and GNSS east/north from the raw log."""
+    rows = inspect(path)
+    by = {r["schema"]: r["topic"] for r in rows}
+    reqs = [
+        TopicRequest(by["sensor_msgs/msg/Imu"], None, "header", ["angular_velocity"]),
+        TopicRequest(by["geometry_msgs/msg/TwistStamped"], None, "header", ["linear"]),
+        TopicRequest(
+            by["sensor_msgs/msg/NavSatFix"],
+            None,
+            "header",
+            ["status", "latitude", "longitude", "altitude"],
+        ),
+    ]
+    imu, spd, fix = read_topics(path, reqs)
+    c = fix.columns
+    enu, ok, _ = fixes_to_enu(c["latitude"], c["longitude"], c["altitude"], c["status"], None)
+    return {
+        "t_imu": imu.t_ns,
+        # FLU z is positive turning left; the NED/FRD navigation wants right-positive.
+        "w": -imu.columns["angular_velocity"][:, 2],
+        "t_spd": spd.t_ns,
+        "u": spd.columns["linear"][:, 0],
+        "t_fix": fix.t_ns[ok],
+        "north": enu[:, 1],
+        "east": enu[:, 0],
+    }
+
+
+def mean_error(t: np.ndarray, x: np.ndarray, y: np.ndarray, s: dict, t0: int, max_s: float):
+    """Mean and final distance to the GNSS fixes (interpolated to ``t``) from ``t0`` for ≤ max_s."""
+    end = min(t0 + int(max_s * 1e9), int(s["t_fix"][-1]))
+    m = (t >= t0) & (t <= end)
+    gx = np.interp(t[m], s["t_fix"], s["north"])
+    gy = np.interp(t[m], s["t_fix"], s["east"])
+    e = np.hypot(x[m] - gx, y[m] - gy)
+    return float(e.mean()), float(e[-1]), (end - t0) * 1e-9
+
+
+def naive_bar(s: dict, t_start: int | None, max_s: float):
+    """The README's naive Basic path; from its own start (``t_start`` None) or from ``t_start``."""
+    t = s["t_imu"]
+    tf = t.astype(np.float64)
+    tr = s["t_fix"].astype(np.float64)
+    h = 0.5e9
+    xp, xm = np.interp(tf + h, tr, s["north"]), np.interp(tf - h, tr, s["north"])
+    yp, ym = np.interp(tf + h, tr, s["east"]), np.interp(tf - h, tr, s["east"])
+    if t_start is None:
+        i0 = int(np.flatnonzero(np.hypot(xp - xm, yp - ym) > 1.5)[0]) + 10
+    else:
+        i0 = int(np.searchsorted(t, t_start))
+    u = np.interp(tf, s["t_spd"].astype(np.float64), s["u"])
+    pose = Pose2D(
+        float(np.interp(tf[i0], tr, s["north"])),
+        float(np.interp(tf[i0], tr, s["east"])),
+        float(np.arctan2(yp[i0] - ym[i0], xp[i0] - xm[i0])),
+    )
+    nav = navigate_basic(t[i0:], u[i0:], s["w"][i0:], pose, lam=1.1, max_roll=np.deg2rad(60))
+    return mean_error(nav.t_ns, nav.x, nav.y, s, int(t[i0]), max_s)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("folder")
+    ap.add_argument("--workdir", help="where the campaign runs (default: a temporary folder)")
+    ap.add_argument("--max-s", type=float, default=100.0)
+    ap.add_argument("--cores", type=int, default=2)
+    a = ap.parse_args()
+    logs = sorted(str(Path(p).resolve()) for p in glob.glob(os.path.join(a.folder, "*.mcap")))
+    if not logs:
+        print(f"{a.folder}: no .mcap files", file=sys.stderr)
+        return 2
+    snakefile = Path(__file__).resolve().parent.parent / "Snakefile"
+    work = Path(a.workdir or tempfile.mkdtemp(prefix="motonav-real-"))
+    work.mkdir(parents=True, exist_ok=True)
+    subprocess.run(["motonav", "init", *logs, "-o", "campaign.yaml"], cwd=work, check=True)
+    run = subprocess.run(
+        [
+            "snakemake",
+            "-s",
+            str(snakefile),
+            "--cores",
+            str(a.cores),
+            "--configfile",
+            "campaign.yaml",
+            "-k",
+            "-q",
+        ],
+        cwd=work,
+    )
+    print(f"\nsnakemake exit {run.returncode} in {work}\n")
+    head = (
+        f"{'log':<22} {'window':>7} {'ours':>7} {'final':>7} {'naive':>7} {'ratio':>6}"
+        f" {'naive(README window)':>22}"
+    )
+    print(head)
+    print("-" * len(head))
+    wins = 0
+    ours_all = []
+    for log in logs:
+        rid = Path(log).stem
+        s = raw_streams(log)
+        p = work / "results" / rid / "path_basic.parquet"
+        if not p.is_file():
+            print(f"{rid:<22} no path written (see {work}/results/logs)")
+            continue
+        c, meta = read_table(p, "path")
+        if not c["t_ns"].size:
+            print(f"{rid:<22} Basic skipped: {meta['provenance'].get('skipped')}")
+            continue
+        t0 = int(c["t_ns"][0])
+        ours, fin, win = mean_error(c["t_ns"], c["x_m"], c["y_m"], s, t0, a.max_s)
+        nv_same, _, _ = naive_bar(s, t0, a.max_s)
+        nv, _, nv_win = naive_bar(s, None, a.max_s)
+        wins += ours < nv_same
+        ours_all.append(ours)
+        print(
+            f"{rid:<22} {win:>6.1f}s {ours:>6.2f}m {fin:>6.2f}m {nv_same:>6.2f}m"
+            f" {nv_same / ours:>5.1f}x {nv:>9.2f}m over {nv_win:5.1f}s"
+        )
+    print(
+        f"\nours below the naive bar (same window) on {wins} of {len(logs)} logs; "
+        f"median of our mean errors {np.median(ours_all):.2f} m"
+        if ours_all
+        else "\nno path scored"
+    )
+    return 0 if run.returncode == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,322 @@
+"""What real logs need before navigation: motion from a reference, rest, bias, clock offsets, mount.
+
+Pure numerics on canonical columns (int64 ns times; body FRD; navigation NED with yaw from north
+towards east), no I/O. The thesis's campaign started every run at rest with a surveyed start
+(Sect. 5.3, Fig. 15 caption); real logs start moving, carry GNSS instead of a survey and have
+streams on clocks of their own. These functions supply what the thesis took for granted:
+
+* :func:`reference_velocity` — speed and course over ground of a reference track (GNSS), by a
+  central difference over a window, so the course is never read from fixes at rest.
+* :func:`steady_motion_start` — the first moment the reference moves steadily (speed above a
+  threshold for a hold time), where the initial pose is taken.
+* :func:`quiet_gyro_threshold` — a rest threshold from the gyro's own noise floor (robust to
+  engine vibration at idle, which raises the floor of the whole log, not one fixed number).
+* :func:`gyro_bias_from_course` — the yaw-gyro bias from the motion itself: with the roll of
+  eq. 2, ψ̇ = ω/cos φ (eq. 3), so ω − ψ̇_ref cos φ is the bias plus noise; its median over the
+  moving samples, with a MAD-based standard error.
+* :func:`clock_offset_xcorr` — the offset between two streams' clocks from the peak of the
+  normalised cross-correlation of two signals that must agree, with the peak as quality.
+* :func:`mounting_from_specific_force` — the IMU's mounting (roll, pitch) from the mean specific
+  force, and its yaw from forward acceleration against d(speed)/dt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.frames import G
+
+
+def reference_velocity(
+    t_ref_ns: NDArray[np.int64],
+    x_m: NDArray,
+    y_m: NDArray,
+    t_ns: NDArray[np.int64],
+    window_s: float = 1.0,
+    max_gap_s: float = 3.0,
+) -> tuple[NDArray, NDArray, NDArray[np.bool_]]:
+    """Speed [m/s], course [rad, NED] and validity of a reference track at times ``t_ns``.
+
+    Central difference of the linearly interpolated positions over ``window_s``; a sample is
+    valid where both ends of its window lie inside the track and no fix gap inside it is longer
+    than ``max_gap_s`` (a GNSS hole gives no speed rather than a made-up one).
+    """
+    tr = np.asarray(t_ref_ns, dtype=np.int64)
+    t = np.asarray(t_ns, dtype=np.int64)
+    n = t.size
+    if tr.size < 2:
+        return np.zeros(n), np.zeros(n), np.zeros(n, bool)
+    h = int(0.5 * window_s * 1e9)
+    trf = (tr - tr[0]).astype(np.float64)
+    tp = (t + h - tr[0]).astype(np.float64)
+    tm = (t - h - tr[0]).astype(np.float64)
+    dx = np.interp(tp, trf, x_m) - np.interp(tm, trf, x_m)
+    dy = np.interp(tp, trf, y_m) - np.interp(tm, trf, y_m)
+    speed = np.hypot(dx, dy) / (2 * h * 1e-9)
+    course = np.arctan2(dy, dx)
+    valid = (t - h >= tr[0]) & (t + h <= tr[-1])
+    # The longest fix spacing within each window: the gap that contains each end, or any between.
+    gap = np.diff(tr)
+    k_lo = np.clip(np.searchsorted(tr, t - h, side="right") - 1, 0, gap.size - 1)
+    k_hi = np.clip(np.searchsorted(tr, t + h, side="left") - 1, 0, gap.size - 1)
+    big = gap > max(2 * h, int(max_gap_s * 1e9))
+    cum = np.concatenate([[0], np.cumsum(big)])
+    valid &= (cum[k_hi + 1] - cum[k_lo]) == 0
+    return speed, course, valid
+
+
+def steady_motion_start(
+    t_ns: NDArray[np.int64],
+    speed: NDArray,
+    valid: NDArray[np.bool_],
+    threshold_mps: float = 1.5,
+    hold_s: float = 3.0,
+) -> int | None:
+    """Index of the first sample from which ``speed`` stays above the threshold for ``hold_s``.
+
+    A short push of a parked vehicle (a metre or two at walking pace) is not motion; a course
+    taken there would be noise.
+    """
+    moving = np.asarray(valid, bool) & (np.asarray(speed) > threshold_mps)
+    t = np.asarray(t_ns, dtype=np.int64)
+    m = np.concatenate([[False], moving, [False]])
+    edges = np.flatnonzero(np.diff(m.astype(np.int8)))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if (int(t[b - 1]) - int(t[a])) * 1e-9 >= hold_s:
+            return int(a)
+    return None
+
+
+def moving_std(x: NDArray, n: int) -> NDArray:
+    """Standard deviation over a centred window of ``n`` samples (edges use what exists)."""
+    x = np.asarray(x, dtype=np.float64)
+    c1 = np.concatenate([[0.0], np.cumsum(x)])
+    c2 = np.concatenate([[0.0], np.cumsum(x * x)])
+    i = np.arange(x.size)
+    lo = np.clip(i - n // 2, 0, x.size)
+    hi = np.clip(i + n // 2 + 1, 0, x.size)
+    k = hi - lo
+    mean = (c1[hi] - c1[lo]) / k
+    return np.sqrt(np.maximum((c2[hi] - c2[lo]) / k - mean * mean, 0.0))
+
+
+def quiet_gyro_threshold(
+    activity_while_slow: NDArray, floor_rad_s: float, factor: float = 4.0, cap_rad_s: float = 0.2
+) -> float:
+    """Gyro-activity threshold for rest: ``factor`` × the quietest decile of the activity while
+    slow, at least ``floor_rad_s`` (the configured threshold) and at most ``cap_rad_s``.
+
+    An idling engine (or a self-balancing frame) shakes the gyro through every stop: the
+    quietest tenth of the slow samples is then that idle floor, and rest is "no busier than a
+    few times the floor", not one fixed number tuned on a quiet simulator.
+    """
+    s = np.asarray(activity_while_slow, dtype=np.float64)
+    s = s[np.isfinite(s)]
+    if s.size == 0:
+        return float(floor_rad_s)
+    return float(np.clip(factor * np.quantile(s, 0.1), floor_rad_s, cap_rad_s))
+
+
+@dataclass(frozen=True)
+class BiasEstimate:
+    """A constant yaw-gyro bias estimated from motion, with its standard error and sample count."""
+
+    bias_rad_s: float
+    sigma_rad_s: float
+    samples: int
+
+
+def gyro_bias_from_course(
+    omega: NDArray,
+    course_rate: NDArray,
+    roll: NDArray,
+    use: NDArray[np.bool_],
+) -> BiasEstimate | None:
+    """Yaw-gyro bias from a reference's course rate: median of ω − ψ̇_ref cos φ over ``use``.
+
+    eq. 1: ω₃ = ψ̇ cos φ (level road, small pitch); a bias b adds to ω₃, so ω₃ − ψ̇_ref cos φ = b +
+    noise. The median is robust to the GNSS course's outliers; the standard error is
+    1.4826·MAD/√n, n counted at one sample per second (neighbouring samples are not independent).
+    """
+    use = np.asarray(use, bool)
+    if use.sum() < 20:
+        return None
+    r = (np.asarray(omega) - np.asarray(course_rate) * np.cos(roll))[use]
+    b = float(np.median(r))
+    mad = float(np.median(np.abs(r - b)))
+    return BiasEstimate(b, 1.4826 * mad / np.sqrt(max(use.sum() / 100.0, 1.0)), int(use.sum()))
+
+
+@dataclass(frozen=True)
+class ClockOffset:
+    """``offset_ns`` added to the second stream's times puts it on the first's clock."""
+
+    offset_ns: int
+    quality: float
+    samples: int
+
+
+def clock_offset_xcorr(
+    t_a_ns: NDArray[np.int64],
+    a: NDArray,
+    t_b_ns: NDArray[np.int64],
+    b: NDArray,
+    *,
+    max_lag_s: float,
+    step_s: float = 0.01,
+    valid_b: NDArray[np.bool_] | None = None,
+) -> ClockOffset | None:
+    """The clock offset that best lines ``b`` up with ``a``, by normalised cross-correlation.
+
+    Both signals are resampled on a common grid of ``step_s``; for every lag the Pearson
+    correlation over the overlap is computed, and the lag of the peak is refined by a parabola
+    through the peak and its neighbours. ``quality`` is the peak correlation (1 = identical
+    shape); a flat signal (no turns, no speed changes) gives a low peak, and the caller decides.
+    """
+    ta = np.asarray(t_a_ns, dtype=np.int64)
+    tb = np.asarray(t_b_ns, dtype=np.int64)
+    if ta.size < 10 or tb.size < 10:
+        return None
+    t0 = max(int(ta[0]), int(tb[0])) - int(max_lag_s * 1e9)
+    t1 = min(int(ta[-1]), int(tb[-1])) + int(max_lag_s * 1e9)
+    if t1 - t0 <= 4 * max_lag_s * 1e9:
+        return None
+    step = int(step_s * 1e9)
+    grid = np.arange(t0, t1, step, dtype=np.int64)
+    if grid.size > 2_000_000:  # an hour at 100 Hz; beyond that, coarsen (the peak is refined)
+        step = int((t1 - t0) // 2_000_000) + 1
+        grid = np.arange(t0, t1, step, dtype=np.int64)
+    g = (grid - t0).astype(np.float64)
+    ia = (grid >= ta[0]) & (grid <= ta[-1])
+    ib = (grid >= tb[0]) & (grid <= tb[-1])
+    if valid_b is not None:
+        vb = np.interp(g, (tb - t0).astype(np.float64), np.asarray(valid_b, np.float64)) > 0.999
+        ib &= vb
+    sa = np.where(ia, np.interp(g, (ta - t0).astype(np.float64), a), 0.0)
+    sb = np.where(ib, np.interp(g, (tb - t0).astype(np.float64), b), 0.0)
+    max_k = int(max_lag_s * 1e9 / step)
+    # Correlation by FFT of the signals, their squares and their masks (a masked Pearson
+    # correlation for every lag at once).
+    n = 1 << int(np.ceil(np.log2(2 * grid.size)))
+
+    def xc(p: NDArray, q: NDArray) -> NDArray:
+        r = np.fft.irfft(np.fft.rfft(p, n) * np.conj(np.fft.rfft(q, n)), n)
+        return np.concatenate([r[-max_k:], r[: max_k + 1]])  # lags -max_k..max_k
+
+    ma, mb = ia.astype(np.float64), ib.astype(np.float64)
+    cnt = np.round(xc(ma, mb))
+    s_a, s_b = xc(sa, mb), xc(ma, sb)
+    s_aa, s_bb = xc(sa * sa, mb), xc(ma, sb * sb)
+    s_ab = xc(sa, sb)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cov = s_ab - s_a * s_b / cnt
+        var = (s_aa - s_a**2 / cnt) * (s_bb - s_b**2 / cnt)
+        rho = np.where((cnt > 0.5 * min(ia.sum(), ib.sum())) & (var > 0), cov / np.sqrt(var), -1)
+    k = int(np.argmax(rho))
+    frac = 0.0
+    if 0 < k < rho.size - 1:
+        y0, y1, y2 = rho[k - 1], rho[k], rho[k + 1]
+        den = y0 - 2 * y1 + y2
+        frac = float(0.5 * (y0 - y2) / den) if den < 0 else 0.0
+    # rho[k] at lag L = k - max_k correlates a(t) with b(t - L·step): b's clock is L steps early.
+    lag = (k - max_k + frac) * step
+    return ClockOffset(round(lag), float(rho[k]), int(cnt[k]))
+
+
+@dataclass(frozen=True)
+class Mounting:
+    """Mounting of an IMU: the rotation sensor → vehicle FLU and its angles with 1σ errors."""
+
+    rotation: NDArray  # 3x3, FLU from sensor
+    roll_deg: float
+    pitch_deg: float
+    yaw_deg: float
+    roll_pitch_sigma_deg: float
+    yaw_sigma_deg: float | None  # None: yaw not observable, kept at 0
+    samples: int
+    yaw_samples: int
+
+
+def _rot_taking(a: NDArray, b: NDArray) -> NDArray:
+    """The smallest rotation taking unit vector ``a`` to unit vector ``b`` (Rodrigues)."""
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    if c < -1 + 1e-12:  # opposite: half a turn about any axis normal to a
+        axis = np.cross(a, [1.0, 0.0, 0.0])
+        if np.linalg.norm(axis) < 1e-6:
+            axis = np.cross(a, [0.0, 1.0, 0.0])
+        axis /= np.linalg.norm(axis)
+        return 2 * np.outer(axis, axis) - np.eye(3)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)
+
+
+def mounting_from_specific_force(
+    accel_sensor: NDArray,
+    use: NDArray[np.bool_],
+    dv_dt: NDArray | None = None,
+    use_yaw: NDArray[np.bool_] | None = None,
+) -> Mounting | None:
+    """Mounting rotation (sensor → FLU) from the IMU's specific force.
+
+    Roll and pitch: the mean specific force over ``use`` is the vehicle's up axis. At rest that
+    is gravity; in a steady turn a single-track vehicle leans so that gravity plus centripetal
+    acceleration lie in its plane of symmetry (eq. 2's balance), so over a ride the mean is still
+    the frame's up axis (to the mean forward acceleration over g, a fraction of a degree).
+
+    Yaw: with the frame levelled, forward acceleration must equal d(speed)/dt; the horizontal
+    axis whose acceleration regresses on d(speed)/dt with slope near 1 and correlation above 0.5
+    is forward. Otherwise (a placeholder accelerometer, no speed changes) yaw is not observable
+    and is kept at 0, said by ``yaw_sigma_deg = None``.
+    """
+    f = np.asarray(accel_sensor, dtype=np.float64)
+    use = np.asarray(use, bool)
+    if use.sum() < 50:
+        return None
+    m = f[use].mean(axis=0)
+    if not np.isfinite(m).all() or not 0.5 * G < np.linalg.norm(m) < 1.5 * G:
+        return None
+    r_level = _rot_taking(m / np.linalg.norm(m), np.array([0.0, 0.0, 1.0]))
+    sig = f[use].std(axis=0)
+    n_eff = max(use.sum() / 100.0, 1.0)  # about one independent sample per second
+    rp_sigma = float(np.rad2deg(np.linalg.norm(sig[:2]) / G / np.sqrt(n_eff)))
+    yaw, yaw_sigma, n_yaw = 0.0, None, 0
+    if dv_dt is not None and use_yaw is not None and use_yaw.sum() >= 200:
+        fl = f[use_yaw] @ r_level.T
+        a = np.asarray(dv_dt)[use_yaw]
+        a = a - a.mean()
+        h = fl[:, :2] - fl[:, :2].mean(axis=0)
+        cx, cy = float(h[:, 0] @ a), float(h[:, 1] @ a)
+        yaw_c = float(np.arctan2(cy, cx))
+        proj = h[:, 0] * np.cos(yaw_c) + h[:, 1] * np.sin(yaw_c)
+        den = float(a @ a)
+        slope = float(proj @ a) / den if den > 0 else 0.0
+        corr = float(np.corrcoef(proj, a)[0, 1]) if den > 0 and proj.std() > 0 else 0.0
+        n_yaw = int(use_yaw.sum())
+        if 0.6 < slope < 1.5 and corr > 0.5:
+            yaw = yaw_c
+            # Lateral scatter over forward signal: the angle's standard error.
+            lat = -h[:, 0] * np.sin(yaw_c) + h[:, 1] * np.cos(yaw_c)
+            yaw_sigma = float(
+                np.rad2deg(lat.std() / (np.sqrt(den / a.size) * np.sqrt(max(n_yaw / 100, 1))))
+            )
+    c, s = np.cos(-yaw), np.sin(-yaw)
+    r_yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    rot = r_yaw @ r_level
+    # Angles of the sensor relative to the vehicle, for the report (ZYX of rot's transpose).
+    rt = rot.T
+    pitch = float(np.degrees(np.arcsin(np.clip(-rt[2, 0], -1, 1))))
+    roll = float(np.degrees(np.arctan2(rt[2, 1], rt[2, 2])))
+    return Mounting(
+        rotation=rot,
+        roll_deg=roll,
+        pitch_deg=pitch,
+        yaw_deg=float(np.degrees(yaw)),
+        roll_pitch_sigma_deg=rp_sigma,
+        yaw_sigma_deg=yaw_sigma,
+        samples=int(use.sum()),
+        yaw_samples=n_yaw,
+    )

@@ -1,0 +1,187 @@
+"""Ingest-time alignment of a real log's streams: the IMU's mounting and the streams' clocks.
+
+Called by :func:`pipeline.stages.ingest.ingest_mcap` when the config asks for an estimate
+(``imu_mounting_rotation: estimate``, ``stream_clock_offsets: {speed: estimate, reference:
+estimate}``, per run or for the campaign). Every estimate, applied or refused, is reported in
+``qa.json`` with its quality, so a reader sees what was done to the log and why.
+
+* Mounting: :func:`pipeline.core.motion.mounting_from_specific_force` on the raw sensor axes.
+* Reference clock: the yaw gyro (body FRD z) against the reference's course rate: in a turn
+  both must agree (eq. 1), so the lag of the correlation peak is the clock offset.
+* Speed clock: the forward accelerometer against d(speed)/dt; when the accelerometer cannot tell
+  (a placeholder axis, a flat ride), d(speed)/dt against the reference's, chained through the
+  reference's offset.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pipeline.core.conditioning import butter_lowpass
+from pipeline.core.motion import (
+    clock_offset_xcorr,
+    mounting_from_specific_force,
+    reference_velocity,
+)
+
+
+def _smooth(t_ns: np.ndarray, x: np.ndarray, cutoff_hz: float) -> np.ndarray:
+    """Zero-phase low-pass at the stream's own median rate (nothing when too short to filter)."""
+    if t_ns.size < 30:
+        return np.asarray(x, dtype=np.float64)
+    fs = 1e9 / float(np.median(np.diff(t_ns)))
+    if not 0 < cutoff_hz < 0.45 * fs:
+        return np.asarray(x, dtype=np.float64)
+    return butter_lowpass(np.nan_to_num(np.asarray(x, np.float64)), fs, cutoff_hz, 2)
+
+
+def estimate_mounting(
+    t_imu: np.ndarray, accel_sensor: np.ndarray, gyro_sensor: np.ndarray, t_spd, speed
+) -> tuple[list[list[float]] | None, dict[str, Any]]:
+    """The mounting rotation sensor → FLU from the log itself, and its QA entry."""
+    a = np.asarray(accel_sensor, dtype=np.float64)
+    flat = [ax for i, ax in enumerate("xyz") if a.shape[0] > 1 and np.nanstd(a[:, i]) < 1e-9]
+    if flat:
+        # A constant axis is a placeholder, not a measurement (some loggers write 0 and 9.81
+        # for axes they do not have): the specific force cannot level the IMU.
+        return None, {
+            "method": "estimate",
+            "applied": False,
+            "reason": f"accelerometer axis {', '.join(flat)} is constant (a placeholder): the "
+            "mounting is not observable; the identity rotation is used",
+        }
+    u = np.interp(t_imu.astype(np.float64), t_spd.astype(np.float64), speed) if t_spd.size else None
+    f = _smooth(t_imu, accel_sensor, 1.0)
+    moving = (u > 1.0) if u is not None else np.zeros(t_imu.size, bool)
+    use = moving & np.isfinite(f).all(axis=1)
+    basis = "mean specific force while moving (the frame's up axis; eq. 2 balance)"
+    if use.sum() < 500:  # under ~5 s of motion at 100 Hz: use the quiet samples instead
+        w = _smooth(t_imu, gyro_sensor, 1.0)
+        use = (np.linalg.norm(w - np.median(w, axis=0), axis=1) < 0.05) & np.isfinite(f).all(axis=1)
+        basis = "mean specific force at rest (gravity)"
+    dv = None
+    if u is not None and t_imu.size > 10:
+        us = _smooth(t_imu, u, 0.5)
+        dv = np.gradient(us, t_imu.astype(np.float64) * 1e-9)
+    m = mounting_from_specific_force(f, use, dv, moving if dv is not None else None)
+    if m is None:
+        return None, {
+            "method": "estimate",
+            "applied": False,
+            "reason": "too few usable samples (or specific force far from g) to level the IMU",
+        }
+    return m.rotation.tolist(), {
+        "method": "estimate",
+        "applied": True,
+        "basis": basis,
+        "roll_deg": m.roll_deg,
+        "pitch_deg": m.pitch_deg,
+        "yaw_deg": m.yaw_deg,
+        "roll_pitch_sigma_deg": m.roll_pitch_sigma_deg,
+        "yaw_sigma_deg": m.yaw_sigma_deg,
+        "yaw": "from forward acceleration against d(speed)/dt"
+        if m.yaw_sigma_deg is not None
+        else "not observable (accelerometer does not follow d(speed)/dt); kept at 0",
+        "samples": m.samples,
+        "rotation_flu_from_sensor": m.rotation.tolist(),
+    }
+
+
+def estimate_clock_offsets(
+    want: dict[str, Any],
+    imu: dict[str, np.ndarray],
+    spd: dict[str, np.ndarray],
+    ref: dict[str, np.ndarray] | None,
+    *,
+    max_lag_s: float,
+    min_quality: float,
+) -> tuple[dict[str, int], dict[str, Any]]:
+    """Offsets [ns] to add to the speed and reference streams' times, and their QA entries.
+
+    ``want`` maps ``speed`` / ``reference`` to an int (given, applied as is) or ``"estimate"``.
+    ``imu`` holds FRD ``t_ns``, ``gyro_z``, ``accel_x``; ``spd`` ``t_ns``, ``speed_mps``; ``ref``
+    the reference table's ``t_ns``, ``x_m``, ``y_m`` (or None).
+    """
+    out: dict[str, int] = {}
+    qa: dict[str, Any] = {}
+    t = imu["t_ns"]
+    have_ref = ref is not None and ref["t_ns"].size >= 10
+
+    def given(name: str) -> bool:
+        v = want.get(name, 0)
+        if v == "estimate":
+            return False
+        out[name] = int(v)
+        qa[name] = {"method": "given", "offset_s": int(v) * 1e-9, "applied": True}
+        return True
+
+    def verdict(name: str, est: Any, method: str, base_ns: int = 0) -> None:
+        if est is None:
+            out[name] = 0
+            qa[name] = {
+                "method": method,
+                "applied": False,
+                "reason": "streams too short or do not overlap",
+            }
+            return
+        entry = {
+            "method": method,
+            "offset_s": (est.offset_ns + base_ns) * 1e-9,
+            "quality": est.quality,
+            "samples": est.samples,
+            "min_quality": min_quality,
+        }
+        if est.quality >= min_quality:
+            out[name] = est.offset_ns + base_ns
+            qa[name] = {**entry, "applied": True}
+        else:
+            out[name] = 0
+            qa[name] = {
+                **entry,
+                "applied": False,
+                "reason": f"estimate refused: quality {est.quality:.2f} < {min_quality:.2f}",
+            }
+
+    w = _smooth(t, imu["gyro_z"], 1.0)
+    if not given("reference"):
+        if not have_ref:
+            out["reference"] = 0
+            qa["reference"] = {
+                "method": "estimate",
+                "applied": False,
+                "reason": "no reference stream",
+            }
+        else:
+            tr = ref["t_ns"]
+            grid = np.arange(int(tr[0]), int(tr[-1]), 20_000_000, dtype=np.int64)
+            sp, crs, ok = reference_velocity(tr, ref["x_m"], ref["y_m"], grid, 1.0)
+            ok &= sp > 1.5
+            rate = np.gradient(np.unwrap(crs), grid.astype(np.float64) * 1e-9)
+            rate = np.where(ok, rate, 0.0)
+            est = clock_offset_xcorr(t, w, grid, rate, max_lag_s=max_lag_s, valid_b=ok)
+            verdict("reference", est, "yaw gyro against the reference's course rate")
+    if not given("speed"):
+        u = np.asarray(spd["speed_mps"], np.float64)
+        ts = spd["t_ns"]
+        est = None
+        method = "forward accelerometer against d(speed)/dt"
+        if ts.size >= 30:
+            us = _smooth(ts, u, 0.5)
+            dv = np.gradient(us, ts.astype(np.float64) * 1e-9)
+            ax = _smooth(t, imu["accel_x"], 0.5)
+            est = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s)
+        if (est is None or est.quality < min_quality) and have_ref and ts.size >= 30:
+            tr = ref["t_ns"] + out.get("reference", 0)
+            grid = np.arange(int(tr[0]), int(tr[-1]), 20_000_000, dtype=np.int64)
+            sp, _, ok = reference_velocity(tr, ref["x_m"], ref["y_m"], grid, 1.0)
+            # Accelerations, not speeds: a stale reading (a constant) then does not correlate.
+            d_ref = np.gradient(_smooth(grid, np.where(ok, sp, 0.0), 0.5), grid * 1e-9)
+            d_u = np.gradient(_smooth(ts, u, 0.5), ts.astype(np.float64) * 1e-9)
+            est2 = clock_offset_xcorr(grid, d_ref, ts, d_u, max_lag_s=max_lag_s)
+            if est2 is not None and (est is None or est2.quality > est.quality):
+                est = est2
+                method = "d(speed)/dt against the reference's (on the IMU clock)"
+        verdict("speed", est, method)
+    return out, qa
