@@ -1,8 +1,9 @@
 """Property-based fuzz of the MCAP reader: damaged logs end in salvage or in a clear error.
 
 Hypothesis damages small logs of every writer layout (cut, overwrite, insert, delete, flip bits;
-one to three times) and checks what ``read_topic``, ``read_topics`` and ``inspect`` make of
-them. Whatever the damage, the reader must either raise :class:`McapIngestError` naming the file,
+set a size, length or offset field to a huge or flipped value; zero the summary CRC; duplicate
+or delete a whole record; one to three times) and checks what ``read_topic``, ``read_topics``
+and ``inspect`` make of them, and that they stay within bounded memory. Whatever the damage, the reader must either raise :class:`McapIngestError` naming the file,
 or return rows that are consistent with what it reports. Where every chunk the rows came from
 carried a verified CRC (``crc_checked``), each returned row must be one of the rows written:
 damage is dropped, never decoded into invented values. Without a CRC the format cannot tell a
@@ -11,12 +12,16 @@ changed float from a good one, so only the structure is checked there.
 
 from __future__ import annotations
 
+import struct
+import tracemalloc
 from functools import cache
 from pathlib import Path
 
 import blake3
 import numpy as np
+import pytest
 from _fuzz import fuzz_examples
+from _mcap_layout import records, set_u64, size_fields, zero_summary_crc
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from test_mcap_ros2 import IMU, VARIANTS, WHEEL, imu_columns, wheel_columns
@@ -55,11 +60,22 @@ def _log(variant: str, tmp: str) -> tuple[bytes, dict[str, np.ndarray], dict[str
 
 
 # One edit: (kind, where as a fraction of the length in 1/2**20, bytes or bit number).
+# For "size", "dup" and "drop", ``where`` picks a size field or a record among those present.
 EDITS = st.tuples(
-    st.sampled_from(["cut", "overwrite", "insert", "delete", "flip"]),
+    st.sampled_from(
+        ["cut", "overwrite", "insert", "delete", "flip", "size", "crc0", "dup", "drop"]
+    ),
     st.integers(0, 2**20 - 1),
     st.binary(min_size=1, max_size=64),
 )
+# Values a size field is set to: at and past every integer width a reader might use.
+HUGE = [0, 1, 2**31, 2**32, 2**32 + 1, 2**40, 2**62, 2**63, 2**64 - 1]
+# Traced allocation limit per example: an undamaged read of these logs traces about 1 MB.
+PEAK_LIMIT = 64 << 20
+
+
+def _pick(items: list, where: int) -> object:
+    return items[where * len(items) >> 20]
 
 
 def damage(data: bytes, edits: list[tuple[str, int, bytes]]) -> bytes:
@@ -69,7 +85,35 @@ def damage(data: bytes, edits: list[tuple[str, int, bytes]]) -> bytes:
         if not out:
             break
         at = where * len(out) >> 20
-        if kind == "cut":
+        if kind in ("size", "dup", "drop", "crc0"):
+            try:  # the log may be damaged already: its fields are found as far as they parse
+                if kind == "size":
+                    fields = sorted(o for f in size_fields(bytes(out)).values() for o in f)
+                    if not fields:
+                        continue
+                    o = _pick(fields, where)
+                    if junk[0] % 2:  # a huge value, or one bit of the true value flipped
+                        value = HUGE[junk[0] // 2 % len(HUGE)]
+                    else:
+                        value = struct.unpack_from("<Q", out, o)[0] ^ (1 << (junk[0] // 2 % 64))
+                    set_u64(out, o, value)
+                elif kind == "crc0":
+                    if len(out) >= 8 + 28:
+                        zero_summary_crc(out)
+                else:
+                    recs = records(bytes(out))
+                    if not recs:
+                        continue
+                    i = recs.index(_pick(recs, where))
+                    a = recs[i][0]
+                    b = recs[i + 1][0] if i + 1 < len(recs) else len(out)
+                    if kind == "dup":
+                        out[b:b] = out[a:b]
+                    else:
+                        del out[a:b]
+            except struct.error:
+                pass
+        elif kind == "cut":
             del out[at:]
         elif kind == "overwrite":
             out[at : at + len(junk)] = junk
@@ -82,8 +126,12 @@ def damage(data: bytes, edits: list[tuple[str, int, bytes]]) -> bytes:
     return bytes(out)
 
 
-def _check_rows(path: Path, d, want: dict[str, np.ndarray]) -> None:
-    """Rows are consistent with the stats; with verified CRCs, each is a row that was written."""
+def _check_rows(path: Path, d, want: dict[str, np.ndarray], copies: bool = False) -> None:
+    """Rows are consistent with the stats; with verified CRCs, each is a row that was written.
+
+    ``copies``: the damage duplicated whole records, so an intact chunk may be there twice:
+    its rows are then read twice (each copy passes its CRC) and must be counted as duplicates.
+    """
     n = len(d.t_ns)
     assert d.stats.messages_read == n
     assert all(len(v) == n for v in d.columns.values())
@@ -95,23 +143,37 @@ def _check_rows(path: Path, d, want: dict[str, np.ndarray]) -> None:
     if not d.stats.crc_checked:
         return
     # Every message was written once, with a unique stamp: no duplicates, no invented rows.
-    assert d.stats.duplicates == 0 and len(np.unique(d.t_ns)) == n
+    n_unique = len(np.unique(d.t_ns))
+    assert d.stats.duplicates == n - n_unique
+    assert copies or d.stats.duplicates == 0
     idx = np.searchsorted(want["stamp_ns"], d.t_ns)
     assert np.all(idx < len(want["stamp_ns"]))
     np.testing.assert_array_equal(want["stamp_ns"][idx], d.t_ns)
     for k, v in want.items():
         np.testing.assert_array_equal(d.columns[k], v[idx], err_msg=k)
-    assert n + d.stats.messages_dropped <= len(want["stamp_ns"]), "more drops than messages"
+    if not copies:
+        assert n + d.stats.messages_dropped <= len(want["stamp_ns"]), "more drops than messages"
 
 
-def _read_damaged(path: Path, imu: dict, wheel: dict) -> None:
+def _read_damaged(path: Path, imu: dict, wheel: dict, copies: bool = False) -> None:
+    # Bounded memory whatever the damage: no size read from the file is allocated unchecked.
+    tracemalloc.start()
+    try:
+        _read_damaged_traced(path, imu, wheel, copies)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < PEAK_LIMIT, f"reading the damaged log traced {peak / 2**20:.0f} MiB"
+
+
+def _read_damaged_traced(path: Path, imu: dict, wheel: dict, copies: bool) -> None:
     for topic, want in (("/imu", imu), ("/wheel", wheel)):
         try:
             d = read_topic(path, topic)
         except McapIngestError as exc:
             assert str(path) in str(exc), f"error does not name the file: {exc}"
             continue
-        _check_rows(path, d, want)
+        _check_rows(path, d, want, copies)
     h = source_hasher()  # the stage's provenance hash, fed by the reads that decode
     try:
         both = read_topics(path, [TopicRequest("/imu"), TopicRequest("/wheel")], digest=h)
@@ -119,7 +181,7 @@ def _read_damaged(path: Path, imu: dict, wheel: dict) -> None:
         assert str(path) in str(exc), f"error does not name the file: {exc}"
     else:
         for d, want in zip(both, (imu, wheel), strict=True):
-            _check_rows(path, d, want)
+            _check_rows(path, d, want, copies)
         # whatever was skipped or damaged, the hash covers the whole file as it is on disk
         assert h.hexdigest() == blake3.blake3(path.read_bytes()).hexdigest()
     try:
@@ -130,6 +192,7 @@ def _read_damaged(path: Path, imu: dict, wheel: dict) -> None:
         assert all(r["message_count"] >= 0 for r in listing)
 
 
+@pytest.mark.fuzz
 @settings(
     max_examples=fuzz_examples(500),
     deadline=None,
@@ -143,15 +206,20 @@ def _read_damaged(path: Path, imu: dict, wheel: dict) -> None:
 @example("indexed", [("overwrite", 1228, b"\x00")])  # compression "\x00std": unnamed error
 @example("unchunked", [("insert", 55106, b"\x00")])  # a log time past 2**63
 @example("lz4", [("overwrite", 488671, b"\x01")])  # inspect: malformed MessageIndex
+# Declared sizes set to 2**32 (junk 7) and 2**63 (junk 15): GBs allocated before the bounds.
+@example("no_crc", [("size", 300000, b"\x07")])
+@example("indexed", [("crc0", 0, b"\x00"), ("size", 900000, b"\x0f")])
+@example("no_summary", [("size", 100000, b"\x07")])
 def test_damaged_log_is_salvaged_or_refused(
     tmp_path: Path, variant: str, edits: list[tuple[str, int, bytes]]
 ) -> None:
     raw, imu, wheel = _log(variant, str(tmp_path.parent))
     path = tmp_path / "damaged.mcap"
     path.write_bytes(damage(raw, edits))
-    _read_damaged(path, imu, wheel)
+    _read_damaged(path, imu, wheel, copies=any(e[0] == "dup" for e in edits))
 
 
+@pytest.mark.fuzz
 @settings(
     max_examples=fuzz_examples(100),
     deadline=None,

@@ -5,11 +5,15 @@ from __future__ import annotations
 import hashlib
 import os
 import struct
+import subprocess
+import sys
+import tracemalloc
 from pathlib import Path
 
 import blake3
 import numpy as np
 import pytest
+from _mcap_layout import records, set_u64, size_fields, zero_summary_crc
 from mcap.reader import SeekingReader, make_reader
 from mcap.writer import IndexType, Writer
 from mcap_ros2.decoder import DecoderFactory
@@ -537,6 +541,156 @@ def test_flipped_byte_in_chunk(tmp_path: Path, compression: str, index: str) -> 
     idx = np.searchsorted(imu["stamp_ns"], d.t_ns)
     np.testing.assert_array_equal(d.columns["orientation"], imu["orientation"][idx])
     assert d.stats.gaps  # the hole shows up as a gap
+
+
+# ------------------------------------------------------------ declared sizes that lie
+HUGE = [2**32, 2**40, 2**63]
+# Fields of the summary: the chunks themselves are intact, so everything must be read.
+SUMMARY_FIELDS = ["ci_start", "ci_length", "ci_mi_offset", "ci_mi_length", "ci_csize"]
+SUMMARY_FIELDS += ["ci_usize", "stat_count"]
+# Fields of one chunk record: at most that chunk is lost.
+CHUNK_FIELDS = ["chunk_usize", "chunk_records_length", "chunk_record_length"]
+
+
+def _lie(src: Path, dst: Path, field: str, value: int, crc0: bool) -> None:
+    """``src`` with the second occurrence of ``field`` (first if only one) set to ``value``."""
+    data = bytearray(src.read_bytes())
+    fields = size_fields(bytes(data))
+    if field == "chunk_record_length":
+        where = [at + 1 for at, op in records(bytes(data)) if op == 0x06]
+    else:
+        where = fields[field]
+    set_u64(data, where[min(1, len(where) - 1)], value)
+    if crc0:
+        zero_summary_crc(data)
+    dst.write_bytes(bytes(data))
+
+
+def _read_bounded(path: Path) -> tuple[list, int]:
+    """read_topic of both topics and inspect, with the traced peak allocation in bytes."""
+    tracemalloc.start()
+    try:
+        got = [read_topic(path, "/imu"), read_topic(path, "/wheel"), inspect(path)]
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    return got, peak
+
+
+@pytest.fixture(scope="module")
+def lie_sources(tmp_path_factory) -> dict[str, tuple[Path, dict]]:
+    d = tmp_path_factory.mktemp("lie")
+    out = {}
+    for variant in ("indexed", "lz4", "no_summary", "unchunked"):
+        p = d / f"{variant}.mcap"
+        imu, _ = make_file(p, **VARIANTS[variant])
+        out[variant] = (p, imu)
+    return out
+
+
+# Undamaged, this read allocates about 3 MB (3000 Imu rows and 32 KiB chunks); the declared
+# sizes below asked for 4 GB to 8 EB before they were checked.
+PEAK_LIMIT = 64 << 20
+
+
+@pytest.mark.parametrize("crc0", [False, True], ids=["crc", "crc0"])
+@pytest.mark.parametrize("value", HUGE, ids=lambda v: f"2^{v.bit_length() - 1}")
+@pytest.mark.parametrize("field", SUMMARY_FIELDS)
+@pytest.mark.parametrize("variant", ["indexed", "lz4"])
+def test_summary_size_lie_reads_everything_in_bounded_memory(
+    tmp_path: Path, lie_sources, variant: str, field: str, value: int, crc0: bool
+) -> None:
+    # With the CRC on, the summary fails it; with CRC 0 (legal), the fields fail their bounds.
+    # Either way the summary is distrusted and the scan reads every (intact) chunk.
+    src, imu = lie_sources[variant]
+    p = tmp_path / "lie.mcap"
+    _lie(src, p, field, value, crc0)
+    (d, w, listing), peak = _read_bounded(p)
+    assert peak < PEAK_LIMIT, f"{peak / 2**20:.0f} MiB traced"
+    assert d.stats.messages_read == 3000 and d.stats.chunks_dropped == 0
+    assert w.stats.messages_read == 750 and w.stats.chunks_dropped == 0
+    assert_columns_equal(d.columns, imu)
+    assert {r["topic"]: r["message_count"] for r in listing} == {"/imu": 3000, "/wheel": 750}
+
+
+@pytest.mark.parametrize("crc0", [False, True], ids=["crc", "crc0"])
+@pytest.mark.parametrize("value", HUGE, ids=lambda v: f"2^{v.bit_length() - 1}")
+@pytest.mark.parametrize("field", CHUNK_FIELDS)
+@pytest.mark.parametrize("variant", ["indexed", "lz4", "no_summary"])
+def test_chunk_size_lie_drops_at_most_that_chunk_in_bounded_memory(
+    tmp_path: Path, lie_sources, variant: str, field: str, value: int, crc0: bool
+) -> None:
+    src, imu = lie_sources[variant]
+    p = tmp_path / "lie.mcap"
+    _lie(src, p, field, value, crc0)
+    (d, w, _), peak = _read_bounded(p)
+    assert peak < PEAK_LIMIT, f"{peak / 2**20:.0f} MiB traced"
+    for got, n in ((d, 3000), (w, 750)):
+        s = got.stats
+        if field == "chunk_record_length" and variant == "no_summary":
+            # The scan cannot find the records after a chunk whose length lies: it stops
+            # there, says where, and keeps what came before.
+            assert s.truncated and s.stopped_at_offset is not None
+            assert 0 < s.stopped_at_offset < p.stat().st_size
+            assert s.messages_read < n
+        else:
+            assert s.chunks_dropped <= 1 and s.messages_read < n + 1
+            assert s.messages_read + s.messages_dropped == n or variant == "no_summary"
+    # what is read is what was written (CRC-verified rows: never invented)
+    idx = np.searchsorted(imu["stamp_ns"], d.t_ns)
+    np.testing.assert_array_equal(imu["stamp_ns"][idx], d.t_ns)
+    np.testing.assert_array_equal(d.columns["angular_velocity"], imu["angular_velocity"][idx])
+
+
+def test_unchunked_statistics_lie_is_not_allocated(tmp_path: Path, lie_sources) -> None:
+    # An unchunked log's Statistics count sizes the columns up front; 2^40 rows of Imu would be
+    # 300 TB. The count is bounded by what the file can hold, so the columns grow instead.
+    src, imu = lie_sources["unchunked"]
+    p = tmp_path / "lie.mcap"
+    _lie(src, p, "stat_count", 2**40, crc0=True)
+    (d, _, _), peak = _read_bounded(p)
+    assert peak < PEAK_LIMIT
+    assert d.stats.messages_read == 3000
+    assert_columns_equal(d.columns, imu)
+
+
+_RSS_CHILD = """
+import resource, sys
+from pipeline.io.mcap_ros2 import McapIngestError, inspect, read_topic
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+for p in sys.argv[1:]:
+    try:
+        read_topic(p, "/imu")
+        inspect(p)
+    except McapIngestError as exc:
+        assert p in str(exc), exc
+print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) * 1024)
+"""
+
+
+def test_size_lies_peak_rss_bounded(tmp_path: Path, lie_sources) -> None:
+    # tracemalloc misses allocations made in C (zstd, lz4 buffers, numpy via its own hooks is
+    # traced, the C libraries are not): the process's peak resident size catches all of them.
+    paths = []
+    for variant in ("indexed", "lz4", "no_summary"):
+        src, _ = lie_sources[variant]
+        for field in [*SUMMARY_FIELDS, *CHUNK_FIELDS]:
+            if variant == "no_summary" and field in SUMMARY_FIELDS:
+                continue
+            for value in HUGE:
+                for crc0 in (False, True):
+                    p = tmp_path / f"{variant}-{field}-{value.bit_length()}-{crc0}.mcap"
+                    _lie(src, p, field, value, crc0)
+                    paths.append(str(p))
+    out = subprocess.run(
+        [sys.executable, "-c", _RSS_CHILD, *paths],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+    grew = int(out.stdout.strip())
+    assert grew < 300 << 20, f"peak RSS grew by {grew / 2**20:.0f} MiB over {len(paths)} logs"
 
 
 @pytest.mark.parametrize("index", ["indexed", "no_index"])

@@ -64,6 +64,36 @@ _U32 = struct.Struct("<I")
 _MSG = struct.Struct("<HIQQ")
 _CHUNK_HEAD = struct.Struct("<QQQII")
 
+# Bounds on the sizes a file declares, checked before anything is allocated from them (no CRC
+# covers a chunk's declared uncompressed size, nor — with CRCs off — any summary field).
+# A chunk's records are decompressed into one buffer; 256 MiB is 64x the largest chunk size
+# common writers use (rosbag2 and the mcap CLI: 4 MiB at most by default), and keeps one chunk
+# plus the output inside the ingest rule's 2 GB. A larger chunk is dropped and counted.
+MAX_CHUNK_BYTES = 256 << 20
+# The most a compressed byte can expand to, by format: a zstd RLE block is 4 bytes for up to
+# 128 KiB (2**15 : 1); an LZ4 sequence needs one byte per 255 bytes of match length; stored
+# ("") is 1 : 1. A declared size beyond that cannot be honest, whatever the data.
+_MAX_RATIO = {"zstd": 1 << 15, "lz4": 255, "": 1}
+_RATIO_SLACK = 1 << 10  # frame headers and trailers of a tiny chunk
+# Sensor logs compress 2-10x; the zstd buffer is first sized for this ratio and grows beyond.
+_ZSTD_TYPICAL_RATIO = 16
+# A Chunk record holds its compressed records plus a short header: compressed data may exceed
+# its input by a few bytes per block (zstd: 3 per 128 KiB; LZ4: 1 per 255 plus 16).
+_MAX_CHUNK_RECORD = MAX_CHUNK_BYTES + (MAX_CHUNK_BYTES >> 7) + (1 << 16)
+
+
+def _check_usize(compression: str, csize: int, usize: int) -> None:
+    """Refuse (as a damaged chunk) a declared uncompressed size its compressed bytes cannot give."""
+    if usize > MAX_CHUNK_BYTES:
+        raise _BadChunk(f"declared uncompressed size {usize} over the {MAX_CHUNK_BYTES}-byte limit")
+    ratio = _MAX_RATIO.get(compression)
+    if ratio is not None and usize > csize * ratio + (_RATIO_SLACK if ratio > 1 else 0):
+        raise _BadChunk(
+            f"declared uncompressed size {usize} impossible from {csize} {compression or 'stored'}"
+            " bytes"
+        )
+
+
 _READ_ERRORS: tuple[type[BaseException], ...]
 
 
@@ -324,27 +354,39 @@ class _Inflater:
         self._buf = bytearray()
 
     def __call__(self, compression: str, data: memoryview, usize: int) -> memoryview | bytes:
+        # The declared size is not covered by the chunk CRC (which is over the output): check
+        # it against what the compressed bytes can produce before allocating anything.
+        _check_usize(compression, len(data), usize)
         try:
             if compression == "zstd":
                 if self._zstd is None:
                     import zstandard
 
                     self._zstd = zstandard.ZstdDecompressor()
-                if len(self._buf) < usize + 1:
-                    self._buf = bytearray(max(usize + 1, len(self._buf) * 5 // 4))
-                mv = memoryview(self._buf)[: usize + 1]  # one spare byte detects overlong output
+                need = usize + 1  # one spare byte detects overlong output
+                if len(self._buf) < need:
+                    # Up front, only what a typical ratio gives; more is allocated as output
+                    # arrives, so a declared size that lies costs what the data really holds.
+                    first = min(need, max(len(data) * _ZSTD_TYPICAL_RATIO, 1 << 16))
+                    self._buf = bytearray(max(first, min(need, len(self._buf) * 5 // 4)))
                 got = 0
                 with self._zstd.stream_reader(data, read_across_frames=True) as reader:
                     while got <= usize:
-                        k = reader.readinto(mv[got:])
+                        if got == len(self._buf):  # full, output still coming: grow (≤ need)
+                            grown = bytearray(min(need, 2 * got))
+                            grown[:got] = self._buf
+                            self._buf = grown
+                        k = reader.readinto(memoryview(self._buf)[got:need])
                         if k == 0:
                             break
                         got += k
-                out: memoryview | bytes = mv[:got]
+                out: memoryview | bytes = memoryview(self._buf)[:got]
             elif compression == "lz4":
                 import lz4.frame
 
-                out = lz4.frame.decompress(data)
+                # max_length bounds the output (and the buffer, which it sizes) by the checked
+                # declared size, not by the frame's own content-size field.
+                out = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=usize + 1)
             elif compression == "":
                 out = data
             else:
@@ -1111,7 +1153,30 @@ def _summary(path: str, size: int) -> Any:
         return None
     if p != len(body):
         return None
+    # Checked even under a good CRC (a writer's bug is not caught by it), and the only check
+    # when the CRC is 0: the indexed read seeks to and allocates from these fields.
+    if not all(_chunk_index_fits(ci, start) for ci in summary.chunk_indexes):
+        return None
     return summary
+
+
+def _chunk_index_fits(ci: Any, data_end: int) -> bool:
+    """Whether a ChunkIndex points at bytes the data section (``[8, data_end)``) can hold.
+
+    The chunk and the MessageIndex records after it must lie inside the data section, each
+    MessageIndex offset inside those records (with room for its 15-byte header), the chunk no
+    larger than a decodable chunk record and its sizes consistent with its length. A failing
+    index makes the whole summary untrusted: the linear scan then reads every intact chunk.
+    """
+    start, length, mil = ci.chunk_start_offset, ci.chunk_length, ci.message_index_length
+    if not (8 <= start and 9 <= length <= _MAX_CHUNK_RECORD and 0 <= mil):
+        return False
+    index_at = start + length
+    if index_at + mil > data_end:
+        return False
+    if not all(index_at <= o <= index_at + mil - 15 for o in ci.message_index_offsets.values()):
+        return False
+    return ci.compressed_size <= length and ci.uncompressed_size <= MAX_CHUNK_BYTES
 
 
 class _FileDigest:
@@ -1270,6 +1335,28 @@ def _linear_scan(
     if saw_loose:
         col.flush_loose(res.data_crc_checked and not res.data_crc_failed)
     return res
+
+
+def _max_messages(summary: Any, cid: int, size: int) -> int:
+    """The most messages of channel ``cid`` the file can hold, by its chunk indexes.
+
+    Message counts (Statistics, MessageIndex headers) only size the decoded columns up front;
+    a count above this bound is a damaged one (unverified with the summary CRC off) and is not
+    used — the columns then grow as chunks decode, so a lie costs no allocation. A Message
+    record takes at least 31 bytes of a chunk's records, and 16 bytes of its MessageIndex.
+    """
+    if not summary.chunk_indexes:
+        return size // _HEAD  # unchunked: top-level Message records
+    total = 0
+    for ci in summary.chunk_indexes:
+        offsets = ci.message_index_offsets
+        if offsets and cid not in offsets:
+            continue
+        n = ci.uncompressed_size // _HEAD
+        if offsets:
+            n = min(n, ci.message_index_length // 16)
+        total += n
+    return total
 
 
 def _index_counts(path: str, summary: Any, wanted: list[int]) -> dict[int, int]:
@@ -1516,7 +1603,11 @@ def read_topics(
     if summary is not None and summary.statistics is not None:
         # Exact capacities: the decoded columns are allocated once, at their final size.
         col.expected.update(
-            {c: n for c, n in summary.statistics.channel_message_counts.items() if n}
+            {
+                c: n
+                for c, n in summary.statistics.channel_message_counts.items()
+                if 0 < n <= _max_messages(summary, c, size)
+            }
         )
     indexed = summary is not None and bool(summary.chunk_indexes) and bool(summary.channels)
     if indexed:
@@ -1527,7 +1618,8 @@ def read_topics(
         if not all(c in col.expected for c in wanted):
             counts = _index_counts(spath, summary, wanted)
             for c in wanted:
-                col.expected.setdefault(c, counts.get(c, 0))
+                if counts.get(c, 0) <= _max_messages(summary, c, size):
+                    col.expected.setdefault(c, counts.get(c, 0))
         for c in wanted:
             col.acc[c].expected = col.expected.get(c) or None
         for c in wanted:  # refuse undecodable channels before reading any chunk
