@@ -149,6 +149,7 @@ def code_files(code_dir: Path, use_git: bool) -> list[str]:
     files = []
     for root, dirs, fnames in os.walk(code_dir):
         dirs[:] = sorted(d for d in dirs if d not in NON_CODE_DIRS and not d.endswith(".egg-info"))
+        _refuse_linked_dirs(Path(root), dirs)
         for f in fnames:
             rel = (Path(root) / f).relative_to(code_dir).as_posix()
             if rel == MANIFEST or f.endswith((".pyc", ".tar.gz", ".tgz")):
@@ -198,9 +199,61 @@ def _inside(path: Path, folder: Path) -> str | None:
         return None
 
 
+def _lexically_inside(path: Path, folder: Path) -> str | None:
+    """``path`` relative to ``folder`` by name alone (links not followed), or None if outside.
+
+    The archive keeps a raw input at the path the config names, even where that path is a
+    link to elsewhere: the unpacked config must find it there.
+    """
+    rel = os.path.relpath(os.path.abspath(path), os.path.abspath(folder))
+    return None if rel == ".." or rel.startswith("../") else Path(rel).as_posix()
+
+
+def _content(path: Path, roots: list[Path] | None, what: str) -> Path:
+    """The regular file whose bytes are archived for ``path`` (which may be a symbolic link).
+
+    The archive holds no links: a link member unpacks to nothing useful on another machine (its
+    target is not in the archive, or not at that path), while MANIFEST.json would list the
+    target's size and hash. So a link to a file is archived as that file's content — if it
+    points inside ``roots`` (the campaign and code folders; None: anywhere, for files the config
+    names itself). A link to a directory, a broken link or one to outside ``roots`` is refused,
+    naming the path: archiving it would silently leave data out.
+    """
+    if not path.is_symlink():
+        if path.is_dir():
+            raise ValueError(f"{what} {path}: a directory where a file was expected")
+        return path
+    target = path.resolve()
+    if not target.exists():
+        raise ValueError(f"{what} {path}: broken symbolic link (to {os.readlink(path)})")
+    if target.is_dir():
+        raise ValueError(
+            f"{what} {path}: symbolic link to a directory ({target}); the archive holds no "
+            "links: replace it by the files themselves"
+        )
+    if roots is not None and not any(_inside(target, r) is not None for r in roots):
+        raise ValueError(
+            f"{what} {path}: symbolic link to {target}, outside the campaign and code folders; "
+            "copy the file in (raw inputs may lie anywhere: name them in the config)"
+        )
+    return target
+
+
+def _refuse_linked_dirs(root: Path, dirs: list[str]) -> None:
+    """os.walk does not descend into linked directories: their files would be left out without
+    a word, so they are refused like links to directories elsewhere."""
+    for d in dirs:
+        if (root / d).is_symlink():
+            raise ValueError(
+                f"{root / d}: symbolic link to a directory ({(root / d).resolve()}); the "
+                "archive holds no links: replace it by the files themselves"
+            )
+
+
 def _walk(folder: Path) -> list[Path]:
     out = []
     for root, dirs, fnames in os.walk(folder):
+        _refuse_linked_dirs(Path(root), dirs)
         dirs.sort()
         out.extend(Path(root) / f for f in fnames)
     return sorted(out)
@@ -251,8 +304,9 @@ def collect(
             return
         entries[name] = e
 
+    roots = [workdir, code_dir]
     for rel in code_files(code_dir, git is not None):
-        add(Entry(rel, "code", source=code_dir / rel))
+        add(Entry(rel, "code", source=_content(code_dir / rel, roots, "code file")))
 
     raws: dict[str, dict[str, dict[str, Any]]] = {}
     relocated = copy.deepcopy(config)
@@ -260,23 +314,32 @@ def collect(
         raws[run] = {}
         for role, given in roles.items():
             src = Path(given) if Path(given).is_absolute() else workdir / given
-            if not src.is_file():
-                raise FileNotFoundError(f"raw input of run {run} ({role}) not found: {given}")
-            sha = sha256_file(src)
-            inside = _inside(src, workdir)
+            what = f"raw input of run {run} ({role})"
+            if src.is_symlink() or src.is_dir():
+                # named by the config, so allowed to point anywhere; archived by content
+                src_content = _content(src, None, what)
+            elif not src.is_file():
+                raise FileNotFoundError(f"{what} not found: {given}")
+            else:
+                src_content = src
+            sha = sha256_file(src_content)
+            inside = _lexically_inside(src, workdir)
+            if inside is None and (parent := _inside(src.parent, workdir)) is not None:
+                # the campaign folder reached by another spelling (a link to it, say)
+                inside = src.name if parent == "." else f"{parent}/{src.name}"
             arc = inside if inside is not None else f"raw/external/{sha[:16]}/{src.name}"
             if inside is None:
                 notes.append(f"run {run}: {role} input {given} lies outside the campaign folder")
                 key = {"log": "input", "companion": "companion_log"}.get(role)
                 if key and key in relocated["runs"][run]:
                     relocated["runs"][run][key] = arc
-            add(Entry(arc, "raw", source=src))
+            add(Entry(arc, "raw", source=src_content))
             raws[run][role] = {
                 "path": given,
                 "archived_as": arc,
                 "sha256": sha,
-                SOURCE_HASH: source_hash_file(src),
-                "size": src.stat().st_size,
+                SOURCE_HASH: source_hash_file(src_content),
+                "size": src_content.stat().st_size,
                 "produced_by": "rule simulate" if "simulate" in config["runs"][run] else "config",
             }
 
@@ -286,12 +349,12 @@ def collect(
         rel = f.relative_to(workdir).as_posix()
         if rel.split("/")[1] in EXCLUDED_RESULTS or f.resolve() in (out_r, part):
             continue
-        add(Entry(rel, "result", source=f))
+        add(Entry(rel, "result", source=_content(f, roots, "result")))
     for f in _walk(workdir / "reports"):
         rel = f.relative_to(workdir).as_posix()
         if f.resolve() in (out_r, part) or f.name.endswith((".tar.gz", ".tgz", ".part")):
             continue  # the archive itself, or an earlier one
-        add(Entry(rel, "report", source=f))
+        add(Entry(rel, "report", source=_content(f, roots, "report file")))
 
     def dump(obj: Any) -> bytes:
         return (json.dumps(obj, indent=2, ensure_ascii=False) + "\n").encode()
@@ -305,7 +368,7 @@ def collect(
         src = f if f.is_absolute() else workdir / f
         rel = _inside(src, workdir) or f"external/{sha256_file(src)[:16]}/{src.name}"
         arc = f"{META_DIR}/configfiles/{rel}"
-        add(Entry(arc, "config", source=src))
+        add(Entry(arc, "config", source=_content(src, None, "config file")))
         # as given, but relative to the campaign folder when inside it: the manifest (and so the
         # archive's bytes) must not depend on where the campaign folder lies
         cfiles.append({"given": _inside(src, workdir) or str(f), "archived_as": arc})
@@ -422,10 +485,8 @@ def write_archive(entries: list[Entry], header: dict[str, Any], out: Path, prefi
             for e in members:
                 ti = tarfile.TarInfo(f"{prefix}/{e.arcname}")
                 ti.mtime, ti.uid, ti.gid, ti.uname, ti.gname = mtime, 0, 0, "", ""
-                if e.source is not None and e.source.is_symlink():
-                    ti.type, ti.linkname, ti.mode = tarfile.SYMTYPE, os.readlink(e.source), 0o777
-                    tar.addfile(ti)
-                    continue
+                if e.source is not None and e.source.is_symlink():  # collect() resolves links
+                    raise ValueError(f"{e.source}: a symbolic link would be archived as such")
                 ti.mode = 0o755 if e.executable() else 0o644
                 if e.data is not None:
                     ti.size = len(e.data)

@@ -1,5 +1,7 @@
 """The campaign archive: complete, byte-reproducible, and re-runnable into the same bytes.
 
+(The symbolic-link tests at the end build archives of hand-made folders, without Snakemake.)
+
 A tiny campaign (two simulated half laps) runs in a temporary folder and is archived: by the
 Snakefile's ``archive`` target where the Snakefile has one, else by ``python -m pipeline.archive``
 after ``snakemake``. The archive is checked against its MANIFEST.json, built again (also from a
@@ -27,7 +29,7 @@ import pytest
 import yaml
 from _campaigns import tiny_config
 
-from pipeline.archive import EXCLUDED_RESULTS, MANIFEST, PACKAGES, _load_configfiles
+from pipeline.archive import EXCLUDED_RESULTS, MANIFEST, PACKAGES, _load_configfiles, build
 from pipeline.io.tables import read_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,8 +37,6 @@ HAS_RULE = re.search(r"^rule archive:", (ROOT / "Snakefile").read_text(), re.M) 
 RUNS = ("a", "b")
 TINY = tiny_config(laps=0.5)
 OUT = "reports/campaign.tar.gz"
-
-pytestmark = pytest.mark.e2e
 
 
 def sha256(b: bytes) -> str:
@@ -104,6 +104,7 @@ def archived(tmp_path_factory) -> SimpleNamespace:
     return SimpleNamespace(wd=wd, path=path, top=top, manifest=manifest)
 
 
+@pytest.mark.e2e
 def test_manifest_lists_every_file_with_its_sha256(archived):
     m, ms = archived.manifest, members(archived.path)
     assert archived.top == "tiny" and m["campaign"] == "tiny"
@@ -169,6 +170,7 @@ def test_manifest_lists_every_file_with_its_sha256(archived):
         assert git is None
 
 
+@pytest.mark.e2e
 def test_the_same_campaign_gives_the_same_archive_bytes(archived, tmp_path):
     raw = archived.path.read_bytes()
     assert raw[:3] == b"\x1f\x8b\x08" and raw[3] & 0x08 == 0, "gzip with no file name"
@@ -192,6 +194,7 @@ def test_the_same_campaign_gives_the_same_archive_bytes(archived, tmp_path):
             pytest.fail(f"{other} differs from the first archive in {diff}")
 
 
+@pytest.mark.e2e
 def test_rerun_from_the_unpacked_archive_gives_the_same_bytes(archived, tmp_path):
     archived_files = contents(archived.path)
     dest = tmp_path / "unpacked"
@@ -242,3 +245,105 @@ def test_rerun_from_the_unpacked_archive_gives_the_same_bytes(archived, tmp_path
     assert not differ, f"not byte-identical after the re-run: {differ}"
     pngs = [k for k in before if k.endswith(".png")]
     assert len(pngs) >= len(RUNS) + 1
+
+
+# ------------------------------------------------------------------- symbolic links
+def _folders(tmp_path: Path) -> SimpleNamespace:
+    """A code folder (no git), a campaign folder with a report, and a folder outside both."""
+    code, wd, outside = tmp_path / "code", tmp_path / "campaign", tmp_path / "outside"
+    for d in (code / "pipeline", wd / "raw", wd / "results" / "a", wd / "reports", outside):
+        d.mkdir(parents=True)
+    (code / "Snakefile").write_text("# rules\n")
+    (code / "pipeline" / "stage.py").write_text("X = 1\n")
+    (wd / "reports" / "index.html").write_text("<html></html>\n")
+    (wd / "results" / "a" / "track.csv").write_text("t,x\n0,1\n")
+    (outside / "secret.txt").write_text("not part of the campaign\n")
+    (outside / "far.mcap").write_bytes(b"far log bytes")
+    (outside / "dir").mkdir()
+    (outside / "dir" / "f.bin").write_bytes(b"in a linked directory")
+    return SimpleNamespace(code=code, wd=wd, outside=outside)
+
+
+def _config(**inputs: str) -> dict:
+    return {"campaign": {"name": "links"}, "runs": {r: {"input": p} for r, p in inputs.items()}}
+
+
+def _build(f: SimpleNamespace, config: dict) -> Path:
+    out = f.wd / "reports" / "campaign.tar.gz"
+    build(out, config=config, workdir=f.wd, code_dir=f.code, prefix="links")
+    return out
+
+
+def _extract(archive: Path, dest: Path) -> dict[str, bytes]:
+    """Unpack with the "data" filter (which refuses links out of the folder, device files ...)
+    and return relative path -> bytes; fails if the archive holds anything but files and
+    folders."""
+    with tarfile.open(archive, "r:gz") as tar:
+        kinds = {m.name: (m.isreg() or m.isdir()) for m in tar.getmembers()}
+        assert all(kinds.values()), [n for n, ok in kinds.items() if not ok]
+        tar.extractall(dest, filter="data")
+    top = dest / "links"
+    return {
+        p.relative_to(top).as_posix(): p.read_bytes()
+        for p in sorted(top.rglob("*"))
+        if p.is_file() and not p.is_symlink()
+    }
+
+
+def test_linked_raw_inputs_are_archived_by_content(tmp_path: Path) -> None:
+    f = _folders(tmp_path)
+    (f.wd / "raw" / "real.mcap").write_bytes(b"real log bytes")
+    (f.wd / "raw" / "link.mcap").symlink_to("real.mcap")  # a link inside the campaign
+    (f.wd / "raw" / "ext.mcap").symlink_to(f.outside / "far.mcap")  # named by the config
+    (f.wd / "results" / "a" / "alias.csv").symlink_to("track.csv")  # a result link inside
+    out = _build(f, _config(a="raw/link.mcap", b="raw/ext.mcap"))
+    got = _extract(out, tmp_path / "unpacked")
+    # each raw input is at the path the config names, with the bytes the link pointed to
+    assert got["raw/link.mcap"] == b"real log bytes"
+    assert got["raw/ext.mcap"] == b"far log bytes"
+    assert got["results/a/alias.csv"] == got["results/a/track.csv"] == b"t,x\n0,1\n"
+    manifest = json.loads(got[MANIFEST])
+    for run, name in (("a", "raw/link.mcap"), ("b", "raw/ext.mcap")):
+        entry = manifest["raw_inputs"][run]["log"]
+        assert entry["archived_as"] == name
+        assert entry["sha256"] == sha256(got[name]) and entry["size"] == len(got[name])
+        assert entry["blake3"] == blake3.blake3(got[name]).hexdigest()
+    # every file the manifest lists is in the archive with that size and hash, and no other
+    listed = {e["path"]: e for e in manifest["files"]}
+    assert set(listed) == set(got) - {MANIFEST}
+    for name, e in listed.items():
+        assert (e["size"], e["sha256"]) == (len(got[name]), sha256(got[name])), name
+    assert "secret" not in b"".join(got.values()).decode(errors="replace")
+
+
+@pytest.mark.parametrize(
+    "where", ["results/a/leak.txt", "reports/leak.txt", "code:pipeline/leak.py"]
+)
+def test_link_to_outside_is_refused_naming_it(tmp_path: Path, where: str) -> None:
+    f = _folders(tmp_path)
+    (f.wd / "raw" / "r.mcap").write_bytes(b"log")
+    link = f.code / where[5:] if where.startswith("code:") else f.wd / where
+    link.symlink_to(f.outside / "secret.txt")
+    with pytest.raises(ValueError, match="outside the campaign and code folders") as err:
+        _build(f, _config(a="raw/r.mcap"))
+    assert str(link) in str(err.value)
+    assert not (f.wd / "reports" / "campaign.tar.gz").exists()
+
+
+@pytest.mark.parametrize(
+    "where", ["results/a/linked_dir", "reports/linked_dir", "code:pipeline/linked_dir", "raw"]
+)
+def test_link_to_a_directory_is_refused_naming_it(tmp_path: Path, where: str) -> None:
+    # before: [Errno 21] Is a directory for the code folder, silently skipped under results/
+    f = _folders(tmp_path)
+    (f.wd / "raw" / "r.mcap").write_bytes(b"log")
+    if where == "raw":  # a raw input that is a link to a directory
+        link = f.wd / "raw" / "r_dir.mcap"
+        config = _config(a="raw/r_dir.mcap")
+    else:
+        link = f.code / where[5:] if where.startswith("code:") else f.wd / where
+        config = _config(a="raw/r.mcap")
+    link.symlink_to(f.outside / "dir", target_is_directory=True)
+    with pytest.raises(ValueError, match="link to a directory") as err:
+        _build(f, config)
+    assert str(link) in str(err.value)
