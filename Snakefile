@@ -6,7 +6,15 @@ import shlex
 
 from snakemake.utils import validate
 
-from pipeline.workflow import SIMULATED_DIR, check_runs, params_json, path_variants, run_inputs, variant_args
+from pipeline.workflow import (
+    SIMULATED_DIR,
+    check_runs,
+    params_json,
+    path_variants,
+    run_inputs,
+    sim_run_pattern,
+    variant_args,
+)
 
 
 if not config:
@@ -42,7 +50,11 @@ rule sweep:
         "reports/sweep_lambda.png",
 
 
+# The simulate rules produce only the simulated runs' logs: never claim (or, with --forceall,
+# delete) another file of raw/simulated/.
 rule simulate:
+    wildcard_constraints:
+        run=sim_run_pattern(config, "mcap"),
     output:
         f"{SIMULATED_DIR}/{{run}}.mcap",
     params:
@@ -60,6 +72,8 @@ rule simulate:
 
 
 rule simulate_crossbow:
+    wildcard_constraints:
+        run=sim_run_pattern(config, "crossbow"),
     output:
         capture=f"{SIMULATED_DIR}/{{run}}.xbow",
         log=f"{SIMULATED_DIR}/{{run}}.companion.csv",

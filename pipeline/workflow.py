@@ -6,6 +6,8 @@ Kept here (importable, testable) so the Snakefile holds only rules.
 from __future__ import annotations
 
 import json
+import os
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -22,13 +24,45 @@ def run_format(run: dict[str, Any]) -> str:
     return run.get("format", "mcap")
 
 
+def _under_simulated_dir(path: str) -> bool:
+    """Whether ``path`` (relative to the working directory, or absolute) lies in raw/simulated/,
+    by name or once links are followed."""
+    if os.path.normpath(path).startswith(SIMULATED_DIR + os.sep):
+        return True
+    try:
+        Path(path).resolve().relative_to(Path(SIMULATED_DIR).resolve())
+    except ValueError:
+        return False
+    return True
+
+
+def sim_run_pattern(config: dict[str, Any], fmt: str) -> str:
+    """The ``run`` wildcard regex of a simulate rule: exactly the ids of the runs it simulates.
+
+    Without it the rule claims any ``raw/simulated/<id>.<ext>``; constrained, no other file can
+    be planned (or deleted by ``--forceall``) as its output. ``(?!)`` matches nothing.
+    """
+    ids = [r for r, run in config["runs"].items() if "simulate" in run and run_format(run) == fmt]
+    return "|".join(re.escape(r) for r in ids) or "(?!)"
+
+
 def check_runs(config: dict[str, Any]) -> None:
-    """Fail before any job runs when a run names no input, two inputs, or a missing file."""
+    """Fail before any job runs when a run names no input, two inputs, or a missing file, or
+    keeps a real log in the simulator's output folder."""
     for run_id, run in config["runs"].items():
         key = f"config key runs.{run_id}"
         has_input, has_sim = "input" in run, "simulate" in run
         if has_input == has_sim:
             raise ValueError(f"{key}: give exactly one of 'input' (a log file) or 'simulate'")
+        for k in ("input", "companion_log"):
+            # raw/simulated/ belongs to the simulate rules: --forceall, a clean-up, or a
+            # simulated run of the same name there would delete or overwrite a real log.
+            if has_input and k in run and _under_simulated_dir(run[k]):
+                raise ValueError(
+                    f"{key}.{k}: {run[k]} lies in {SIMULATED_DIR}/, the simulator's output "
+                    "folder (its files may be deleted and regenerated); move the real log "
+                    "elsewhere, e.g. raw/"
+                )
         if has_input and not Path(run["input"]).is_file():
             raise FileNotFoundError(f"{key}.input: file not found: {run['input']}")
         if has_input and run_format(run) == "crossbow":

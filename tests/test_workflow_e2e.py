@@ -267,3 +267,55 @@ def test_surveyed_polyline_scores_like_the_rectangle(tiny_campaign: Path, tmp_pa
     ]
     assert [t["lambda"][i] for i in grid] == pytest.approx([1.0, 1.1, 1.2])
     assert t["xte_rms_m"][grid[1]] == pytest.approx(out["rect"]["basic"]["xte_rms_m"], abs=2e-3)
+
+
+# ----------------------------------------------------- rule simulate owns only its outputs
+REAL_BYTES = b"\x89MCAP0\r\n a real log, not the simulator's"
+
+
+def _planned_outputs(res: subprocess.CompletedProcess, rule: str) -> set[str]:
+    """Outputs of the jobs of ``rule`` in a dry run's plan."""
+    out, lines = set(), (res.stdout + res.stderr).splitlines()
+    for i, line in enumerate(lines):
+        if line.strip() in (f"rule {rule}:", f"localrule {rule}:"):
+            for nxt in lines[i + 1 : i + 8]:
+                if nxt.strip().startswith("output:"):
+                    out |= {o.strip() for o in nxt.split(":", 1)[1].split(",")}
+                    break
+    return out
+
+
+def test_real_log_in_the_simulated_folder_is_refused_before_any_job(tmp_path: Path):
+    # Before: rule simulate claimed raw/simulated/r.mcap, and --forceall deleted the real log
+    # before failing. Now the config is refused at start-up and the file is untouched.
+    cfg = json.loads(json.dumps(TINY))
+    cfg["runs"]["r"] = {"direction": "cw", "input": "raw/simulated/r.mcap", "start": {"along_m": 1}}
+    real = tmp_path / "raw" / "simulated" / "r.mcap"
+    real.parent.mkdir(parents=True)
+    real.write_bytes(REAL_BYTES)
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
+    for extra in (["-n"], []):
+        res = snakemake(tmp_path, "--configfile", "c.yaml", "--forceall", *extra)
+        assert res.returncode != 0
+        msg = res.stdout + res.stderr
+        assert "runs.r.input" in msg and "raw/simulated/r.mcap" in msg
+        assert real.read_bytes() == REAL_BYTES
+    assert not (tmp_path / "results").exists()
+
+
+def test_forceall_plans_simulate_only_for_simulated_runs(tmp_path: Path):
+    # A real run elsewhere, with a stray file of its id in raw/simulated/: the simulate rules
+    # plan exactly the simulated runs' logs, and cannot be asked for the stray file.
+    cfg = json.loads(json.dumps(TINY))
+    cfg["runs"]["r"] = {"direction": "cw", "input": "raw/r.mcap", "start": {"along_m": 1}}
+    (tmp_path / "raw" / "simulated").mkdir(parents=True)
+    (tmp_path / "raw" / "r.mcap").write_bytes(REAL_BYTES)
+    stray = tmp_path / "raw" / "simulated" / "r.mcap"
+    stray.write_bytes(REAL_BYTES)
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
+    res = snakemake(tmp_path, "--configfile", "c.yaml", "--forceall", "-n", "-p")
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert _planned_outputs(res, "simulate") == {"raw/simulated/a.mcap", "raw/simulated/b.mcap"}
+    res = snakemake(tmp_path, "--configfile", "c.yaml", "--forceall", "-n", "raw/simulated/r.mcap")
+    assert res.returncode != 0 and "raw/simulated/r.mcap" in res.stdout + res.stderr
+    assert stray.read_bytes() == REAL_BYTES and (tmp_path / "raw" / "r.mcap").is_file()
