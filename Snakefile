@@ -4,8 +4,6 @@ import copy
 import json
 import shlex
 
-from snakemake.utils import validate
-
 from pipeline.workflow import (
     SIMULATED_DIR,
     check_runs,
@@ -13,6 +11,7 @@ from pipeline.workflow import (
     path_variants,
     run_inputs,
     sim_run_pattern,
+    validate_config,
     variant_args,
 )
 
@@ -22,7 +21,7 @@ if not config:
     configfile: "config/config.yaml"
 
 
-validate(config, f"{workflow.basedir}/config/schema.yaml")
+validate_config(config, f"{workflow.basedir}/config/schema.yaml")
 config.update(copy.deepcopy(config))  # defaults from the schema are shared objects; own them
 check_runs(config)
 

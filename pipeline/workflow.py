@@ -6,6 +6,7 @@ Kept here (importable, testable) so the Snakefile holds only rules.
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 from collections.abc import Callable
@@ -46,10 +47,81 @@ def sim_run_pattern(config: dict[str, Any], fmt: str) -> str:
     return "|".join(re.escape(r) for r in ids) or "(?!)"
 
 
+#: Run ids: they name folders and files. Matched with fullmatch: the schema's ``^...$`` pattern
+#: lets ``"a\n"`` through (``$`` matches before a trailing newline; JSON Schema has no ``\Z``).
+RUN_ID = re.compile(r"[A-Za-z0-9_-]+")
+
+
+class ConfigError(ValueError):
+    """A config refused at start-up; the message names the config key and the problem."""
+
+
+def _key(path: Any) -> str:
+    """``survey.origin_en_m[0]``: dict keys joined by dots, list indices in brackets."""
+    out = ""
+    for p in path:
+        if isinstance(p, int) or str(p).startswith("["):
+            out += p if isinstance(p, str) else f"[{p}]"
+        else:
+            out += f".{p}" if out else str(p)
+    return out or "(top level)"
+
+
+def validate_config(config: dict[str, Any], schema_path: str | Path) -> None:
+    """snakemake.utils.validate (which fills the schema's defaults), with its error shortened.
+
+    Why: on failure snakemake's validate prints the whole failing sub-schema — for an unknown
+    key in a run, 1295 lines. Here each error is one line: the config key and jsonschema's
+    message (e.g. "Additional properties are not allowed ('bogus' was unexpected)").
+    """
+    from snakemake.utils import validate
+
+    try:
+        validate(config, str(schema_path))
+    except Exception:  # snakemake's WorkflowError; its text is the dump
+        import jsonschema
+        import yaml
+
+        schema = yaml.safe_load(Path(schema_path).read_text())
+        cls = jsonschema.validators.validator_for(schema)
+        errors = sorted(cls(schema).iter_errors(config), key=lambda e: list(map(str, e.path)))
+        if not errors:
+            raise
+        lines = [f"config key {_key(e.absolute_path)}: {e.message}" for e in errors[:10]]
+        if len(errors) > 10:
+            lines.append(f"... and {len(errors) - 10} more")
+        raise ConfigError(
+            f"invalid config (schema {schema_path}):\n  " + "\n  ".join(lines)
+        ) from None
+
+
+def check_finite(config: Any, path: tuple[str, ...] = ()) -> None:
+    """Refuse NaN and ±inf anywhere in the config (YAML ``.nan``, ``.inf``), naming the key.
+
+    JSON Schema's ``minimum`` / ``exclusiveMinimum`` do not catch them: NaN compares false with
+    every bound, so ``minimum: 0`` lets it through, and ``.inf`` passes any lower bound; either
+    would then run every job and poison the results.
+    """
+    if isinstance(config, float) and not math.isfinite(config):
+        raise ConfigError(f"config key {_key(path)}: {config} is not a finite number")
+    if isinstance(config, dict):
+        for k, v in config.items():
+            check_finite(v, (*path, str(k)))
+    elif isinstance(config, list):
+        for i, v in enumerate(config):
+            check_finite(v, (*path, f"[{i}]"))
+
+
 def check_runs(config: dict[str, Any]) -> None:
     """Fail before any job runs when a run names no input, two inputs, or a missing file, or
-    keeps a real log in the simulator's output folder."""
+    keeps a real log in the simulator's output folder; or when a float is not finite or a run
+    id is not letters, digits, - and _ only."""
+    check_finite(config)
     for run_id, run in config["runs"].items():
+        if not isinstance(run_id, str) or not RUN_ID.fullmatch(run_id):
+            raise ConfigError(
+                f"config key runs.{run_id!r}: a run id must be letters, digits, - and _ only"
+            )
         key = f"config key runs.{run_id}"
         has_input, has_sim = "input" in run, "simulate" in run
         if has_input == has_sim:
