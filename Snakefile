@@ -4,15 +4,15 @@ import copy
 import json
 import shlex
 
-from snakemake.utils import validate
-
 from pipeline.workflow import (
     SIMULATED_DIR,
     check_runs,
     params_json,
     path_variants,
     run_inputs,
+    sim_run_pattern,
     simulation_sections,
+    validate_config,
     variant_args,
 )
 
@@ -22,7 +22,7 @@ if not config:
     configfile: "config/config.yaml"
 
 
-validate(config, f"{workflow.basedir}/config/schema.yaml")
+validate_config(config, f"{workflow.basedir}/config/schema.yaml")
 config.update(copy.deepcopy(config))  # defaults from the schema are shared objects; own them
 check_runs(config)
 
@@ -65,7 +65,11 @@ rule sweep:
         "reports/sweep_lambda.png",
 
 
+# The simulate rules produce only the simulated runs' logs: never claim (or, with --forceall,
+# delete) another file of raw/simulated/.
 rule simulate:
+    wildcard_constraints:
+        run=sim_run_pattern(config, "mcap"),
     output:
         f"{SIMULATED_DIR}/{{run}}.mcap",
     params:
@@ -83,6 +87,8 @@ rule simulate:
 
 
 rule simulate_crossbow:
+    wildcard_constraints:
+        run=sim_run_pattern(config, "crossbow"),
     output:
         capture=f"{SIMULATED_DIR}/{{run}}.xbow",
         log=f"{SIMULATED_DIR}/{{run}}.companion.csv",
