@@ -1,30 +1,79 @@
-"""λ-sweep throughput: (sample × λ) pairs per second on one core, scoring included.
+"""λ-sweep and polyline-XTE throughput on one core, today's code against the code it replaced.
 
-Prints the rate of :func:`pipeline.core.sweep.sweep_lambda` on a simulated 1 kHz block run (the
-first, compiling call timed apart), the ratio to the 50 M pairs/s target, and the cost of one single-λ Basic run plus its scoring beside
-it (the peer: what a loop over λ values would cost per λ).
+Prints, on a simulated 1 kHz run around the block (6 laps, 81 λ):
 
-    python benchmarks/bench_sweep.py [--minutes 10] [--lambdas 81]
+* the rate of :func:`pipeline.core.sweep.sweep_lambda` in (sample × λ) pairs per second, scoring
+  included, against the rounded block (closed-form distance) and against the block given as a
+  surveyed polyline (364 vertices, 1° arcs), with the ratio to the 50 M pairs/s target;
+* for the polyline, the same sweep by the code it replaced — ``pipeline/core/sweep.py`` and
+  ``pipeline/core/geometry.py`` as of commit ``BASELINE`` (grid lists by a centre-distance
+  slack; KD-tree cross-track error), loaded from git history into this process, never into the
+  package — and the ratio new / old, plus the largest difference of their scores;
+* the single-λ signed cross-track error :meth:`Polyline.cross_track_error` on one path in
+  samples per second, new against old, the ratio to the 10 M samples/s target, and the largest
+  differences of XTE and along-track distance; the grid's one-off build is timed apart (it is
+  cached per polyline, as the stages score many paths against one survey).
+
+Repeats are interleaved (each round runs every case once) so that old and new sample the same
+stretch of a shared host's speed; each figure is the best CPU time (single-threaded code: CPU
+time is one core's work). The first, compiling calls are timed apart.
+
+    python benchmarks/bench_sweep.py [--laps 6] [--lambdas 81] [--repeat 3]
+
+Needs a git checkout holding ``BASELINE`` (the old code is read with ``git show``).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from pipeline.core.geometry import RoundedRectangle
-from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
-from pipeline.core.navigate import Pose2D, navigate_basic
-from pipeline.core.sweep import sweep_lambda
-from pipeline.sim.route import block_route
-from pipeline.sim.vehicle import RiderParams, VehicleParams, simulate_truth
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-TARGET = 50e6
+from pipeline.core import segment_grid  # noqa: E402
+from pipeline.core.geometry import Polyline, RoundedRectangle  # noqa: E402
+from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores  # noqa: E402
+from pipeline.core.navigate import Pose2D, navigate_basic  # noqa: E402
+from pipeline.core.sweep import sweep_lambda  # noqa: E402
+from pipeline.sim.route import block_route  # noqa: E402
+from pipeline.sim.vehicle import RiderParams, VehicleParams, simulate_truth  # noqa: E402
+
+TARGET_PAIRS = 50e6
+TARGET_XTE = 10e6
+#: The last commit before the candidate-grid rewrite (issue 19): the code measured as "old".
+BASELINE = "87da46eb6355"
+
+
+def _load_old(tmp: Path):
+    """``sweep`` and ``geometry`` of BASELINE as modules ``_old_sweep`` / ``_old_geometry``
+    (written to files so that numba can cache their kernels)."""
+    mods = []
+    for name in ("sweep", "geometry"):
+        src = subprocess.run(
+            ["git", "-C", str(ROOT), "show", f"{BASELINE}:pipeline/core/{name}.py"],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+        path = tmp / f"_old_{name}.py"
+        path.write_text(src)
+        spec = importlib.util.spec_from_file_location(f"_old_{name}", path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = mod  # dataclasses look their module up there
+        spec.loader.exec_module(mod)
+        mods.append(mod)
+    return mods
 
 
 def main() -> None:
@@ -50,78 +99,136 @@ def main() -> None:
     lambdas = np.linspace(0.8, 1.6, a.lambdas)
     dist = distance_travelled(t, u)
     lap = first_lap_index(dist, survey.perimeter_m)
-    c0 = time.process_time()  # the first call compiles the kernel (or loads numba's cache)
-    sweep_lambda(
-        t[:100], u[:100], w[:100], pose0, lambdas[:2], survey, "cw", dist[:100], None, max_roll=1.0
-    )
-    warm = time.process_time() - c0
-    best = _best_cpu(
-        lambda: sweep_lambda(
-            t, u, w, pose0, lambdas, survey, "cw", dist, lap, max_roll=np.deg2rad(60)
-        ),
-        a.repeat,
-    )
     pairs = t.size * lambdas.size
-
-    def single_run() -> None:
-        nav = navigate_basic(t, u, w, pose0, lam=1.1)
-        xte_scores(t, survey.cross_track_error(nav.x, nav.y, "cw"), dist, survey.half_width_m, lap)
-
-    single = _best_cpu(single_run, a.repeat)
-    rate = pairs / best
-    print(f"samples {t.size:,} x lambdas {lambdas.size} = {pairs:,} pairs")
-    print(f"first call (numba compile or cache load, not in the rate): {warm:.2f} s")
-    print(
-        f"compiled sweep   : {best * 1e3:8.1f} ms CPU  -> {rate / 1e6:7.1f} M pairs/s  ({rate / TARGET:.2f}x the 50 M/s target)"
-    )
-    print(
-        f"single-λ run     : {single * 1e3:8.1f} ms CPU  -> {t.size / single / 1e6:7.1f} M pairs/s"
-    )
-    print(f"sweep vs a loop of single-λ runs: {single * lambdas.size / best:.2f}x faster")
-
-    # The same run scored against the block given as a surveyed polyline (1° arcs).
+    roll = np.deg2rad(60)
     line = survey.centreline("cw")
     poly = _LineSurvey(line, survey.half_width_m)
-    c0 = time.process_time()
-    sweep_lambda(t, u, w, pose0, lambdas[:1], poly, "cw", dist, lap, max_roll=1.0)
-    warm = time.process_time() - c0
-    best_p = _best_cpu(
-        lambda: sweep_lambda(
-            t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=np.deg2rad(60)
-        ),
-        a.repeat,
-    )
-    c0 = time.process_time()
-    nav = navigate_basic(t, u, w, pose0, lam=1.1)
-    xte_scores(t, line.cross_track_error(nav.x, nav.y)[0], dist, survey.half_width_m, lap)
-    single_p = time.process_time() - c0
-    rate_p = pairs / best_p
-    print(f"polyline survey ({len(line.points)} vertices; first call incl. grid {warm:.2f} s):")
+    nav = navigate_basic(t, u, w, pose0, lam=1.1, max_roll=roll)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        old_sweep, old_geometry = _load_old(Path(tmp))
+        old_line = old_geometry.Polyline(line.points, closed=line.closed)
+
+        # First calls: numba compiles the kernels (or loads its cache); the new grid is built.
+        def first(fn) -> float:
+            c0 = time.process_time()
+            fn()
+            return time.process_time() - c0
+
+        n = 100
+        short = (t[:n], u[:n], w[:n], pose0, lambdas[:2])
+        warm = {
+            "block": first(lambda: sweep_lambda(*short, survey, "cw", dist[:n], None, max_roll=1)),
+            "poly new": first(lambda: sweep_lambda(*short, poly, "cw", dist[:n], None, max_roll=1)),
+            "poly old": first(
+                lambda: old_sweep.sweep_lambda(*short, poly, "cw", dist[:n], None, max_roll=1)
+            ),
+        }
+        segment_grid._cached_index.cache_clear()
+        a_seg, b_seg = line.segments()
+        build = first(lambda: segment_grid.polyline_index(a_seg, b_seg))
+        old_build = first(lambda: old_sweep.polyline_grid(a_seg, b_seg))
+        first(lambda: old_line.cross_track_error(nav.x[:n], nav.y[:n]))
+
+        res: dict[str, object] = {}
+        cases = {
+            "sweep block": lambda: sweep_lambda(
+                t, u, w, pose0, lambdas, survey, "cw", dist, lap, max_roll=roll
+            ),
+            "sweep poly new": lambda: sweep_lambda(
+                t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=roll
+            ),
+            "sweep poly old": lambda: old_sweep.sweep_lambda(
+                t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=roll
+            ),
+            "xte new": lambda: line.cross_track_error(nav.x, nav.y),
+            "xte old": lambda: old_line.cross_track_error(nav.x, nav.y),
+        }
+        best = dict.fromkeys(cases, np.inf)
+        for _ in range(a.repeat):  # interleaved rounds
+            for name, fn in cases.items():
+                c0 = time.process_time()
+                res[name] = fn()
+                best[name] = min(best[name], time.process_time() - c0)
+
+    def single_run() -> None:
+        nv = navigate_basic(t, u, w, pose0, lam=1.1)
+        xte_scores(t, survey.cross_track_error(nv.x, nv.y, "cw"), dist, survey.half_width_m, lap)
+
+    single = min(_cpu(single_run) for _ in range(a.repeat))
+
     print(
-        f"compiled sweep   : {best_p * 1e3:8.1f} ms CPU  -> {rate_p / 1e6:7.1f} M pairs/s  ({rate_p / TARGET:.2f}x the 50 M/s target)"
+        f"samples {t.size:,} x lambdas {lambdas.size} = {pairs:,} pairs (CPU time, best of {a.repeat})"
     )
     print(
-        f"single-λ run     : {single_p * 1e3:8.1f} ms CPU  -> {t.size / single_p / 1e6:7.1f} M pairs/s (KD-tree XTE)"
+        "first calls (numba compile or cache load, not in the rates): "
+        + ", ".join(f"{k} {v:.2f} s" for k, v in warm.items())
+    )
+    rb = pairs / best["sweep block"]
+    print("rounded block, closed-form distance:")
+    print(
+        f"  sweep          : {best['sweep block'] * 1e3:8.1f} ms -> {rb / 1e6:7.1f} M pairs/s  ({rb / TARGET_PAIRS:.2f}x the 50 M/s target)"
+    )
+    print(
+        f"  single-λ run   : {single * 1e3:8.1f} ms -> {t.size / single / 1e6:7.1f} M pairs/s; sweep vs a loop of single-λ runs {single * lambdas.size / best['sweep block']:.2f}x"
+    )
+    rn = pairs / best["sweep poly new"]
+    ro = pairs / best["sweep poly old"]
+    grid = segment_grid.polyline_index(a_seg, b_seg)
+    n_cells = grid[2].size - 1
+    print(
+        f"surveyed polyline ({len(line.points)} vertices; grid {int(grid[1][3])}x{int(grid[1][4])} cells of {grid[1][2]:.2f} m, "
+        f"{grid[3].size / n_cells:.1f} candidates per cell, built in {build:.2f} s CPU, once per polyline):"
+    )
+    print(
+        f"  sweep new      : {best['sweep poly new'] * 1e3:8.1f} ms -> {rn / 1e6:7.1f} M pairs/s  ({rn / TARGET_PAIRS:.2f}x the 50 M/s target)"
+    )
+    print(
+        f"  sweep old      : {best['sweep poly old'] * 1e3:8.1f} ms -> {ro / 1e6:7.1f} M pairs/s  (its grid, {old_build:.2f} s, rebuilt in every call)"
+    )
+    print(f"  new / old      : {rn / ro:.2f}x")
+    new_s, old_s = res["sweep poly new"], res["sweep poly old"]
+    diffs = []
+    for key in ("xte_rms_m", "xte_p95_m", "xte_max_m", "on_road_fraction"):
+        diffs.append(
+            np.max(np.abs(new_s[key] - old_s[key]) / np.maximum(np.abs(old_s[key]), 1e-300))
+        )
+    same_leave = np.array_equal(
+        np.nan_to_num(new_s["time_to_leave_road_s"], nan=-1.0),
+        np.nan_to_num(old_s["time_to_leave_road_s"], nan=-1.0),
+    )
+    print(
+        f"  scores new vs old: largest relative difference {max(diffs):.1e}; time to leave the road identical: {same_leave}"
+    )
+    xn = t.size / best["xte new"]
+    xo = t.size / best["xte old"]
+    (xte_n, al_n), (xte_o, al_o) = res["xte new"], res["xte old"]
+    print(f"single-λ signed XTE + along-track on the polyline ({t.size:,} samples, λ = 1.1):")
+    print(
+        f"  new (grid)     : {best['xte new'] * 1e3:8.1f} ms -> {xn / 1e6:7.2f} M samples/s  ({xn / TARGET_XTE:.2f}x the 10 M/s target)"
+    )
+    print(f"  old (KD-tree)  : {best['xte old'] * 1e3:8.1f} ms -> {xo / 1e6:7.2f} M samples/s")
+    print(
+        f"  new / old      : {xn / xo:.1f}x (with the one-off grid build: {t.size / (best['xte new'] + build) / 1e6:.2f} M samples/s)"
+    )
+    print(
+        f"  new vs old: max |dXTE| {np.max(np.abs(xte_n - xte_o)):.1e} m, max |d along| {np.max(np.abs(al_n - al_o)):.1e} m"
     )
 
 
-def _best_cpu(fn, repeat: int) -> float:
-    """Best CPU seconds of ``repeat`` calls of ``fn``."""
-    best = np.inf
-    for _ in range(repeat):
-        c0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - c0)
-    return best
+def _cpu(fn) -> float:
+    c0 = time.process_time()
+    fn()
+    return time.process_time() - c0
 
 
 class _LineSurvey:
     """The block as a surveyed centreline only (what a GeoJSON/CSV survey provides)."""
 
-    def __init__(self, line, half_width_m: float) -> None:
+    def __init__(self, line: Polyline, half_width_m: float) -> None:
         self._line, self.half_width_m = line, half_width_m
 
-    def centreline(self, direction: str):
+    def centreline(self, direction: str) -> Polyline:
         return self._line
 
 

@@ -45,3 +45,62 @@ def test_open_polyline_sign_and_along_track():
 def test_invalid_rectangle():
     with pytest.raises(ValueError, match="corner_radius_m"):
         RoundedRectangle(10, 10, 2, corner_radius_m=6)
+
+
+def _brute_xte(points, closed, x, y):
+    """Independent reference: signed XTE and along-track distance by measuring every segment
+    (numpy, O(points × segments)); ties go to the first segment in travel order (argmin)."""
+    p = np.asarray(points, float)
+    q = np.vstack([p, p[:1]]) if closed else p
+    a, d = q[:-1], q[1:] - q[:-1]
+    e = np.column_stack([x, y])[:, None, :] - a[None]
+    t = np.clip(np.einsum("nkj,kj->nk", e, d) / np.einsum("kj,kj->k", d, d), 0.0, 1.0)
+    f = e - t[..., None] * d
+    d2 = np.einsum("nkj,nkj->nk", f, f)
+    j = np.argmin(d2, axis=1)
+    r = np.arange(j.size)
+    side = -d[j, 1] * f[r, j, 0] + d[j, 0] * f[r, j, 1]
+    s0 = np.concatenate([[0.0], np.cumsum(np.hypot(*d.T))[:-1]])
+    return np.copysign(np.sqrt(d2[r, j]), side), s0[j] + t[r, j] * np.hypot(*d[j].T), d2, j
+
+
+@pytest.mark.parametrize("closed", [False, True])
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_cross_track_error_equals_brute_force(closed, seed):
+    """Random wiggly polylines (open and closed): the grid search gives the brute-force signed
+    XTE and along-track distance to 1e-9 m, for points near the line, near its vertices, and far
+    outside the grid (its margin is 100 m; some points are kilometres away)."""
+    rng = np.random.default_rng(seed)
+    pts = np.cumsum(rng.normal(0, 6, (80, 2)), axis=0)
+    near = pts[rng.integers(0, len(pts), 3000)] + rng.normal(0, 0.3, (3000, 2))
+    wide = rng.uniform(pts.min(0) - 30, pts.max(0) + 30, (3000, 2))
+    far = rng.normal(0, 1, (500, 2)) * rng.uniform(150, 5000, (500, 1)) + pts.mean(0)
+    q = np.vstack([near, wide, far, pts])  # the vertices themselves too
+    line = Polyline(pts, closed=closed)
+    xte, along = line.cross_track_error(q[:, 0], q[:, 1])
+    ref_xte, ref_along, d2, j = _brute_xte(pts, closed, q[:, 0], q[:, 1])
+    np.testing.assert_allclose(np.abs(xte), np.abs(ref_xte), rtol=0, atol=1e-9)
+    # Where the foot is a vertex shared by two segments both are nearest (to rounding); the
+    # sign agrees and so does along-track, except at the closing vertex of a closed line (0 or
+    # its length), so along-track is compared modulo the length there. Points equidistant to
+    # rounding from two segments that are not neighbours (a medial axis) have either sign.
+    n_seg = d2.shape[1]
+    gap = d2 - d2[np.arange(j.size), j][:, None]
+    k = np.arange(n_seg)[None, :]
+    apart = np.abs(k - j[:, None]) % (n_seg - 1 if closed else n_seg + 1) > 1
+    ambiguous = np.any(apart & (gap < 1e-9 * (1 + d2.min(axis=1))[:, None]), axis=1)
+    assert ambiguous.mean() < 0.01
+    np.testing.assert_allclose(xte[~ambiguous], ref_xte[~ambiguous], rtol=0, atol=1e-9)
+    dal = np.abs(along - ref_along)[~ambiguous]
+    if closed:
+        dal = np.minimum(dal, np.abs(dal - line.length_m()))
+    assert dal.max() < 1e-9
+
+
+def test_cross_track_error_sign_and_ties_at_a_vertex():
+    """A right-angle right turn: a point beyond the corner vertex is equidistant from both
+    segments; the first in travel order wins (along-track = its end), positive right of travel."""
+    line = Polyline(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]))  # north, then east
+    xte, along = line.cross_track_error(np.array([11.0, 5.0, 3.0]), np.array([-1.0, 1.0, -2.0]))
+    np.testing.assert_allclose(xte, [-np.sqrt(2.0), 1.0, -2.0], atol=1e-12)
+    np.testing.assert_allclose(along, [10.0, 5.0, 3.0], atol=1e-12)

@@ -155,72 +155,25 @@ class Polyline:
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Signed XTE (positive right of travel) and along-track distance of the foot point.
 
-        The foot is the nearest point on the nearest segment; the sign is that of the offset
-        along the segment's right-hand normal (−dy, dx). Segments are split into pieces of at
-        most 2 m and the ``k`` pieces with the nearest midpoints are checked exactly; a point is
-        re-checked against every piece unless the bound |P − M_k| − ℓ_max/2 ≥ d̂ proves that no
-        unchecked piece can be nearer (M_k the k-th nearest midpoint, ℓ_max the longest piece).
-        The result is therefore exact, and fast when the path stays near the line.
+        The foot is the nearest point on the nearest segment, found exactly through the
+        polyline's candidate grid (:mod:`pipeline.core.segment_grid`, built once per polyline
+        and cached); on an exact tie of distances the segment first in travel order wins. The
+        sign is that of the offset along the segment's right-hand normal (−dy, dx). ``k`` is
+        accepted for compatibility and ignored (it sized the candidate sets of the former
+        KD-tree search). A NaN point gives NaN.
         """
-        from scipy.spatial import cKDTree
+        from pipeline.core.segment_grid import polyline_index, signed_xte
 
+        del k
         a, b = self.segments()
-        seg_len = np.hypot(*(b - a).T)
-        s0 = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
-        # Split long segments so that midpoints bound distances tightly.
-        pieces = np.maximum(1, np.ceil(seg_len / 2.0).astype(int))
-        idx = np.repeat(np.arange(seg_len.size), pieces)
-        frac0 = np.concatenate([np.arange(n) / n for n in pieces])
-        frac1 = np.concatenate([np.arange(1, n + 1) / n for n in pieces])
-        pa = a[idx] + frac0[:, None] * (b - a)[idx]
-        pb = a[idx] + frac1[:, None] * (b - a)[idx]
-        ps0 = s0[idx] + frac0 * seg_len[idx]
-        px, py = np.ravel(x).astype(np.float64), np.ravel(y).astype(np.float64)
-        pts = np.column_stack([px, py])
-        tree = cKDTree(0.5 * (pa + pb))
-        lmax = float(np.max(np.hypot(*(pb - pa).T)))
-        n_pieces = idx.size
+        if len(a) == 0:
+            raise ValueError("Polyline.cross_track_error: the polyline has no segment")
+        seg, grid, start, cand, cand_d, s0 = polyline_index(a, b)
+        px = np.ascontiguousarray(np.ravel(x), dtype=np.float64)
+        py = np.ascontiguousarray(np.ravel(y), dtype=np.float64)
+        if px.size != py.size:
+            raise ValueError(f"cross_track_error: x and y differ in size ({px.size}, {py.size})")
         xte = np.empty(px.size)
         along = np.empty(px.size)
-        todo = np.arange(px.size)
-        # Widen the candidate set for the points the bound cannot settle (far from the line).
-        for kk in (k, 8 * k, n_pieces):
-            kk = min(kk, n_pieces)
-            if kk == n_pieces:
-                cand = np.broadcast_to(np.arange(n_pieces), (todo.size, n_pieces))
-                rk = np.full(todo.size, np.inf)
-            else:
-                rk, cand = tree.query(pts[todo], k=kk)
-                cand = cand.reshape(todo.size, kk)
-                rk = rk.reshape(todo.size, kk)[:, -1]
-            xt, al, dist = _nearest_on_pieces(pts[todo], pa, pb, ps0, cand)
-            sure = rk - 0.5 * lmax >= dist
-            xte[todo[sure]], along[todo[sure]] = xt[sure], al[sure]
-            todo = todo[~sure]
-            if todo.size == 0:
-                break
+        signed_xte(px, py, seg, grid, start, cand, cand_d, s0, xte, along)
         return xte.reshape(np.shape(x)), along.reshape(np.shape(x))
-
-
-def _nearest_on_pieces(pts, pa, pb, ps0, cand, chunk: int = 4096):
-    """Exact nearest foot over candidate pieces ``cand`` (n, k) for each point."""
-    n = pts.shape[0]
-    xte, along, dist = np.empty(n), np.empty(n), np.empty(n)
-    for i in range(0, n, chunk):
-        c = cand[i : i + chunk]
-        a, b = pa[c], pb[c]
-        d = b - a
-        e = pts[i : i + chunk, None, :] - a
-        l2 = np.maximum(np.einsum("nkj,nkj->nk", d, d), 1e-300)
-        t = np.clip(np.einsum("nkj,nkj->nk", e, d) / l2, 0.0, 1.0)
-        f = e - t[..., None] * d
-        dist2 = np.einsum("nkj,nkj->nk", f, f)
-        j = np.argmin(dist2, axis=1)
-        r = np.arange(j.size)
-        dj, fj = d[r, j], f[r, j]
-        side = -dj[:, 1] * fj[:, 0] + dj[:, 0] * fj[:, 1]
-        dd = np.sqrt(dist2[r, j])
-        xte[i : i + chunk] = np.copysign(dd, side)
-        along[i : i + chunk] = ps0[c[r, j]] + t[r, j] * np.sqrt(l2[r, j])
-        dist[i : i + chunk] = dd
-    return xte, along, dist

@@ -15,7 +15,7 @@ innermost, so that it runs in SIMD lanes):
   chord as ``integrate_position``;
 * |XTE| from the rounded block's closed-form distance (positions in the block's frame, from
   its centre), or, for a surveyed polyline, the exact distance to its nearest segment, found
-  among the few candidates of a precomputed grid cell (:func:`polyline_grid`).
+  among the few candidates of a precomputed grid cell (:mod:`pipeline.core.segment_grid`).
 
 Agreement with the single-λ path is at rounding level (scores equal to ~1e-10 relative,
 tests/test_sweep.py), not an approximation. The 95th percentile (nearest rank) is selected
@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from pipeline.core.geometry import RoundedRectangle
 from pipeline.core.navigate import Pose2D
+from pipeline.core.segment_grid import build_grid, nearest_batch, polyline_index
 from pipeline.frames import G
 
 # Histogram keys: the top 16 bits of |XTE| as float32 (sign 0, 8 exponent bits, 7 mantissa
@@ -114,134 +115,84 @@ def _advance(st, n_off, first, lam2, c2, w, quarter_dt, step, cos2_min, geo, i0,
             _score(i, j, x, row, ss, pk, n_off, first, hw)
 
 
-@numba.njit(inline="always")
-def _segment_distance2(px, py, seg, q):
-    """Squared distance from (px, py) to segment q of ``seg`` rows (ax, ay, dx, dy, 1/|d|²)."""
-    dx = seg[q, 2]
-    dy = seg[q, 3]
-    ex = px - seg[q, 0]
-    ey = py - seg[q, 1]
-    t = min(max((ex * dx + ey * dy) * seg[q, 4], 0.0), 1.0)
-    fx = ex - t * dx
-    fy = ey - t * dy
-    return fx * fx + fy * fy
-
-
 @numba.njit(cache=True, nogil=True)
 def polyline_distance(px, py, seg, grid, start, cand, cand_d):
-    """Distance from (px, py) to the nearest of the segments ``seg``, exactly (see
-    :func:`_polyline_distance`)."""
-    return _polyline_distance(px, py, seg, grid, start, cand, cand_d)
-
-
-@numba.njit(inline="always")
-def _polyline_distance(px, py, seg, grid, start, cand, cand_d):
-    """Distance from (px, py) to the nearest of the segments ``seg``, exactly. Inlined in the
-    kernel: a call per pair would pay the arrays' reference counting, most of its cost.
-
-    ``grid`` = (x0, y0, cell, nx, ny) and the CSR lists ``start``/``cand``/``cand_d`` from
-    :func:`polyline_grid`: inside the grid only the cell's candidates are measured, nearest to
-    the cell's centre first, until the next one's lower bound d(centre) − cell/√2 exceeds the
-    best so far; outside the grid every segment is.
-    """
-    ix = math.floor((px - grid[0]) / grid[2])
-    iy = math.floor((py - grid[1]) / grid[2])
-    best = np.inf
-    if 0 <= ix < grid[3] and 0 <= iy < grid[4]:
-        c = int(ix) * int(grid[4]) + int(iy)
-        rho = grid[2] * (0.5 * math.sqrt(2.0)) * (1.0 + 1e-9) + 1e-9
-        for m in range(start[c], start[c + 1]):
-            bound = cand_d[m] - rho
-            if bound > 0.0 and bound * bound >= best:
-                break
-            best = min(best, _segment_distance2(px, py, seg, cand[m]))
-    else:
-        for q in range(seg.shape[0]):
-            best = min(best, _segment_distance2(px, py, seg, q))
-    return math.sqrt(best)
-
-
-@numba.njit(cache=True, nogil=True)
-def _grid_candidates(seg, x0, y0, cell, nx, ny):
-    """For each cell, the segments that can be nearest to some point of it: those within
-    d_min + cell·√2 of its centre (a point of the cell is within cell/√2 of the centre, so
-    d(p, s*) ≤ d_min + cell/√2 and d(centre, s*) ≤ d(p, s*) + cell/√2)."""
-    n_seg = seg.shape[0]
-    slack = cell * math.sqrt(2.0) * (1.0 + 1e-9) + 1e-9
-    d2 = np.empty(n_seg)
-    start = np.zeros(nx * ny + 1, np.int64)
-    for c in range(nx * ny):  # count
-        lim = _cell_distances(seg, x0, y0, cell, ny, c, slack, d2)
-        start[c + 1] = start[c] + np.sum(d2 <= lim)
-    cand = np.empty(start[-1], np.int64)
-    cand_d = np.empty(start[-1])
-    for c in range(nx * ny):  # fill, each cell's list nearest to its centre first
-        lim = _cell_distances(seg, x0, y0, cell, ny, c, slack, d2)
-        m0 = m = start[c]
-        for q in range(n_seg):
-            if d2[q] <= lim:
-                cand[m] = q
-                cand_d[m] = math.sqrt(d2[q])
-                m += 1
-        order = np.argsort(cand_d[m0:m], kind="mergesort") + m0
-        cand[m0:m] = cand[order]
-        cand_d[m0:m] = cand_d[order]
-    return start, cand, cand_d
-
-
-@numba.njit(cache=True, nogil=True)
-def _cell_distances(seg, x0, y0, cell, ny, c, slack, d2):
-    """Squared distances from cell c's centre to every segment (into d2), and the candidate
-    limit (d_min + slack)²."""
-    cx = x0 + (c // ny + 0.5) * cell
-    cy = y0 + (c % ny + 0.5) * cell
-    dmin = np.inf
-    for q in range(seg.shape[0]):
-        d2[q] = _segment_distance2(cx, cy, seg, q)
-        dmin = min(dmin, d2[q])
-    return (math.sqrt(dmin) + slack) ** 2
+    """Distance from (px, py) to the nearest of the segments ``seg``, exactly
+    (:func:`pipeline.core.segment_grid.nearest_batch`)."""
+    d2 = np.empty(1)
+    q = np.empty(1, np.int64)
+    nearest_batch(np.array([px]), np.array([py]), seg, grid, start, cand, cand_d, d2, q)
+    return math.sqrt(d2[0])
 
 
 def polyline_grid(
     a: NDArray, b: NDArray, margin_m: float = 100.0, max_cells: int = 400_000
 ) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
-    """Segments a → b (each (S, 2)) and an acceleration grid over their bounding box plus
-    ``margin_m``: (seg, grid, start, cand, cand_d). ``seg`` rows are (ax, ay, dx, dy, 1/|d|²);
-    ``cand``/``cand_d`` list each cell's candidate segments and their distances to its centre.
-
-    Cells are at least 1 m and as small as ``max_cells`` allows; building it costs
-    cells × segments distance evaluations (about 0.3 s for the 364-vertex block).
-    """
-    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
-    d = b - a
-    inv_l2 = 1.0 / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
-    seg = np.ascontiguousarray(np.column_stack([a, d, inv_l2]))
-    lo = np.minimum(a.min(axis=0), b.min(axis=0)) - margin_m
-    hi = np.maximum(a.max(axis=0), b.max(axis=0)) + margin_m
-    ext = hi - lo
-    cell = max(1.0, float(np.sqrt(ext[0] * ext[1] / max_cells)))
-    nx, ny = (int(np.ceil(e / cell)) for e in ext)
-    start, cand, cand_d = _grid_candidates(seg, float(lo[0]), float(lo[1]), cell, nx, ny)
-    return seg, np.array([lo[0], lo[1], cell, nx, ny], np.float64), start, cand, cand_d
+    """Segments a → b (each (S, 2)) and a candidate grid over their bounding box plus
+    ``margin_m``: (seg, grid, start, cand, cand_d) of :func:`pipeline.core.segment_grid.build_grid`.
+    ``seg`` rows are (ax, ay, dx, dy, 1/|d|²); ``cand``/``cand_d`` list each cell's candidate
+    segments and their distances to its centre. Cells are at least 1 m and as small as
+    ``max_cells`` allows."""
+    return build_grid(a, b, margin_m=margin_m, max_cells=max_cells)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _advance_polyline(
     st, n_off, first, lam2, c2, w, quarter_dt, step, cos2_min, geo, seg, start, cand, cand_d,
-    i0, i1, xs,
+    thr, budget, i0, i1, xs,
 ):  # fmt: skip
     """As :func:`_advance`, with |XTE| the distance to a polyline (``geo`` = grid of
-    :func:`polyline_grid` and the road half width; positions x north, y east, ψ from north)."""
+    :func:`polyline_grid` and the road half width; positions x north, y east, ψ from north).
+
+    Per sample, the steps of all λ first (a branch-free loop that runs in SIMD lanes), then the
+    distances of all of them in one call (see :func:`nearest_batch` for why not one per λ).
+
+    With ``thr`` empty every |XTE| is exact (the first pass). Otherwise (the second pass, which
+    needs only the values in bin ``target[j]``, whose lower edge is ``thr[j]``) |XTE| is 1-Lipschitz
+    in the position and a step moves the position by at most |step|: after an exact value D at
+    some sample, |XTE| stays below the edge while the distance travelled since is below
+    thr − D, and 0 (a value below the bin too) is written without any search; ``budget[j]``
+    holds what is left of it. The statistics of that pass are then not the path's, and the
+    caller discards them.
+    """
     r_prev, za, zb, pa, pb, ss, pk = st[0], st[1], st[2], st[3], st[4], st[5], st[6]
     hw = geo[5]
     k = lam2.shape[0]
+    bounded = thr.shape[0] > 0
+    d2 = np.empty(k)
+    q = np.empty(k, np.int64)
+    todo = np.empty(k, np.int64)
+    tx = np.empty(k)
+    ty = np.empty(k)
     for i in range(i0, i1):
         qd, s, ci, wi = quarter_dt[i - 1], step[i - 1], c2[i], w[i]
         row = xs[i - i0]
         for j in range(k):
-            xa, xb = _basic_step(j, lam2, ci, wi, qd, s, cos2_min, r_prev, za, zb, pa, pb)
-            x = _polyline_distance(xa, xb, seg, geo, start, cand, cand_d)
-            _score(i, j, x, row, ss, pk, n_off, first, hw)
+            _basic_step(j, lam2, ci, wi, qd, s, cos2_min, r_prev, za, zb, pa, pb)
+        if bounded:
+            m = 0
+            ds = abs(s) * (1.0 + 1e-9)
+            for j in range(k):
+                budget[j] -= ds
+                if budget[j] > 0.0:
+                    row[j] = 0.0
+                else:
+                    todo[m] = j
+                    tx[m] = pa[j]
+                    ty[m] = pb[j]
+                    m += 1
+            if m > 0:
+                nearest_batch(tx[:m], ty[:m], seg, geo, start, cand, cand_d, d2, q)
+            for r in range(m):
+                j = todo[r]
+                x = math.sqrt(d2[r])
+                row[j] = x
+                # Below the edge by a margin that float32 rounding cannot cross.
+                budget[j] = thr[j] * (1.0 - 1e-6) - x
+        else:
+            nearest_batch(pa, pb, seg, geo, start, cand, cand_d, d2, q)
+            for j in range(k):
+                _score(i, j, math.sqrt(d2[j]), row, ss, pk, n_off, first, hw)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -261,7 +212,7 @@ def _bin_keys(xs, keys32):
 @numba.njit(cache=True, nogil=True)
 def _sweep_pass(
     lam2, c2, w, quarter_dt, step, cos2_min, z0, psi0, x0, hw, geo, seg, start, cand_seg,
-    cand_d, hist, target, cand_off, cand, st, n_off, first,
+    cand_d, hist, target, thr, cand_off, cand, st, n_off, first,
 ):  # fmt: skip
     """One pass over the run for a block of λ: statistics, and the histogram (``target`` < 0)
     or the candidate values of the bin ``target[j]`` of each λ (written to ``cand``).
@@ -283,6 +234,7 @@ def _sweep_pass(
         n_off[j] = 1 if x0 > hw else 0
         first[j] = 0 if x0 > hw else n
     fill = cand_off[:-1].copy()
+    budget = np.zeros(k)  # polyline, second pass: see _advance_polyline
     xs = np.empty((CHUNK, k))
     keys = np.empty((CHUNK, k), np.int64)
     for i0 in range(0, n, CHUNK):
@@ -295,7 +247,7 @@ def _sweep_pass(
         else:
             _advance_polyline(
                 st, n_off, first, lam2, c2, w, quarter_dt, step, cos2_min, geo, seg, start,
-                cand_seg, cand_d, lo, i1, out,
+                cand_seg, cand_d, thr, budget, lo, i1, out,
             )  # fmt: skip
         m = i1 - i0
         _bin_keys(xs[:m], keys[:m])
@@ -372,13 +324,13 @@ def sweep_lambda(
         psi0 = pose0.psi - survey.heading
         x0 = abs(float(survey.signed_distance(*xy0)))
         geo = np.array([ha - rc, hb - rc, rc, hw])
-        seg, start, cand_seg = np.zeros((0, 5)), np.zeros(1, np.int64), np.zeros(0, np.int64)
+        seg, start, cand_seg = np.zeros((0, 5)), np.zeros(1, np.int64), np.zeros(0, np.int32)
         cand_d = np.zeros(0)
     else:
         a, b = survey.centreline(direction).segments()
         if len(a) == 0:
             raise ValueError("sweep_lambda: the survey's centreline has no segment")
-        seg, grid, start, cand_seg, cand_d = polyline_grid(a, b)
+        seg, grid, start, cand_seg, cand_d, _ = polyline_index(a, b)  # cached per survey
         geo = np.append(grid, hw)
         z0 = np.array([pose0.x, pose0.y], dtype=np.float64)
         psi0 = pose0.psi
@@ -388,6 +340,7 @@ def sweep_lambda(
     out = {key: np.empty(k_all) for key in METRIC_KEYS}
     out["on_road_first_lap"] = np.zeros(k_all, bool)
     consts = (cos2_min, z0, psi0, x0, hw, geo, seg, start, cand_seg, cand_d)
+    block = isinstance(survey, RoundedRectangle)
     for b in range(0, k_all, lambda_block):
         lam2 = np.ascontiguousarray(lambdas[b : b + lambda_block] ** 2)
         k = lam2.size
@@ -398,7 +351,10 @@ def sweep_lambda(
         no_target = np.full(k, -1, np.int64)
         empty = np.zeros(1)
         args = (lam2, c2, w, quarter_dt, step, *consts)
-        _sweep_pass(*args, hist, no_target, np.zeros(k + 1, np.int64), empty, st, n_off, first)
+        no_thr = np.zeros(0)
+        _sweep_pass(
+            *args, hist, no_target, no_thr, np.zeros(k + 1, np.int64), empty, st, n_off, first
+        )
         # The bin holding the k95-th value, and how many values lie below it.
         cum = np.cumsum(hist, axis=1)
         target = np.argmax(cum > k95, axis=1).astype(np.int64)
@@ -406,8 +362,12 @@ def sweep_lambda(
         below = cum[rows, target] - hist[rows, target]
         cand_off = np.concatenate([[0], np.cumsum(hist[rows, target])]).astype(np.int64)
         cand = np.empty(int(cand_off[-1]))
+        # A value is below bin ``target`` iff its float32 is below the bin's lower edge (the
+        # keys are its top bits); the edge bin 0 also holds everything smaller, so no edge.
+        edge = ((target + _KEY_LO) << 16).astype(np.uint32).view(np.float32)
+        thr = np.where(target > 0, edge, 0.0).astype(np.float64) if not block else no_thr
         st2, n_off2, first2 = np.zeros((7, k)), np.zeros(k, np.int64), np.zeros(k, np.int64)
-        _sweep_pass(*args, hist, target, cand_off, cand, st2, n_off2, first2)
+        _sweep_pass(*args, hist, target, thr, cand_off, cand, st2, n_off2, first2)
         sl = slice(b, b + k)
         for j in range(k):
             cj = cand[cand_off[j] : cand_off[j + 1]]

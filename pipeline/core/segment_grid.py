@@ -1,0 +1,309 @@
+"""Exact nearest-segment queries on a polyline through a uniform grid of candidate lists.
+
+Used by the λ sweep's compiled kernel (:mod:`pipeline.core.sweep`, |XTE| only) and by
+:meth:`pipeline.core.geometry.Polyline.cross_track_error` (signed XTE and along-track distance).
+
+The index is built once per survey. Each cell of a uniform grid over the segments' bounding box
+(plus a margin) lists every segment that can be the nearest one for *some* point of the cell,
+found with two bounds that follow from the convexity of the distance to a segment:
+
+* lb(s) — the distance from segment s to the cell square (a lower bound for every point of it);
+* ub(s) — the largest distance from the cell's four corners to s (the distance to a convex set
+  is a convex function, so its maximum over the square is at a corner: an upper bound for every
+  point of the cell).
+
+If s* is nearest to a point P of the cell, lb(s*) ≤ d(P, s*) ≤ min_s ub(s), so the list
+{s : lb(s) ≤ min_s ub(s)} never misses it. Lists are built coarse to fine (a fine cell only tests
+the list of its coarse cell, a superset of what it needs, by the same argument), nearest to the
+cell's centre first; a query measures candidates in that order until the next one's lower bound
+d(centre, s) − (half diagonal) exceeds the best distance so far. On the 364-vertex block with
+1 m cells a query measures 1.5-3 segments on average along the sweep's paths. Starting each
+query from the previous sample's nearest segment (temporal coherence) was measured too: it adds
+one evaluation per query and saves none (the first candidate is already that segment), so the
+queries are independent.
+
+The nearest segment is the minimum of (computed squared distance, segment index) in
+lexicographic order: on an exact tie the lower index wins, wherever the search started. Outside
+the grid every segment is measured (the same rule). Bounds carry a relative slack of 1e-9 (plus
+1e-9 m), far above the rounding of the distances, so rounding never prunes the true minimum.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+_REL = 1e-9  # slack of the pruning bounds (relative, and the same in metres)
+COARSE = 16  # fine cells per coarse cell side in the build
+
+
+@numba.njit(inline="always")
+def seg_d2(px, py, seg, q):
+    """Squared distance from (px, py) to segment q of ``seg`` rows (ax, ay, dx, dy, 1/|d|²)."""
+    dx = seg[q, 2]
+    dy = seg[q, 3]
+    ex = px - seg[q, 0]
+    ey = py - seg[q, 1]
+    t = min(max((ex * dx + ey * dy) * seg[q, 4], 0.0), 1.0)
+    fx = ex - t * dx
+    fy = ey - t * dy
+    return fx * fx + fy * fy
+
+
+@numba.njit(inline="always")
+def cell_of(px, py, grid):
+    """Index of the grid cell holding (px, py), or −1 outside the grid (or for NaN)."""
+    fx = (px - grid[0]) / grid[2]
+    fy = (py - grid[1]) / grid[2]
+    if fx >= 0.0 and fy >= 0.0 and fx < grid[3] and fy < grid[4]:
+        return int(fx) * int(grid[4]) + int(fy)
+    return -1
+
+
+@numba.njit(cache=True, nogil=True)
+def nearest_batch(px, py, seg, grid, start, cand, cand_d, d2_out, q_out):
+    """(squared distance, index) of the segment nearest to each point (px[i], py[i]), into
+    ``d2_out``/``q_out``; index ``len(seg)`` for a NaN point.
+
+    One call handles a batch: a compiled function that takes arrays pays their reference
+    counting per call (two atomic operations per array, about 100 ns for these nine; numba's
+    pruning cannot remove them across the candidate loop, even inlined), so the sweep calls it
+    once per sample for all λ of a block, not once per pair."""
+    rho = grid[2] * (0.5 * math.sqrt(2.0)) * (1.0 + _REL) + _REL
+    n_seg = seg.shape[0]
+    for i in range(px.shape[0]):
+        x = px[i]
+        y = py[i]
+        best = np.inf
+        bq = n_seg
+        c = cell_of(x, y, grid)
+        if c >= 0:
+            for m in range(start[c], start[c + 1]):
+                bound = cand_d[m] - rho
+                if bound > 0.0 and bound * bound > best * (1.0 + 4.0 * _REL):
+                    break  # this and every later candidate are farther than the best
+                q = cand[m]
+                d2 = seg_d2(x, y, seg, q)
+                if d2 < best or (d2 == best and q < bq):
+                    best = d2
+                    bq = q
+        else:
+            for q in range(n_seg):
+                d2 = seg_d2(x, y, seg, q)
+                if d2 < best or (d2 == best and q < bq):
+                    best = d2
+                    bq = q
+        d2_out[i] = best
+        q_out[i] = bq
+
+
+@numba.njit(inline="always")
+def _point_box_d2(px, py, x0, y0, x1, y1):
+    dx = max(x0 - px, 0.0, px - x1)
+    dy = max(y0 - py, 0.0, py - y1)
+    return dx * dx + dy * dy
+
+
+@numba.njit(inline="always")
+def _crosses_box(ax, ay, dx, dy, x0, y0, x1, y1):
+    """Whether segment a → a + d meets the box (Liang–Barsky clipping of t ∈ [0, 1])."""
+    t0 = 0.0
+    t1 = 1.0
+    for p, r in ((-dx, ax - x0), (dx, x1 - ax), (-dy, ay - y0), (dy, y1 - ay)):
+        if p == 0.0:
+            if r < 0.0:
+                return False
+        else:
+            u = r / p
+            if p < 0.0:
+                t0 = max(t0, u)
+            else:
+                t1 = min(t1, u)
+    return t0 <= t1
+
+
+@numba.njit(inline="always")
+def _box_bounds(seg, q, x0, y0, x1, y1):
+    """(lb², ub²) of segment q over the box: squared min and max distance from its points."""
+    ax, ay, dx, dy = seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3]
+    ub = max(
+        seg_d2(x0, y0, seg, q), seg_d2(x0, y1, seg, q), seg_d2(x1, y0, seg, q),
+        seg_d2(x1, y1, seg, q),
+    )  # fmt: skip
+    if _crosses_box(ax, ay, dx, dy, x0, y0, x1, y1):
+        return 0.0, ub
+    # Disjoint convex sets: the minimum distance is from a vertex of one to the other.
+    lb = min(
+        _point_box_d2(ax, ay, x0, y0, x1, y1), _point_box_d2(ax + dx, ay + dy, x0, y0, x1, y1),
+        seg_d2(x0, y0, seg, q), seg_d2(x0, y1, seg, q), seg_d2(x1, y0, seg, q),
+        seg_d2(x1, y1, seg, q),
+    )  # fmt: skip
+    return lb, ub
+
+
+@numba.njit(cache=True, nogil=True)
+def _prune(seg, subset, x0, y0, x1, y1, lb, out):
+    """Segments of ``subset`` that can be nearest to a point of the box, into ``out``; count."""
+    ub_min = np.inf
+    for m in range(subset.size):
+        lb[m], ub = _box_bounds(seg, subset[m], x0, y0, x1, y1)
+        ub_min = min(ub_min, ub)
+    lim = math.sqrt(ub_min) * (1.0 + _REL) + _REL
+    n = 0
+    for m in range(subset.size):
+        if math.sqrt(lb[m]) <= lim:
+            out[n] = subset[m]
+            n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def _build(seg, x0, y0, cell, nx, ny):
+    """CSR candidate lists (start, cand, cand_d) of the nx × ny grid, cell (i, j) = i·ny + j."""
+    n_seg = seg.shape[0]
+    eps = cell * _REL + _REL  # cells are tested slightly enlarged: a point's cell is rounded
+    lb = np.empty(n_seg)
+    buf = np.empty(n_seg, np.int64)
+    sub = np.empty(n_seg, np.int64)
+    every = np.arange(n_seg)
+    start = np.zeros(nx * ny + 1, np.int64)
+    cap = 4 * nx * ny + n_seg
+    cand = np.empty(cap, np.int32)
+    cand_d = np.empty(cap)
+    counts = np.zeros(nx * ny, np.int64)
+    offs = np.zeros(nx * ny, np.int64)
+    total = 0
+    big = COARSE * cell
+    for ci in range(0, nx, COARSE):
+        for cj in range(0, ny, COARSE):
+            bx0 = x0 + ci * cell - eps
+            by0 = y0 + cj * cell - eps
+            ns = _prune(seg, every, bx0, by0, bx0 + big + 2 * eps, by0 + big + 2 * eps, lb, sub)
+            coarse = sub[:ns].copy()
+            for i in range(ci, min(ci + COARSE, nx)):
+                for j in range(cj, min(cj + COARSE, ny)):
+                    fx0 = x0 + i * cell
+                    fy0 = y0 + j * cell
+                    n = _prune(
+                        seg, coarse, fx0 - eps, fy0 - eps, fx0 + cell + eps, fy0 + cell + eps,
+                        lb, buf,
+                    )  # fmt: skip
+                    if total + n > cap:
+                        cap = 2 * (total + n)
+                        grown = np.empty(cap, np.int32)
+                        grown[:total] = cand[:total]
+                        cand = grown
+                        grown_d = np.empty(cap)
+                        grown_d[:total] = cand_d[:total]
+                        cand_d = grown_d
+                    cx = fx0 + 0.5 * cell
+                    cy = fy0 + 0.5 * cell
+                    d = np.empty(n)
+                    for m in range(n):
+                        d[m] = math.sqrt(seg_d2(cx, cy, seg, buf[m]))
+                    order = np.argsort(d, kind="mergesort")  # stable: index order on ties
+                    for m in range(n):
+                        cand[total + m] = buf[order[m]]
+                        cand_d[total + m] = d[order[m]]
+                    c = i * ny + j
+                    offs[c] = total
+                    counts[c] = n
+                    total += n
+    # The lists were written in coarse-block order: lay them out in cell order.
+    out = np.empty(total, np.int32)
+    out_d = np.empty(total)
+    m = 0
+    for c in range(nx * ny):
+        start[c] = m
+        out[m : m + counts[c]] = cand[offs[c] : offs[c] + counts[c]]
+        out_d[m : m + counts[c]] = cand_d[offs[c] : offs[c] + counts[c]]
+        m += counts[c]
+    start[nx * ny] = m
+    return start, out, out_d
+
+
+def segment_table(a: NDArray, b: NDArray) -> NDArray[np.float64]:
+    """Rows (ax, ay, dx, dy, 1/|d|²) of the segments a → b (each (S, 2))."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    d = b - a
+    inv_l2 = 1.0 / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+    return np.ascontiguousarray(np.column_stack([a, d, inv_l2]))
+
+
+def build_grid(
+    a: NDArray,
+    b: NDArray,
+    margin_m: float = 100.0,
+    max_cells: int = 400_000,
+    min_cell_m: float = 1.0,
+) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """Segments a → b and their grid over the bounding box plus ``margin_m``:
+    (seg, grid, start, cand, cand_d), grid = (x0, y0, cell, nx, ny).
+
+    Cells are at least ``min_cell_m`` and as small as ``max_cells`` allows: on the 364-vertex
+    block 1 m cells give 119 k cells and 22 candidates per cell on average (the long lists are
+    far outside the corners, where the 1° arcs are nearly equidistant; paths rarely go there),
+    about 30 MB, built in about 0.2 s (benchmarks/bench_sweep.py prints it).
+    """
+    seg = segment_table(a, b)
+    pts = np.vstack([seg[:, :2], seg[:, :2] + seg[:, 2:4]])
+    lo = pts.min(axis=0) - margin_m
+    hi = pts.max(axis=0) + margin_m
+    ext = hi - lo
+    cell = max(float(min_cell_m), float(np.sqrt(ext[0] * ext[1] / max_cells)))
+    nx, ny = (max(1, int(np.ceil(e / cell))) for e in ext)
+    start, cand, cand_d = _build(seg, float(lo[0]), float(lo[1]), cell, nx, ny)
+    return seg, np.array([lo[0], lo[1], cell, nx, ny], np.float64), start, cand, cand_d
+
+
+@lru_cache(maxsize=8)
+def _cached_index(key: bytes, n: int):
+    ab = np.frombuffer(key, np.float64).reshape(2, n, 2)
+    seg, grid, start, cand, cand_d = build_grid(ab[0], ab[1])
+    s0 = np.concatenate([[0.0], np.cumsum(np.hypot(*(ab[1] - ab[0]).T))[:-1]])
+    for arr in (seg, grid, start, cand, cand_d, s0):
+        arr.flags.writeable = False  # shared by every caller of the cache
+    return seg, grid, start, cand, cand_d, s0
+
+
+def polyline_index(
+    a: NDArray, b: NDArray
+) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """The grid of segments a → b (:func:`build_grid`), built once per distinct polyline (an
+    LRU cache keyed by the vertices' bytes; a stage scores every path of a run against one
+    survey): (seg, grid, start, cand, cand_d, s0), s0 the along-track distance of each
+    segment's start (the cumulative sum of the segment lengths)."""
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    if a.shape != b.shape or a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"polyline_index: segments need (S, 2) ends, got {a.shape}, {b.shape}")
+    return _cached_index(np.ascontiguousarray([a, b]).tobytes(), a.shape[0])
+
+
+@numba.njit(cache=True, nogil=True)
+def signed_xte(px, py, seg, grid, start, cand, cand_d, s0, xte, along):
+    """Signed XTE (positive right of travel: along the right-hand normal (−dy, dx) of the
+    nearest segment) and along-track distance of the foot for each point; NaN for a NaN point."""
+    n = px.shape[0]
+    d2 = np.empty(n)
+    qs = np.empty(n, np.int64)
+    nearest_batch(px, py, seg, grid, start, cand, cand_d, d2, qs)
+    for i in range(n):
+        q = qs[i]
+        if q >= seg.shape[0]:  # NaN input: no segment compares nearer
+            xte[i] = np.nan
+            along[i] = np.nan
+            continue
+        dx, dy = seg[q, 2], seg[q, 3]
+        ex = px[i] - seg[q, 0]
+        ey = py[i] - seg[q, 1]
+        t = min(max((ex * dx + ey * dy) * seg[q, 4], 0.0), 1.0)
+        fx = ex - t * dx
+        fy = ey - t * dy
+        side = -dy * fx + dx * fy
+        xte[i] = math.copysign(math.sqrt(d2[i]), side)
+        along[i] = s0[q] + t * math.sqrt(dx * dx + dy * dy)
