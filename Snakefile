@@ -163,6 +163,27 @@ rule score:
         "motonav score --params {params.p:q} {params.paths} --reference {input.reference} --out {output} 2> {log}"
 
 
+rule export_gis:
+    input:
+        paths=expand("results/{{run}}/path_{variant}.parquet", variant=VARIANTS),
+        reference="results/{run}/reference.parquet",
+    output:
+        geojson="results/{run}/paths.geojson",
+        gpx="results/{run}/paths.gpx",
+    params:
+        p=params_json(config, "export-gis"),
+        paths=lambda wc, input: variant_args("--path", input.paths, VARIANTS),
+    log:
+        "results/logs/export_gis/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    shell:
+        "motonav export-gis --params {params.p:q} {params.paths} --reference {input.reference}"
+        " --out-geojson {output.geojson} --out-gpx {output.gpx} 2> {log}"
+
+
 rule sweep_run:
     input:
         imu="results/{run}/imu.parquet",

@@ -65,6 +65,11 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--path", action="append", required=True, metavar="ALGO=PATH")
     sp.add_argument("--reference", required=True)
     sp.add_argument("--out", required=True)
+    sp = add("export-gis", "paths, reference and survey as GeoJSON and GPX (WGS-84 if known)")
+    sp.add_argument("--path", action="append", required=True, metavar="ALGO=PATH")
+    sp.add_argument("--reference", required=True)
+    sp.add_argument("--out-geojson", required=True)
+    sp.add_argument("--out-gpx", required=True)
     sp = add("sweep", "the λ grid, roll models, algorithms and cutoffs of one run, scored")
     for name in ("imu", "speed", "wheel-ticks", "reference"):
         sp.add_argument(f"--{name}", required=True)
@@ -258,6 +263,10 @@ def _dispatch(args: argparse.Namespace) -> int:
             prm["navigate"],
             args.wheel_ticks,
         )
+    elif args.cmd == "export-gis":
+        from pipeline.stages.export_gis import export_gis
+
+        export_gis(_pairs(args.path), args.reference, prm, args.out_geojson, args.out_gpx)
     elif args.cmd == "score":
         from pipeline.stages.score import score_paths
 

@@ -180,8 +180,13 @@ def test_gnss_reference_and_topics_found_by_schema(sim_cw, tmp_path, default_con
         tmp_path / "g",
         {**default_config["ingest"], "topics": topics, "gnss_origin": list(origin)},
     )
-    r, _ = read_table(tmp_path / "g" / "reference.parquet", "reference")
+    r, meta = read_table(tmp_path / "g" / "reference.parquet", "reference")
     assert r["t_ns"].size == len(pos) - len(status[::50])
+    assert meta["provenance"]["gnss_origin"] == list(origin)  # recorded for the GIS export
+    ingest_mcap(log, tmp_path / "h", {**default_config["ingest"], "topics": topics})
+    _, meta_h = read_table(tmp_path / "h" / "reference.parquet", "reference")
+    # Without a configured origin it is the first valid fix (fix 0 has no fix: status −1).
+    assert meta_h["provenance"]["gnss_origin"] == [float(lat[1]), float(lon[1]), float(alt[1])]
     keep = status >= 0
     np.testing.assert_allclose(r["x_m"], pos[keep, 1], atol=1e-3)  # north
     np.testing.assert_allclose(r["y_m"], pos[keep, 0], atol=1e-3)  # east

@@ -102,6 +102,22 @@ def _find_topic(src: str, schemas: dict[str, str], wanted: list[str], role: str)
     )
 
 
+def gnss_origin_used(ref: TopicData, origin: list[float] | None) -> list[float]:
+    """The geodetic origin (lat °, lon °, alt m) :func:`gnss_reference` puts at local (0, 0): the
+    configured one, else the first valid fix. Recorded in the reference table's provenance
+    (``gnss_origin``) so that later stages (the GIS export) can return to WGS-84."""
+    from pipeline.io.geodesy import valid_fixes
+
+    if origin:
+        return [float(v) for v in origin]
+    c = ref.columns
+    ok = np.flatnonzero(valid_fixes(c["latitude"], c["longitude"], c["altitude"], c["status"]))
+    if ok.size == 0:
+        raise ValueError("no valid GNSS fix (status >= 0, finite) to take as the origin")
+    i = int(ok[0])
+    return [float(c["latitude"][i]), float(c["longitude"][i]), float(c["altitude"][i])]
+
+
 def gnss_reference(ref: TopicData, origin: list[float] | None) -> dict[str, np.ndarray]:
     """GNSS fixes → reference table in the survey's local frame (roll and pitch unknown: NaN).
 
@@ -269,8 +285,10 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
     }
     if "reference" in got:
         ref = got["reference"]
+        extra = None
         if ref_schema == "sensor_msgs/msg/NavSatFix":
             ref_cols = gnss_reference(ref, params.get("gnss_origin"))
+            extra = {"gnss_origin": gnss_origin_used(ref, params.get("gnss_origin"))}
         else:
             pos = ref.columns["position"]
             x, y = enu_to_ned_position(pos[:, 0], pos[:, 1])
@@ -283,7 +301,7 @@ def ingest_mcap(src: str | Path, out_dir: str | Path, params: dict[str, Any]) ->
                 "roll_rad": phi,
                 "pitch_rad": theta,
             }
-        ref_prov = _provenance(src, src_hash, ref)
+        ref_prov = _provenance(src, src_hash, ref, extra)
     write_table(out / "reference.parquet", "reference", ref_cols, ref_prov)
 
     wt_cols = empty_columns("wheel_ticks")
