@@ -17,9 +17,11 @@ from pipeline.workflow import (
 )
 
 
-if not config:
+# The default campaign unless a --configfile is given; --config KEY=VALUE overrides either (with
+# no --configfile it overrides keys of the default campaign, not the whole config).
+if not workflow.configfiles:
 
-    configfile: "config/config.yaml"
+    configfile: f"{workflow.basedir}/config/config.yaml"
 
 
 validate_config(config, f"{workflow.basedir}/config/schema.yaml")
@@ -192,6 +194,27 @@ rule score:
         runtime=5,
     shell:
         "motonav score --params {params.p:q} {params.paths} --reference {input.reference} --out {output} 2> {log}"
+
+
+rule export_gis:
+    input:
+        paths=expand("results/{{run}}/path_{variant}.parquet", variant=VARIANTS),
+        reference="results/{run}/reference.parquet",
+    output:
+        geojson="results/{run}/paths.geojson",
+        gpx="results/{run}/paths.gpx",
+    params:
+        p=params_json(config, "export-gis"),
+        paths=lambda wc, input: variant_args("--path", input.paths, VARIANTS),
+    log:
+        "results/logs/export_gis/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    shell:
+        "motonav export-gis --params {params.p:q} {params.paths} --reference {input.reference}"
+        " --out-geojson {output.geojson} --out-gpx {output.gpx} 2> {log}"
 
 
 rule sweep_run:
@@ -404,6 +427,7 @@ rule report_campaign:
         algorithm_figures=expand("reports/{run}/algorithms.png", run=RUNS),
         qa=expand("results/{run}/qa.json", run=RUNS),
         conditions=expand("results/{run}/condition.json", run=RUNS),
+        gis=expand("results/{run}/paths.{ext}", run=RUNS, ext=["geojson", "gpx"]),
         montage="reports/campaign_paths.png",
         figures=expand("reports/{run}/paths.png", run=RUNS),
         sweep_table="results/sweep_lambda.parquet",
@@ -417,6 +441,7 @@ rule report_campaign:
         figures=lambda wc, input: " ".join(f"--figure {f}" for f in input.figures),
         qa=lambda wc, input: " ".join(f"--qa {f}" for f in input.qa),
         conditions=lambda wc, input: " ".join(f"--condition {f}" for f in input.conditions),
+        gis=lambda wc, input: " ".join(f"--gis {f}" for f in input.gis),
         extra_json=lambda wc, input: " ".join(
             input[k] for k in ("tracking", "errors", "lambda_table") if k in SIM_INPUTS
         ),
@@ -432,7 +457,7 @@ rule report_campaign:
         runtime=5,
     shell:
         "motonav report-campaign --params {params.p:q} {params.metrics} {params.figures} {params.qa}"
-        " {params.conditions} --montage {input.montage} --extra-json {params.extra_json}"
+        " {params.conditions} {params.gis} --montage {input.montage} --extra-json {params.extra_json}"
         " --extra-figure {params.extra_figures}"
         " --sweep-table {input.sweep_table} --sweep-figure {input.sweep_figure} --out-dir reports"
         " --out-table {output.table} 2> {log}"

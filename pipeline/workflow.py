@@ -74,13 +74,14 @@ def validate_config(config: dict[str, Any], schema_path: str | Path) -> None:
     key in a run, 1295 lines. Here each error is one line: the config key and jsonschema's
     message (e.g. "Additional properties are not allowed ('bogus' was unexpected)").
     """
+    import yaml
     from snakemake.utils import validate
 
+    coerce_to_schema(config, yaml.safe_load(Path(schema_path).read_text()))
     try:
         validate(config, str(schema_path))
     except Exception:  # snakemake's WorkflowError; its text is the dump
         import jsonschema
-        import yaml
 
         schema = yaml.safe_load(Path(schema_path).read_text())
         cls = jsonschema.validators.validator_for(schema)
@@ -93,6 +94,53 @@ def validate_config(config: dict[str, Any], schema_path: str | Path) -> None:
         raise ConfigError(
             f"invalid config (schema {schema_path}):\n  " + "\n  ".join(lines)
         ) from None
+
+
+def coerce_to_schema(
+    config: Any, schema: dict[str, Any], node: dict[str, Any] | None = None
+) -> Any:
+    """Numbers and booleans given as strings where the schema wants numbers, in place.
+
+    Why: Snakemake parses ``--config key=VALUE`` with YAML's BaseLoader when VALUE is a mapping,
+    which keeps every scalar a string: ``--config sweep='{lambda: {start: 1.0}}'`` arrives as
+    ``{'lambda': {'start': '1.0'}}`` and fails the schema ("'1.0' is not of type 'number'").
+    A config file never has a quoted number where the schema wants one, so this changes nothing
+    for files.
+    """
+    node = schema if node is None else node
+    if "$ref" in node:
+        target = schema
+        for part in node["$ref"].lstrip("#/").split("/"):
+            target = target[part]
+        node = {**target, **{k: v for k, v in node.items() if k != "$ref"}}
+    for alt in node.get("anyOf", []):
+        config = coerce_to_schema(config, schema, alt)
+    types = node.get("type", [])
+    types = [types] if isinstance(types, str) else types
+    if isinstance(config, str):
+        if "integer" in types and re.fullmatch(r"[-+]?\d+", config):
+            return int(config)
+        if "number" in types:
+            try:
+                return float(config)
+            except ValueError:
+                return config
+        if "boolean" in types and config.lower() in ("true", "false"):
+            return config.lower() == "true"
+        if "null" in types and config in ("null", "~", ""):
+            return None
+        return config
+    if isinstance(config, dict):
+        props = node.get("properties", {})
+        extra = node.get("additionalProperties")
+        for k in list(config):
+            sub = props.get(k, extra if isinstance(extra, dict) else None)
+            if sub is not None:
+                config[k] = coerce_to_schema(config[k], schema, sub)
+    elif isinstance(config, list) and isinstance(node.get("items"), dict):
+        for i, v in enumerate(config):
+            config[i] = coerce_to_schema(v, schema, node["items"])
+    return config
 
 
 def check_finite(config: Any, path: tuple[str, ...] = ()) -> None:
@@ -112,11 +160,34 @@ def check_finite(config: Any, path: tuple[str, ...] = ()) -> None:
             check_finite(v, (*path, f"[{i}]"))
 
 
+def check_surveys(config: dict[str, Any]) -> None:
+    """Open and parse every survey file the config names (the campaign's and each run's) before
+    any job runs, so a missing or garbled file stops the campaign naming the key and the file,
+    not a navigate job half-way through."""
+    from pipeline.campaign import survey_from_config
+
+    places = [("survey", config.get("survey"))]
+    places += [(f"runs.{r}.survey", run.get("survey")) for r, run in config["runs"].items()]
+    for key, survey in places:
+        if not survey or survey.get("type") != "file":
+            continue
+        path = survey.get("path")
+        if not path:
+            raise ConfigError(f"config key {key}.path: needed when {key}.type is file")
+        if not Path(path).is_file():
+            raise ConfigError(f"config key {key}.path: file not found: {path}")
+        try:
+            survey_from_config(survey)
+        except (ValueError, UnicodeDecodeError, OSError) as e:
+            raise ConfigError(f"config key {key}.path: {path}: {e}") from None
+
+
 def check_runs(config: dict[str, Any]) -> None:
     """Fail before any job runs when a run names no input, two inputs, or a missing file, or
     keeps a real log in the simulator's output folder; or when a float is not finite or a run
     id is not letters, digits, - and _ only."""
     check_finite(config)
+    check_surveys(config)
     for run_id, run in config["runs"].items():
         if not isinstance(run_id, str) or not RUN_ID.fullmatch(run_id):
             raise ConfigError(

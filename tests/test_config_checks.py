@@ -118,3 +118,54 @@ def test_snakemake_refuses_at_start_up_briefly(tmp_path: Path, edit, expected: s
     # one short error, not the schema: before, an unknown key printed 1295 lines
     assert len(out.splitlines()) < 40, out[-3000:]
     assert not (tmp_path / "results").exists() and not (tmp_path / "raw").exists()
+
+
+def test_command_line_numbers_become_numbers() -> None:
+    """``--config sweep='{lambda: {start: 1.0}}'`` arrives as strings (YAML BaseLoader)."""
+    from pipeline.workflow import coerce_to_schema
+
+    schema = yaml.safe_load(SCHEMA.read_text())
+    cfg = {
+        "runs": {"a": {"direction": "cw", "input": "x", "simulate": {"seed": "7"}}},
+        "sweep": {"lambda": {"start": "1.0", "stop": "1.3", "step": "0.01"}},
+        "condition": {"use_reference": "true", "bias": "auto"},
+        "campaign": {"name": "1.5"},  # a string where the schema wants one stays a string
+    }
+    coerce_to_schema(cfg, schema)
+    assert cfg["sweep"]["lambda"] == {"start": 1.0, "stop": 1.3, "step": 0.01}
+    assert cfg["runs"]["a"]["simulate"]["seed"] == 7
+    assert cfg["condition"]["use_reference"] is True and cfg["condition"]["bias"] == "auto"
+    assert cfg["campaign"]["name"] == "1.5"
+
+
+def test_readme_sweep_override_keeps_the_default_campaign(tmp_path: Path) -> None:
+    """The README's override works with Snakemake 9 and keeps the default campaign's runs."""
+    cmd = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "--cores", "1"]
+    cmd += ["sweep", "-n", "-p", "--config", "sweep={lambda: {start: 1.0, stop: 1.3, step: 0.01}}"]
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 0, res.stdout + res.stderr
+    default = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    for run in default["runs"]:
+        assert f"raw/simulated/{run}.mcap" in res.stdout
+    assert '"lambda": {"start": 1.0, "step": 0.01, "stop": 1.3}' in res.stdout
+
+
+@pytest.mark.parametrize(
+    ("content", "word"),
+    [
+        (None, "file not found"),
+        (b"\xff\xfe garbage", "road.csv"),
+        (b"east_m,north_m\n1,2\n", "road.csv"),
+    ],
+)
+def test_survey_file_is_parsed_at_start_up(tmp_path: Path, content, word: str) -> None:
+    cfg = tiny_config()
+    survey = tmp_path / "road.csv"
+    if content is not None:
+        survey.write_bytes(content)
+    cfg["survey"] = {"type": "file", "path": str(survey), "road_width_m": 7.0}
+    validate_config(cfg, SCHEMA)
+    with pytest.raises((ConfigError, FileNotFoundError, ValueError)) as e:
+        check_runs(cfg)
+    assert "survey.path" in str(e.value)
+    assert word in str(e.value)

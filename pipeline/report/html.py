@@ -181,6 +181,7 @@ def campaign_report(
     *,
     qa: list[str] = (),
     conditions: list[str] = (),
+    gis: list[str] = (),
     montage: str | None = None,
     extra_json: list[str] = (),
     extra_figures: list[str] = (),
@@ -333,6 +334,16 @@ def campaign_report(
     for fpath in figures:
         run = Path(fpath).parent.name
         h.append(f"<h3>Run {html.escape(run)}</h3>")
+        links = [g for g in gis if Path(g).parent.name == run]
+        if links:
+            h.append(
+                "<p class='note'>For a map (QGIS, Google Earth, geojson.io): "
+                + ", ".join(
+                    f"<a href='{html.escape(os.path.relpath(g, out))}'>{html.escape(Path(g).name)}</a>"
+                    for g in links
+                )
+                + "</p>"
+            )
         h.append(
             _img(
                 fpath,
