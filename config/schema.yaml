@@ -73,9 +73,22 @@ $defs:
       imu_mounting_rotation:
         description: This run's IMU mounting (overrides ingest.imu_mounting_rotation) - a rotation or "estimate".
         anyOf: [{$ref: "#/$defs/rotation"}, {const: estimate}]
+      speed_from_reference: {type: boolean, description: "this run's log has no speed stream (overrides ingest.speed_from_reference)"}
       stream_clock_offsets:
         $ref: "#/$defs/stream_clock_offsets"
         description: This run's stream clock offsets (overrides ingest.stream_clock_offsets).
+      companion_csv:
+        description: For format crossbow - the companion log is a plain CSV from a logger (pipeline/io/companion_csv.py); which columns hold time and speed (or cumulative wheel ticks), in which units. Without it a CSV's columns are recognised by name (t_s, time_ms, t_ns, ...; speed_mps, speed_kmh, ...); a motonav v1 log needs nothing.
+        type: object
+        additionalProperties: false
+        properties:
+          time_column: {type: string}
+          time_unit: {enum: [s, ms, us, ns], default: s}
+          speed_column: {type: string}
+          speed_unit: {enum: [m/s, km/h, mph], default: m/s}
+          ticks_column: {type: string}
+          increment_rad: {type: number, exclusiveMinimum: 0, description: "wheel angle per tick, for ticks_column"}
+          clock: {type: string, default: host}
       clock_offset_ns:
         description: For format crossbow - host-clock time of the capture's first packet (t_host = t_imu + offset), or "estimate" to find it by cross-correlating motion onset.
         anyOf: [{type: integer}, {const: estimate}]
@@ -147,6 +160,7 @@ properties:
       stream_clock_offsets:
         $ref: "#/$defs/stream_clock_offsets"
         default: {speed: 0, reference: 0}
+      speed_from_reference: {type: boolean, default: false, description: "the log has no speed stream: use the reference's ground speed (a central difference of its positions) as the forward speed; scores against that reference are then not independent of it"}
       clock_offset_max_s: {type: number, exclusiveMinimum: 0, default: 3.0, description: "largest clock offset an estimate searches"}
       clock_offset_min_quality: {type: number, minimum: 0, maximum: 1, default: 0.6, description: "an estimated clock offset whose peak correlation is lower is refused (offset 0, reported in qa.json)"}
       validate_crcs: {type: boolean, default: true}

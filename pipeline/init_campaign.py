@@ -65,10 +65,11 @@ def choose_topics(rows: list[dict[str, Any]], src: str) -> dict[str, str | None]
         raise ValueError(f"{src}: no sensor_msgs/msg/Imu topic; topics: {listing}")
     ref = _best(rows, ("sensor_msgs/msg/NavSatFix",), set())
     speed = _best(rows, SPEED_SCHEMAS, {ref} if ref else set())
-    if speed is None:
+    if speed is None and ref is None:
         listing = ", ".join(f"{r['topic']} [{r['schema']}]" for r in rows)
         raise ValueError(
-            f"{src}: no forward-speed topic (one of {', '.join(SPEED_SCHEMAS)}); topics: {listing}"
+            f"{src}: no forward-speed topic (one of {', '.join(SPEED_SCHEMAS)}) and no GNSS "
+            f"track to take a speed from; topics: {listing}"
         )
     if ref is None:
         ref = _best(rows, ("nav_msgs/msg/Odometry",), {speed})
@@ -87,6 +88,9 @@ def campaign_config(
         r = dict(run)
         if not same:
             r["topics"] = topics[rid]
+        if topics[rid]["speed"] is None and topics[rid]["reference"]:
+            # No speed stream (a phone log): the GNSS ground speed stands in, said in the config.
+            r["speed_from_reference"] = True
         cfg_runs[rid] = r
     cfg: dict[str, Any] = {
         "campaign": {"name": name, "description": "written by motonav init"},

@@ -164,3 +164,36 @@ def test_same_seed_same_bytes(tmp_path, truth) -> None:
     a = _write(tmp_path, truth, seed=3, name="a", log_kind="wheel_ticks")
     b = _write(tmp_path, truth, seed=3, name="b", log_kind="wheel_ticks")
     assert a[1].read_bytes() == b[1].read_bytes()
+
+
+def test_ingest_qa_counts_lost_packets_not_checksum_candidates(tmp_path, truth, default_config):
+    """Packets cut at packet boundaries are losses in packets, and each cut is a gap in the QA;
+    0xFF bytes in the junk inserted elsewhere are checksum candidates, not lost packets."""
+    import json
+
+    from pipeline.stages.ingest import ingest
+
+    cap_p, log_p, run = _write(tmp_path, truth)
+    data = bytearray(cap_p.read_bytes())
+    h = run.header_bytes
+    n_pk = (len(data) - h) // 18
+    # Ten holes of 3 packets: shorter than the 16-bit timer's wrap (65536 x 0.79 us = 52 ms at
+    # 100 Hz), so the timer alone can count them.
+    cuts = [(k * n_pk // 12, 3) for k in range(1, 11)]
+    out = bytearray(data[:h])
+    prev = 0
+    for start, n in cuts:
+        out += data[h + 18 * prev : h + 18 * start]
+        prev = start + n
+    out += data[h + 18 * prev :]
+    junk_at = h + 18 * (n_pk // 24)  # 0xFF-rich junk between two intact packets
+    out[junk_at:junk_at] = b"\xff\x00\xff\x13\xff" * 4
+    bad = tmp_path / "cut.bin"
+    bad.write_bytes(bytes(out))
+    params = {**default_config["ingest"]}
+    ingest(bad, tmp_path / "r", params, {"format": "crossbow", "companion_log": str(log_p)})
+    qa = json.loads((tmp_path / "r" / "qa.json").read_text())["imu"]
+    assert qa["packets_lost"] == 30
+    assert qa["dropped"] == qa["packets_lost"]
+    assert qa["gaps"] >= 10
+    assert qa["checksum_failures"] > 0  # the junk's 0xFF bytes, counted apart

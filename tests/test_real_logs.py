@@ -50,6 +50,7 @@ def faulted_log(
     tilt_deg: float = 0.0,
     stale_speed: bool = False,
     gnss_hole_s: tuple[float, float] | None = None,
+    no_speed: bool = False,
 ) -> dict:
     """Write a log with the faults asked for; returns the true values of what was injected."""
     imu, spd, truth = sim["imu"], sim["speed"], sim["truth"]
@@ -102,14 +103,12 @@ def faulted_log(
         longitude=lon,
         altitude=alt,
     )
-    write_ros2_mcap(
-        path,
-        [
-            Channel("/phone/imu", "sensor_msgs/msg/Imu", imu_rows, ti),
-            Channel("/bike/speed", "geometry_msgs/msg/TwistStamped", spd_rows, ts),
-            Channel("/phone/fix", "sensor_msgs/msg/NavSatFix", fix_rows, stamp),
-        ],
-    )
+    channels = [
+        Channel("/phone/imu", "sensor_msgs/msg/Imu", imu_rows, ti),
+        Channel("/bike/speed", "geometry_msgs/msg/TwistStamped", spd_rows, ts),
+        Channel("/phone/fix", "sensor_msgs/msg/NavSatFix", fix_rows, stamp),
+    ]
+    write_ros2_mcap(path, [c for c in channels if not (no_speed and c.topic == "/bike/speed")])
     # The true yaw-gyro bias: the log's yaw rate minus the true body rate (FLU z, sign-flipped
     # to FRD), over the samples kept.
     w_true = np.interp(ti, truth.t_ns, truth.columns["angular"][:, 2])
@@ -259,3 +258,16 @@ def test_a_path_that_never_moves_is_not_scored(tmp_path):
                 "corner_window_m": 25.0,
             },
         )
+
+
+def test_a_phone_log_without_speed_takes_the_gnss_ground_speed(sim_log, tmp_path):
+    log = tmp_path / "phone.mcap"
+    faulted_log(sim_log, log, no_speed=True, tilt_deg=-35.0)
+    cfg, qa, _, metrics, out = _run_stages(log, tmp_path)
+    assert cfg["runs"]["phone"]["speed_from_reference"] is True
+    assert qa["speed"]["source"] == "reference"
+    assert qa["mounting"]["roll_deg"] == pytest.approx(-35.0, abs=1.0)
+    _, meta = read_table(out / "speed.parquet", "speed")
+    assert "not independent" in meta["provenance"]["speed"]
+    basic = next(r for r in metrics["metrics"] if r["algorithm"] == "basic")
+    assert basic["position_error_mean_m"] < 3.0

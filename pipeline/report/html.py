@@ -599,8 +599,8 @@ QA_COLUMNS = [
     ("gaps", "gaps", "{:d}"),
     ("largest_gap_s", "largest gap [s]", "{:.3f}"),
     ("gaps_over_0_5s", "gaps > 0.5 s", "{:d}"),
-    ("dropped", "dropped", "{}"),
-    ("invalid", "invalid / checksum failures", "{}"),
+    ("dropped", "dropped (messages or packets)", "{}"),
+    ("invalid", "CRC / checksum failures", "{}"),
     ("salvage", "salvage", "{}"),
 ]
 

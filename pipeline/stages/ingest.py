@@ -150,6 +150,17 @@ def gnss_reference(ref: TopicData, origin: list[float] | None) -> dict[str, np.n
     }
 
 
+def reference_speed(ref: dict[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+    """A 50 Hz forward speed from a reference track's ground speed (0 across its holes)."""
+    from pipeline.core.motion import reference_velocity
+
+    if ref is None or ref["t_ns"].size < 2:
+        raise McapIngestError("ingest.speed_from_reference: the reference has fewer than 2 fixes")
+    t = np.arange(int(ref["t_ns"][0]), int(ref["t_ns"][-1]) + 1, 20_000_000, dtype=np.int64)
+    sp, _, ok = reference_velocity(ref["t_ns"], ref["x_m"], ref["y_m"], t, 1.0)
+    return t, np.where(ok, sp, 0.0)
+
+
 def odometry_reference(ref: TopicData) -> dict[str, np.ndarray]:
     """``nav_msgs/Odometry`` poses (ENU, FLU) → reference table (NED position, Euler angles)."""
     pos = ref.columns["position"]
@@ -247,30 +258,45 @@ def ingest_mcap(
     offsets_wanted = run.get("stream_clock_offsets", params["stream_clock_offsets"])
 
     schemas = {r["topic"]: r["schema"] for r in inspect(src)}
+    if not schemas:
+        raise McapIngestError(
+            f"{src}: no readable channel in the log ({Path(src).stat().st_size} bytes): cut "
+            "before its first chunk, or not an MCAP log"
+        )
+    # No speed stream (a phone log): the forward speed is the reference's ground speed.
+    speed_from_ref = bool(run.get("speed_from_reference", params.get("speed_from_reference")))
     topics = {
         **topics,
         "imu": topics["imu"] or _find_topic(src, schemas, ["sensor_msgs/msg/Imu"], "imu"),
-        "speed": topics["speed"] or _find_topic(src, schemas, list(_SPEED_FIELDS), "speed"),
+        "speed": None
+        if speed_from_ref
+        else topics["speed"] or _find_topic(src, schemas, list(_SPEED_FIELDS), "speed"),
     }
+    if speed_from_ref and not topics.get("reference"):
+        raise McapIngestError(
+            f"{src}: ingest.speed_from_reference needs a reference topic (ingest.topics.reference)"
+        )
 
     # Check what each topic is before reading, then read them all in one pass: they share
     # chunks, which would otherwise be read and decompressed once per topic.
-    speed_schema = schemas.get(topics["speed"])
-    if speed_schema is None:
-        raise McapIngestError(
-            f"{src}: speed topic {topics['speed']!r} not present; topics: {sorted(schemas)}"
-        )
-    if speed_schema not in _SPEED_FIELDS:
-        raise McapIngestError(
-            f"{src}: topic {topics['speed']!r} is {speed_schema}; speed must be one of {sorted(_SPEED_FIELDS)}"
-        )
-    key, col = _SPEED_FIELDS[speed_schema]
-    # std_msgs/Float64 has no header: only the log time exists.
-    speed_time = "log" if speed_schema == "std_msgs/msg/Float64" else opts["time_source"]
     requests = {
         "imu": TopicRequest(topics["imu"], None, opts["time_source"], list(_IMU_FIELDS)),
-        "speed": TopicRequest(topics["speed"], None, speed_time, [key]),
     }
+    key, col = "", None
+    if not speed_from_ref:
+        speed_schema = schemas.get(topics["speed"])
+        if speed_schema is None:
+            raise McapIngestError(
+                f"{src}: speed topic {topics['speed']!r} not present; topics: {sorted(schemas)}"
+            )
+        if speed_schema not in _SPEED_FIELDS:
+            raise McapIngestError(
+                f"{src}: topic {topics['speed']!r} is {speed_schema}; speed must be one of {sorted(_SPEED_FIELDS)}"
+            )
+        key, col = _SPEED_FIELDS[speed_schema]
+        # std_msgs/Float64 has no header: only the log time exists.
+        speed_time = "log" if speed_schema == "std_msgs/msg/Float64" else opts["time_source"]
+        requests["speed"] = TopicRequest(topics["speed"], None, speed_time, [key])
     ref_schema = None
     if topics.get("reference"):
         ref_schema = schemas.get(topics["reference"])
@@ -299,8 +325,18 @@ def ingest_mcap(
     src_hash = h.hexdigest()
 
     imu = got["imu"]
-    spd = got["speed"]
-    u = spd.columns[key] if col is None else spd.columns[key][:, col]
+    ref_table = None
+    if "reference" in got and ref_schema == "sensor_msgs/msg/NavSatFix":
+        ref_table = gnss_reference(got["reference"], params.get("gnss_origin"))
+    elif "reference" in got:
+        ref_table = odometry_reference(got["reference"])
+    if speed_from_ref:
+        spd = got["reference"]
+        t_spd, u = reference_speed(ref_table)
+    else:
+        spd = got["speed"]
+        t_spd = spd.t_ns
+        u = spd.columns[key] if col is None else spd.columns[key][:, col]
     mounting_qa: dict[str, Any] = {"method": "given", "rotation_flu_from_sensor": rot}
     if rot == "estimate":
         from pipeline.stages.alignment import estimate_mounting
@@ -313,36 +349,40 @@ def ingest_mcap(
             imu.t_ns,
             imu.columns["linear_acceleration"],
             imu.columns["angular_velocity"],
-            spd.t_ns,
+            t_spd,
             u,
         )
         rot = rot or [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     frd = write_imu_table(src, src_hash, imu, out / "imu.parquet", rot)
 
-    ref_table = None
-    if "reference" in got and ref_schema == "sensor_msgs/msg/NavSatFix":
-        ref_table = gnss_reference(got["reference"], params.get("gnss_origin"))
-    elif "reference" in got:
-        ref_table = odometry_reference(got["reference"])
     offsets = {"speed": 0, "reference": 0}
     offsets_qa: dict[str, Any] | str = "single clock (MCAP): no offsets configured"
     if any(v != 0 for v in offsets_wanted.values()):
         from pipeline.stages.alignment import estimate_clock_offsets
 
+        if speed_from_ref:  # the speed is the reference's: it moves with the reference's clock
+            offsets_wanted = {**offsets_wanted, "speed": 0}
         offsets, offsets_qa = estimate_clock_offsets(
             offsets_wanted,
             {"t_ns": imu.t_ns, "gyro_z": frd[0][2], "accel_x": frd[1][0]},
-            {"t_ns": spd.t_ns, "speed_mps": u},
+            {"t_ns": t_spd, "speed_mps": u},
             ref_table,
             max_lag_s=params["clock_offset_max_s"],
             min_quality=params["clock_offset_min_quality"],
         )
-    spd_t = spd.t_ns + np.int64(offsets["speed"]) if offsets["speed"] else spd.t_ns
+    shift = offsets["reference"] if speed_from_ref else offsets["speed"]
+    spd_t = t_spd + np.int64(shift) if shift else t_spd
+    spd_extra: dict[str, Any] = {"clock_offset_ns": shift}
+    if speed_from_ref:
+        spd_extra["speed"] = (
+            "the reference's ground speed (ingest.speed_from_reference: the log has no speed "
+            "stream; scores against that reference are then not independent of it)"
+        )
     write_table(
         out / "speed.parquet",
         "speed",
         {"t_ns": spd_t, "speed_mps": u},
-        _provenance(src, src_hash, spd, {"clock_offset_ns": offsets["speed"]}),
+        _provenance(src, src_hash, spd, spd_extra),
     )
 
     ref_cols = empty_columns("reference")
@@ -400,7 +440,7 @@ def ingest_mcap(
         "source": src,
         "format": "mcap",
         "imu": qa_of(imu),
-        "speed": qa_of(spd),
+        "speed": qa_of(spd) if not speed_from_ref else stream_qa(spd_t, source="reference"),
         "clock_offset": offsets_qa,
         "mounting": mounting_qa,
     }
@@ -425,7 +465,8 @@ def ingest_crossbow(
     from ``run['clock_offset_ns']`` or, when that is ``"estimate"``, by cross-correlating motion
     onset in |ω| and speed (:func:`pipeline.io.companion_log.estimate_clock_offset`).
     """
-    from pipeline.io.companion_log import estimate_clock_offset, read_companion_log
+    from pipeline.io.companion_csv import read_any_companion
+    from pipeline.io.companion_log import estimate_clock_offset
     from pipeline.io.crossbow import read_crossbow
 
     out = Path(out_dir)
@@ -438,7 +479,8 @@ def ingest_crossbow(
         divisor=xb["divisor"],
         tick_s=xb["tick_s"],
     )
-    log = read_companion_log(companion)
+    # motonav's v1 log, or a logger's plain CSV (columns by name or by runs.<run>.companion_csv).
+    log = read_any_companion(companion, run.get("companion_csv"))
     if log.kind == "speed":
         t_speed, speed = log.t_ns, log.values.astype(np.float64)
     else:
@@ -471,6 +513,9 @@ def ingest_crossbow(
         offset, quality = estimate_clock_offset(cap.t_ns, v_imu, t_speed, speed)
     t_imu = cap.t_ns + int(offset)
     st = cap.stats
+    # Losses in packets, from the timer gaps: a 0xFF byte inside damaged data that fails its
+    # checksum is a candidate header, not a lost packet (it stays counted as checksum_failures).
+    packets_lost = int(sum(n for _, n in st.gaps))
     cap_hash, log_hash = source_hash_file(capture), source_hash_file(companion)
     clock = {
         "clock_offset_ns": int(offset),
@@ -482,7 +527,8 @@ def ingest_crossbow(
         "source_blake3": cap_hash,
         "reader": "pipeline.io.crossbow (18-byte scaled-mode packets)",
         "messages_read": st.packets_ok,
-        "messages_dropped": st.checksum_failures,
+        "messages_dropped": packets_lost,
+        "checksum_failures": st.checksum_failures,
         "bytes_skipped": st.bytes_skipped,
         "resyncs": st.resyncs,
         "gaps": [list(g) for g in st.gaps],
@@ -504,7 +550,7 @@ def ingest_crossbow(
     sprov = {
         "source_path": str(companion),
         "source_blake3": log_hash,
-        "reader": f"pipeline.io.companion_log ({log.kind})",
+        "reader": f"pipeline.io.companion_{'csv' if log.meta.get('format') == 'csv' else 'log'} ({log.kind})",
         "messages_read": int(log.t_ns.size),
         "messages_dropped": log.n_malformed,
         "malformed_lines": [list(m) for m in log.malformed],
@@ -536,6 +582,8 @@ def ingest_crossbow(
         "imu": stream_qa(
             t_imu,
             packets=st.packets_ok,
+            packets_lost=packets_lost,
+            dropped=packets_lost,
             checksum_failures=st.checksum_failures,
             bytes_skipped=st.bytes_skipped,
             resyncs=st.resyncs,
@@ -548,4 +596,7 @@ def ingest_crossbow(
         ),
         "clock_offset": clock,
     }
+    # The decoder's timer gaps are the packet gaps: the spacing rule of stream_qa (5x the
+    # median) misses the one- and two-packet losses that make most of them.
+    qa["imu"]["gaps"] = max(qa["imu"].get("gaps", 0), len(st.gaps))
     _write_qa(out / "qa.json", qa)

@@ -149,11 +149,11 @@ def score_paths(
     survey = survey_from_config(survey_cfg)
     rows, corner_rows = [], []
     ref, _ = read_table(reference_path, "reference")
-    if survey is None and not ref["t_ns"].size:
-        raise ValueError(
-            f"run {run_id}: no survey (config key survey) and no reference trajectory "
-            f"({reference_path}): there is nothing to score the paths against"
-        )
+    # What the paths are scored against: with neither a survey nor a reference only distance
+    # and duration are written (no error metrics, never a score of zero error).
+    against = [
+        n for n, have in (("survey", survey is not None), ("reference", ref["t_ns"].size)) if have
+    ]
     skipped = {}
     for algo, p in paths.items():
         cols, meta = read_table(p, "path")
@@ -229,6 +229,8 @@ def score_paths(
         "survey": survey_cfg,
         "metrics": rows,
         "skipped_variants": skipped,
+        "scored_against": against
+        or "nothing: no survey and no reference (distance and duration only)",
         "score_window": score.get("window") or {},
         "corners": corner_rows,
     }
