@@ -14,6 +14,8 @@ $defs:
     properties:
       type: {enum: [rectangle, file, none], default: rectangle, description: "rectangle: the parameters below; file: a surveyed centreline (GeoJSON LineString/Polygon or CSV east_m,north_m in local metres); none: no surveyed road (no survey metrics: they are absent, not zeros)"}
       path: {type: string, description: "survey file for type file"}
+      crs: {enum: [local, wgs84], default: local, description: "for type file: local = east/north metres; wgs84 = longitude/latitude (GeoJSON as RFC 7946; CSV columns longitude,latitude), placed about gnss_origin"}
+      gnss_origin: {type: [array, "null"], items: {type: number}, minItems: 3, maxItems: 3, default: null, description: "for crs wgs84: [lat deg, lon deg, alt m] of the local (0, 0); null = ingest.gnss_origin"}
       length_m: {type: number, exclusiveMinimum: 0, default: 167.0}
       width_m: {type: number, exclusiveMinimum: 0, default: 124.0}
       road_width_m: {type: number, exclusiveMinimum: 0, default: 7.3}
@@ -247,7 +249,7 @@ properties:
           trim_s: {type: number, minimum: 0, default: 0.5}
           max_start_s: {type: number, minimum: 0, default: 5.0, description: "The initial rest interval must begin this soon after the first sample."}
           reference_speed_threshold_mps: {type: number, minimum: 0, default: 0.3, description: "with use_reference: the reference stands below this speed (GNSS jitter is a few dm/s)"}
-          adaptive_gyro_threshold: {type: boolean, default: false, description: "rest threshold = 4 x the quietest decile of the gyro activity while slow, between gyro_threshold_rad_s and 0.2 rad/s: follows the idle floor of an engine that runs through the stops"}
+          adaptive_gyro_threshold: {type: boolean, default: false, description: "rest threshold = 3 x the median gyro activity while slow, between gyro_threshold_rad_s and 0.2 rad/s: follows the idle level of an engine that runs through the stops"}
   navigate:
     type: object
     additionalProperties: false

@@ -22,11 +22,17 @@ class SurveyedPolyline:
     """
 
     def __init__(
-        self, path: str, road_width_m: float | None, corner_angle_deg: float = 45.0
+        self,
+        path: str,
+        road_width_m: float | None,
+        corner_angle_deg: float = 45.0,
+        geodetic_origin: list[float] | None = None,
+        corner_window_m: float = 20.0,
     ) -> None:
         from pipeline.io.survey import read_survey
 
-        geo = read_survey(path)
+        org = tuple(geodetic_origin) if geodetic_origin else None
+        geo = read_survey(path, geodetic_origin=org) if org else read_survey(path)
         width = road_width_m if road_width_m is not None else geo.road_width_m
         if width is None:
             raise ValueError(
@@ -36,6 +42,7 @@ class SurveyedPolyline:
         self.road_width_m = float(width)
         self._line = geo.centreline  # in file order, oriented by centreline(direction)
         self._corner_angle = np.deg2rad(corner_angle_deg)
+        self._corner_window = float(corner_window_m)
 
     @property
     def half_width_m(self) -> float:
@@ -60,18 +67,57 @@ class SurveyedPolyline:
         return self.centreline(direction).cross_track_error(x, y)[0]
 
     def corners(self) -> np.ndarray:
-        """Vertices where the centreline turns by more than ``corner_angle_deg`` (the street corners)."""
+        """The street corners: where the centreline turns by more than ``corner_angle_deg``
+        within ``corner_window_m`` of arc length, one point per corner (its sharpest place).
+
+        Curvature over a length, not the turn at one vertex: a survey sampled in 1° arcs turns
+        by 1° at every vertex, yet its corners turn by 90° within a few metres.
+        """
         p = np.asarray(self._line.points)
-        d_in = p - np.roll(p, 1, axis=0)
-        d_out = np.roll(p, -1, axis=0) - p
-        turn = np.abs(
+        closed = self._line.closed
+        q = np.vstack([p, p[:1]]) if closed else p
+        seg = np.hypot(*np.diff(q, axis=0).T)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        step = 0.5
+        st = np.arange(0.0, s[-1], step)
+        xs, ys = np.interp(st, s, q[:, 0]), np.interp(st, s, q[:, 1])
+        head = np.unwrap(
             np.arctan2(
-                d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0], np.sum(d_in * d_out, axis=1)
+                np.diff(ys, append=ys[:1] if closed else ys[-1:]),
+                np.diff(xs, append=xs[:1] if closed else xs[-1:]),
             )
         )
-        if not self._line.closed:
-            turn[[0, -1]] = 0.0
-        return p[turn > self._corner_angle]
+        if not closed:
+            head[-1] = head[-2] if head.size > 1 else head[-1]
+        k = max(round(0.5 * self._corner_window / step), 1)
+        n = st.size
+        if n < 2 * k + 2:
+            return np.zeros((0, 2))
+        if closed:  # the turn across the window wraps around the ring
+            lap = 2 * np.pi * np.sign(head[-1] - head[0])  # one full turn per lap
+            ext = np.concatenate([head[-k:] - lap, head, head[:k] + lap])
+            turn = np.abs(ext[2 * k :] - ext[: -2 * k])
+        else:
+            turn = np.zeros(n)
+            turn[k:-k] = np.abs(head[2 * k :] - head[: -2 * k])
+        hot = turn > self._corner_angle
+        if closed and hot.all():
+            return np.zeros((0, 2))
+        out = []
+        # Regions of sustained turning, each one corner, at the middle of its peak plateau.
+        if closed and hot[0] and hot[-1]:  # a region across the ring's seam: rotate it away
+            shift = int(np.argmin(hot))
+        else:
+            shift = 0
+        hr, tr = np.roll(hot, -shift), np.roll(turn, -shift)
+        m = np.concatenate([[False], hr, [False]])
+        edges = np.flatnonzero(np.diff(m.astype(np.int8)))
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            peak = tr[a:b].max()
+            top = np.flatnonzero(tr[a:b] >= peak - 1e-3) + a  # the plateau, to 0.06°
+            i = (round(0.5 * (top[0] + top[-1])) + shift) % n
+            out.append((xs[i], ys[i]))
+        return np.asarray(out, dtype=np.float64).reshape(-1, 2)
 
 
 def survey_from_config(
@@ -88,7 +134,16 @@ def survey_from_config(
     if survey.get("type", "rectangle") == "file":
         if not survey.get("path"):
             raise ValueError("config key survey.path: needed when survey.type is file")
-        return SurveyedPolyline(survey["path"], survey.get("road_width_m"))
+        if survey.get("crs", "local") == "wgs84" and not survey.get("gnss_origin"):
+            raise ValueError(
+                "config key survey.gnss_origin: a WGS-84 survey (survey.crs: wgs84) needs the "
+                "geodetic origin of the local frame (or ingest.gnss_origin)"
+            )
+        return SurveyedPolyline(
+            survey["path"],
+            survey.get("road_width_m"),
+            geodetic_origin=survey.get("gnss_origin") if survey.get("crs") == "wgs84" else None,
+        )
     east, north = survey["origin_en_m"]
     return RoundedRectangle(
         length_m=survey["length_m"],

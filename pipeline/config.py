@@ -25,7 +25,11 @@ def load_config(path: str | Path, schema: str | Path | None = None) -> dict[str,
 
 def run_survey(cfg: dict[str, Any], run_id: str) -> dict[str, Any]:
     """The survey a run is scored on: its own ``runs.<run>.survey``, else the campaign's."""
-    return cfg["runs"][run_id].get("survey") or cfg["survey"]
+    survey = cfg["runs"][run_id].get("survey") or cfg["survey"]
+    if survey.get("crs") == "wgs84" and not survey.get("gnss_origin"):
+        # A WGS-84 survey lives in the GNSS reference's frame: the same origin.
+        survey = {**survey, "gnss_origin": cfg["ingest"]["gnss_origin"]}
+    return survey
 
 
 def run_index(cfg: dict[str, Any], run_id: str) -> int:

@@ -165,10 +165,13 @@ def check_surveys(config: dict[str, Any]) -> None:
     any job runs, so a missing or garbled file stops the campaign naming the key and the file,
     not a navigate job half-way through."""
     from pipeline.campaign import survey_from_config
+    from pipeline.config import run_survey
 
-    places = [("survey", config.get("survey"))]
-    places += [(f"runs.{r}.survey", run.get("survey")) for r, run in config["runs"].items()]
-    for key, survey in places:
+    places = {
+        f"runs.{r}.survey" if run.get("survey") else "survey": run_survey(config, r)
+        for r, run in config["runs"].items()
+    }
+    for key, survey in places.items():
         if not survey or survey.get("type") != "file":
             continue
         path = survey.get("path")

@@ -271,3 +271,187 @@ def test_a_phone_log_without_speed_takes_the_gnss_ground_speed(sim_log, tmp_path
     assert "not independent" in meta["provenance"]["speed"]
     basic = next(r for r in metrics["metrics"] if r["algorithm"] == "basic")
     assert basic["position_error_mean_m"] < 3.0
+
+
+def test_streams_that_do_not_overlap_are_refused_with_both_spans():
+    from pipeline.stages.condition import condition_signals
+
+    t = np.arange(0, 60_000_000_000, 10_000_000, dtype=np.int64)
+    z = np.zeros(t.size)
+    imu = {"t_ns": t, **{f"gyro_{a}": z for a in "xyz"}, **{f"accel_{a}": z for a in "xyz"}}
+    spd = {"t_ns": t + 3_600_000_000_000, "speed_mps": np.full(t.size, 5.0)}  # an hour off
+    params = {"lowpass": {"order": 4, "cutoff_hz": 3.0}, "stationary": {}, "bias": "auto"}
+    with pytest.raises(ValueError, match=r"overlaps the IMU stream .* for 0\.0 s of its 60\.0 s"):
+        condition_signals(imu, spd, None, params, 0.32)
+
+
+def test_corners_of_a_smooth_survey_are_found(tmp_path):
+    """A rounded block sampled in 1° arcs has no vertex turning 45°, but four corners."""
+    from pipeline.campaign import SurveyedPolyline
+    from pipeline.core.geometry import RoundedRectangle
+
+    rr = RoundedRectangle(167.0, 124.0, 7.3, 10.0)
+    pts = rr.centreline("cw", max_step_deg=1.0).points  # (north, east)
+    pts = np.vstack([pts, pts[:1]])  # a last row repeating the first closes the ring
+    csv = tmp_path / "smooth.csv"
+    csv.write_text("east_m,north_m\n" + "\n".join(f"{e:.4f},{n:.4f}" for n, e in pts) + "\n")
+    found = SurveyedPolyline(str(csv), 7.3).corners()
+    assert found.shape == (4, 2)
+    sharp = rr.corners()
+    # Each found corner lies at its fillet's middle, r(√2 − 1) ≈ 4.14 m from the sharp corner.
+    d = np.hypot(*(found[:, None, :] - sharp[None, :, :]).transpose(2, 0, 1))
+    np.testing.assert_allclose(d.min(axis=1), 10.0 * (np.sqrt(2) - 1), atol=0.3)
+    assert sorted(d.argmin(axis=1).tolist()) == [0, 1, 2, 3]
+
+
+def test_a_wgs84_survey_shares_the_gnss_frame(tmp_path):
+    from pipeline.campaign import survey_from_config
+
+    east = np.array([0.0, 100.0, 100.0, 0.0, 0.0])
+    north = np.array([0.0, 0.0, 50.0, 50.0, 0.0])
+    lat, lon, _ = enu_to_geodetic(np.column_stack([east, north, np.zeros(5)]), *ORIGIN)
+    gj = tmp_path / "road.geojson"
+    coords = [[float(a), float(b)] for a, b in zip(lon, lat, strict=True)]
+    gj.write_text(json.dumps({"type": "LineString", "coordinates": coords}))
+    s = survey_from_config(
+        {
+            "type": "file",
+            "path": str(gj),
+            "crs": "wgs84",
+            "gnss_origin": list(ORIGIN),
+            "road_width_m": 6.0,
+        }
+    )
+    p = np.asarray(s.centreline().points)
+    np.testing.assert_allclose(np.sort(p[:, 1]), np.sort(east[:4]), atol=1e-3)  # east
+    np.testing.assert_allclose(np.sort(p[:, 0]), np.sort(north[:4]), atol=1e-3)  # north
+    with pytest.raises(ValueError, match="gnss_origin"):
+        survey_from_config({"type": "file", "path": str(gj), "crs": "wgs84"})
+
+
+def test_non_finite_samples_are_dropped_at_ingest_and_do_not_spread(sim_log, tmp_path):
+    """One NaN gyro sample and one NaN speed would spread through the zero-phase filter (one NaN
+    speed turned 6603 of 8417 filtered speeds NaN); they are dropped and counted at ingest."""
+    log = tmp_path / "nan.mcap"
+    faulted_log(sim_log, log)
+    from pipeline.io.mcap_ros2 import read_topics, TopicRequest  # noqa: I001
+
+    imu, spd, fix = read_topics(
+        log,
+        [
+            TopicRequest("/phone/imu", None, "header", ["angular_velocity", "linear_acceleration"]),
+            TopicRequest("/bike/speed", None, "header", ["linear"]),
+            TopicRequest(
+                "/phone/fix", None, "header", ["status", "latitude", "longitude", "altitude"]
+            ),
+        ],
+    )
+    g = imu.columns["angular_velocity"].copy()
+    g[500, 2] = np.nan
+    a = imu.columns["linear_acceleration"].copy()
+    a[900, 0] = np.inf
+    u = spd.columns["linear"].copy()
+    u[300, 0] = np.nan
+    bad = tmp_path / "nan2.mcap"
+    write_ros2_mcap(
+        bad,
+        [
+            Channel(
+                "/phone/imu",
+                "sensor_msgs/msg/Imu",
+                cdr.encode(
+                    "sensor_msgs/msg/Imu",
+                    stamp_ns=imu.t_ns,
+                    angular_velocity=g,
+                    linear_acceleration=a,
+                ),
+                imu.t_ns,
+            ),
+            Channel(
+                "/bike/speed",
+                "geometry_msgs/msg/TwistStamped",
+                cdr.encode(
+                    "geometry_msgs/msg/TwistStamped",
+                    stamp_ns=spd.t_ns,
+                    linear=u,
+                    angular=np.zeros_like(u),
+                ),
+                spd.t_ns,
+            ),
+            Channel(
+                "/phone/fix",
+                "sensor_msgs/msg/NavSatFix",
+                cdr.encode(
+                    "sensor_msgs/msg/NavSatFix",
+                    stamp_ns=fix.t_ns,
+                    status=fix.columns["status"],
+                    latitude=fix.columns["latitude"],
+                    longitude=fix.columns["longitude"],
+                    altitude=fix.columns["altitude"],
+                ),
+                fix.t_ns,
+            ),
+        ],
+    )
+    _, qa, _, metrics, out = _run_stages(bad, tmp_path)
+    assert qa["imu"]["non_finite_dropped"] == 2
+    assert qa["speed"]["non_finite_dropped"] == 1
+    sig, _ = read_table(out / "signals.parquet", "signals")
+    assert all(np.isfinite(sig[k]).all() for k in ("speed_mps", "gyro_z", "accel_x"))
+    assert any(r["algorithm"] == "basic" for r in metrics["metrics"])
+
+
+def test_rest_with_an_idling_engine_is_found_by_the_adaptive_threshold():
+    """An engine idling through a stop shakes the gyro above the fixed 0.05 rad/s (after the
+    3 Hz low-pass): the fixed threshold finds no rest, the idle-floor threshold does."""
+    from pipeline.stages.condition import condition_signals
+
+    rng = np.random.default_rng(4)
+    fs = 100.0
+    t_s = np.arange(0, 60, 1 / fs)
+    t = (t_s * 1e9).astype(np.int64)
+    moving = t_s > 20
+    u = np.where(moving, np.minimum((t_s - 20) * 2, 8.0), 0.0)
+    # Idle shake: band-limited (≤ 2 Hz, it passes the low-pass), ≈ 0.03 rad/s RMS per axis.
+    shake = np.column_stack(
+        [
+            sum(
+                0.02 * np.sin(2 * np.pi * f * t_s + p)
+                for f, p in zip(rng.uniform(0.5, 2, 4), rng.uniform(0, 6, 4), strict=True)
+            )
+            for _ in range(3)
+        ]
+    )
+    bias = np.array([0.004, -0.003, 0.012])
+    turn = np.where(moving, 0.2 * np.sin(0.3 * t_s), 0.0)
+    gyro = (
+        shake * np.where(moving, 1.5, 1.0)[:, None]
+        + bias
+        + np.column_stack([0 * t_s, 0 * t_s, turn])
+    )
+    imu = {"t_ns": t, **{f"gyro_{a}": gyro[:, i] for i, a in enumerate("xyz")}}
+    imu |= {"accel_x": 0 * t_s, "accel_y": 0 * t_s, "accel_z": np.full(t.size, -9.81)}
+    spd = {"t_ns": t[::2], "speed_mps": u[::2]}
+    base = {
+        "lowpass": {"order": 4, "cutoff_hz": 3.0},
+        "bias": "interpolated",
+        "speed_source": "circuit",
+    }
+    fixed = {
+        **base,
+        "stationary": {
+            "speed_threshold_mps": 0.05,
+            "gyro_threshold_rad_s": 0.05,
+            "min_duration_s": 3.0,
+            "trim_s": 0.5,
+            "max_start_s": 5.0,
+        },
+    }
+    with pytest.raises(ValueError, match="has none"):
+        condition_signals(imu, spd, None, fixed, 0.32)
+    adaptive = {**fixed, "stationary": {**fixed["stationary"], "adaptive_gyro_threshold": True}}
+    _, summary = condition_signals(imu, spd, None, adaptive, 0.32)
+    (a, b), *_ = summary["stationary_intervals_s"]
+    assert a < 2.0 and b > 15.0
+    # The bias over a rest full of zero-mean shake is still the bias.
+    assert summary["gyro_bias_rad_s"][0][2] == pytest.approx(bias[2], abs=0.01)

@@ -9,8 +9,8 @@ streams on clocks of their own. These functions supply what the thesis took for 
   central difference over a window, so the course is never read from fixes at rest.
 * :func:`steady_motion_start` — the first moment the reference moves steadily (speed above a
   threshold for a hold time), where the initial pose is taken.
-* :func:`quiet_gyro_threshold` — a rest threshold from the gyro's own noise floor (robust to
-  engine vibration at idle, which raises the floor of the whole log, not one fixed number).
+* :func:`quiet_gyro_threshold` — a rest threshold from the gyro's own idle level (robust to
+  engine vibration at idle, which raises the level of every stop, not one fixed number).
 * :func:`gyro_bias_from_course` — the yaw-gyro bias from the motion itself: with the roll of
   eq. 2, ψ̇ = ω/cos φ (eq. 3), so ω − ψ̇_ref cos φ is the bias plus noise; its median over the
   moving samples, with a MAD-based standard error.
@@ -104,20 +104,21 @@ def moving_std(x: NDArray, n: int) -> NDArray:
 
 
 def quiet_gyro_threshold(
-    activity_while_slow: NDArray, floor_rad_s: float, factor: float = 4.0, cap_rad_s: float = 0.2
+    activity_while_slow: NDArray, floor_rad_s: float, factor: float = 3.0, cap_rad_s: float = 0.2
 ) -> float:
-    """Gyro-activity threshold for rest: ``factor`` × the quietest decile of the activity while
-    slow, at least ``floor_rad_s`` (the configured threshold) and at most ``cap_rad_s``.
+    """Gyro-activity threshold for rest: ``factor`` × the median activity while slow, at least
+    ``floor_rad_s`` (the configured threshold) and at most ``cap_rad_s``.
 
-    An idling engine (or a self-balancing frame) shakes the gyro through every stop: the
-    quietest tenth of the slow samples is then that idle floor, and rest is "no busier than a
-    few times the floor", not one fixed number tuned on a quiet simulator.
+    An idling engine (or a self-balancing frame) shakes the gyro through every stop: the median
+    over the slow samples is then that idle level, and rest is "no busier than a few times the
+    idle level" (the peaks of a shake run to 2-3 times its median), not one fixed number tuned
+    on a quiet simulator. The cap keeps a speed dropout in a turn from passing as rest.
     """
     s = np.asarray(activity_while_slow, dtype=np.float64)
     s = s[np.isfinite(s)]
     if s.size == 0:
         return float(floor_rad_s)
-    return float(np.clip(factor * np.quantile(s, 0.1), floor_rad_s, cap_rad_s))
+    return float(np.clip(factor * np.median(s), floor_rad_s, cap_rad_s))
 
 
 @dataclass(frozen=True)

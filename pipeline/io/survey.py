@@ -129,13 +129,26 @@ def _positions(coords: Any, where: str) -> NDArray[np.float64]:
     return out
 
 
+def _lonlat_to_en(lonlat: NDArray, origin: tuple[float, float, float]) -> NDArray:
+    """(n, 2) longitude, latitude [°] → east, north [m] about a geodetic origin (on its plane)."""
+    from pipeline.io.geodesy import geodetic_to_enu
+
+    enu = geodetic_to_enu(lonlat[:, 1], lonlat[:, 0], np.full(len(lonlat), origin[2]), *origin)
+    return np.asarray(enu)[:, :2]
+
+
 def read_survey_geojson(
     path: str | Path,
     *,
     feature: int | str | None = None,
     direction: str | None = None,
+    geodetic_origin: tuple[float, float, float] | None = None,
 ) -> SurveyGeometry:
-    """Read a centreline from a local-metre GeoJSON file (see the module docstring).
+    """Read a centreline from a GeoJSON file (see the module docstring).
+
+    With ``geodetic_origin`` (lat °, lon °, alt m) the positions are RFC 7946 WGS-84
+    ``[longitude, latitude]`` and become east/north metres about that origin (the GNSS
+    reference's origin, so survey and GNSS share one frame); without it they are local metres.
 
     ``feature`` selects a feature of a FeatureCollection by index or by its ``id`` or
     ``properties.name``. ``direction`` orients a closed ring clockwise or counter-clockwise seen
@@ -149,7 +162,7 @@ def read_survey_geojson(
         raise SurveyFormatError(f"{name}: invalid JSON at line {exc.lineno}: {exc.msg}") from exc
     if not isinstance(doc, dict) or "type" not in doc:
         raise SurveyFormatError(f"{name}: not a GeoJSON object (no 'type')")
-    if "crs" in doc:
+    if "crs" in doc and geodetic_origin is None:
         raise SurveyFormatError(
             f"{name}: has a 'crs' member; expected a crs-less file in local east/north metres"
         )
@@ -213,6 +226,10 @@ def read_survey_geojson(
         raise SurveyFormatError(
             f"{where}: unsupported geometry type {gtype!r}; expected LineString or Polygon"
         )
+    if geodetic_origin is not None:
+        if np.any(np.abs(en[:, 1]) > 90) or np.any(np.abs(en[:, 0]) > 180):
+            raise SurveyFormatError(f"{where}: positions are not longitude, latitude in degrees")
+        en = _lonlat_to_en(en, geodetic_origin)
     return _finish(en, closed, direction, props.get("road_width_m"), where, name)
 
 
@@ -222,6 +239,7 @@ def read_survey_csv(
     road_width_m: float | None = None,
     closed: bool | None = None,
     direction: str | None = None,
+    geodetic_origin: tuple[float, float, float] | None = None,
 ) -> SurveyGeometry:
     """Read a centreline from a CSV of ``east_m,north_m`` vertices (see the module docstring).
 
@@ -238,24 +256,30 @@ def read_survey_csv(
         raise SurveyFormatError(f"{name}: empty file (expected a header east_m,north_m)")
     rows = list(csv.reader(ln for _, ln in lines))
     header = [h.strip() for h in rows[0]]
-    missing = [c for c in ("east_m", "north_m") if c not in header]
+    cols = ("longitude", "latitude") if geodetic_origin is not None else ("east_m", "north_m")
+    if geodetic_origin is not None:  # WGS-84 columns: longitude/latitude or lon/lat
+        alias = {"lon": "longitude", "lat": "latitude"}
+        header = [alias.get(h, h) for h in header]
+    missing = [c for c in cols if c not in header]
     if missing:
         raise SurveyFormatError(
             f"{name}, line {lines[0][0]}: header lacks column(s) {', '.join(missing)} "
             f"(got {', '.join(header)})"
         )
-    ie, inn = header.index("east_m"), header.index("north_m")
+    ie, inn = header.index(cols[0]), header.index(cols[1])
     en = np.empty((len(rows) - 1, 2))
     for r, ((lineno, _), row) in enumerate(zip(lines[1:], rows[1:], strict=True)):
         try:
             e, n = float(row[ie]), float(row[inn])
         except (IndexError, ValueError):
             raise SurveyFormatError(
-                f"{name}, line {lineno}: expected numeric east_m,north_m, got {','.join(row)!r}"
+                f"{name}, line {lineno}: expected numeric {','.join(cols)}, got {','.join(row)!r}"
             ) from None
         if not (math.isfinite(e) and math.isfinite(n)):
             raise SurveyFormatError(f"{name}, line {lineno}: non-finite coordinate")
         en[r] = e, n
+    if geodetic_origin is not None:
+        en = _lonlat_to_en(en, geodetic_origin)
     return _finish(en, closed, direction, road_width_m, name, name)
 
 

@@ -114,6 +114,19 @@ def condition_signals(
         raise ValueError(
             f"too few IMU ({t.size}) or speed ({spd['t_ns'].size}) samples to condition"
         )
+    # Streams that do not overlap in time cannot be combined: interpolation would hold the
+    # speed's first or last value over the whole IMU log (a path that never moves, or one that
+    # moves at a made-up speed), so refuse, with both spans.
+    ts = spd["t_ns"]
+    overlap = min(int(t[-1]), int(ts[-1])) - max(int(t[0]), int(ts[0]))
+    span = int(t[-1]) - int(t[0])
+    if overlap <= 0.5 * span:
+        raise ValueError(
+            f"the speed stream ({ts[0] * 1e-9:.3f}-{ts[-1] * 1e-9:.3f} s) overlaps the IMU "
+            f"stream ({t[0] * 1e-9:.3f}-{t[-1] * 1e-9:.3f} s) for {max(overlap, 0) * 1e-9:.1f} s "
+            f"of its {span * 1e-9:.1f} s: the streams are on different clocks (set "
+            "stream_clock_offsets or clock_offset_ns) or from different rides"
+        )
     fs = sample_rate_hz(t)
     lp = params["lowpass"]
     st = params["stationary"]

@@ -66,6 +66,32 @@ def _provenance(
     return prov
 
 
+def drop_non_finite(data: TopicData, fields: list[str]) -> dict[str, Any]:
+    """Drop, in place, the messages of ``data`` whose ``fields`` hold a NaN or an infinity.
+
+    One NaN sample would otherwise spread: the zero-phase filter turns thousands of its
+    neighbours into NaN, and the rest detection finds no rest. Returns the QA entry: how many
+    were dropped, and the times of the first few (seconds from the stream's first message).
+    """
+    keep = np.ones(data.t_ns.size, bool)
+    for f in fields:
+        v = data.columns.get(f)
+        if v is not None and np.issubdtype(v.dtype, np.floating):
+            keep &= np.isfinite(v.reshape(v.shape[0], -1)).all(axis=1)
+    n = int((~keep).sum())
+    if n == 0:
+        return {"non_finite_dropped": 0}
+    t0 = int(data.t_ns[0])
+    where = [(int(t) - t0) * 1e-9 for t in data.t_ns[~keep][:5]]
+    data.t_ns = data.t_ns[keep]
+    for k, v in list(data.columns.items()):
+        if isinstance(v, np.ndarray) and v.shape[:1] == keep.shape:
+            data.columns[k] = (
+                np.ascontiguousarray(v[keep]) if v.ndim == 1 else np.asfortranarray(v[keep])
+            )
+    return {"non_finite_dropped": n, "non_finite_first_s": where}
+
+
 def stream_qa(t_ns: np.ndarray, **extra: Any) -> dict[str, Any]:
     """Rate (median and mean), span and gaps (spacing > 5× the median, > 0.5 s, > 2 s) of one
     time-stamped stream."""
@@ -325,6 +351,14 @@ def ingest_mcap(
     src_hash = h.hexdigest()
 
     imu = got["imu"]
+    # Non-finite samples are dropped and counted here, once, so no later stage spreads them.
+    dropped_nf = {"imu": drop_non_finite(imu, list(_IMU_FIELDS))}
+    if "speed" in got:
+        dropped_nf["speed"] = drop_non_finite(got["speed"], [key])
+    if "reference" in got:
+        dropped_nf["reference"] = drop_non_finite(
+            got["reference"], [f for f in ref_fields if f != "status"]
+        )
     ref_table = None
     if "reference" in got and ref_schema == "sensor_msgs/msg/NavSatFix":
         ref_table = gnss_reference(got["reference"], params.get("gnss_origin"))
@@ -439,13 +473,15 @@ def ingest_mcap(
     qa = {
         "source": src,
         "format": "mcap",
-        "imu": qa_of(imu),
-        "speed": qa_of(spd) if not speed_from_ref else stream_qa(spd_t, source="reference"),
+        "imu": qa_of(imu) | dropped_nf["imu"],
+        "speed": qa_of(spd) | dropped_nf["speed"]
+        if not speed_from_ref
+        else stream_qa(spd_t, source="reference"),
         "clock_offset": offsets_qa,
         "mounting": mounting_qa,
     }
     if topics.get("reference"):
-        qa["reference"] = qa_of(got["reference"])
+        qa["reference"] = qa_of(got["reference"]) | dropped_nf["reference"]
     if wt is not None:
         qa["wheel_ticks"] = qa_of(wt)
     _write_qa(out / "qa.json", qa)
