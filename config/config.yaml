@@ -34,7 +34,7 @@ navigate:
   # Every algorithm of the thesis side by side (Flowcharts 1-4 and the roll-blind baseline);
   # Basic runs once per roll model ("basic" is the pendulum of eq. 2 with lambda).
   algorithms: [basic, noroll, simplified, complete, refined]
-  roll_models: [pendulum, toroidal, avery, slab, arctan]
+  roll_models: [pendulum, toroidal, avery, slab, arctan, fused, fused_kf]
 
 sweep:
   lambda: {start: 0.80, stop: 1.60, step: 0.02}

@@ -274,7 +274,7 @@ properties:
         type: array
         uniqueItems: true
         minItems: 1
-        items: {enum: [pendulum, slab, avery, arctan, toroidal]}
+        items: {enum: [pendulum, slab, avery, arctan, toroidal, fused, fused_kf]}
         default: [pendulum]
       roll_params:
         type: object
@@ -301,6 +301,23 @@ properties:
             properties:
               h: {type: number, exclusiveMinimum: 0, default: 0.55, description: "centre-of-mass height [m]"}
               t: {type: number, minimum: 0, default: 0.075, description: "tyre crown radius [m]"}
+          fused:
+            description: "Pendulum (or another model) roll below crossover_hz, the integrated roll-rate gyro above it: a zero-phase complementary filter (pipeline/core/roll.py)."
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              crossover_hz: {type: number, exclusiveMinimum: 0, default: 0.1}
+              base: {enum: [pendulum, slab, avery, arctan, toroidal], default: pendulum, description: "the low-frequency roll model (pendulum uses navigate.lambda)"}
+          fused_kf:
+            description: "The same fusion as a two-state Kalman filter (roll, roll-rate bias) with an RTS smoother; crossover_hz sets its bandwidth."
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              crossover_hz: {type: number, exclusiveMinimum: 0, default: 0.1}
+              base: {enum: [pendulum, slab, avery, arctan, toroidal], default: pendulum}
+              bias_time_constant_s: {type: number, exclusiveMinimum: 0, default: 100.0, description: "scale on which the roll-rate bias may wander"}
           arctan: {type: object, additionalProperties: false, default: {}}
           pendulum: {type: object, additionalProperties: false, default: {}}
       simplified_speed: {enum: [accel, signals], default: accel, description: "speed for the Simplified Algorithm: the adjusted accelerometer integral (as the thesis) or the conditioned speed signal"}
@@ -349,6 +366,11 @@ properties:
         type: array
         items: {type: number, exclusiveMinimum: 0}
         default: []
+      fused_crossover_hz:
+        description: Crossover frequencies of the fused roll models (navigate.roll_models fused, fused_kf) swept beside the lambda grid.
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        default: [0.01, 0.02, 0.03, 0.05, 0.1, 0.2]
       objective:
         description: "What the best lambda minimises: xte = XTE RMS against the survey; position = mean position error against the reference (in score.window); auto = xte where the runs have a survey, else position."
         enum: [auto, xte, position]

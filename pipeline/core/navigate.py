@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from pipeline.core.roll import roll_model, roll_pendulum
+from pipeline.core.roll import FUSED_ROLL_MODELS, roll_fused, roll_model, roll_pendulum
 
 
 @dataclass(frozen=True)
@@ -84,15 +84,26 @@ def navigate_basic(
     max_roll: float | None = np.deg2rad(60.0),
     roll: str = "pendulum",
     roll_params: dict | None = None,
+    roll_rate: NDArray | None = None,
 ) -> NavPath:
     """Kessler's Basic Algorithm (Flowchart 1) from speed ``u`` [m/s] and yaw gyro ``omega`` [rad/s].
 
     ``roll`` picks the roll model φ(u, ω) (:data:`pipeline.core.roll.ROLL_MODELS`); the thesis's
-    is the pendulum of eq. 2 with λ = ``lam``; other models take ``roll_params`` and no λ.
+    is the pendulum of eq. 2 with λ = ``lam``; other models take ``roll_params`` and no λ. The
+    fused models (:data:`pipeline.core.roll.FUSED_ROLL_MODELS`) also take the roll-rate gyro
+    ω₁ (``roll_rate``) and use λ = ``lam`` in their pendulum.
     """
     u = np.asarray(u, dtype=np.float64)
     omega = np.asarray(omega, dtype=np.float64)
-    if roll == "pendulum":
+    if roll in FUSED_ROLL_MODELS:
+        if roll_rate is None:
+            raise ValueError(f"roll model {roll!r} needs the roll-rate gyro (roll_rate)")
+        prm = {**(roll_params or {})}
+        if prm.get("base", "pendulum") == "pendulum":
+            prm.setdefault("lam", lam)
+        phi, n_clipped = roll_fused(roll, t_ns, u, omega, roll_rate, prm, max_roll=max_roll)
+        psi_dot = omega / np.cos(phi)  # eq. 1 solved for ψ̇
+    elif roll == "pendulum":
         phi, psi_dot, n_clipped = yaw_rate_basic(u, omega, lam, max_roll)
     else:
         phi, n_clipped = roll_model(roll, u, omega, roll_params or {}, max_roll=max_roll)
@@ -102,7 +113,12 @@ def navigate_basic(
     info = {
         "algorithm": "basic",
         "roll_model": roll,
-        "lambda": float(lam) if roll == "pendulum" else float("nan"),
+        **(
+            {"crossover_hz": float((roll_params or {}).get("crossover_hz", 0.1))}
+            if roll in FUSED_ROLL_MODELS
+            else {}
+        ),
+        "lambda": float(lam) if roll in ("pendulum", *FUSED_ROLL_MODELS) else float("nan"),
         "roll_clipped": n_clipped,
     }
     return NavPath(np.asarray(t_ns, dtype=np.int64), x, y, psi, phi, u, info)

@@ -308,6 +308,168 @@ def roll_integrated(
     return phi + phi0, 0
 
 
+def _zero_phase_lowpass(x: NDArray, fs_hz: float, cutoff_hz: float) -> NDArray:
+    """A 2nd-order Butterworth run forward and backward (zero phase, gain 1 at DC)."""
+    from scipy import signal
+
+    if not 0 < cutoff_hz < 0.5 * fs_hz:
+        raise ValueError(f"crossover_hz={cutoff_hz} must lie in (0, fs/2 = {0.5 * fs_hz})")
+    sos = signal.butter(2, cutoff_hz, btype="low", output="sos", fs=fs_hz)
+    n = np.asarray(x).shape[-1]
+    return signal.sosfiltfilt(sos, x, axis=-1, padlen=min(3 * 5, n - 1))
+
+
+def roll_fused_complementary(
+    t_ns: NDArray[np.int64],
+    roll_low: NDArray,
+    roll_rate: NDArray,
+    crossover_hz: float = 0.1,
+) -> NDArray:
+    """Pendulum roll at low frequency, the integrated roll-rate gyro at high frequency.
+
+    φ = L(φ_p) + (φ_i − L(φ_i)), with φ_p the steady-turn roll (eq. 2 or another (u, ω) model),
+    φ_i = ∫ω₁ dt (D.7 with θ = 0, the Simplified Algorithm's roll) and L a zero-phase low-pass
+    at ``crossover_hz``. L + (1 − L) = 1, so a roll that both agree on passes unchanged. Where
+    the gyro is exact, φ − φ_true = L(φ_p − φ_true): the pendulum's transient error (the lean
+    leading the turn) is low-passed away. Where the pendulum is exact, φ − φ_true = (1 − L)(φ_i −
+    φ_true): a roll-rate bias b makes φ_i drift as b·t, a ramp that the zero-phase L passes
+    whole, so 1 − L removes it (away from the ends of the record). Batch and zero-phase: the
+    fused roll neither lags nor leads. ``roll_low`` may have a leading λ axis (k, n).
+    """
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    fs = 1e9 / float(np.median(np.diff(t_ns)))
+    phi_i, _ = roll_integrated(t_ns, np.asarray(roll_rate, dtype=np.float64))
+    hp = phi_i - _zero_phase_lowpass(phi_i, fs, crossover_hz)
+    return _zero_phase_lowpass(np.asarray(roll_low, dtype=np.float64), fs, crossover_hz) + hp
+
+
+def roll_fused_kalman(
+    t_ns: NDArray[np.int64],
+    roll_low: NDArray,
+    roll_rate: NDArray,
+    crossover_hz: float = 0.1,
+    bias_time_constant_s: float = 100.0,
+) -> tuple[NDArray, NDArray]:
+    """Roll and roll-rate bias from a two-state Kalman filter and RTS smoother (zero phase).
+
+    State x = (φ, b): φ_{k+1} = φ_k + (ω₁ − b)Δt + w_φ, b_{k+1} = b_k + w_b; measurement
+    φ_p = φ + v (the steady-turn roll, whose transient error is the "noise"). With a measurement
+    noise density of 1 and q_φ = (2π f_c)² per second the filter's bandwidth is about f_c, as the
+    complementary filter's;
+    q_b = (2π f_c)²/τ_b² lets the bias wander on the scale τ_b. The Rauch-Tung-Striebel pass
+    makes the estimate zero-phase for batch use. Returns (φ, b).
+    """
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    z = np.asarray(roll_low, dtype=np.float64)
+    w1 = np.asarray(roll_rate, dtype=np.float64)
+    n = t_ns.size
+    dt = np.diff(t_ns) * 1e-9
+    q_phi = (2 * np.pi * crossover_hz) ** 2
+    q_b = q_phi / bias_time_constant_s**2
+    # A sampled measurement of variance r is a continuous one of density r·Δt: r = 1/Δt gives
+    # density 1, and the bandwidth √(q_φ / 1) = 2π f_c whatever the sample rate.
+    r = 1.0 / float(np.median(dt)) if n > 1 else 1.0
+    if n < 2:
+        return z.copy(), np.zeros(n)
+    return _kalman_rts(dt, z, w1, q_phi, q_b, r, (2 * np.pi * crossover_hz) ** 2)
+
+
+def _kalman_rts_py(dt, z, w1, q_phi, q_b, r, p_b0):  # pragma: no cover - compiled below
+    """Forward Kalman filter and RTS smoother of :func:`roll_fused_kalman`, in scalars.
+
+    F = [[1, −Δt], [0, 1]], B u = (ω̄₁Δt, 0), Q = diag(q_φΔt, q_bΔt), H = (1, 0): written out
+    element by element so the compiled loop allocates nothing per sample.
+    """
+    n = z.size
+    xf = np.empty((n, 2))
+    xp = np.empty((n, 2))
+    pf = np.empty((n, 3))  # p00, p01, p11 (symmetric)
+    pp = np.empty((n, 3))
+    x0, x1 = z[0], 0.0
+    p00, p01, p11 = 1.0, 0.0, p_b0
+    for k in range(n):
+        if k:
+            h = dt[k - 1]
+            x0 = x0 - h * x1 + 0.5 * (w1[k] + w1[k - 1]) * h
+            a00 = p00 - 2 * h * p01 + h * h * p11 + q_phi * h
+            a01 = p01 - h * p11
+            p00, p01, p11 = a00, a01, p11 + q_b * h
+        xp[k, 0], xp[k, 1] = x0, x1
+        pp[k, 0], pp[k, 1], pp[k, 2] = p00, p01, p11
+        s_ = p00 + r
+        g0, g1 = p00 / s_, p01 / s_
+        innov = z[k] - x0
+        x0, x1 = x0 + g0 * innov, x1 + g1 * innov
+        p00, p01, p11 = p00 - g0 * p00, p01 - g0 * p01, p11 - g1 * p01
+        xf[k, 0], xf[k, 1] = x0, x1
+        pf[k, 0], pf[k, 1], pf[k, 2] = p00, p01, p11
+    xs = xf.copy()
+    for k in range(n - 2, -1, -1):
+        h = dt[k]
+        # C = Pf Fᵀ Pp⁻¹ (2x2)
+        f00 = pf[k, 0] - h * pf[k, 1]
+        f01 = pf[k, 1]
+        f10 = pf[k, 1] - h * pf[k, 2]
+        f11 = pf[k, 2]
+        q00, q01, q11 = pp[k + 1, 0], pp[k + 1, 1], pp[k + 1, 2]
+        det = q00 * q11 - q01 * q01
+        i00, i01, i11 = q11 / det, -q01 / det, q00 / det
+        c00 = f00 * i00 + f01 * i01
+        c01 = f00 * i01 + f01 * i11
+        c10 = f10 * i00 + f11 * i01
+        c11 = f10 * i01 + f11 * i11
+        d0 = xs[k + 1, 0] - xp[k + 1, 0]
+        d1 = xs[k + 1, 1] - xp[k + 1, 1]
+        xs[k, 0] = xf[k, 0] + c00 * d0 + c01 * d1
+        xs[k, 1] = xf[k, 1] + c10 * d0 + c11 * d1
+    return xs[:, 0], xs[:, 1]
+
+
+def _compile_kalman():
+    try:
+        import numba
+
+        return numba.njit(cache=True)(_kalman_rts_py)
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return _kalman_rts_py
+
+
+_kalman_rts = _compile_kalman()
+
+
+#: Roll estimates that fuse a (u, ω) model with the roll-rate gyro (they need t and ω₁ too).
+FUSED_ROLL_MODELS = ("fused", "fused_kf")
+
+
+def roll_fused(
+    name: str,
+    t_ns: NDArray[np.int64],
+    u: NDArray,
+    omega: NDArray,
+    roll_rate: NDArray,
+    params: dict | None = None,
+    *,
+    max_roll: float | None,
+) -> tuple[NDArray, int]:
+    """``fused`` (complementary) or ``fused_kf`` (Kalman): the low-frequency roll from
+    ``params["base"]`` (a :data:`ROLL_MODELS` name, default the pendulum with ``lam``) and the
+    roll-rate gyro above ``params["crossover_hz"]``. Returns (φ, n_clipped of the base model)."""
+    prm = dict(params or {})
+    base = prm.pop("base", "pendulum")
+    fc = float(prm.pop("crossover_hz", 0.1))
+    tau = float(prm.pop("bias_time_constant_s", 100.0))
+    phi_low, n_clipped = roll_model(base, u, omega, prm, max_roll=max_roll)
+    if name == "fused":
+        phi = roll_fused_complementary(t_ns, phi_low, roll_rate, fc)
+    elif name == "fused_kf":
+        phi, _ = roll_fused_kalman(t_ns, phi_low, roll_rate, fc, tau)
+    else:
+        raise ValueError(f"unknown fused roll model {name!r}; known: {FUSED_ROLL_MODELS}")
+    if max_roll is not None:
+        phi = np.clip(phi, -max_roll, max_roll)
+    return phi, n_clipped
+
+
 #: The (u, ω) roll models, by name. Each takes (u, omega, *params, g=, max_roll=) and returns
 #: (φ, n_clipped). ``roll_integrated`` is not a (u, ω) model and is not listed.
 ROLL_MODELS: dict[str, Callable[..., tuple[NDArray, int]]] = {

@@ -434,6 +434,7 @@ def campaign_report(
             "(blue: clockwise, orange: counter-clockwise); dotted: configured λ, dashed: the tyre geometry's λ.",
         )
     )
+    h += roll_section(rows, sweep, obj_key, obj_label, tl)
     lt = extras.get("lambda_table")
     if lt and "cross_validation" in lt:
         h.append("<h3>A λ(u, ω) table (the thesis's future work)</h3>")
@@ -553,6 +554,161 @@ def campaign_report(
         "as CSV: <code>results/metrics.csv</code>.</p></body></html>"
     )
     (out / "index.html").write_text("\n".join(h) + "\n")
+
+
+#: The roll estimates compared side by side: variant -> label.
+ROLL_VARIANTS = {
+    "basic": "pendulum (eq. 2, λ)",
+    "basic-toroidal": "toroidal tyres (no λ)",
+    "simplified": "integrated roll gyro (Simplified)",
+    "basic-fused": "fused: pendulum + roll gyro, complementary",
+    "basic-fused_kf": "fused: pendulum + roll gyro, Kalman + RTS",
+}
+
+
+def best_pair(sweep: dict[str, list], model: str, key: str) -> tuple[list[dict], dict | None]:
+    """Best (λ, crossover) of a fused roll model per run and over all runs (mean objective)."""
+    sel = [
+        i
+        for i, (a, m) in enumerate(zip(sweep["algorithm"], sweep["roll_model"], strict=True))
+        if a == "basic" and m == model and np.isfinite(sweep.get("crossover_hz", [np.nan])[i])
+    ]
+    if not sel or key not in sweep:
+        return [], None
+    lam = np.array([sweep["lambda"][i] for i in sel])
+    fc = np.array([sweep["crossover_hz"][i] for i in sel])
+    val = np.array([sweep[key][i] for i in sel], dtype=float)
+    runs = np.array([sweep["run"][i] for i in sel])
+    per = []
+    for r in dict.fromkeys(runs.tolist()):
+        m = (runs == r) & np.isfinite(val)
+        if m.any():
+            j = int(np.flatnonzero(m)[np.argmin(val[m])])
+            per.append(
+                {
+                    "run": r,
+                    "lambda": float(lam[j]),
+                    "crossover_hz": float(fc[j]),
+                    "objective": float(val[j]),
+                }
+            )
+    pairs = sorted(set(zip(lam.tolist(), fc.tolist(), strict=True)))
+    means = [np.nanmean(val[(lam == a) & (fc == b)]) for a, b in pairs]
+    if not np.isfinite(means).any():
+        return per, None
+    k = int(np.nanargmin(means))
+    return per, {"lambda": pairs[k][0], "crossover_hz": pairs[k][1], "objective": float(means[k])}
+
+
+def roll_section(
+    rows: list[dict], sweep: dict[str, list], key: str, label: str, tyre_lambda: float | None
+) -> list[str]:
+    """Roll estimates side by side: roll error against the truth, XTE, ATE, best λ."""
+    present = [v for v in ROLL_VARIANTS if any(r["algorithm"] == v for r in rows)]
+    if len(present) < 2:
+        return []
+    h = [
+        "<h2>Roll estimates side by side</h2>",
+        "<p class='note'>Means over the runs at the configured settings; best λ (and crossover "
+        f"for the fused roll) minimise the mean {html.escape(label)} over all runs in the sweep."
+        + (f" The simulated tyres' steady-turn λ is {tyre_lambda:.3f}." if tyre_lambda else "")
+        + "</p>",
+    ]
+    g_lam = np.array(sweep["lambda"], dtype=float)
+    out = []
+    cv_rows: list[tuple[str, list[dict[str, float]]]] = []
+    for v in present:
+        sel = [r for r in rows if r["algorithm"] == v]
+
+        def mean(k: str, sel: list[dict] = sel) -> str:
+            vals = [r[k] for r in sel if isinstance(r.get(k), int | float)]
+            return _fmt(float(np.mean(vals)) if vals else None, "{:.2f}")
+
+        best, at_best = "–", "–"
+        model = {"basic": "pendulum", "basic-fused": "fused", "basic-fused_kf": "fused_kf"}.get(v)
+        if model == "pendulum" and key in sweep:
+            m = np.array(
+                [
+                    a == "basic" and rm == "pendulum"
+                    for a, rm in zip(sweep["algorithm"], sweep["roll_model"], strict=True)
+                ]
+            )
+            val = np.array(sweep[key], dtype=float)
+            grid = np.unique(g_lam[m])
+            mv = [np.nanmean(val[m & (g_lam == x)]) for x in grid]
+            if np.isfinite(mv).any():
+                best = f"{grid[int(np.nanargmin(mv))]:.2f}"
+                at_best = f"{np.nanmin(mv):.2f}"
+        elif model:
+            _, pair = best_pair(sweep, model, key)
+            if pair:
+                fcs = [c for c in sweep.get("crossover_hz", []) if np.isfinite(c)]
+                edge = pair["crossover_hz"] in (min(fcs), max(fcs)) if fcs else False
+                best = f"{pair['lambda']:.2f} (crossover {pair['crossover_hz']:g} Hz" + (
+                    ", grid edge!)" if edge else ")"
+                )
+                at_best = f"{pair['objective']:.2f}"
+                cv = pair_cv(sweep, model, key)
+                if cv:
+                    cv_rows.append((ROLL_VARIANTS[v], cv))
+        out.append(
+            [
+                html.escape(ROLL_VARIANTS[v]),
+                mean("roll_error_rms_deg"),
+                mean("xte_rms_m"),
+                mean("position_error_rms_m"),
+                html.escape(best),
+                at_best,
+            ]
+        )
+    h += _table(
+        [
+            "roll estimate",
+            "roll error RMS [°]",
+            "XTE RMS [m]",
+            "ATE RMS [m]",
+            "best λ",
+            f"{label} at best",
+        ],
+        out,
+    )
+    for name, cv in cv_rows:
+        h.append(
+            f"<p class='note'>{html.escape(name)}, leave-one-run-out: the pair best on the other "
+            f"runs gives a mean {html.escape(label)} of {np.mean([c['held_out'] for c in cv]):.2f} "
+            f"on the held-out runs (their own best: {np.mean([c['own'] for c in cv]):.2f}).</p>"
+        )
+    return h
+
+
+def pair_cv(sweep: dict[str, list], model: str, key: str) -> list[dict[str, float]]:
+    """Leave-one-run-out for the fused roll's (λ, crossover): chosen on the others, scored held out."""
+    out = []
+    runs = list(dict.fromkeys(sweep["run"]))
+    if len(runs) < 2:
+        return out
+    for r in runs:
+        keep = [i for i, rr in enumerate(sweep["run"]) if rr != r]
+        others = {k: [v[i] for i in keep] for k, v in sweep.items()}
+        _, pair = best_pair(others, model, key)
+        per, _ = best_pair(
+            {k: [v[i] for i in range(len(v)) if sweep["run"][i] == r] for k, v in sweep.items()},
+            model,
+            key,
+        )
+        if pair is None or not per:
+            continue
+        held = [
+            sweep[key][i]
+            for i in range(len(sweep["run"]))
+            if sweep["run"][i] == r
+            and sweep["roll_model"][i] == model
+            and sweep["lambda"][i] == pair["lambda"]
+            and sweep["crossover_hz"][i] == pair["crossover_hz"]
+        ]
+        if held:
+            out.append({"held_out": float(held[0]), "own": per[0]["objective"]})
+    return out
 
 
 def condition_table(conds: list[dict[str, Any]]) -> list[str]:

@@ -170,6 +170,7 @@ def navigate_variant(
             max_roll=max_roll,
             roll=model,
             roll_params=params["roll_params"].get(model, {}),
+            roll_rate=sig["gyro_x"],
         )
     if name == "noroll":
         return navigate_noroll(t, u, w, pose0)

@@ -18,6 +18,7 @@ import pyarrow.parquet as pq
 
 from pipeline.campaign import lambda_grid, survey_from_config
 from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
+from pipeline.core.roll import FUSED_ROLL_MODELS
 from pipeline.core.sweep import METRIC_KEYS, sweep_lambda
 from pipeline.io.tables import read_table
 from pipeline.stages.condition import condition_signals
@@ -102,6 +103,7 @@ def sweep_run(
             "roll_model",
             "lambda",
             "cutoff_hz",
+            "crossover_hz",
             "duration_s",
             *METRICS,
             *REFERENCE_METRICS,
@@ -109,9 +111,16 @@ def sweep_run(
     }
 
     def add(
-        algo: str, model: str, lam: np.ndarray, cutoff: float, duration: float, m: dict
+        algo: str,
+        model: str,
+        lam: np.ndarray,
+        cutoff: float,
+        duration: float,
+        m: dict,
+        crossover: float = float("nan"),
     ) -> None:
         k = lam.size
+        cols["crossover_hz"] += [float(crossover)] * k
         cols["run"] += [run_id] * k
         cols["direction"] += [run["direction"]] * k
         cols["algorithm"] += [algo] * k
@@ -122,6 +131,18 @@ def sweep_run(
         for key in (*METRICS, *REFERENCE_METRICS):
             v = m.get(key, np.nan if key != "on_road_first_lap" else False)
             cols[key] += np.broadcast_to(np.atleast_1d(v), (k,)).tolist()
+
+    def _scores(nav: Any) -> dict[str, Any]:
+        """Survey and reference scores of one single-λ path."""
+        sc: dict[str, Any] = {}
+        if survey is not None:
+            d = distance_travelled(nav.t_ns, nav.u)
+            xte = survey.cross_track_error(nav.x, nav.y, run["direction"])
+            sc = xte_scores(
+                nav.t_ns, xte, d, survey.half_width_m, first_lap_index(d, survey.perimeter_m)
+            )
+        sc.update(_reference_scores(nav.t_ns, nav.x, nav.y, nav.u, ref, score))
+        return sc
 
     for cutoff in cutoffs:
         cond = {**condition, "lowpass": {**condition["lowpass"], "cutoff_hz": float(cutoff)}}
@@ -162,19 +183,29 @@ def sweep_run(
             for key in REFERENCE_METRICS:
                 m[key] = np.array([p[key] for p in per])
         add("basic", "pendulum", lambdas, cutoff, duration, m)
+        # The fused roll's crossover beside λ (its pendulum uses λ): one path per pair.
+        for model in (mm for mm in navigate["roll_models"] if mm in FUSED_ROLL_MODELS):
+            for fc in sweep.get("fused_crossover_hz") or [0.1]:
+                rp = {**navigate["roll_params"].get(model, {}), "crossover_hz": float(fc)}
+                for lam in lambdas:
+                    nav = navigate_basic(
+                        t,
+                        u,
+                        w,
+                        pose0,
+                        lam=float(lam),
+                        max_roll=max_roll,
+                        roll=model,
+                        roll_params=rp,
+                        roll_rate=sig["gyro_x"],
+                    )
+                    add("basic", model, np.array([lam]), cutoff, duration, _scores(nav), fc)
         for name in others:
             try:
                 nav = navigate_variant(name, sig, pose0, navigate, wt)
             except ValueError:
                 continue  # the navigate stage reports why (skipped_variants in metrics.json)
-            sc: dict[str, Any] = {}
-            if survey is not None:
-                d = distance_travelled(nav.t_ns, nav.u)
-                xte = survey.cross_track_error(nav.x, nav.y, run["direction"])
-                sc = xte_scores(
-                    nav.t_ns, xte, d, survey.half_width_m, first_lap_index(d, survey.perimeter_m)
-                )
-            sc.update(_reference_scores(nav.t_ns, nav.x, nav.y, nav.u, ref, score))
+            sc = _scores(nav)
             algo, _, model = name.partition("-")
             model = model or nav.info.get("roll_model", "none")
             lam = (
@@ -182,7 +213,7 @@ def sweep_run(
                 if np.isfinite(nav.info.get("lambda", np.nan))
                 else np.array([np.nan])
             )
-            add(algo, model, lam, cutoff, duration, sc)
+            add(algo, model, lam, cutoff, duration, sc, nav.info.get("crossover_hz", float("nan")))
     table = pa.table(cols)
     meta = {
         "table": "sweep",
