@@ -165,6 +165,22 @@ properties:
       speed_from_reference: {type: boolean, default: false, description: "the log has no speed stream: use the reference's ground speed (a central difference of its positions) as the forward speed; scores against that reference are then not independent of it"}
       clock_offset_max_s: {type: number, exclusiveMinimum: 0, default: 3.0, description: "largest clock offset an estimate searches"}
       clock_offset_min_quality: {type: number, minimum: 0, maximum: 1, default: 0.6, description: "an estimated clock offset whose peak correlation is lower is refused (offset 0, reported in qa.json)"}
+      timing:
+        description: Timing contract on each stream's stamps in file order (pipeline/stages/stream_sanity.py) - a step back by more than max_backward_jump_s, or (IMU only) forward by more than max_gap_s, is a break. refuse stops the run naming the file, stream, message and time; truncate keeps the longest consistent IMU segment and clips the other streams to it; qa.json reports either.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          max_backward_jump_s: {type: number, minimum: 0, default: 1.0, description: "largest step back between consecutive messages that is sorted as jitter"}
+          max_gap_s: {type: number, exclusiveMinimum: 0, default: 5.0, description: "largest IMU gap bridged"}
+          on_violation: {enum: [refuse, truncate], default: truncate}
+      sanity:
+        description: IMU flags in qa.json (not dropped) - an axis at its own extreme value, or all three axes frozen at identical values, for stuck_min_s or longer.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          stuck_min_s: {type: number, exclusiveMinimum: 0, default: 0.5}
       validate_crcs: {type: boolean, default: true}
       gnss_origin:
         description: Geodetic position [lat deg, lon deg, alt m] of the survey's local (0, 0), for a NavSatFix reference; null = the first valid fix.

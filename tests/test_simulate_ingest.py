@@ -84,6 +84,16 @@ def test_ingest_writes_canonical_tables_with_provenance(sim_cw, tmp_path, defaul
     np.testing.assert_allclose(np.median(imu["accel_z"][:500]), -G, atol=0.2)
     ref, _ = read_table(tmp_path / "reference.parquet", "reference")
     assert np.all(np.diff(ref["t_ns"]) > 0)
+    # The default campaign breaks no timing limit and trips no sensor flag (#17): nothing cut.
+    import json
+
+    qa = json.loads((tmp_path / "qa.json").read_text())
+    for name in ("imu", "speed", "reference"):
+        assert qa[name]["timing"]["action"] == "none", name
+        assert qa[name]["timing"]["samples_dropped"] == 0, name
+    for sensor in ("gyro", "accel"):
+        assert qa["imu"]["sanity"][sensor]["saturated"] == []
+        assert qa["imu"]["sanity"][sensor]["frozen"] == []
 
 
 def test_mounting_rotation_recovers_the_body_frame(sim_cw, tmp_path, default_config):

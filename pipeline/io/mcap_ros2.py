@@ -228,6 +228,13 @@ class ReadStats:
     crc_failures: int = 0
     fast_path: bool = True
     indexed: bool = False
+    #: Row k of the time-sorted columns was message ``file_order[k]`` of the topic in file
+    #: order; None when file order was already time order. Timing checks need the stamps as
+    #: written (a clock that jumps back 20 s is invisible once sorted and merged).
+    file_order: np.ndarray | None = None
+    #: Lengths of the runs, one per channel, that make the file-order sequence when a topic
+    #: spans several channels (file order is only known within each); None for one channel.
+    file_blocks: list[int] | None = None
 
 
 @dataclass
@@ -1684,6 +1691,7 @@ def _topic_result(
     if len(results) == 1:
         merged, order = results[0]
     elif results:  # one topic on several channel ids: file order is only known per channel
+        stats.file_blocks = [len(next(iter(r[0].values()), ())) for r in results]
         merged = {}
         for k in full:
             merged[k] = np.concatenate([r[0][k] for r in results])
@@ -1704,7 +1712,8 @@ def _topic_result(
     t_file = None
     if len(t) > 1 and not (t[1:] >= t[:-1]).all():
         t_file = t  # kept for the out-of-order count
-        _permute(columns, np.argsort(t, kind="stable"))
+        stats.file_order = np.argsort(t, kind="stable")
+        _permute(columns, stats.file_order)
         t = columns[tcol]
     for alias, target in codec.aliases.items():
         if target in columns and alias not in columns and (sel is None or alias in sel):

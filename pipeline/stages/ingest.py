@@ -29,6 +29,7 @@ from pipeline.io.mcap_ros2 import (
     read_topics,
 )
 from pipeline.io.tables import empty_columns, write_table
+from pipeline.stages.stream_sanity import imu_sanity, mcap_timing
 
 #: Where the forward speed sits in each supported speed message type.
 _SPEED_FIELDS = {
@@ -351,8 +352,16 @@ def ingest_mcap(
     src_hash = h.hexdigest()
 
     imu = got["imu"]
+    # ingest.timing on the stamps as written (a jump or gap refused, or the longest consistent
+    # IMU segment kept), before anything uses them; then the sensor flags (sensor frame).
+    timing_qa = mcap_timing(src, got, params.get("timing"))
     # Non-finite samples are dropped and counted here, once, so no later stage spreads them.
     dropped_nf = {"imu": drop_non_finite(imu, list(_IMU_FIELDS))}
+    sanity_qa = (
+        imu_sanity(imu.t_ns, *(imu.columns[f] for f in _IMU_FIELDS), params.get("sanity"))
+        if all(f in imu.columns for f in _IMU_FIELDS)
+        else {}
+    )
     if "speed" in got:
         dropped_nf["speed"] = drop_non_finite(got["speed"], [key])
     if "reference" in got:
@@ -473,8 +482,8 @@ def ingest_mcap(
     qa = {
         "source": src,
         "format": "mcap",
-        "imu": qa_of(imu) | dropped_nf["imu"],
-        "speed": qa_of(spd) | dropped_nf["speed"]
+        "imu": qa_of(imu) | dropped_nf["imu"] | {"timing": timing_qa["imu"], "sanity": sanity_qa},
+        "speed": qa_of(spd) | dropped_nf["speed"] | {"timing": timing_qa["speed"]}
         if not speed_from_ref
         else stream_qa(spd_t, source="reference"),
         "clock_offset": offsets_qa,
@@ -482,8 +491,9 @@ def ingest_mcap(
     }
     if topics.get("reference"):
         qa["reference"] = qa_of(got["reference"]) | dropped_nf["reference"]
+        qa["reference"]["timing"] = timing_qa["reference"]
     if wt is not None:
-        qa["wheel_ticks"] = qa_of(wt)
+        qa["wheel_ticks"] = qa_of(wt) | {"timing": timing_qa["wheel_ticks"]}
     _write_qa(out / "qa.json", qa)
 
 
