@@ -19,7 +19,13 @@ from _fuzz import fuzz_examples
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pipeline.io.companion_log import MAGIC, CompanionLogError, read_companion_log
+from pipeline.io.companion_log import (
+    MAGIC,
+    MAX_SPEED_MPS,
+    CompanionLogError,
+    read_companion_log,
+    screen_times,
+)
 
 HEADER = {
     "speed": [MAGIC, "# clock: host", "# kind: speed", "t_ns,speed_mps"],
@@ -94,7 +100,7 @@ def _expected(line: bytes, kind: str) -> tuple[int, float | int] | None:
         v = float(v_s)
     except ValueError:
         return None
-    return (int(t_s), v) if math.isfinite(v) else None
+    return (int(t_s), v) if math.isfinite(v) and abs(v) <= MAX_SPEED_MPS else None
 
 
 @settings(
@@ -117,13 +123,18 @@ def test_damaged_rows_are_counted_good_rows_kept(tmp_path: Path, data, kind: str
         if ln.strip() and not ln.strip().startswith(b"#")  # blank and comment lines are no rows
     ]
     want = [(i, _expected(ln, kind)) for i, ln in counted]
-    good = [row for _, row in want if row is not None]
+    # Rows the grammar accepts then pass the time screen (its own tests are in
+    # test_crossbow_hostile.py); the survivors come out sorted by time, stably.
+    parsed = [(i, row) for i, row in want if row is not None]
+    screened = {parsed[k][0] for k, _ in screen_times([r[0] for _, r in parsed])}
+    good = sorted((row for i, row in parsed if i not in screened), key=lambda r: r[0])
     assert log.t_ns.tolist() == [t for t, _ in good]
     got_v = log.values.tolist()
     assert len(got_v) == len(good)
     for a, (_, b) in zip(got_v, good, strict=True):
         assert a == b and type(a) is type(b)
-    assert [n for n, _ in log.malformed] == [first + i for i, row in want if row is None]
+    bad = [first + i for i, row in want if row is None or i in screened]
+    assert [n for n, _ in log.malformed] == sorted(bad)
 
 
 @settings(

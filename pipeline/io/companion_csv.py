@@ -16,8 +16,9 @@ with ``speed_unit`` (``m/s``, ``km/h``, ``mph``) or ``ticks_column`` (cumulative
 ``,``, ``;`` or a tab, whichever the header uses.
 
 Rows are checked like v1 rows: a row whose fields do not parse, whose time is not finite or
-beyond ±2^63 ns, or whose speed is not finite or beyond ``max_speed_mps`` (150 m/s, beyond any
-road vehicle) is skipped and reported with its line number; a wrong header is an error naming
+beyond ±2^63 ns or does not fit the log (:func:`pipeline.io.companion_log.screen_times`), or
+whose speed is not finite or beyond ``max_speed_mps`` (150 m/s, beyond any road vehicle) is
+skipped and reported with its line number; a wrong header is an error naming
 the file and what was found.
 """
 
@@ -30,7 +31,12 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.io.companion_log import CompanionLog, CompanionLogError, CompanionLogWarning
+from pipeline.io.companion_log import (
+    CompanionLog,
+    CompanionLogError,
+    CompanionLogWarning,
+    _screen_rows,
+)
 
 TIME_UNITS = {"s": 1e9, "ms": 1e6, "us": 1e3, "ns": 1.0}
 SPEED_UNITS = {"m/s": 1.0, "km/h": 1 / 3.6, "mph": 0.44704}
@@ -125,6 +131,7 @@ def read_companion_csv(
     v_scale = 1.0 if ticks else SPEED_UNITS[m.get("speed_unit", "m/s")]
     ts: list[int] = []
     vs: list[float] = []
+    lns: list[int] = []
     bad: list[tuple[int, str]] = []
     for ln in range(i0 + 1, len(lines)):
         s = lines[ln].strip()
@@ -148,6 +155,9 @@ def read_companion_csv(
             continue
         ts.append(round(t))
         vs.append(v)
+        lns.append(ln + 1)
+    # Times that do not fit the log (a wild row, one out of order): malformed, like the rest.
+    t_arr, vs = _screen_rows(ts, vs, lns, bad)
     if bad:
         shown = "; ".join(f"{p}:{n}: {r}" for n, r in bad[:5])
         more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
@@ -160,7 +170,7 @@ def read_companion_csv(
         path=p,
         kind="wheel_ticks" if ticks else "speed",
         clock=str(m.get("clock", "host")),
-        t_ns=np.asarray(ts, dtype=np.int64),
+        t_ns=t_arr,
         values=np.asarray(vs, dtype=np.int64 if ticks else np.float64),
         increment_rad=float(m["increment_rad"]) if ticks else None,
         meta={"format": "csv", **{k: str(v) for k, v in m.items()}},

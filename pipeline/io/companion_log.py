@@ -26,7 +26,9 @@ UTF-8 text, ``\\n`` line endings::
    comments.
 
 A row that does not parse (wrong field count, non-numeric, out of the int64 range, non-finite
-speed, bytes that are not UTF-8) is skipped, and counted and reported with file name and line
+speed or one beyond ±:data:`MAX_SPEED_MPS`, bytes that are not UTF-8), or whose time does not fit
+the log (:func:`screen_times`: far outside the log's robust span, or more than
+:data:`MAX_BACKWARD_NS` before an earlier row) is skipped, and counted and reported with file name and line
 number in ``CompanionLog.malformed`` and via a :class:`CompanionLogWarning`; it is never
 dropped silently. A wrong first line, missing or bad
 ``kind``, missing ``increment_rad``, or a wrong CSV header raises :class:`CompanionLogError`.
@@ -45,6 +47,7 @@ import numpy as np
 
 __all__ = [
     "MAGIC",
+    "ClockOffsetError",
     "CompanionLog",
     "CompanionLogError",
     "CompanionLogWarning",
@@ -58,6 +61,16 @@ _COLUMNS = {"speed": ("t_ns", "speed_mps"), "wheel_ticks": ("t_ns", "count")}
 _DECIMAL = re.compile(r"[+-]?[0-9]+\Z", re.ASCII)
 _INT64 = (-(2**63), 2**63 - 1)
 _WS = " \t\n\r\v\f"  # blank is ASCII whitespace only (str.strip would also eat U+0085, U+00A0 …)
+#: Beyond any road vehicle: a larger speed is a damaged row (1e300 m/s once reached geometry).
+MAX_SPEED_MPS = 150.0
+#: A row this much earlier than an earlier row breaks the log's time order (less is jitter,
+#: sorted). Same meaning as ``ingest.timing.max_backward_jump_s``'s default.
+MAX_BACKWARD_NS = 1_000_000_000
+#: Tolerance beyond the robust span: max(60 s, 10 % of the span).
+SPAN_TOL_MIN_NS = 60_000_000_000
+SPAN_TOL_FRACTION = 0.1
+#: Largest grid :func:`estimate_clock_offset` resamples onto (10^7 points = 28 h at 100 Hz).
+MAX_GRID_POINTS = 10_000_000
 
 
 def _int64(field: str) -> int:
@@ -77,6 +90,80 @@ class CompanionLogError(ValueError):
 
 class CompanionLogWarning(UserWarning):
     """Malformed rows were skipped."""
+
+
+class ClockOffsetError(ValueError):
+    """A clock offset cannot be estimated (or not trusted): the user must give it."""
+
+
+def screen_times(t_ns: np.ndarray) -> list[tuple[int, str]]:
+    """Rows (index, reason) whose time does not fit the log: a damaged time field.
+
+    Two rules, in this order. (1) *Out of span*: the robust span is the median ± 2 MAD of the
+    times (exactly the span of an evenly sampled log; one wild row cannot move it); a row more
+    than max(60 s, 10 % of that span) beyond it is malformed when it lies in a small cluster (
+    fewer than max(3, 1 % of the rows) rows closer than that tolerance to each other): a wheel
+    resting for an hour and then turning gives a large cluster and stays. (2) *Out of order*: a
+    row more than :data:`MAX_BACKWARD_NS` earlier than the latest accepted row before it. The
+    rows left are sorted by the reader (stable), which absorbs the jitter below that margin.
+    One wild row (``9223372036854775807``) would otherwise make the clock-offset grid 6.7 TiB.
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    n = t.size
+    bad: list[tuple[int, str]] = []
+    if n == 0:
+        return bad
+    tf = t.astype(np.float64)  # differences of extreme int64 values would overflow
+    med = float(np.median(tf))
+    mad = float(np.median(np.abs(tf - med)))
+    lo, hi = med - 2 * mad, med + 2 * mad
+    tol = max(float(SPAN_TOL_MIN_NS), SPAN_TOL_FRACTION * (hi - lo))
+    out = (tf < lo - tol) | (tf > hi + tol)
+    drop = np.zeros(n, bool)
+    if out.any():
+        order = np.argsort(tf, kind="stable")
+        cluster = np.concatenate([[0], np.cumsum(np.diff(tf[order]) > tol)])
+        size = np.bincount(cluster)[cluster]
+        small = np.empty(n, bool)
+        small[order] = size < max(3, int(np.ceil(0.01 * n)))
+        drop = out & small
+        for i in np.flatnonzero(drop).tolist():
+            beyond = (lo - tf[i]) if tf[i] < lo else (tf[i] - hi)
+            bad.append(
+                (
+                    i,
+                    f"time {int(t[i])} ns lies {beyond * 1e-9:.6g} s outside the log's span "
+                    f"[{lo * 1e-9:.3f}, {hi * 1e-9:.3f}] s (median ± 2 MAD; tolerance "
+                    f"{tol * 1e-9:.0f} s)",
+                )
+            )
+    latest: int | None = None
+    for i, ti in enumerate(t.tolist()):
+        if drop[i]:
+            continue
+        if latest is not None and ti < latest - MAX_BACKWARD_NS:
+            bad.append((i, f"time {ti} ns is {(latest - ti) * 1e-9:.3f} s before an earlier row's"))
+            continue
+        latest = ti if latest is None else max(latest, ti)
+    bad.sort()
+    return bad
+
+
+def _screen_rows(
+    ts: list[int], vs: list, lns: list[int], bad: list[tuple[int, str]]
+) -> tuple[np.ndarray, list]:
+    """Apply :func:`screen_times` to parsed rows: the rows it rejects join ``bad`` (line
+    numbers), the others are returned sorted by time (stable)."""
+    t = np.asarray(ts, dtype=np.int64)
+    rej = screen_times(t)
+    keep = np.ones(t.size, bool)
+    for i, why in rej:
+        keep[i] = False
+        bad.append((lns[i], why))
+    bad.sort()
+    idx = np.flatnonzero(keep)
+    idx = idx[np.argsort(t[idx], kind="stable")]
+    return t[idx], [vs[i] for i in idx.tolist()]
 
 
 @dataclass
@@ -177,6 +264,7 @@ def read_companion_log(path: str | os.PathLike[str]) -> CompanionLog:
     i += 1
     ts: list[int] = []
     vs: list[float] | list[int] = []
+    lns: list[int] = []
     bad: list[tuple[int, str]] = []
     parse_v = float if kind == "speed" else _int64
     for ln in range(i, len(lines)):
@@ -196,8 +284,13 @@ def read_companion_log(path: str | os.PathLike[str]) -> CompanionLog:
         if kind == "speed" and not math.isfinite(v):
             bad.append((ln + 1, f"non-finite speed {parts[1]!r}"))
             continue
+        if kind == "speed" and abs(v) > MAX_SPEED_MPS:
+            bad.append((ln + 1, f"speed {parts[1]!r} is outside ±{MAX_SPEED_MPS:g} m/s"))
+            continue
         ts.append(t)
         vs.append(v)  # type: ignore[arg-type]
+        lns.append(ln + 1)
+    t_arr, vs = _screen_rows(ts, vs, lns, bad)
     if bad:
         shown = "; ".join(f"{p}:{n}: {r}" for n, r in bad[:5])
         more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
@@ -211,7 +304,7 @@ def read_companion_log(path: str | os.PathLike[str]) -> CompanionLog:
         path=p,
         kind=kind,
         clock=clock,
-        t_ns=np.asarray(ts, dtype=np.int64),
+        t_ns=t_arr,
         values=np.asarray(vs, dtype=dtype),
         increment_rad=inc,
         meta=meta,
@@ -261,8 +354,17 @@ def estimate_clock_offset(
     dt_ns = round(1e9 / fs_hz)
     # Put both on grids of identical length anchored at each record's own start; lag 0 then
     # means "starts coincide" and the result is corrected for the start difference.
-    dur = max(ti[-1] - ti[0], tl[-1] - tl[0])
-    nlen = int(dur // dt_ns) + 1
+    # Python ints: the span of damaged int64 stamps overflows int64.
+    dur = max(int(ti[-1]) - int(ti[0]), int(tl[-1]) - int(tl[0]))
+    nlen = dur // dt_ns + 1
+    if nlen > MAX_GRID_POINTS:
+        # Several float arrays and an FFT of twice this length: refuse before allocating.
+        raise ClockOffsetError(
+            f"clock offset estimate: the records span {dur * 1e-9:.6g} s (IMU "
+            f"{(int(ti[-1]) - int(ti[0])) * 1e-9:.6g} s, log {(int(tl[-1]) - int(tl[0])) * 1e-9:.6g}"
+            f" s); a {fs_hz:g} Hz grid of {nlen} points exceeds the cap of {MAX_GRID_POINTS}: "
+            "give the clock offset instead of estimating it"
+        )
     gi = ti[0] + np.arange(nlen, dtype=np.int64) * dt_ns
     gl = tl[0] + np.arange(nlen, dtype=np.int64) * dt_ns
     a = _onset(_resample(ti, np.asarray(gyro_norm), gi), fs_hz, smooth_s)
