@@ -100,6 +100,7 @@ __all__ = [
     "CrossbowCapture",
     "CrossbowError",
     "CrossbowStats",
+    "check_timer_direction",
     "decode_crossbow",
     "encode_crossbow",
     "quantise_accel",
@@ -696,6 +697,51 @@ def read_crossbow(path: str | os.PathLike[str], **kw: object) -> CrossbowCapture
             f"({cap.stats.checksum_failures} header candidates failed the checksum)"
         )
     return cap
+
+
+#: Byte-contiguous packet pairs needed before the timer's direction is judged.
+MIN_DIRECTION_PAIRS = 8
+
+
+def check_timer_direction(cap: CrossbowCapture, tick_s: float = DEFAULT_TICK_S) -> dict:
+    """Check that the capture's timer counts down; returns the QA entry, raises otherwise.
+
+    The signed step (current − previous, wrapped into −32768..32767 ticks) between packets that
+    follow each other without a byte lost is negative for the count-down timer of the protocol;
+    its median decides. A timer that counts up is decoded by the count-down rule as a step of
+    65536 − s instead of s ticks (23.9 Hz for 100 Hz: every distance and rate wrong), so it is
+    refused, naming the file, the byte offset and the steps seen. It is *not* decoded as counting
+    up, because from the timer alone that is never unambiguous: a count-up timer at f Hz and a
+    count-down one at 1 / (51.8 ms − 1/f) Hz write identical words, and a unit that counts up is
+    not the documented IMU300CC (its scale factors are then in doubt too). A timer that does not
+    move (median step 0) is refused alike. Fewer than :data:`MIN_DIRECTION_PAIRS` contiguous
+    pairs: nothing to judge, reported as ``unchecked``.
+    """
+    offs = np.asarray(cap.byte_offset, dtype=np.int64)
+    tm = np.asarray(cap.timer_raw, dtype=np.int64)
+    pair = np.flatnonzero(np.diff(offs) == PACKET_LEN)
+    if pair.size < MIN_DIRECTION_PAIRS:
+        return {"direction": "unchecked", "contiguous_pairs": int(pair.size)}
+    step = (tm[pair + 1] - tm[pair] + TIMER_MOD // 2) % TIMER_MOD - TIMER_MOD // 2
+    med = float(np.median(step))
+    qa = {"direction": "down", "median_step_ticks": med, "contiguous_pairs": int(pair.size)}
+    if med < 0:
+        return qa
+    at = int(offs[pair[0]])
+    if med == 0:
+        raise CrossbowError(
+            f"{cap.source}: the timer (bytes 15-16) does not advance: median step 0 ticks over "
+            f"{pair.size} byte-contiguous packet pairs from byte offset {at}; no time base"
+        )
+    rate_down = 1.0 / ((TIMER_MOD - med) * tick_s)
+    rate_up = 1.0 / (med * tick_s)
+    raise CrossbowError(
+        f"{cap.source}: the timer (bytes 15-16) counts UP: median step +{med:g} ticks over "
+        f"{pair.size} byte-contiguous packet pairs from byte offset {at} (the IMU300CC timer "
+        f"counts down, steps < 0). Read as counting down that is {rate_down:.1f} Hz, as counting "
+        f"up {rate_up:.1f} Hz; the timer cannot tell which, so the capture is not decoded: check "
+        "the unit model and its firmware (and the timer's byte order)"
+    )
 
 
 # --------------------------------------------------------------------------------------------

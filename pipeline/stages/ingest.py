@@ -512,8 +512,9 @@ def ingest_crossbow(
     onset in |ω| and speed (:func:`pipeline.io.companion_log.estimate_clock_offset`).
     """
     from pipeline.io.companion_csv import read_any_companion
-    from pipeline.io.companion_log import estimate_clock_offset
-    from pipeline.io.crossbow import read_crossbow
+    from pipeline.io.companion_log import ClockOffsetError, estimate_clock_offset
+    from pipeline.io.crossbow import check_timer_direction, read_crossbow
+    from pipeline.stages.stream_sanity import CLIP_MARGIN_NS, timing_verdict
 
     out = Path(out_dir)
     xb = params["crossbow"]
@@ -525,6 +526,14 @@ def ingest_crossbow(
         divisor=xb["divisor"],
         tick_s=xb["tick_s"],
     )
+    timer_qa = check_timer_direction(cap, xb["tick_s"])  # a count-up timer: refused
+    keep, timing_qa = timing_verdict(
+        str(capture), "imu", "crossbow timer", cap.t_ns, params.get("timing"), gaps=True
+    )
+    if keep is not None:  # the longest consistent segment (ingest.timing.on_violation)
+        for f in ("t_ns", "gyro", "accel", "temperature_c", "timer_raw", "byte_offset"):
+            setattr(cap, f, getattr(cap, f)[keep])
+    sanity_qa = imu_sanity(cap.t_ns, cap.gyro, cap.accel, params.get("sanity"))
     # motonav's v1 log, or a logger's plain CSV (columns by name or by runs.<run>.companion_csv).
     log = read_any_companion(companion, run.get("companion_csv"))
     if log.kind == "speed":
@@ -556,8 +565,23 @@ def ingest_crossbow(
         t_s = cap.t_ns * 1e-9
         fx = accel[0] - np.median(accel[0][t_s - t_s[0] < 3.0])
         v_imu = np.concatenate([[0.0], np.cumsum(0.5 * (fx[1:] + fx[:-1]) * np.diff(t_s))])
-        offset, quality = estimate_clock_offset(cap.t_ns, v_imu, t_speed, speed)
+        try:
+            offset, quality = estimate_clock_offset(cap.t_ns, v_imu, t_speed, speed)
+        except ClockOffsetError as e:
+            raise ClockOffsetError(f"{capture} with {companion}: {e}") from None
+        # The user asked for an estimate: one that is not trustworthy is an error, not a guess.
+        min_q = params["clock_offset_min_quality"]
+        if not quality >= min_q:
+            raise ClockOffsetError(
+                f"{capture} with {companion}: the estimated clock offset {offset * 1e-9:.3f} s "
+                f"has quality {quality:.3f}, below ingest.clock_offset_min_quality = {min_q}: "
+                "not trustworthy; give runs.<run>.clock_offset_ns (host time of the first packet)"
+            )
     t_imu = cap.t_ns + int(offset)
+    if keep is not None:  # the speed log clipped to the kept IMU segment
+        inside = (t_speed >= t_imu[0] - CLIP_MARGIN_NS) & (t_speed <= t_imu[-1] + CLIP_MARGIN_NS)
+        t_speed, speed = t_speed[inside], speed[inside]
+        timing_qa["speed_clipped_to_imu_segment"] = int((~inside).sum())
     st = cap.stats
     # Losses in packets, from the timer gaps: a 0xFF byte inside damaged data that fails its
     # checksum is a candidate header, not a lost packet (it stays counted as checksum_failures).
@@ -636,6 +660,9 @@ def ingest_crossbow(
             packet_gaps=len(st.gaps),
             trailing_partial_bytes=st.trailing_partial_bytes,
             ascii_runs=len(st.ascii_runs),
+            timer=timer_qa,
+            timing=timing_qa,
+            sanity=sanity_qa,
         ),
         "speed": stream_qa(
             t_speed, source=str(companion), kind=log.kind, malformed_lines=log.n_malformed
