@@ -164,7 +164,7 @@ properties:
         default: {speed: 0, reference: 0}
       speed_from_reference: {type: boolean, default: false, description: "the log has no speed stream: use the reference's ground speed (a central difference of its positions) as the forward speed; scores against that reference are then not independent of it"}
       clock_offset_max_s: {type: number, exclusiveMinimum: 0, default: 3.0, description: "largest clock offset an estimate searches"}
-      clock_offset_min_quality: {type: number, minimum: 0, maximum: 1, default: 0.6, description: "an estimated clock offset whose peak correlation is lower is refused (offset 0, reported in qa.json)"}
+      clock_offset_min_quality: {type: number, minimum: 0, maximum: 1, default: 0.6, description: "an estimated clock offset whose peak correlation is lower is refused - an MCAP stream offset falls back to 0 (reported in qa.json); a Crossbow run with clock_offset_ns: estimate stops with the quality in the error (give the offset)"}
       timing:
         description: Timing contract on each stream's stamps in file order (pipeline/stages/stream_sanity.py) - a step back by more than max_backward_jump_s, or (IMU only) forward by more than max_gap_s, is a break. refuse stops the run naming the file, stream, message and time; truncate keeps the longest consistent IMU segment and clips the other streams to it; qa.json reports either.
         type: object
