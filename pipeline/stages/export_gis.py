@@ -31,12 +31,21 @@ def gnss_origin(params: dict[str, Any], ref_meta: dict[str, Any]) -> tuple[list[
     return None
 
 
-def ned_to_lonlat(x: np.ndarray, y: np.ndarray, origin: list[float]) -> np.ndarray:
-    """(n, 2) longitude, latitude [°] of NED points (x north, y east, on the origin's plane)."""
+def ned_to_geodetic(
+    x: np.ndarray, y: np.ndarray, origin: list[float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lat °, lon °, ellipsoidal height m) of NED points (x north, y east, on the origin's
+    tangent plane: the height rises as d²/2R away from the origin)."""
     from pipeline.io.geodesy import enu_to_geodetic
 
-    enu = np.column_stack([y, x, np.zeros_like(x)])
-    lat, lon, _ = enu_to_geodetic(enu, *origin)
+    x = np.asarray(x, np.float64)
+    enu = np.column_stack([np.asarray(y, np.float64), x, np.zeros_like(x)])
+    return enu_to_geodetic(enu, *origin)
+
+
+def ned_to_lonlat(x: np.ndarray, y: np.ndarray, origin: list[float]) -> np.ndarray:
+    """(n, 2) longitude, latitude [°] of NED points (x north, y east, on the origin's plane)."""
+    lat, lon, _ = ned_to_geodetic(x, y, origin)
     return np.column_stack([lon, lat])
 
 
