@@ -217,6 +217,27 @@ rule export_gis:
         " --out-geojson {output.geojson} --out-gpx {output.gpx} 2> {log}"
 
 
+rule export_foxglove:
+    input:
+        paths=expand("results/{{run}}/path_{variant}.parquet", variant=VARIANTS),
+        reference="results/{run}/reference.parquet",
+        signals="results/{run}/signals.parquet",
+    output:
+        "results/{run}/navigation.mcap",
+    params:
+        p=params_json(config, "export-foxglove"),
+        paths=lambda wc, input: variant_args("--path", input.paths, VARIANTS),
+    log:
+        "results/logs/export_foxglove/{run}.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    shell:
+        "motonav export-foxglove --params {params.p:q} {params.paths} --reference {input.reference}"
+        " --signals {input.signals} --out {output} 2> {log}"
+
+
 rule sweep_run:
     input:
         imu="results/{run}/imu.parquet",
@@ -428,6 +449,7 @@ rule report_campaign:
         qa=expand("results/{run}/qa.json", run=RUNS),
         conditions=expand("results/{run}/condition.json", run=RUNS),
         gis=expand("results/{run}/paths.{ext}", run=RUNS, ext=["geojson", "gpx"]),
+        foxglove=expand("results/{run}/navigation.mcap", run=RUNS),
         montage="reports/campaign_paths.png",
         figures=expand("reports/{run}/paths.png", run=RUNS),
         sweep_table="results/sweep_lambda.parquet",
@@ -442,6 +464,7 @@ rule report_campaign:
         qa=lambda wc, input: " ".join(f"--qa {f}" for f in input.qa),
         conditions=lambda wc, input: " ".join(f"--condition {f}" for f in input.conditions),
         gis=lambda wc, input: " ".join(f"--gis {f}" for f in input.gis),
+        foxglove=lambda wc, input: " ".join(f"--foxglove {f}" for f in input.foxglove),
         extra_json=lambda wc, input: " ".join(
             input[k] for k in ("tracking", "errors", "lambda_table") if k in SIM_INPUTS
         ),
@@ -457,7 +480,7 @@ rule report_campaign:
         runtime=5,
     shell:
         "motonav report-campaign --params {params.p:q} {params.metrics} {params.figures} {params.qa}"
-        " {params.conditions} {params.gis} --montage {input.montage} --extra-json {params.extra_json}"
+        " {params.conditions} {params.gis} {params.foxglove} --montage {input.montage} --extra-json {params.extra_json}"
         " --extra-figure {params.extra_figures}"
         " --sweep-table {input.sweep_table} --sweep-figure {input.sweep_figure} --out-dir reports"
         " --out-table {output.table} 2> {log}"

@@ -81,6 +81,11 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--reference", required=True)
     sp.add_argument("--out-geojson", required=True)
     sp.add_argument("--out-gpx", required=True)
+    sp = add("export-foxglove", "paths, reference, signals and survey as one MCAP for Foxglove")
+    sp.add_argument("--path", action="append", required=True, metavar="ALGO=PATH")
+    sp.add_argument("--reference", required=True)
+    sp.add_argument("--signals", required=True)
+    sp.add_argument("--out", required=True)
     sp = add("sweep", "the λ grid, roll models, algorithms and cutoffs of one run, scored")
     for name in ("imu", "speed", "wheel-ticks", "reference"):
         sp.add_argument(f"--{name}", required=True)
@@ -127,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--qa", action="append", default=[])
     sp.add_argument("--condition", action="append", default=[], help="condition.json per run")
     sp.add_argument("--gis", action="append", default=[], help="GeoJSON / GPX exports, linked")
+    sp.add_argument(
+        "--foxglove", action="append", default=[], help="navigation.mcap per run, linked"
+    )
     sp.add_argument("--montage")
     sp.add_argument(
         "--extra-json",
@@ -294,6 +302,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         from pipeline.stages.export_gis import export_gis
 
         export_gis(_pairs(args.path), args.reference, prm, args.out_geojson, args.out_gpx)
+    elif args.cmd == "export-foxglove":
+        from pipeline.stages.export_foxglove import export_foxglove
+
+        export_foxglove(_pairs(args.path), args.reference, args.signals, prm, args.out)
     elif args.cmd == "score":
         from pipeline.stages.score import score_paths
 
@@ -410,6 +422,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             qa=args.qa,
             conditions=args.condition,
             gis=args.gis,
+            foxglove=args.foxglove,
             montage=args.montage,
             extra_json=args.extra_json,
             extra_figures=args.extra_figure,

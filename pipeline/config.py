@@ -95,7 +95,7 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
         return {**base, "wheel_radius_m": cfg["ingest"]["wheel_radius_m"]}
     if stage == "score":
         return {**base, "score": cfg["score"]}
-    if stage == "export-gis":
+    if stage in ("export-gis", "export-foxglove"):
         return {**base, "ingest": {"gnss_origin": cfg["ingest"].get("gnss_origin")}}
     if stage == "sweep":
         return {

@@ -250,3 +250,15 @@ def test_writer_refuses_negative_times_and_duplicate_topics(tmp_path):
             [Topic("/a", schema, np.array([1]), [{}]), Topic("/a", schema, np.array([2]), [{}])],
         )
     assert not list(tmp_path.iterdir())  # nothing half-written left behind
+
+
+def test_cli_writes_what_the_stage_writes(tmp_path):
+    from pipeline.cli import main
+
+    paths, ref, sig, params = _tables(tmp_path)
+    export_foxglove(paths, ref, sig, params, tmp_path / "stage.mcap")
+    args = [a for v, p in paths.items() for a in ("--path", f"{v}={p}")]
+    args += ["--reference", ref, "--signals", sig, "--out", str(tmp_path / "cli.mcap")]
+    rc = main(["export-foxglove", "--params", json.dumps(params), *args])
+    assert rc == 0
+    assert (tmp_path / "cli.mcap").read_bytes() == (tmp_path / "stage.mcap").read_bytes()

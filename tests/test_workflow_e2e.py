@@ -51,7 +51,10 @@ def test_outputs_exist_and_rerun_is_a_no_op(tiny_campaign: Path):
         for f in ("imu", "speed", "reference", "signals", "path_basic", "path_noroll"):
             assert (tiny_campaign / "results" / run / f"{f}.parquet").is_file()
         assert (tiny_campaign / "reports" / run / "paths.png").stat().st_size > 10_000
-    assert "<table>" in (tiny_campaign / "reports" / "index.html").read_text()
+        assert (tiny_campaign / "results" / run / "navigation.mcap").stat().st_size > 1_000
+    page = (tiny_campaign / "reports" / "index.html").read_text()
+    assert "<table>" in page
+    assert page.count("navigation.mcap</a>: open in Foxglove") == len(TINY["runs"])
     res = snakemake(tiny_campaign, "--configfile", "tiny.yaml", "-n")
     assert res.returncode == 0 and "Nothing to be done" in res.stdout + res.stderr
 

@@ -182,6 +182,7 @@ def campaign_report(
     qa: list[str] = (),
     conditions: list[str] = (),
     gis: list[str] = (),
+    foxglove: list[str] = (),
     montage: str | None = None,
     extra_json: list[str] = (),
     extra_figures: list[str] = (),
@@ -343,6 +344,13 @@ def campaign_report(
                     for g in links
                 )
                 + "</p>"
+            )
+        for g in (g for g in foxglove if Path(g).parent.name == run):
+            h.append(
+                f"<p class='note'><a href='{html.escape(os.path.relpath(g, out))}'>"
+                f"{html.escape(Path(g).name)}</a>: open in Foxglove (File → Open local file) "
+                "for the paths, the reference and the survey in 3D and on a map, with roll, yaw "
+                "rate and the errors to plot against the log's time</p>"
             )
         h.append(
             _img(
