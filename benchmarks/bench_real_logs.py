@@ -14,7 +14,8 @@ a plain Basic Algorithm (λ = 1.1, no filtering, no bias removal, speed as logge
 the first moment the GNSS speed exceeds 1.5 m/s (plus 10 IMU samples), with position and heading
 from GNSS there (heading from a 1 s central difference), scored the same way. It is printed over
 its own window (the README's definition) and over ours (the same seconds as our path), and the
-ratio naive / ours is over the same window. Nothing here reads the config's answers: the score
+ratio naive / ours is over the same window. ``fused`` is the Basic path with the fused roll
+(``path_basic-fused.parquet``), scored the same way. Nothing here reads the config's answers: the score
 uses only the raw log and the path file.
 """
 
@@ -128,7 +129,7 @@ def main() -> int:
     )
     print(f"\nsnakemake exit {run.returncode} in {work}\n")
     head = (
-        f"{'log':<22} {'window':>7} {'ours':>7} {'final':>7} {'naive':>7} {'ratio':>6}"
+        f"{'log':<22} {'window':>7} {'ours':>7} {'final':>7} {'fused':>7} {'naive':>7} {'ratio':>6}"
         f" {'naive(README window)':>22}"
     )
     print(head)
@@ -148,12 +149,18 @@ def main() -> int:
             continue
         t0 = int(c["t_ns"][0])
         ours, fin, win = mean_error(c["t_ns"], c["x_m"], c["y_m"], s, t0, a.max_s)
+        pf = work / "results" / rid / "path_basic-fused.parquet"
+        fused = float("nan")
+        if pf.is_file():
+            cf, _ = read_table(pf, "path")
+            if cf["t_ns"].size:
+                fused = mean_error(cf["t_ns"], cf["x_m"], cf["y_m"], s, t0, a.max_s)[0]
         nv_same, _, _ = naive_bar(s, t0, a.max_s)
         nv, _, nv_win = naive_bar(s, None, a.max_s)
         wins += ours < nv_same
         ours_all.append(ours)
         print(
-            f"{rid:<22} {win:>6.1f}s {ours:>6.2f}m {fin:>6.2f}m {nv_same:>6.2f}m"
+            f"{rid:<22} {win:>6.1f}s {ours:>6.2f}m {fin:>6.2f}m {fused:>6.2f}m {nv_same:>6.2f}m"
             f" {nv_same / ours:>5.1f}x {nv:>9.2f}m over {nv_win:5.1f}s"
         )
     print(

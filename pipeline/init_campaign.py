@@ -108,7 +108,8 @@ def campaign_config(
         "navigate": {
             "initial_pose": "reference" if have_ref else "survey",
             "algorithms": ["basic", "noroll", "simplified"],
-            "roll_models": ["pendulum", "toroidal"],
+            # The fused roll needs the roll-rate gyro (x); without one it equals the pendulum.
+            "roll_models": ["pendulum", "toroidal", "fused"],
         },
         "score": {"window": {"max_s": 100.0}},
     }

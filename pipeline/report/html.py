@@ -625,6 +625,7 @@ def roll_section(
     g_lam = np.array(sweep["lambda"], dtype=float)
     out = []
     cv_rows: list[tuple[str, list[dict[str, float]]]] = []
+    run_rows: list[tuple[str, str]] = []
     for v in present:
         sel = [r for r in rows if r["algorithm"] == v]
 
@@ -656,6 +657,17 @@ def roll_section(
                     ", grid edge!)" if edge else ")"
                 )
                 at_best = f"{pair['objective']:.2f}"
+                per_run, _ = best_pair(sweep, model, key)
+                if per_run:
+                    run_rows.append(
+                        (
+                            ROLL_VARIANTS[v],
+                            ", ".join(
+                                f"{p['run']}: λ {p['lambda']:.2f}, {p['crossover_hz']:g} Hz"
+                                for p in per_run
+                            ),
+                        )
+                    )
                 cv = pair_cv(sweep, model, key)
                 if cv:
                     cv_rows.append((ROLL_VARIANTS[v], cv))
@@ -680,6 +692,8 @@ def roll_section(
         ],
         out,
     )
+    for name, txt in run_rows:
+        h.append(f"<p class='note'>{html.escape(name)}, best per run: {html.escape(txt)}.</p>")
     for name, cv in cv_rows:
         h.append(
             f"<p class='note'>{html.escape(name)}, leave-one-run-out: the pair best on the other "
