@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import os
-import warnings
 from typing import Any
 
 import numpy as np
@@ -34,8 +33,8 @@ import numpy as np
 from pipeline.io.companion_log import (
     CompanionLog,
     CompanionLogError,
-    CompanionLogWarning,
-    _screen_rows,
+    screen_rows,
+    warn_malformed,
 )
 
 TIME_UNITS = {"s": 1e9, "ms": 1e6, "us": 1e3, "ns": 1.0}
@@ -157,15 +156,8 @@ def read_companion_csv(
         vs.append(v)
         lns.append(ln + 1)
     # Times that do not fit the log (a wild row, one out of order): malformed, like the rest.
-    t_arr, vs = _screen_rows(ts, vs, lns, bad)
-    if bad:
-        shown = "; ".join(f"{p}:{n}: {r}" for n, r in bad[:5])
-        more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
-        warnings.warn(
-            f"skipped {len(bad)} malformed line(s): {shown}{more}",
-            CompanionLogWarning,
-            stacklevel=2,
-        )
+    t_arr, vs = screen_rows(ts, vs, lns, bad)
+    warn_malformed(p, bad)
     return CompanionLog(
         path=p,
         kind="wheel_ticks" if ticks else "speed",

@@ -149,7 +149,7 @@ def screen_times(t_ns: np.ndarray) -> list[tuple[int, str]]:
     return bad
 
 
-def _screen_rows(
+def screen_rows(
     ts: list[int], vs: list, lns: list[int], bad: list[tuple[int, str]]
 ) -> tuple[np.ndarray, list]:
     """Apply :func:`screen_times` to parsed rows: the rows it rejects join ``bad`` (line
@@ -216,6 +216,17 @@ def write_companion_log(
     lines.extend(f"{a},{b}" for a, b in zip(t.tolist(), vals, strict=True))
     with open(path, "w", encoding="utf-8", newline="\n") as fh:
         fh.write("\n".join(lines) + "\n")
+
+
+def warn_malformed(path: str, bad: list[tuple[int, str]]) -> None:
+    """One :class:`CompanionLogWarning` naming the file, the first five bad lines and the count."""
+    if not bad:
+        return
+    shown = "; ".join(f"{path}:{n}: {r}" for n, r in bad[:5])
+    more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
+    warnings.warn(
+        f"skipped {len(bad)} malformed line(s): {shown}{more}", CompanionLogWarning, stacklevel=3
+    )
 
 
 def read_companion_log(path: str | os.PathLike[str]) -> CompanionLog:
@@ -290,15 +301,8 @@ def read_companion_log(path: str | os.PathLike[str]) -> CompanionLog:
         ts.append(t)
         vs.append(v)  # type: ignore[arg-type]
         lns.append(ln + 1)
-    t_arr, vs = _screen_rows(ts, vs, lns, bad)
-    if bad:
-        shown = "; ".join(f"{p}:{n}: {r}" for n, r in bad[:5])
-        more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
-        warnings.warn(
-            f"skipped {len(bad)} malformed line(s): {shown}{more}",
-            CompanionLogWarning,
-            stacklevel=2,
-        )
+    t_arr, vs = screen_rows(ts, vs, lns, bad)
+    warn_malformed(p, bad)
     dtype = np.float64 if kind == "speed" else np.int64
     return CompanionLog(
         path=p,
