@@ -224,7 +224,9 @@ def _comment(lines: list[str], indent: str = "") -> str:
     return "".join(f"{indent}# {ln}\n" for ln in lines)
 
 
-def render(cfg: dict[str, Any], notes: dict[str, list[str]]) -> str:
+def render(
+    cfg: dict[str, Any], notes: dict[str, list[str]], left_out: list[str] | None = None
+) -> str:
     """The config as YAML, each run preceded by what ``init`` found in its log."""
     head = [
         "motonav campaign config written by `motonav init`; it runs as written:",
@@ -245,6 +247,8 @@ def render(cfg: dict[str, Any], notes: dict[str, list[str]]) -> str:
         "  while GNSS and the gyro agree the vehicle stands is set to 0 (condition.speed_check).",
         "- direction only sets the sign convention of cross-track error (no survey: unused).",
     ]
+    if left_out:
+        head += ["", "Logs left out (the stages could not take them):", *left_out]
     out = _comment(head) + "\n"
     body = copy.deepcopy(cfg)
     runs = body.pop("runs")
@@ -286,6 +290,7 @@ def init_campaign(
     runs: dict[str, dict[str, Any]] = {}
     topics: dict[str, dict[str, Any]] = {}
     crossbow: dict[str, str] = {}
+    pre_left: list[str] = []
     for src in logs:
         if not Path(src).is_file():
             raise FileNotFoundError(f"motonav init: {src}: no such file")
@@ -305,8 +310,15 @@ def init_campaign(
             }
             topics[rid] = {"imu": None, "speed": None, "reference": None, "wheel_ticks": None}
             continue
-        topics[rid] = choose_topics(inspect(src), src)
+        try:
+            topics[rid] = choose_topics(inspect(src), src)
+        except ValueError as e:  # McapIngestError too: not a readable log, or no IMU in it
+            pre_left.append(f"{src}: {e}")
+            echo(f"{rid}: left out: {e}")
+            continue
         runs[rid] = {"direction": "cw", "input": src}
+    if not runs:
+        raise ValueError("motonav init: no log could be used: " + "; ".join(pre_left))
     # A Crossbow run has no topics: the MCAP runs' topics decide the campaign's.
     mcap_topics = {r: t for r, t in topics.items() if r not in crossbow} or topics
     cfg = campaign_config(runs, mcap_topics, name or Path(logs[0]).resolve().parent.name)
@@ -315,15 +327,31 @@ def init_campaign(
     full = copy.deepcopy(cfg)
     validate(full, str(schema_path()))
     notes: dict[str, list[str]] = {}
+    left_out: list[str] = list(pre_left)
     for rid, run in runs.items():
         if rid in crossbow:
             notes[rid] = [f"{rid}: Crossbow capture {run['input']} with {crossbow[rid]}"]
         else:
-            found = analyse(run["input"], rid, full)
+            try:
+                found = analyse(run["input"], rid, full)
+            except (ValueError, OSError) as e:
+                # A log the stages cannot take would stop the whole campaign: leave it out,
+                # and say so at the top of the config.
+                left_out.append(f"{run['input']}: {e}")
+                echo(f"{rid}: left out: {e}")
+                continue
+            if "error" in found["condition"]:
+                left_out.append(f"{run['input']}: {found['condition']['error']}")
+                echo(f"{rid}: left out: {found['condition']['error']}")
+                continue
             notes[rid] = summary_lines(rid, run["input"], found)
         for ln in notes[rid]:
             echo(ln)
-    text = render(cfg, notes)
+    for rid in [r for r in cfg["runs"] if r not in notes]:
+        del cfg["runs"][rid]
+    if not cfg["runs"]:
+        raise ValueError("motonav init: no log could be used: " + "; ".join(left_out))
+    text = render(cfg, notes, left_out)
     if out:
         Path(out).write_text(text)
         echo(f"wrote {out}: snakemake --cores 2 --configfile {out}")

@@ -69,3 +69,19 @@ def test_fixes_to_enu_drops_invalid_and_uses_first_valid() -> None:
         g.fixes_to_enu(lat[:2], lon[:2], alt[:2], status[:2])
     with pytest.raises(ValueError, match="invalid geodetic origin"):
         g.geodetic_to_enu(0, 0, 0, np.nan, 0, 0)
+
+
+def test_fixes_without_altitude_are_kept_and_null_island_is_not():
+    """Phones often report no altitude (NaN): the fix is still a position. (0°, 0°) is what a
+    logger writes before its first fix: dropped."""
+    import numpy as np
+
+    from pipeline.io.geodesy import fixes_to_enu
+
+    lat = np.array([0.0, 57.7, 57.7001, 57.7002])
+    lon = np.array([0.0, 11.97, 11.97, 11.97])
+    alt = np.array([0.0, np.nan, 20.0, np.nan])
+    enu, ok, origin = fixes_to_enu(lat, lon, alt, np.zeros(4), None)
+    assert ok.tolist() == [False, True, True, True]
+    assert origin[2] == 20.0  # the known altitude stands in for the unknown ones
+    np.testing.assert_allclose(enu[:, 1], [0.0, 11.1, 22.3], atol=0.1)  # 0.0001° ≈ 11.1 m north

@@ -455,3 +455,20 @@ def test_rest_with_an_idling_engine_is_found_by_the_adaptive_threshold():
     assert a < 2.0 and b > 15.0
     # The bias over a rest full of zero-mean shake is still the bias.
     assert summary["gyro_bias_rad_s"][0][2] == pytest.approx(bias[2], abs=0.01)
+
+
+def test_init_leaves_out_a_log_it_cannot_read_and_says_so(sim_log, tmp_path):
+    import yaml
+
+    from pipeline.init_campaign import init_campaign
+
+    good = tmp_path / "good.mcap"
+    faulted_log(sim_log, good)
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 40)  # the magic, then nothing readable
+    text = init_campaign([str(good), str(bad)], str(tmp_path / "c.yaml"), echo=lambda s: None)
+    cfg = yaml.safe_load(text)
+    assert list(cfg["runs"]) == ["good"]
+    assert "Logs left out" in text and "bad.mcap" in text
+    with pytest.raises(ValueError, match="no log could be used"):
+        init_campaign([str(bad)], None, echo=lambda s: None)

@@ -116,16 +116,18 @@ def geodetic_to_ned(
 
 
 def valid_fixes(lat_deg: Any, lon_deg: Any, alt_m: Any, status: Any = None) -> np.ndarray:
-    """Boolean mask of usable fixes: finite, |lat| ≤ 90, |lon| ≤ 180, and ``status >= 0``.
+    """Boolean mask of usable fixes: finite, |lat| ≤ 90, |lon| ≤ 180, not (0, 0), ``status >= 0``.
 
-    ``status`` is NavSatFix ``status.status`` (−1 = STATUS_NO_FIX; 0 fix, 1 SBAS, 2 GBAS).
+    ``status`` is NavSatFix ``status.status`` (−1 = STATUS_NO_FIX; 0 fix, 1 SBAS, 2 GBAS). The
+    altitude may be unknown (NaN; many phones report none): it does not make a fix unusable,
+    see :func:`fixes_to_enu`. (0°, 0°) exactly is what receivers and phone loggers write before a
+    first fix, not a place anyone rides.
     """
     lat = np.asarray(lat_deg, np.float64)
     lon = np.asarray(lon_deg, np.float64)
-    alt = np.asarray(alt_m, np.float64)
-    ok = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt)
+    ok = np.isfinite(lat) & np.isfinite(lon)
     with np.errstate(invalid="ignore"):
-        ok &= (np.abs(lat) <= 90.0) & (np.abs(lon) <= 180.0)
+        ok &= (np.abs(lat) <= 90.0) & (np.abs(lon) <= 180.0) & ~((lat == 0.0) & (lon == 0.0))
     if status is not None:
         ok &= np.asarray(status) >= 0
     return ok
@@ -148,6 +150,11 @@ def fixes_to_enu(
     lat = np.asarray(lat_deg, np.float64)[ok]
     lon = np.asarray(lon_deg, np.float64)[ok]
     alt = np.asarray(alt_m, np.float64)[ok]
+    # An unknown altitude takes the track's median (or 0): east/north move by well under a
+    # millimetre per 10 m of altitude error within a few kilometres of the origin.
+    known = np.isfinite(alt)
+    if not known.all():
+        alt = np.where(known, alt, float(np.median(alt[known])) if known.any() else 0.0)
     if origin is None:
         if lat.size == 0:
             raise ValueError("no valid GNSS fix (status >= 0, finite) to take as the origin")

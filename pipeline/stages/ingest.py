@@ -139,16 +139,14 @@ def gnss_origin_used(ref: TopicData, origin: list[float] | None) -> list[float]:
     """The geodetic origin (lat °, lon °, alt m) :func:`gnss_reference` puts at local (0, 0): the
     configured one, else the first valid fix. Recorded in the reference table's provenance
     (``gnss_origin``) so that later stages (the GIS export) can return to WGS-84."""
-    from pipeline.io.geodesy import valid_fixes
+    from pipeline.io.geodesy import fixes_to_enu
 
     if origin:
         return [float(v) for v in origin]
     c = ref.columns
-    ok = np.flatnonzero(valid_fixes(c["latitude"], c["longitude"], c["altitude"], c["status"]))
-    if ok.size == 0:
-        raise ValueError("no valid GNSS fix (status >= 0, finite) to take as the origin")
-    i = int(ok[0])
-    return [float(c["latitude"][i]), float(c["longitude"][i]), float(c["altitude"][i])]
+    # The origin fixes_to_enu takes (the first valid fix, its altitude filled if unknown).
+    _, _, org = fixes_to_enu(c["latitude"], c["longitude"], c["altitude"], c["status"], None)
+    return [float(v) for v in org]
 
 
 def gnss_reference(ref: TopicData, origin: list[float] | None) -> dict[str, np.ndarray]:
@@ -366,7 +364,7 @@ def ingest_mcap(
         dropped_nf["speed"] = drop_non_finite(got["speed"], [key])
     if "reference" in got:
         dropped_nf["reference"] = drop_non_finite(
-            got["reference"], [f for f in ref_fields if f != "status"]
+            got["reference"], [f for f in ref_fields if f not in ("status", "altitude")]
         )
     ref_table = None
     if "reference" in got and ref_schema == "sensor_msgs/msg/NavSatFix":
