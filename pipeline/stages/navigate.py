@@ -126,7 +126,7 @@ def level_attitude(accel_at_rest: np.ndarray) -> tuple[float, float]:
     return phi, theta
 
 
-def read_table_schema_empty() -> dict[str, np.ndarray]:
+def empty_path_columns() -> dict[str, np.ndarray]:
     """Columns of an empty ``path`` table (a skipped variant)."""
     from pipeline.io.tables import empty_columns
 
@@ -252,7 +252,7 @@ def navigate_run(
         except ValueError as e:
             # One variant that cannot run (a missing signal) must not cost the others: it is
             # written empty, with the reason, and the score stage reports it as skipped.
-            empty = read_table_schema_empty()
+            empty = empty_path_columns()
             write_table(path, "path", empty, {**prov, "variant": name, "skipped": str(e)})
             continue
         extra = {"variant": name}
