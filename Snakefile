@@ -102,6 +102,8 @@ rule simulate_crossbow:
     resources:
         mem_mb=1500,
         runtime=5,
+    benchmark:
+        "results/benchmarks/simulate_crossbow/{run}.tsv"
     shell:
         "motonav simulate-crossbow --params {params.p:q} --out {output.capture} --out-log {output.log} 2> {log}"
 
@@ -192,6 +194,8 @@ rule score:
     resources:
         mem_mb=1000,
         runtime=5,
+    benchmark:
+        "results/benchmarks/score/{run}.tsv"
     shell:
         "motonav score --params {params.p:q} {params.paths} --reference {input.reference} --out {output} 2> {log}"
 
@@ -212,6 +216,8 @@ rule export_gis:
     resources:
         mem_mb=1000,
         runtime=5,
+    benchmark:
+        "results/benchmarks/export_gis/{run}.tsv"
     shell:
         "motonav export-gis --params {params.p:q} {params.paths} --reference {input.reference}"
         " --out-geojson {output.geojson} --out-gpx {output.gpx} 2> {log}"
@@ -233,6 +239,8 @@ rule export_foxglove:
     resources:
         mem_mb=1000,
         runtime=5,
+    benchmark:
+        "results/benchmarks/export_foxglove/{run}.tsv"
     shell:
         "motonav export-foxglove --params {params.p:q} {params.paths} --reference {input.reference}"
         " --signals {input.signals} --out {output} 2> {log}"
@@ -280,6 +288,8 @@ rule sweep_campaign:
     resources:
         mem_mb=1000,
         runtime=5,
+    benchmark:
+        "results/benchmarks/sweep_campaign.tsv"
     shell:
         "motonav report-sweep --params {params.p:q} {params.sweeps} --out-table {output.table}"
         " --out-figure {output.figure} 2> {log}"
@@ -305,6 +315,8 @@ rule report_run:
     resources:
         mem_mb=1000,
         runtime=5,
+    benchmark:
+        "results/benchmarks/report_run/{run}.tsv"
     shell:
         "motonav report-run --params {params.p:q} {params.paths}"
         " --reference {input.reference} --signals {input.signals} --out {output} 2> {log}"
@@ -330,6 +342,8 @@ rule report_signals:
     resources:
         mem_mb=1000,
         runtime=5,
+    benchmark:
+        "results/benchmarks/report_signals/{run}.tsv"
     shell:
         "motonav report-signals --params {params.p:q} --imu {input.imu} --signals {input.signals}"
         " --speed {input.speed} --wheel-ticks {input.wheel_ticks} --out {output} 2> {log}"
@@ -354,6 +368,8 @@ rule report_algorithms:
     resources:
         mem_mb=1000,
         runtime=5,
+    benchmark:
+        "results/benchmarks/report_algorithms/{run}.tsv"
     shell:
         "motonav report-algorithms --params {params.p:q} {params.paths} --reference {input.reference}"
         " --out {output} 2> {log}"
@@ -389,6 +405,8 @@ rule error_analysis:
     resources:
         mem_mb=1000,
         runtime=5,
+    benchmark:
+        "results/benchmarks/error_analysis.tsv"
     shell:
         "motonav error-analysis --params {params.p:q} --out-json {output.json} --out-figure {output.figure} 2> {log}"
 
@@ -412,6 +430,8 @@ rule lambda_table:
     resources:
         mem_mb=2000,
         runtime=10,
+    benchmark:
+        "results/benchmarks/lambda_table.tsv"
     shell:
         "motonav lambda-table --params {params.p:q} {params.tables} --sweep-table {input.sweep}"
         " --out-json {output.json} --out-figure {output.figure} 2> {log}"
@@ -436,6 +456,8 @@ rule report_montage:
     resources:
         mem_mb=1000,
         runtime=5,
+    benchmark:
+        "results/benchmarks/report_montage.tsv"
     shell:
         "motonav report-montage --params {params.p:q} {params.paths} --out {output} 2> {log}"
 
@@ -478,6 +500,8 @@ rule report_campaign:
     resources:
         mem_mb=1000,
         runtime=5,
+    benchmark:
+        "results/benchmarks/report_campaign.tsv"
     shell:
         "motonav report-campaign --params {params.p:q} {params.metrics} {params.figures} {params.qa}"
         " {params.conditions} {params.gis} {params.foxglove} --montage {input.montage} --extra-json {params.extra_json}"
@@ -503,6 +527,8 @@ rule archive:
     resources:
         mem_mb=1000,
         runtime=10,
+    benchmark:
+        "results/benchmarks/archive.tsv"
     shell:
         "motonav archive --config-json {params.config:q} {params.configfiles}"
         " --code-dir {params.code:q} --out {output} 2> {log}"
