@@ -7,6 +7,7 @@ import shlex
 from pipeline.workflow import (
     SIMULATED_DIR,
     check_runs,
+    mem_mb,
     params_json,
     path_variants,
     run_inputs,
@@ -80,7 +81,7 @@ rule simulate:
         "results/logs/simulate/{run}.log",
     threads: 1
     resources:
-        mem_mb=1500,
+        mem_mb=mem_mb(config, "simulate"),
         runtime=5,
     benchmark:
         "results/benchmarks/simulate/{run}.tsv"
@@ -100,7 +101,7 @@ rule simulate_crossbow:
         "results/logs/simulate_crossbow/{run}.log",
     threads: 1
     resources:
-        mem_mb=1500,
+        mem_mb=mem_mb(config, "simulate_crossbow"),
         runtime=5,
     benchmark:
         "results/benchmarks/simulate_crossbow/{run}.tsv"
@@ -123,7 +124,7 @@ rule ingest:
         "results/logs/ingest/{run}.log",
     threads: 1
     resources:
-        mem_mb=2000,
+        mem_mb=mem_mb(config, "ingest"),
         runtime=10,
     benchmark:
         "results/benchmarks/ingest/{run}.tsv"
@@ -146,7 +147,7 @@ rule condition:
         "results/logs/condition/{run}.log",
     threads: 1
     resources:
-        mem_mb=1500,
+        mem_mb=mem_mb(config, "condition"),
         runtime=10,
     benchmark:
         "results/benchmarks/condition/{run}.tsv"
@@ -170,7 +171,7 @@ rule navigate:
         "results/logs/navigate/{run}.log",
     threads: 1
     resources:
-        mem_mb=1500,
+        mem_mb=mem_mb(config, "navigate"),
         runtime=10,
     benchmark:
         "results/benchmarks/navigate/{run}.tsv"
@@ -192,7 +193,7 @@ rule score:
         "results/logs/score/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "score"),
         runtime=5,
     benchmark:
         "results/benchmarks/score/{run}.tsv"
@@ -214,7 +215,7 @@ rule export_gis:
         "results/logs/export_gis/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "export_gis"),
         runtime=5,
     benchmark:
         "results/benchmarks/export_gis/{run}.tsv"
@@ -237,7 +238,7 @@ rule export_foxglove:
         "results/logs/export_foxglove/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "export_foxglove"),
         runtime=5,
     benchmark:
         "results/benchmarks/export_foxglove/{run}.tsv"
@@ -260,7 +261,7 @@ rule sweep_run:
         "results/logs/sweep/{run}.log",
     threads: 1
     resources:
-        mem_mb=2500,
+        mem_mb=mem_mb(config, "sweep_run"),
         runtime=15,
     benchmark:
         "results/benchmarks/sweep_run/{run}.tsv"
@@ -286,7 +287,7 @@ rule sweep_campaign:
         "results/logs/sweep_campaign.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "sweep_campaign"),
         runtime=5,
     benchmark:
         "results/benchmarks/sweep_campaign.tsv"
@@ -313,7 +314,7 @@ rule report_run:
         "results/logs/report_run/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "report_run"),
         runtime=5,
     benchmark:
         "results/benchmarks/report_run/{run}.tsv"
@@ -340,7 +341,7 @@ rule report_signals:
         "results/logs/report_signals/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "report_signals"),
         runtime=5,
     benchmark:
         "results/benchmarks/report_signals/{run}.tsv"
@@ -366,7 +367,7 @@ rule report_algorithms:
         "results/logs/report_algorithms/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "report_algorithms"),
         runtime=5,
     benchmark:
         "results/benchmarks/report_algorithms/{run}.tsv"
@@ -385,7 +386,7 @@ rule model_tracking:
         "results/logs/model_tracking.log",
     threads: 1
     resources:
-        mem_mb=1500,
+        mem_mb=mem_mb(config, "model_tracking"),
         runtime=10,
     benchmark:
         "results/benchmarks/model_tracking.tsv"
@@ -403,7 +404,7 @@ rule error_analysis:
         "results/logs/error_analysis.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "error_analysis"),
         runtime=5,
     benchmark:
         "results/benchmarks/error_analysis.tsv"
@@ -428,7 +429,7 @@ rule lambda_table:
         "results/logs/lambda_table.log",
     threads: 1
     resources:
-        mem_mb=2000,
+        mem_mb=mem_mb(config, "lambda_table"),
         runtime=10,
     benchmark:
         "results/benchmarks/lambda_table.tsv"
@@ -454,7 +455,7 @@ rule report_montage:
         "results/logs/report_montage.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "report_montage"),
         runtime=5,
     benchmark:
         "results/benchmarks/report_montage.tsv"
@@ -498,7 +499,7 @@ rule report_campaign:
         "results/logs/report_campaign.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "report_campaign"),
         runtime=5,
     benchmark:
         "results/benchmarks/report_campaign.tsv"
@@ -525,7 +526,7 @@ rule archive:
         "results/logs/archive.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "archive"),
         runtime=10,
     benchmark:
         "results/benchmarks/archive.tsv"

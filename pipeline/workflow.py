@@ -294,3 +294,106 @@ def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
         )
 
     return f
+
+
+# --------------------------------------------------------------------------------------------
+# Memory a job declares (resources: mem_mb), from the size of its run
+# --------------------------------------------------------------------------------------------
+#: Per rule: (floor MB, base MB, MB per million IMU samples, MB per million 1 kHz truth samples).
+#: Fits of peak RSS (Snakemake's benchmark ``max_rss``) against each run's IMU samples, measured
+#: with ``benchmarks/bench_campaign_scale.py`` (the default campaign, 6 runs of 2.8 min; 24 runs
+#: of 2.5 min; 6 runs of 9.5 min; at 100 Hz: 0.015-0.058 M samples per run, 36 runs). Two come
+#: from the measurement of #19 (a 20-minute run at 500 Hz, 0.6 M IMU and 1.2 M truth samples:
+#: simulate 1.9 GB, navigate 0.6, sweep 0.7, ingest 0.15): the simulator's split between the
+#: truth it builds at 1 kHz whatever the IMU rate and its IMU messages, and the sweep's slope,
+#: which the short runs leave within their noise (299 MB per M measured, 650 from #19). ``simulate_crossbow`` is taken as ``simulate``
+#: and ``archive`` (streamed) as flat; neither was measured. The floor is what every rule
+#: declared before the estimate, so a campaign of the default's size declares what it did.
+#: Campaign-level rules sum the samples of the runs they read; the simulation-only ones (model
+#: tracking, error analysis) do not read runs and declare their floor.
+MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
+    "simulate": (1500, 160.0, 2170.0, 370.0),
+    "simulate_crossbow": (1500, 160.0, 2170.0, 370.0),
+    "ingest": (2000, 121.0, 70.0, 0.0),
+    "condition": (1500, 200.0, 220.0, 0.0),
+    "navigate": (1500, 300.0, 705.0, 0.0),
+    "score": (1000, 284.0, 500.0, 0.0),
+    "export_gis": (1000, 190.0, 1220.0, 0.0),
+    "export_foxglove": (1000, 196.0, 7930.0, 0.0),
+    "sweep_run": (2500, 311.0, 650.0, 0.0),
+    "sweep_campaign": (1000, 245.0, 30.0, 0.0),
+    "report_run": (1000, 226.0, 515.0, 0.0),
+    "report_signals": (1000, 298.0, 1010.0, 0.0),
+    "report_algorithms": (1000, 227.0, 2110.0, 0.0),
+    "model_tracking": (1500, 227.0, 0.0, 0.0),
+    "error_analysis": (1000, 245.0, 0.0, 0.0),
+    "lambda_table": (2000, 285.0, 230.0, 0.0),
+    "report_montage": (1000, 231.0, 170.0, 0.0),
+    "report_campaign": (1000, 139.0, 50.0, 0.0),
+    "archive": (1000, 0.0, 0.0, 0.0),
+}
+#: Headroom over the fitted peak: RSS varies with the data (rest, stops, damage), and the fits
+#: are extrapolated from runs of at most 10 min.
+MEM_MARGIN = 1.5
+#: Compressed MCAP bytes per IMU sample in the simulator's logs (IMU, odometry at the IMU rate,
+#: speed, wheel ticks; ~220 B): a logged run's samples are estimated from its file sizes. A log
+#: with fewer streams per IMU sample is over-estimated, on the safe side.
+LOG_BYTES_PER_IMU_SAMPLE = 200.0
+#: Simulated time per lap beyond distance / cruise speed: braking into and leaving corners
+#: (fitted to the default runs), and the truth rate of :mod:`pipeline.stages.simulate`.
+_CORNER_FACTOR = 1.15
+_TRUTH_RATE_HZ = 1000.0
+
+
+def simulated_duration_s(config: dict[str, Any], run_id: str) -> float:
+    """About how long a simulated run lasts [s]: its route over its cruise speed, with rests."""
+    from pipeline.campaign import survey_from_config
+    from pipeline.config import run_survey
+
+    spec = config["runs"][run_id]["simulate"]
+    sim = config.get("simulation", {})
+    kind = spec.get("route", "block")
+    if kind == "block":
+        survey = survey_from_config(run_survey(config, run_id))
+        lap_m = survey.perimeter_m if survey is not None else 600.0
+    elif kind == "figure_eight":
+        lap_m = 4 * math.pi * spec.get("radius_m", 20.0)
+    else:
+        lap_m = spec.get("wavelength_m", 60.0)
+    move_s = _CORNER_FACTOR * spec["laps"] * lap_m / spec["cruise_speed_mps"]
+    rest_s = spec.get("rest_start_s", 15.0) + spec.get("rest_end_s", 15.0)
+    stops_s = len(sim.get("stops", [])) * sim.get("stop_s", 5.0)
+    return move_s + rest_s + stops_s
+
+
+def run_samples(config: dict[str, Any], run_id: str) -> tuple[float, float]:
+    """(IMU samples, 1 kHz truth samples) of a run, in millions: from the simulated duration and
+    ``simulation.imu_rate_hz``, or from the size of a logged run's files."""
+    run = config["runs"][run_id]
+    if "simulate" in run:
+        d = simulated_duration_s(config, run_id)
+        rate = config.get("simulation", {}).get("imu_rate_hz", 100.0)
+        return d * rate / 1e6, d * _TRUTH_RATE_HZ / 1e6
+    size = sum(Path(run[k]).stat().st_size for k in ("input", "companion_log") if run.get(k))
+    return size / LOG_BYTES_PER_IMU_SAMPLE / 1e6, 0.0
+
+
+def mem_mb(config: dict[str, Any], rule: str) -> Callable[[Any], int]:
+    """``resources: mem_mb`` of ``rule``: a function of the job's run (or of all runs, for a
+    campaign-level rule), from :data:`MEM_MODEL`, never below the rule's floor."""
+    floor, base, per_imu, per_truth = MEM_MODEL[rule]
+    simulation_only = rule in ("model_tracking", "error_analysis")
+
+    def f(wildcards: Any) -> int:
+        run = getattr(wildcards, "run", None)
+        if simulation_only:
+            return floor
+        runs = [run] if run is not None else list(config["runs"])
+        imu = truth = 0.0
+        for r in runs:
+            i, t = run_samples(config, r)
+            imu, truth = imu + i, truth + t
+        est = MEM_MARGIN * (base + per_imu * imu + per_truth * truth)
+        return max(floor, math.ceil(est / 100.0) * 100)
+
+    return f
