@@ -29,7 +29,7 @@ import io
 import json
 import os
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -135,6 +135,10 @@ def _payload_list(payloads: np.ndarray | Sequence[bytes]) -> list[bytes]:
     return [bytes(p) for p in payloads]
 
 
+#: Messages written between two ``progress`` calls of :func:`write_ros2_mcap`.
+_WRITE_BLOCK = 1 << 16
+
+
 def write_ros2_mcap(
     path: str | os.PathLike[str],
     channels: list[Channel],
@@ -142,6 +146,7 @@ def write_ros2_mcap(
     chunk_size: int = 1 << 20,
     compression: Literal["zstd", "lz4", "none"] = "zstd",
     metadata: dict[str, str] | None = None,
+    progress: Callable[[int, int], None] | None = None,
     **writer_options: Any,
 ) -> None:
     """Write ``channels`` to a ROS 2 profile MCAP, messages interleaved in log-time order.
@@ -151,7 +156,8 @@ def write_ros2_mcap(
     motonav/mcap version, and metadata keys are sorted. ``writer_options`` go to
     :class:`mcap.writer.Writer` (``use_chunking``, ``index_types``, ``use_summary_offsets``,
     ``use_statistics``, ``repeat_channels``, ``repeat_schemas``, ``enable_crcs``, ...) so tests can
-    produce the index-less and unchunked variants that real recorders emit.
+    produce the index-less and unchunked variants that real recorders emit. ``progress(done,
+    total)`` is called after every block of messages written (:mod:`pipeline.progress`).
     """
     from mcap.writer import CompressionType, Writer
     from mcap.writer import __version__ as mcap_version
@@ -184,16 +190,20 @@ def write_ros2_mcap(
             which = np.concatenate([np.full(len(t), i, np.int64) for i, t in enumerate(times)])
             index = np.concatenate([np.arange(len(t)) for t in times])
             order = np.argsort(all_t, kind="stable")
-            for t_ns, c, j in zip(
-                all_t[order].tolist(), which[order].tolist(), index[order].tolist(), strict=True
-            ):
-                writer.add_message(
-                    channel_ids[c],
-                    log_time=t_ns,
-                    data=payload_lists[c][j],
-                    publish_time=t_ns,
-                    sequence=j & 0xFFFFFFFF,
-                )
+            for b in range(0, order.size, _WRITE_BLOCK):
+                o = order[b : b + _WRITE_BLOCK]
+                for t_ns, c, j in zip(
+                    all_t[o].tolist(), which[o].tolist(), index[o].tolist(), strict=True
+                ):
+                    writer.add_message(
+                        channel_ids[c],
+                        log_time=t_ns,
+                        data=payload_lists[c][j],
+                        publish_time=t_ns,
+                        sequence=j & 0xFFFFFFFF,
+                    )
+                if progress is not None:
+                    progress(b + o.size, order.size)
         if metadata:
             writer.add_metadata("motonav", {k: metadata[k] for k in sorted(metadata)})
         writer.finish()

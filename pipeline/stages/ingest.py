@@ -29,6 +29,7 @@ from pipeline.io.mcap_ros2 import (
     read_topics,
 )
 from pipeline.io.tables import empty_columns, write_table
+from pipeline.progress import HashProgress, Progress
 from pipeline.stages.stream_sanity import imu_sanity, mcap_timing
 
 #: Where the forward speed sits in each supported speed message type.
@@ -344,7 +345,8 @@ def ingest_mcap(
             topics["wheel_ticks"], None, opts["time_source"], ["count", "increment_rad"]
         )
     # The provenance hash is fed by the reads that decode: the file is read once, not twice.
-    h = source_hasher()
+    mb = Path(src).stat().st_size / 1e6
+    h = HashProgress(source_hasher(), Progress(f"ingest {Path(src).name}: MB read", mb, every=8))
     results = read_topics(
         src, list(requests.values()), validate_crcs=opts["validate_crcs"], digest=h
     )

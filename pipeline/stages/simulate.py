@@ -26,6 +26,7 @@ from pipeline.campaign import (
 from pipeline.frames import FLU_TO_FRD, G, euler_ned_to_quat_enu_flu
 from pipeline.io import cdr
 from pipeline.io.mcap_ros2 import Channel, write_ros2_mcap
+from pipeline.progress import Progress
 from pipeline.sim.route import add_wander, block_route, figure_eight_route, weave_route
 from pipeline.sim.sensors import (
     simulate_imu,
@@ -92,7 +93,10 @@ def simulate_run(
         raise ValueError(f"runs.{run_id}: no 'simulate' section")
     if "along_m" not in (run.get("start") or {}):
         raise ValueError(f"runs.{run_id}.start.along_m is needed to place a simulated run")
+    # Steps: truth, IMU, speed and ticks, messages encoded, then the MCAP written (1 step).
+    progress = Progress(f"simulate {run_id}", 5)
     truth = simulate_run_truth(run, survey_cfg, sim, t0_ns)
+    progress.update()
     seed = run["simulate"]["seed"]
     rng_imu = np.random.default_rng(np.random.SeedSequence([seed, 1]))
     rng_speed = np.random.default_rng(np.random.SeedSequence([seed, 2]))
@@ -105,6 +109,7 @@ def simulate_run(
     gyro_frd, accel_frd, _, _ = simulate_imu(
         rng_imu, t_s[idx], truth.gyro[idx], truth.specific_force[idx], imu_model(sim)
     )
+    progress.update()
     n = idx.size
     quat_zero = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
     orient_cov = np.zeros((n, 9))
@@ -134,6 +139,7 @@ def simulate_run(
         t_s, truth.speed, truth.rolling_radius, circuit.increment_rad, resolution_s=1e-6
     )
     t_tick_ns = truth.t_ns[0] + np.round(t_tick * 1e9).astype(np.int64)
+    progress.update()
     tick_rows = cdr.encode(
         "motonav_msgs/msg/WheelTicks",
         frame_id="rear_wheel",
@@ -152,6 +158,7 @@ def simulate_run(
         linear=np.column_stack([tt.speed, np.zeros(n), np.zeros(n)]),
         angular=tt.gyro @ FLU_TO_FRD.T,
     )
+    progress.update()
     channels = [
         Channel(topics["imu"], "sensor_msgs/msg/Imu", imu_rows, t_imu + 2_000_000),
         Channel(topics["speed"], "geometry_msgs/msg/TwistStamped", speed_rows, t_speed + 5_000_000),
@@ -179,7 +186,9 @@ def simulate_run(
             "seed": str(seed),
             "direction": run["direction"],
         },
+        progress=lambda done, total: progress.update(k=4 + done / total),
     )
+    progress.done()
 
 
 def simulate_crossbow(

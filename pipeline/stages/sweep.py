@@ -21,6 +21,7 @@ from pipeline.core.metrics import distance_travelled, first_lap_index, xte_score
 from pipeline.core.roll import FUSED_ROLL_MODELS
 from pipeline.core.sweep import METRIC_KEYS, sweep_lambda
 from pipeline.io.tables import read_table
+from pipeline.progress import Progress
 from pipeline.stages.condition import condition_signals
 from pipeline.stages.navigate import from_start, initial_pose, navigate_variant, variants
 
@@ -144,6 +145,12 @@ def sweep_run(
         sc.update(_reference_scores(nav.t_ns, nav.x, nav.y, nav.u, ref, score))
         return sc
 
+    fused = [mm for mm in navigate["roll_models"] if mm in FUSED_ROLL_MODELS]
+    crossovers = sweep.get("fused_crossover_hz") or [0.1]
+    # Steps: per cutoff, the λ block, one per fused (model, crossover, λ), and the other variants.
+    progress = Progress(
+        f"sweep {run_id}", len(cutoffs) * (2 + len(fused) * len(crossovers) * lambdas.size)
+    )
     for cutoff in cutoffs:
         cond = {**condition, "lowpass": {**condition["lowpass"], "cutoff_hz": float(cutoff)}}
         sig, _ = condition_signals(
@@ -183,9 +190,10 @@ def sweep_run(
             for key in REFERENCE_METRICS:
                 m[key] = np.array([p[key] for p in per])
         add("basic", "pendulum", lambdas, cutoff, duration, m)
+        progress.update()
         # The fused roll's crossover beside λ (its pendulum uses λ): one path per pair.
-        for model in (mm for mm in navigate["roll_models"] if mm in FUSED_ROLL_MODELS):
-            for fc in sweep.get("fused_crossover_hz") or [0.1]:
+        for model in fused:
+            for fc in crossovers:
                 rp = {**navigate["roll_params"].get(model, {}), "crossover_hz": float(fc)}
                 for lam in lambdas:
                     nav = navigate_basic(
@@ -200,6 +208,7 @@ def sweep_run(
                         roll_rate=sig["gyro_x"],
                     )
                     add("basic", model, np.array([lam]), cutoff, duration, _scores(nav), fc)
+                    progress.update()
         for name in others:
             try:
                 nav = navigate_variant(name, sig, pose0, navigate, wt)
@@ -214,6 +223,8 @@ def sweep_run(
                 else np.array([np.nan])
             )
             add(algo, model, lam, cutoff, duration, sc, nav.info.get("crossover_hz", float("nan")))
+        progress.update()
+    progress.done()
     table = pa.table(cols)
     meta = {
         "table": "sweep",
