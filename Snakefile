@@ -7,6 +7,7 @@ import shlex
 from pipeline.workflow import (
     SIMULATED_DIR,
     check_runs,
+    mem_mb,
     params_json,
     path_variants,
     run_inputs,
@@ -80,7 +81,7 @@ rule simulate:
         "results/logs/simulate/{run}.log",
     threads: 1
     resources:
-        mem_mb=1500,
+        mem_mb=mem_mb(config, "simulate"),
         runtime=5,
     benchmark:
         "results/benchmarks/simulate/{run}.tsv"
@@ -100,8 +101,10 @@ rule simulate_crossbow:
         "results/logs/simulate_crossbow/{run}.log",
     threads: 1
     resources:
-        mem_mb=1500,
+        mem_mb=mem_mb(config, "simulate_crossbow"),
         runtime=5,
+    benchmark:
+        "results/benchmarks/simulate_crossbow/{run}.tsv"
     shell:
         "motonav simulate-crossbow --params {params.p:q} --out {output.capture} --out-log {output.log} 2> {log}"
 
@@ -121,7 +124,7 @@ rule ingest:
         "results/logs/ingest/{run}.log",
     threads: 1
     resources:
-        mem_mb=2000,
+        mem_mb=mem_mb(config, "ingest"),
         runtime=10,
     benchmark:
         "results/benchmarks/ingest/{run}.tsv"
@@ -144,7 +147,7 @@ rule condition:
         "results/logs/condition/{run}.log",
     threads: 1
     resources:
-        mem_mb=1500,
+        mem_mb=mem_mb(config, "condition"),
         runtime=10,
     benchmark:
         "results/benchmarks/condition/{run}.tsv"
@@ -168,7 +171,7 @@ rule navigate:
         "results/logs/navigate/{run}.log",
     threads: 1
     resources:
-        mem_mb=1500,
+        mem_mb=mem_mb(config, "navigate"),
         runtime=10,
     benchmark:
         "results/benchmarks/navigate/{run}.tsv"
@@ -190,8 +193,10 @@ rule score:
         "results/logs/score/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "score"),
         runtime=5,
+    benchmark:
+        "results/benchmarks/score/{run}.tsv"
     shell:
         "motonav score --params {params.p:q} {params.paths} --reference {input.reference} --out {output} 2> {log}"
 
@@ -210,8 +215,10 @@ rule export_gis:
         "results/logs/export_gis/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "export_gis"),
         runtime=5,
+    benchmark:
+        "results/benchmarks/export_gis/{run}.tsv"
     shell:
         "motonav export-gis --params {params.p:q} {params.paths} --reference {input.reference}"
         " --out-geojson {output.geojson} --out-gpx {output.gpx} 2> {log}"
@@ -231,8 +238,10 @@ rule export_foxglove:
         "results/logs/export_foxglove/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "export_foxglove"),
         runtime=5,
+    benchmark:
+        "results/benchmarks/export_foxglove/{run}.tsv"
     shell:
         "motonav export-foxglove --params {params.p:q} {params.paths} --reference {input.reference}"
         " --signals {input.signals} --out {output} 2> {log}"
@@ -252,7 +261,7 @@ rule sweep_run:
         "results/logs/sweep/{run}.log",
     threads: 1
     resources:
-        mem_mb=2500,
+        mem_mb=mem_mb(config, "sweep_run"),
         runtime=15,
     benchmark:
         "results/benchmarks/sweep_run/{run}.tsv"
@@ -278,8 +287,10 @@ rule sweep_campaign:
         "results/logs/sweep_campaign.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "sweep_campaign"),
         runtime=5,
+    benchmark:
+        "results/benchmarks/sweep_campaign.tsv"
     shell:
         "motonav report-sweep --params {params.p:q} {params.sweeps} --out-table {output.table}"
         " --out-figure {output.figure} 2> {log}"
@@ -303,8 +314,10 @@ rule report_run:
         "results/logs/report_run/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "report_run"),
         runtime=5,
+    benchmark:
+        "results/benchmarks/report_run/{run}.tsv"
     shell:
         "motonav report-run --params {params.p:q} {params.paths}"
         " --reference {input.reference} --signals {input.signals} --out {output} 2> {log}"
@@ -328,8 +341,10 @@ rule report_signals:
         "results/logs/report_signals/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "report_signals"),
         runtime=5,
+    benchmark:
+        "results/benchmarks/report_signals/{run}.tsv"
     shell:
         "motonav report-signals --params {params.p:q} --imu {input.imu} --signals {input.signals}"
         " --speed {input.speed} --wheel-ticks {input.wheel_ticks} --out {output} 2> {log}"
@@ -352,8 +367,10 @@ rule report_algorithms:
         "results/logs/report_algorithms/{run}.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "report_algorithms"),
         runtime=5,
+    benchmark:
+        "results/benchmarks/report_algorithms/{run}.tsv"
     shell:
         "motonav report-algorithms --params {params.p:q} {params.paths} --reference {input.reference}"
         " --out {output} 2> {log}"
@@ -369,7 +386,7 @@ rule model_tracking:
         "results/logs/model_tracking.log",
     threads: 1
     resources:
-        mem_mb=1500,
+        mem_mb=mem_mb(config, "model_tracking"),
         runtime=10,
     benchmark:
         "results/benchmarks/model_tracking.tsv"
@@ -387,8 +404,10 @@ rule error_analysis:
         "results/logs/error_analysis.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "error_analysis"),
         runtime=5,
+    benchmark:
+        "results/benchmarks/error_analysis.tsv"
     shell:
         "motonav error-analysis --params {params.p:q} --out-json {output.json} --out-figure {output.figure} 2> {log}"
 
@@ -410,8 +429,10 @@ rule lambda_table:
         "results/logs/lambda_table.log",
     threads: 1
     resources:
-        mem_mb=2000,
+        mem_mb=mem_mb(config, "lambda_table"),
         runtime=10,
+    benchmark:
+        "results/benchmarks/lambda_table.tsv"
     shell:
         "motonav lambda-table --params {params.p:q} {params.tables} --sweep-table {input.sweep}"
         " --out-json {output.json} --out-figure {output.figure} 2> {log}"
@@ -434,8 +455,10 @@ rule report_montage:
         "results/logs/report_montage.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "report_montage"),
         runtime=5,
+    benchmark:
+        "results/benchmarks/report_montage.tsv"
     shell:
         "motonav report-montage --params {params.p:q} {params.paths} --out {output} 2> {log}"
 
@@ -476,8 +499,10 @@ rule report_campaign:
         "results/logs/report_campaign.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "report_campaign"),
         runtime=5,
+    benchmark:
+        "results/benchmarks/report_campaign.tsv"
     shell:
         "motonav report-campaign --params {params.p:q} {params.metrics} {params.figures} {params.qa}"
         " {params.conditions} {params.gis} {params.foxglove} --montage {input.montage} --extra-json {params.extra_json}"
@@ -501,8 +526,10 @@ rule archive:
         "results/logs/archive.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb(config, "archive"),
         runtime=10,
+    benchmark:
+        "results/benchmarks/archive.tsv"
     shell:
         "motonav archive --config-json {params.config:q} {params.configfiles}"
         " --code-dir {params.code:q} --out {output} 2> {log}"
