@@ -129,7 +129,7 @@ rule ingest:
     benchmark:
         "results/benchmarks/ingest/{run}.tsv"
     shell:
-        "motonav ingest --params {params.p:q} --input {input.log} --out-dir results/{wildcards.run} 2> {log}"
+        "motonav ingest --params {params.p:q} --input {input.log:q} --out-dir results/{wildcards.run} 2> {log}"
 
 
 rule condition:
