@@ -472,3 +472,102 @@ def test_init_leaves_out_a_log_it_cannot_read_and_says_so(sim_log, tmp_path):
     assert "Logs left out" in text and "bad.mcap" in text
     with pytest.raises(ValueError, match="no log could be used"):
         init_campaign([str(bad)], None, echo=lambda s: None)
+
+
+def _synthetic_imu(bias_z: float, seconds: float = 60.0):
+    t_s = np.arange(0, seconds, 0.01)
+    t = (t_s * 1e9).astype(np.int64)
+    z = np.zeros(t.size)
+    imu = {"t_ns": t, "gyro_x": z, "gyro_y": z, "gyro_z": np.full(t.size, bias_z)}
+    imu |= {"accel_x": z, "accel_y": z, "accel_z": np.full(t.size, -9.81)}
+    spd = {"t_ns": t[::2], "speed_mps": np.where(t_s[::2] > 5, 6.0, 0.0)}
+    return imu, spd
+
+
+@pytest.mark.parametrize(
+    ("bias", "expected_z"),
+    [
+        ({"method": "fixed", "value_rad_s": 0.02}, 0.02),
+        ({"method": "window", "t_s": [10.0, 20.0]}, 0.013),  # the log's own mean there
+        ("none", 0.0),
+    ],
+)
+def test_explicit_bias_choices(bias, expected_z):
+    from pipeline.stages.condition import condition_signals
+
+    imu, spd = _synthetic_imu(0.013)
+    params = {"lowpass": {"order": 4, "cutoff_hz": 3.0}, "bias": bias, "speed_source": "circuit"}
+    params["stationary"] = {
+        "speed_threshold_mps": 0.05,
+        "gyro_threshold_rad_s": 0.05,
+        "min_duration_s": 3.0,
+        "trim_s": 0.5,
+        "max_start_s": 5.0,
+    }
+    cols, summary = condition_signals(imu, spd, None, params, 0.32)
+    assert summary["gyro_bias_rad_s"][2] == pytest.approx(expected_z, abs=1e-9)
+    np.testing.assert_allclose(cols["gyro_z"][500:-500], 0.013 - expected_z, atol=1e-9)
+
+
+def test_a_run_may_name_its_own_survey():
+    from pipeline.config import run_survey
+
+    cfg = {
+        "survey": {"type": "rectangle", "length_m": 167.0},
+        "ingest": {"gnss_origin": [57.0, 12.0, 0.0]},
+        "runs": {"a": {}, "b": {"survey": {"type": "file", "path": "b.csv", "crs": "wgs84"}}},
+    }
+    assert run_survey(cfg, "a")["length_m"] == 167.0
+    own = run_survey(cfg, "b")
+    assert own["path"] == "b.csv" and own["gnss_origin"] == [57.0, 12.0, 0.0]
+
+
+def test_speed_scale_against_gnss_is_estimated(sim_log, tmp_path):
+    """The logged speed reads 3 % high: QA reports reference / speed ≈ 1 / 1.03."""
+    log = tmp_path / "scaled.mcap"
+    spd = sim_log["speed"]
+    scaled = {
+        **sim_log,
+        "speed": type(spd)(
+            {**spd.columns, "linear": spd.columns["linear"] * 1.03},
+            spd.t_ns,
+            spd.schema_name,
+            spd.topic,
+            spd.stats,
+        ),
+    }
+    faulted_log(scaled, log)
+    _, _, cond, _, _ = _run_stages(log, tmp_path)
+    assert cond["speed_check"]["scale_reference_over_speed"] == pytest.approx(1 / 1.03, abs=0.01)
+
+
+def test_best_lambda_flags_the_grid_edge_and_cross_validates():
+    from pipeline.report.html import best_lambda, best_lambda_cv
+
+    lam = np.round(np.arange(0.8, 1.61, 0.1), 2)
+    sweep = {"lambda": [], "run": [], "direction": [], "obj": []}
+    for r, best in (("a", 1.6), ("b", 1.6), ("c", 1.1)):  # a and b want more than the grid has
+        for x in lam:
+            sweep["lambda"].append(float(x))
+            sweep["run"].append(r)
+            sweep["direction"].append("cw")
+            sweep["obj"].append(float((x - best) ** 2))
+    rows = {b["scope"]: b for b in best_lambda(sweep, "obj")}
+    assert rows["run a"]["on_grid_edge"] and not rows["run c"]["on_grid_edge"]
+    cv = {c["held_out"]: c for c in best_lambda_cv(sweep, "obj")}
+    # Held out, run c gets the λ the others want (1.6), not its own 1.1.
+    assert cv["c"]["lambda_from_others"] == pytest.approx(1.6)
+    assert cv["c"]["objective_held_out"] > cv["c"]["objective_own_best"]
+
+
+def test_score_window_keeps_the_first_seconds_and_metres():
+    from pipeline.stages.score import score_window
+
+    t = np.arange(0, 200_000_000_000, 10_000_000, dtype=np.int64)  # 200 s at 100 Hz
+    u = np.full(t.size, 5.0)
+    cols = {"t_ns": t, "x_m": 5.0 * t * 1e-9, "y_m": 0 * u, "speed_mps": u}
+    w = score_window(cols, {"max_s": 100.0})
+    assert (w["t_ns"][-1] - w["t_ns"][0]) * 1e-9 == pytest.approx(100.0)
+    w = score_window(cols, {"max_m": 250.0})
+    assert w["x_m"][-1] == pytest.approx(250.0, abs=0.05)
+    assert score_window(cols, {}) is cols
