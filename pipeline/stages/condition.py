@@ -116,11 +116,12 @@ def condition_signals(
         )
     # Streams that do not overlap in time cannot be combined: interpolation would hold the
     # speed's first or last value over the whole IMU log (a path that never moves, or one that
-    # moves at a made-up speed), so refuse, with both spans.
+    # moves at a made-up speed), so refuse, with both spans. A speed logger that starts late or
+    # stops early is normal; one that covers under a tenth of the IMU log is on another clock.
     ts = spd["t_ns"]
     overlap = min(int(t[-1]), int(ts[-1])) - max(int(t[0]), int(ts[0]))
     span = int(t[-1]) - int(t[0])
-    if overlap <= 0.5 * span:
+    if overlap <= 0.1 * span:
         raise ValueError(
             f"the speed stream ({ts[0] * 1e-9:.3f}-{ts[-1] * 1e-9:.3f} s) overlaps the IMU "
             f"stream ({t[0] * 1e-9:.3f}-{t[-1] * 1e-9:.3f} s) for {max(overlap, 0) * 1e-9:.1f} s "
