@@ -51,6 +51,7 @@ def faulted_log(
     stale_speed: bool = False,
     gnss_hole_s: tuple[float, float] | None = None,
     no_speed: bool = False,
+    accel_sign: float = 1.0,
 ) -> dict:
     """Write a log with the faults asked for; returns the true values of what was injected."""
     imu, spd, truth = sim["imu"], sim["speed"], sim["truth"]
@@ -72,7 +73,7 @@ def faulted_log(
         u[stale] = 3.0
     r_sensor_from_flu = _rot_x(np.deg2rad(tilt_deg))
     gyro = imu.columns["angular_velocity"][keep_imu] @ r_sensor_from_flu.T
-    acc = imu.columns["linear_acceleration"][keep_imu] @ r_sensor_from_flu.T
+    acc = accel_sign * imu.columns["linear_acceleration"][keep_imu] @ r_sensor_from_flu.T
     ti = t_imu[keep_imu]
     imu_rows = cdr.encode(
         "sensor_msgs/msg/Imu", stamp_ns=ti, angular_velocity=gyro, linear_acceleration=acc
@@ -571,3 +572,14 @@ def test_score_window_keeps_the_first_seconds_and_metres():
     w = score_window(cols, {"max_m": 250.0})
     assert w["x_m"][-1] == pytest.approx(250.0, abs=0.05)
     assert score_window(cols, {}) is cols
+
+
+def test_an_accelerometer_reporting_acceleration_is_caught_by_the_turns(sim_log, tmp_path):
+    """A logger writing acceleration (−g at rest) instead of specific force: levelling alone
+    would turn the frame upside down and mirror every turn; the reference's turns flip it back."""
+    log = tmp_path / "minus_g.mcap"
+    faulted_log(sim_log, log, accel_sign=-1.0)
+    _, qa, _, metrics, _ = _run_stages(log, tmp_path)
+    assert qa["mounting"]["up_axis_check"].startswith("flipped")
+    basic = next(r for r in metrics["metrics"] if r["algorithm"] == "basic")
+    assert basic["position_error_mean_m"] < 3.0

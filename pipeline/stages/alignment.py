@@ -89,6 +89,48 @@ def estimate_mounting(
     }
 
 
+def check_up_axis(
+    t_imu: np.ndarray,
+    gyro_sensor: np.ndarray,
+    rot: list[list[float]],
+    ref: dict[str, np.ndarray] | None,
+    *,
+    max_lag_s: float,
+    min_quality: float,
+) -> tuple[list[list[float]], dict[str, Any]]:
+    """The estimated mounting's up axis checked against the reference's turns.
+
+    The mean specific force gives the up axis only if the accelerometer reports specific force
+    (REP-145: +g up at rest). A logger that writes acceleration (−g) turns the frame upside down,
+    and the yaw gyro then turns left where the track turns right. Where the yaw rate correlates
+    with the reference's course rate clearly better with its sign flipped, the mounting is turned
+    half a turn about its forward axis, and the QA says so.
+    """
+    if ref is None or ref["t_ns"].size < 10:
+        return rot, {"up_axis_check": "no reference to check the up axis against"}
+    r = np.asarray(rot, dtype=np.float64)
+    w = _smooth(t_imu, np.asarray(gyro_sensor, np.float64) @ r.T, 1.0)[:, 2]  # FLU z, up
+    tr = ref["t_ns"]
+    grid = np.arange(int(tr[0]), int(tr[-1]), 20_000_000, dtype=np.int64)
+    sp, crs, ok = reference_velocity(tr, ref["x_m"], ref["y_m"], grid, 1.0)
+    ok &= sp > 1.5
+    rate = np.where(ok, np.gradient(np.unwrap(crs), grid.astype(np.float64) * 1e-9), 0.0)
+    # FLU z is positive turning left, the NED course rate positive turning right.
+    same = clock_offset_xcorr(t_imu, -w, grid, rate, max_lag_s=max_lag_s, valid_b=ok)
+    flipped = clock_offset_xcorr(t_imu, w, grid, rate, max_lag_s=max_lag_s, valid_b=ok)
+    if same is None or flipped is None:
+        return rot, {"up_axis_check": "too little motion to check the up axis"}
+    entry = {"up_axis_quality": same.quality, "flipped_quality": flipped.quality}
+    if flipped.quality >= min_quality and flipped.quality > same.quality + 0.3:
+        half_turn = np.diag([1.0, -1.0, -1.0])  # about forward x: up becomes down
+        return (half_turn @ r).tolist(), {
+            **entry,
+            "up_axis_check": "flipped: the yaw gyro follows the reference's turns only upside "
+            "down (the accelerometer reports acceleration, not specific force)",
+        }
+    return rot, {**entry, "up_axis_check": "consistent with the reference's turns"}
+
+
 def estimate_clock_offsets(
     want: dict[str, Any],
     imu: dict[str, np.ndarray],

@@ -396,6 +396,18 @@ def ingest_mcap(
             u,
         )
         rot = rot or [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        if mounting_qa.get("applied"):
+            from pipeline.stages.alignment import check_up_axis
+
+            rot, up_qa = check_up_axis(
+                imu.t_ns,
+                imu.columns["angular_velocity"],
+                rot,
+                ref_table,
+                max_lag_s=params["clock_offset_max_s"],
+                min_quality=params["clock_offset_min_quality"],
+            )
+            mounting_qa = {**mounting_qa, **up_qa, "rotation_flu_from_sensor": rot}
     frd = write_imu_table(src, src_hash, imu, out / "imu.parquet", rot)
 
     offsets = {"speed": 0, "reference": 0}
