@@ -89,6 +89,22 @@ def estimate_mounting(
     }
 
 
+def reference_track(
+    ref: dict[str, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The reference's speed and course rate on a 50 Hz grid, and where they are valid.
+
+    Returns (grid [ns], speed [m/s], course rate [rad/s, NED], valid); the course rate is 0 and
+    invalid where the reference is slower than 1.5 m/s (its course is noise there).
+    """
+    tr = ref["t_ns"]
+    grid = np.arange(int(tr[0]), int(tr[-1]), 20_000_000, dtype=np.int64)
+    sp, crs, ok = reference_velocity(tr, ref["x_m"], ref["y_m"], grid, 1.0)
+    moving = ok & (sp > 1.5)
+    rate = np.where(moving, np.gradient(np.unwrap(crs), grid.astype(np.float64) * 1e-9), 0.0)
+    return grid, np.where(ok, sp, 0.0), rate, moving
+
+
 def check_up_axis(
     t_imu: np.ndarray,
     gyro_sensor: np.ndarray,
@@ -110,11 +126,7 @@ def check_up_axis(
         return rot, {"up_axis_check": "no reference to check the up axis against"}
     r = np.asarray(rot, dtype=np.float64)
     w = _smooth(t_imu, np.asarray(gyro_sensor, np.float64) @ r.T, 1.0)[:, 2]  # FLU z, up
-    tr = ref["t_ns"]
-    grid = np.arange(int(tr[0]), int(tr[-1]), 20_000_000, dtype=np.int64)
-    sp, crs, ok = reference_velocity(tr, ref["x_m"], ref["y_m"], grid, 1.0)
-    ok &= sp > 1.5
-    rate = np.where(ok, np.gradient(np.unwrap(crs), grid.astype(np.float64) * 1e-9), 0.0)
+    grid, _, rate, ok = reference_track(ref)
     # FLU z is positive turning left, the NED course rate positive turning right.
     same = clock_offset_xcorr(t_imu, -w, grid, rate, max_lag_s=max_lag_s, valid_b=ok)
     flipped = clock_offset_xcorr(t_imu, w, grid, rate, max_lag_s=max_lag_s, valid_b=ok)
@@ -196,12 +208,7 @@ def estimate_clock_offsets(
                 "reason": "no reference stream",
             }
         else:
-            tr = ref["t_ns"]
-            grid = np.arange(int(tr[0]), int(tr[-1]), 20_000_000, dtype=np.int64)
-            sp, crs, ok = reference_velocity(tr, ref["x_m"], ref["y_m"], grid, 1.0)
-            ok &= sp > 1.5
-            rate = np.gradient(np.unwrap(crs), grid.astype(np.float64) * 1e-9)
-            rate = np.where(ok, rate, 0.0)
+            grid, _, rate, ok = reference_track(ref)
             est = clock_offset_xcorr(t, w, grid, rate, max_lag_s=max_lag_s, valid_b=ok)
             verdict("reference", est, "yaw gyro against the reference's course rate")
     if not given("speed"):
@@ -210,18 +217,16 @@ def estimate_clock_offsets(
         est = None
         method = "forward accelerometer against d(speed)/dt"
         if ts.size >= 30:
-            us = _smooth(ts, u, 0.5)
-            dv = np.gradient(us, ts.astype(np.float64) * 1e-9)
+            dv = np.gradient(_smooth(ts, u, 0.5), ts.astype(np.float64) * 1e-9)
             ax = _smooth(t, imu["accel_x"], 0.5)
             est = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s)
         if (est is None or est.quality < min_quality) and have_ref and ts.size >= 30:
-            tr = ref["t_ns"] + out.get("reference", 0)
-            grid = np.arange(int(tr[0]), int(tr[-1]), 20_000_000, dtype=np.int64)
-            sp, _, ok = reference_velocity(tr, ref["x_m"], ref["y_m"], grid, 1.0)
+            # The reference on the IMU clock (its offset applied), against d(speed)/dt above.
             # Accelerations, not speeds: a stale reading (a constant) then does not correlate.
-            d_ref = np.gradient(_smooth(grid, np.where(ok, sp, 0.0), 0.5), grid * 1e-9)
-            d_u = np.gradient(_smooth(ts, u, 0.5), ts.astype(np.float64) * 1e-9)
-            est2 = clock_offset_xcorr(grid, d_ref, ts, d_u, max_lag_s=max_lag_s)
+            grid, sp, _, _ = reference_track(ref)
+            grid = grid + out.get("reference", 0)
+            d_ref = np.gradient(_smooth(grid, sp, 0.5), grid * 1e-9)
+            est2 = clock_offset_xcorr(grid, d_ref, ts, dv, max_lag_s=max_lag_s)
             if est2 is not None and (est is None or est2.quality > est.quality):
                 est = est2
                 method = "d(speed)/dt against the reference's (on the IMU clock)"

@@ -163,12 +163,11 @@ def condition_signals(
 
     checks: dict[str, Any] = {}
     if ref_ok is not None:
-        checks = _speed_checks(t, u_raw, stationary, ref_speed, ref_ok, st)
-        if params.get("speed_check", {}).get("at_rest", "zero") == "zero":
-            u_raw = np.where(checks.pop("_moving_at_rest"), 0.0, u_raw)
-        else:
-            checks.pop("_moving_at_rest")
-        checks["at_rest"] = params.get("speed_check", {}).get("at_rest", "zero")
+        at_rest = params.get("speed_check", {}).get("at_rest", "zero")
+        moving_at_rest, checks = _speed_checks(t, u_raw, stationary, ref_speed, ref_ok, st)
+        if at_rest == "zero":
+            u_raw = np.where(moving_at_rest, 0.0, u_raw)
+        checks["at_rest"] = at_rest
     # Ringing of the filter at a stop must not make a stopped wheel roll backwards.
     u_f = np.maximum(butter_lowpass(u_raw, fs, *_lowpass_for(lp, "speed")), 0.0)
 
@@ -282,15 +281,15 @@ def _speed_checks(
     ref_speed: np.ndarray,
     ref_ok: np.ndarray,
     st: dict[str, Any],
-) -> dict[str, Any]:
-    """The speed signal against the reference: scale, motion at rest, dropouts (seconds)."""
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """The speed signal against the reference: the samples that read motion at rest, and the
+    QA entry (scale, seconds of motion at rest, dropouts)."""
     dt = np.diff(t, append=t[-1]) * 1e-9
     moving_at_rest = stationary & (u > st["speed_threshold_mps"])
     dropout = ref_ok & (ref_speed > 1.5) & (u < 0.2)
     both = ref_ok & (ref_speed > 1.5) & (u > 1.0)
     scale = float(np.median(ref_speed[both] / u[both])) if both.sum() > 100 else None
-    return {
-        "_moving_at_rest": moving_at_rest,
+    return moving_at_rest, {
         "reference": "reference speed from a central difference of its positions",
         "speed_while_reference_and_imu_stand_s": float(dt[moving_at_rest].sum()),
         "speed_while_reference_and_imu_stand_samples": int(moving_at_rest.sum()),
