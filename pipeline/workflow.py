@@ -220,6 +220,8 @@ def check_runs(config: dict[str, Any]) -> None:
                 raise FileNotFoundError(
                     f"{key}.companion_log: file not found: {run['companion_log']}"
                 )
+        if has_input:
+            _probe_inputs(config, run_id, run)
         if has_sim and "along_m" not in (run.get("start") or {}):
             raise ValueError(f"{key}.start.along_m: needed to place a simulated run")
         if config["navigate"]["initial_pose"] in ("survey", "se2") and not run.get("start"):
@@ -234,6 +236,26 @@ def check_runs(config: dict[str, Any]) -> None:
             "config key ingest.topics.wheel_ticks: navigate.algorithms includes refined (or "
             "condition.speed_source is ticks), which needs a wheel-tick topic"
         )
+
+
+def _probe_inputs(config: dict[str, Any], run_id: str, run: dict[str, Any]) -> None:
+    """Open and parse the head of a real run's log (and companion log) at start-up
+    (:mod:`pipeline.input_checks`)."""
+    from pipeline import input_checks
+
+    key = f"runs.{run_id}"
+    if run_format(run) == "crossbow":
+        input_checks.check_crossbow_input(
+            f"{key}.input", run["input"], config["ingest"]["crossbow"]
+        )
+        input_checks.check_companion_input(
+            f"{key}.companion_log", run["companion_log"], run.get("companion_csv")
+        )
+        return
+    topics = {**config["ingest"]["topics"], **(run.get("topics") or {})}
+    topics_key = f"{key}.topics" if run.get("topics") else "ingest.topics"
+    from_ref = bool(run.get("speed_from_reference", config["ingest"].get("speed_from_reference")))
+    input_checks.check_mcap_input(f"{key}.input", run["input"], topics, topics_key, from_ref)
 
 
 def simulation_sections(config: dict[str, Any]) -> bool:

@@ -1867,6 +1867,25 @@ def inspect(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     return out
 
 
+def summary_topics(path: str | os.PathLike[str]) -> dict[str, str | None] | None:
+    """Topic → schema name from the file's summary section, without reading any data.
+
+    For the start-up check of a campaign's inputs: raises :class:`McapIngestError` when the file
+    is empty or not an MCAP (bad magic); returns None when the summary is missing or damaged (a
+    cut or unfinished log; ingest then scans the data section and salvages what it can).
+    """
+    spath = os.fspath(path)
+    size = _check_file(spath)
+    summary = _summary(spath, size)
+    if summary is None or not summary.channels:
+        return None
+    out: dict[str, str | None] = {}
+    for ch in summary.channels.values():
+        s = summary.schemas.get(ch.schema_id)
+        out[ch.topic] = s.name if s is not None else None
+    return out
+
+
 __all__ = [
     "Channel",
     "McapIngestError",
@@ -1876,5 +1895,6 @@ __all__ = [
     "inspect",
     "read_topic",
     "read_topics",
+    "summary_topics",
     "write_ros2_mcap",
 ]
