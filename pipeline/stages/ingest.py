@@ -509,6 +509,49 @@ def ingest_mcap(
     _write_qa(out / "qa.json", qa)
 
 
+def _companion_speed(log: Any, wheel_radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(t_ns, speed) of a companion log on its own clock; a tick log through eq. E.2."""
+    if log.kind == "speed":
+        return log.t_ns, log.values.astype(np.float64)
+    from pipeline.core.velocity import speed_from_ticks
+
+    t_speed, speed = speed_from_ticks(log.t_ns, log.increment_rad, wheel_radius_m, formula="E.2")
+    # The wheel stood still before its first tick and after its last: the speed is 0 there
+    # (one second either side, on the log's clock), not the first or last tick's speed.
+    t_speed = np.concatenate(
+        [
+            [log.t_ns[0] - 1_000_000_000, log.t_ns[0]],
+            t_speed,
+            [log.t_ns[-1] + 1, log.t_ns[-1] + 1_000_000_000],
+        ]
+    )
+    return t_speed, np.concatenate([[0.0, 0.0], speed, [0.0, 0.0]])
+
+
+def _forward_velocity(cap: Any, rot: list) -> np.ndarray:
+    """The integrated forward specific force (its first 3 s taken as rest): a velocity-like
+    signal that rises at every pull-away and falls at every braking, as the speed log does,
+    whereas |ω| stays flat until the first corner."""
+    fx = sensor_to_body_frd_columns(cap.accel, rot)[0]
+    t_s = cap.t_ns * 1e-9
+    if t_s.size < 2:
+        return np.zeros(t_s.size)
+    fx = fx - np.median(fx[t_s - t_s[0] < 3.0])
+    return np.concatenate([[0.0], np.cumsum(0.5 * (fx[1:] + fx[:-1]) * np.diff(t_s))])
+
+
+def _crossbow_clock_offset(
+    cap: Any, rot: list, t_speed: np.ndarray, speed: np.ndarray, capture: Any, companion: Any
+) -> tuple[int, float]:
+    """Host − IMU clock offset of a capture, aligning speed with the forward velocity."""
+    from pipeline.io.companion_log import ClockOffsetError, estimate_clock_offset
+
+    try:
+        return estimate_clock_offset(cap.t_ns, _forward_velocity(cap, rot), t_speed, speed)
+    except ClockOffsetError as e:
+        raise ClockOffsetError(f"{capture} with {companion}: {e}") from None
+
+
 def ingest_crossbow(
     capture: str | Path,
     companion: str | Path,
@@ -524,8 +567,9 @@ def ingest_crossbow(
     onset in |ω| and speed (:func:`pipeline.io.companion_log.estimate_clock_offset`).
     """
     from pipeline.io.companion_csv import read_any_companion
-    from pipeline.io.companion_log import ClockOffsetError, estimate_clock_offset
+    from pipeline.io.companion_log import ClockOffsetError
     from pipeline.io.crossbow import check_timer_direction, read_crossbow
+    from pipeline.stages.crossbow_wraps import restore_lost_wraps
     from pipeline.stages.stream_sanity import CLIP_MARGIN_NS, timing_verdict
 
     out = Path(out_dir)
@@ -539,6 +583,34 @@ def ingest_crossbow(
         tick_s=xb["tick_s"],
     )
     timer_qa = check_timer_direction(cap, xb["tick_s"])  # a count-up timer: refused
+    # motonav's v1 log, or a logger's plain CSV (columns by name or by runs.<run>.companion_csv).
+    log = read_any_companion(companion, run.get("companion_csv"))
+    t_speed, speed = _companion_speed(log, params["wheel_radius_m"])
+    rot = xb["mounting_rotation"]
+    offset = run.get("clock_offset_ns", "estimate")
+    min_q = params["clock_offset_min_quality"]
+    # Packets the host dropped between two reads hide whole timer wraps: restored from the
+    # host clock (pipeline.stages.crossbow_wraps), before the timing contract looks at them.
+    approx = None if offset == "estimate" else int(offset)
+    if approx is None:
+        try:
+            approx = _crossbow_clock_offset(cap, rot, t_speed, speed, capture, companion)[0]
+        except ClockOffsetError:
+            pass  # refused below, on the segment that is kept, as without lost wraps
+    if approx is not None:
+        cap.t_ns, wraps_qa = restore_lost_wraps(
+            cap.t_ns,
+            cap.timer_raw,
+            cap.byte_offset,
+            _forward_velocity(cap, rot),
+            t_speed,
+            speed,
+            tick_s=xb["tick_s"],
+            min_quality=min_q,
+            approx_offset_ns=approx,
+        )
+    else:
+        wraps_qa = {"skipped": "no clock offset to align the companion log with"}
     keep, timing_qa = timing_verdict(
         str(capture), "imu", "crossbow timer", cap.t_ns, params.get("timing"), gaps=True
     )
@@ -546,43 +618,12 @@ def ingest_crossbow(
         for f in ("t_ns", "gyro", "accel", "temperature_c", "timer_raw", "byte_offset"):
             setattr(cap, f, getattr(cap, f)[keep])
     sanity_qa = imu_sanity(cap.t_ns, cap.gyro, cap.accel, params.get("sanity"))
-    # motonav's v1 log, or a logger's plain CSV (columns by name or by runs.<run>.companion_csv).
-    log = read_any_companion(companion, run.get("companion_csv"))
-    if log.kind == "speed":
-        t_speed, speed = log.t_ns, log.values.astype(np.float64)
-    else:
-        from pipeline.core.velocity import speed_from_ticks
-
-        t_speed, speed = speed_from_ticks(
-            log.t_ns, log.increment_rad, params["wheel_radius_m"], formula="E.2"
-        )
-        # The wheel stood still before its first tick and after its last: the speed is 0 there
-        # (one second either side, on the log's clock), not the first or last tick's speed.
-        t_speed = np.concatenate(
-            [
-                [log.t_ns[0] - 1_000_000_000, log.t_ns[0]],
-                t_speed,
-                [log.t_ns[-1] + 1, log.t_ns[-1] + 1_000_000_000],
-            ]
-        )
-        speed = np.concatenate([[0.0, 0.0], speed, [0.0, 0.0]])
-    rot = xb["mounting_rotation"]
     gyro = sensor_to_body_frd_columns(cap.gyro, rot)
     accel = sensor_to_body_frd_columns(cap.accel, rot)
-    offset = run.get("clock_offset_ns", "estimate")
     quality = None
     if offset == "estimate":
-        # Align speed with the integrated forward accelerometer: both rise at every pull-away and
-        # change at every braking, whereas |ω| stays flat until the first corner.
-        t_s = cap.t_ns * 1e-9
-        fx = accel[0] - np.median(accel[0][t_s - t_s[0] < 3.0])
-        v_imu = np.concatenate([[0.0], np.cumsum(0.5 * (fx[1:] + fx[:-1]) * np.diff(t_s))])
-        try:
-            offset, quality = estimate_clock_offset(cap.t_ns, v_imu, t_speed, speed)
-        except ClockOffsetError as e:
-            raise ClockOffsetError(f"{capture} with {companion}: {e}") from None
+        offset, quality = _crossbow_clock_offset(cap, rot, t_speed, speed, capture, companion)
         # The user asked for an estimate: one that is not trustworthy is an error, not a guess.
-        min_q = params["clock_offset_min_quality"]
         if not quality >= min_q:
             raise ClockOffsetError(
                 f"{capture} with {companion}: the estimated clock offset {offset * 1e-9:.3f} s "
@@ -598,6 +639,7 @@ def ingest_crossbow(
     # Losses in packets, from the timer gaps: a 0xFF byte inside damaged data that fails its
     # checksum is a candidate header, not a lost packet (it stays counted as checksum_failures).
     packets_lost = int(sum(n for _, n in st.gaps))
+    packets_lost += sum(r.get("packets_lost_beyond_decoder", 0) for r in wraps_qa.get("steps", []))
     cap_hash, log_hash = source_hash_file(capture), source_hash_file(companion)
     clock = {
         "clock_offset_ns": int(offset),
@@ -673,6 +715,7 @@ def ingest_crossbow(
             trailing_partial_bytes=st.trailing_partial_bytes,
             ascii_runs=len(st.ascii_runs),
             timer=timer_qa,
+            timer_wraps=wraps_qa,
             timing=timing_qa,
             sanity=sanity_qa,
         ),
