@@ -28,9 +28,10 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -299,14 +300,47 @@ def pose(x: float, y: float, yaw: float, z: float = 0.0) -> dict[str, Any]:
     }
 
 
+class Messages(Sequence[dict[str, Any]]):
+    """Messages built one at a time, on demand, from per-sample columns.
+
+    A 1-hour log has some 10^5 messages per topic: as dicts, all topics at once would take
+    gigabytes; the writer needs one at a time (log-time order interleaves topics), so each is
+    built when it is written and dropped after."""
+
+    def __init__(self, n: int, build: Callable[[int], dict[str, Any]]) -> None:
+        self._n = n
+        self._build = build
+
+    def __len__(self) -> int:
+        return self._n
+
+    @overload
+    def __getitem__(self, i: int) -> dict[str, Any]: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[dict[str, Any]]: ...
+    def __getitem__(self, i: int | slice) -> dict[str, Any] | list[dict[str, Any]]:
+        if isinstance(i, slice):
+            return [self._build(k) for k in range(*i.indices(self._n))]
+        if not -self._n <= i < self._n:
+            raise IndexError(i)
+        return self._build(i % self._n)
+
+
 def pose_in_frame_messages(
     t_ns: np.ndarray, x: np.ndarray, y: np.ndarray, yaw: np.ndarray, frame_id: str
-) -> list[dict[str, Any]]:
+) -> Messages:
     """One foxglove.PoseInFrame per sample (ENU position and yaw in ``frame_id``)."""
-    return [
-        {"timestamp": foxglove_time(t), "frame_id": frame_id, "pose": pose(a, b, c)}
-        for t, a, b, c in zip(t_ns.tolist(), x.tolist(), y.tolist(), yaw.tolist(), strict=True)
-    ]
+    t, a, b, c = t_ns.tolist(), x.tolist(), y.tolist(), yaw.tolist()
+    if not len(t) == len(a) == len(b) == len(c):
+        raise ValueError("pose_in_frame_messages: columns differ in length")
+    return Messages(
+        len(t),
+        lambda i: {
+            "timestamp": foxglove_time(t[i]),
+            "frame_id": frame_id,
+            "pose": pose(a[i], b[i], c[i]),
+        },
+    )
 
 
 def poses_in_frame(
@@ -341,21 +375,24 @@ def frame_transform(
 
 def location_fix_messages(
     t_ns: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray, frame_id: str
-) -> list[dict[str, Any]]:
+) -> Messages:
     """One foxglove.LocationFix per sample; covariance unknown (computed, not measured)."""
+    t, a, b, c = t_ns.tolist(), lat.tolist(), lon.tolist(), alt.tolist()
+    if not len(t) == len(a) == len(b) == len(c):
+        raise ValueError("location_fix_messages: columns differ in length")
     zeros = [0.0] * 9
-    return [
-        {
-            "timestamp": foxglove_time(t),
+    return Messages(
+        len(t),
+        lambda i: {
+            "timestamp": foxglove_time(t[i]),
             "frame_id": frame_id,
-            "latitude": a,
-            "longitude": b,
-            "altitude": c,
+            "latitude": a[i],
+            "longitude": b[i],
+            "altitude": c[i],
             "position_covariance": zeros,
             "position_covariance_type": COVARIANCE_UNKNOWN,
-        }
-        for t, a, b, c in zip(t_ns.tolist(), lat.tolist(), lon.tolist(), alt.tolist(), strict=True)
-    ]
+        },
+    )
 
 
 def line_strip(
@@ -411,18 +448,22 @@ def scene_update(
     }
 
 
-def series_messages(t_ns: np.ndarray, fields: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+def series_messages(t_ns: np.ndarray, fields: dict[str, np.ndarray]) -> Messages:
     """One series message per sample; a field whose value is not finite is left out."""
     names = sorted(fields)
     cols = [np.asarray(fields[k], np.float64).tolist() for k in names]
-    out = []
-    for i, t in enumerate(t_ns.tolist()):
-        msg: dict[str, Any] = {"timestamp": foxglove_time(t)}
+    t = t_ns.tolist()
+    if any(len(c) != len(t) for c in cols):
+        raise ValueError("series_messages: fields differ in length from t_ns")
+
+    def build(i: int) -> dict[str, Any]:
+        msg: dict[str, Any] = {"timestamp": foxglove_time(t[i])}
         for k, c in zip(names, cols, strict=True):
             if math.isfinite(c[i]):
                 msg[k] = c[i]
-        out.append(msg)
-    return out
+        return msg
+
+    return Messages(len(t), build)
 
 
 def decimate(t_ns: np.ndarray, max_rate_hz: float) -> np.ndarray:
@@ -454,7 +495,7 @@ class Topic:
     topic: str
     schema: dict[str, Any]
     log_time_ns: np.ndarray
-    messages: list[dict[str, Any]]
+    messages: Sequence[dict[str, Any]]
 
 
 def _json(obj: Any) -> bytes:
@@ -531,6 +572,7 @@ __all__ = [
     "POSES_IN_FRAME",
     "POSE_IN_FRAME",
     "SCENE_UPDATE",
+    "Messages",
     "Topic",
     "decimate",
     "foxglove_time",

@@ -116,10 +116,14 @@ def _position_error(cols: dict[str, np.ndarray], ref: dict[str, np.ndarray]) -> 
 def _track_topics(
     name: str,
     cols: dict[str, np.ndarray],
-    state: dict[str, np.ndarray],
+    state_at: Any,
     origin: list[float] | None,
 ) -> list[Topic]:
-    """Pose, path, fix and state topics of one path table (or the reference)."""
+    """Pose, path, fix and state topics of one path table (or the reference).
+
+    ``state_at(i)`` gives the state series at the sample indices ``i``: each is computed only
+    where it is written (the topics are decimated), and nothing of the full-rate table outlives
+    this call."""
     t = cols["t_ns"]
     ok = np.isfinite(cols["x_m"]) & np.isfinite(cols["y_m"]) & np.isfinite(cols["yaw_rad"])
     x, y, yaw = ned_to_enu(cols["x_m"][ok], cols["y_m"][ok], cols["yaw_rad"][ok])
@@ -159,14 +163,54 @@ def _track_topics(
         )
     i = decimate(t, POSE_RATE_HZ)
     out.append(
-        Topic(
-            f"/motonav/{name}/state",
-            STATE_SCHEMA,
-            t[i],
-            series_messages(t[i], {k: v[i] for k, v in state.items()}),
-        )
+        Topic(f"/motonav/{name}/state", STATE_SCHEMA, t[i], series_messages(t[i], state_at(i)))
     )
     return out
+
+
+def _path_state(
+    cols: dict[str, np.ndarray], survey: Any, direction: str, ref: dict[str, np.ndarray]
+) -> Any:
+    """The state series of a path table at given indices (see :func:`_track_topics`)."""
+    yaw_rate = _yaw_rate(cols["t_ns"], cols["yaw_rad"])  # central differences: the full rate
+
+    def at(i: np.ndarray) -> dict[str, np.ndarray]:
+        state = {
+            "roll_rad": cols["roll_rad"][i],
+            "yaw_rad": cols["yaw_rad"][i],
+            "yaw_rate_rad_s": yaw_rate[i],
+            "speed_mps": cols["speed_mps"][i],
+        }
+        if survey is not None:  # pointwise: the same at a sample whatever else is scored
+            state["cross_track_error_m"] = survey.cross_track_error(
+                cols["x_m"][i], cols["y_m"][i], direction
+            )
+        if ref["t_ns"].size:
+            state["position_error_m"] = _position_error(
+                {k: cols[k][i] for k in ("t_ns", "x_m", "y_m")}, ref
+            )
+        return state
+
+    return at
+
+
+def _reference_state(ref: dict[str, np.ndarray], survey: Any, direction: str) -> Any:
+    """The state series of the reference at given indices."""
+    yaw_rate = _yaw_rate(ref["t_ns"], ref["yaw_rad"])
+
+    def at(i: np.ndarray) -> dict[str, np.ndarray]:
+        state = {
+            "roll_rad": ref["roll_rad"][i],
+            "yaw_rad": ref["yaw_rad"][i],
+            "yaw_rate_rad_s": yaw_rate[i],
+        }
+        if survey is not None:
+            state["cross_track_error_m"] = survey.cross_track_error(
+                ref["x_m"][i], ref["y_m"][i], direction
+            )
+        return state
+
+    return at
 
 
 def export_foxglove(
@@ -183,38 +227,25 @@ def export_foxglove(
     org = gnss_origin(params, ref_meta)
     direction = params["run"]["direction"]
     survey = survey_from_config(params["survey"])
-    tracks: list[tuple[str, dict[str, np.ndarray], dict[str, np.ndarray]]] = []
+    origin = org[0] if org else None
+    # One table at a time: read, turned into its (decimated) topics, dropped. A 1-hour 1 kHz
+    # run has a dozen path tables of 3.6 M rows; held together they would take gigabytes.
+    track_topics: list[Topic] = []
+    starts: list[int] = []
     skipped = []
     for name in sorted(paths):
         cols, _ = read_table(paths[name], "path")
         if not cols["t_ns"].size:  # a skipped variant: metrics.json says why
             skipped.append(name)
             continue
-        state = {
-            "roll_rad": cols["roll_rad"],
-            "yaw_rad": cols["yaw_rad"],
-            "yaw_rate_rad_s": _yaw_rate(cols["t_ns"], cols["yaw_rad"]),
-            "speed_mps": cols["speed_mps"],
-        }
-        if survey is not None:
-            state["cross_track_error_m"] = survey.cross_track_error(
-                cols["x_m"], cols["y_m"], direction
-            )
-        if ref["t_ns"].size:
-            state["position_error_m"] = _position_error(cols, ref)
-        tracks.append((name, cols, state))
+        starts.append(int(cols["t_ns"][0]))
+        track_topics += _track_topics(name, cols, _path_state(cols, survey, direction, ref), origin)
+        del cols
     if ref["t_ns"].size:
-        state = {
-            "roll_rad": ref["roll_rad"],
-            "yaw_rad": ref["yaw_rad"],
-            "yaw_rate_rad_s": _yaw_rate(ref["t_ns"], ref["yaw_rad"]),
-        }
-        if survey is not None:
-            state["cross_track_error_m"] = survey.cross_track_error(
-                ref["x_m"], ref["y_m"], direction
-            )
-        tracks.append(("reference", ref, state))
-    starts = [int(c["t_ns"][0]) for _, c, _ in tracks]
+        starts.append(int(ref["t_ns"][0]))
+        track_topics += _track_topics(
+            "reference", ref, _reference_state(ref, survey, direction), origin
+        )
     if sig["t_ns"].size:
         starts.append(int(sig["t_ns"][0]))
     t0 = min(starts, default=0)  # the static topics' log time: the run's first sample
@@ -227,8 +258,7 @@ def export_foxglove(
             [frame_transform(t0, FRAME, NED_FRAME, (0.0, 0.0, 0.0), NED_IN_ENU)],
         )
     ]
-    for name, cols, state in tracks:
-        topics += _track_topics(name, cols, state, org[0] if org else None)
+    topics += track_topics
     if sig["t_ns"].size:
         i = decimate(sig["t_ns"], POSE_RATE_HZ)
         topics.append(
