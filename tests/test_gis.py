@@ -133,3 +133,36 @@ def test_empty_reference_is_left_out(tmp_path):
     export_gis(paths, str(tmp_path / "ref0.parquet"), params, gj, tmp_path / "p.gpx")
     names = [f["properties"]["name"] for f in json.loads(gj.read_text())["features"]]
     assert names == ["path_basic", "path_noroll", "survey"]
+
+
+def test_vector_formatting_is_the_scalar_rounding() -> None:
+    """_fmt_all (one f-string per value) gives round(v, nd) written with nd decimals, negative
+    zero unsigned, for values across twelve decades."""
+    from pipeline.io.gis import _fmt, _fmt_all
+
+    rng = np.random.default_rng(3)
+    v = rng.normal(0, 1, 50_000) * 10.0 ** rng.integers(-10, 3, 50_000)
+    v[:4] = [-0.0, -1e-12, 0.5e-8, -0.5e-3]
+    for nd in (3, 8):
+        assert _fmt_all(v, nd) == [_fmt(x, nd) for x in v]
+    assert "-" not in "".join(_fmt_all(v[:2], 8))
+
+
+def test_streamed_writer_matches_the_whole_file_writers(tmp_path) -> None:
+    from pipeline.io.gis import LOCAL, WGS84, GisWriter, Track, write_geojson, write_gpx
+
+    rng = np.random.default_rng(4)
+    c = np.column_stack([-122.3 + rng.normal(0, 1e-3, 300), 37.9 + rng.normal(0, 1e-3, 300)])
+    c[5] = np.nan
+    tracks = [Track("p<1>", c, {"k": 1}), Track("one", c[:1], {}), Track("r", c[::-1], {})]
+    for crs in (WGS84, LOCAL):
+        write_geojson(tmp_path / "a.geojson", tracks, crs, {"run_id": "x"})
+        write_gpx(tmp_path / "a.gpx", tracks, crs, "d")
+        w = GisWriter(tmp_path / "b.geojson", tmp_path / "b.gpx", crs, {"run_id": "x"}, "d")
+        for tr in tracks:
+            w.add(tr)
+        w.close()
+        assert (tmp_path / "a.geojson").read_bytes() == (tmp_path / "b.geojson").read_bytes()
+        assert (tmp_path / "a.gpx").read_bytes() == (tmp_path / "b.gpx").read_bytes()
+        json.loads((tmp_path / "b.geojson").read_text())  # valid JSON
+        ET.parse(tmp_path / "b.gpx")  # well-formed XML

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.campaign import survey_from_config
-from pipeline.io.gis import LOCAL, WGS84, Track, write_geojson, write_gpx
+from pipeline.io.gis import LOCAL, WGS84, GisWriter, Track
 from pipeline.io.tables import read_table
 
 
@@ -62,26 +62,6 @@ def export_gis(
     org = gnss_origin(params, ref_meta)
     direction = params["run"]["direction"]
     survey = survey_from_config(params["survey"])
-    xy: list[tuple[str, np.ndarray, np.ndarray, dict[str, Any]]] = []
-    for name in sorted(paths):
-        cols, _ = read_table(paths[name], "path")
-        if not cols["t_ns"].size:  # a skipped variant: metrics.json says why
-            continue
-        xy.append((f"path_{name}", cols["x_m"], cols["y_m"], {"kind": "path", "variant": name}))
-    if ref_cols["t_ns"].size:
-        xy.append(("reference", ref_cols["x_m"], ref_cols["y_m"], {"kind": "reference"}))
-    if survey is not None:
-        line = survey.centreline(direction)
-        pts = np.asarray(line.points, np.float64)
-        if line.closed:  # RFC 7946 §3.1.4 LineString: a closed ring repeats its first position
-            pts = np.vstack([pts, pts[:1]])
-        xy.append(("survey", pts[:, 0], pts[:, 1], {"kind": "survey", "direction": direction}))
-    tracks = []
-    for name, x, y, props in xy:
-        x = np.asarray(x, np.float64)
-        y = np.asarray(y, np.float64)
-        coords = ned_to_lonlat(x, y, org[0]) if org else np.column_stack([y, x])
-        tracks.append(Track(name, coords, props))
     meta: dict[str, Any] = {"run_id": params.get("run_id"), "generator": "motonav export-gis"}
     if org:
         meta["gnss_origin_lat_lon_alt"] = org[0]
@@ -93,5 +73,39 @@ def export_gis(
             "WGS-84 positions"
         )
     crs = WGS84 if org else LOCAL
-    write_geojson(out_geojson, tracks, crs, meta)
-    write_gpx(out_gpx, tracks, crs, f"motonav run {params.get('run_id')}: paths, reference, survey")
+
+    def track(name: str, x: np.ndarray, y: np.ndarray, props: dict[str, Any]) -> Track:
+        x = np.asarray(x, np.float64)
+        y = np.asarray(y, np.float64)
+        coords = ned_to_lonlat(x, y, org[0]) if org else np.column_stack([y, x])
+        return Track(name, coords, props)
+
+    # One table at a time, written as it is read (pipeline.io.gis.GisWriter): a long run's
+    # dozen full-rate paths never sit in memory together.
+    out = GisWriter(
+        out_geojson,
+        out_gpx,
+        crs,
+        meta,
+        f"motonav run {params.get('run_id')}: paths, reference, survey",
+    )
+    try:
+        for name in sorted(paths):
+            cols, _ = read_table(paths[name], "path")
+            if not cols["t_ns"].size:  # a skipped variant: metrics.json says why
+                continue
+            out.add(
+                track(f"path_{name}", cols["x_m"], cols["y_m"], {"kind": "path", "variant": name})
+            )
+            del cols
+        if ref_cols["t_ns"].size:
+            out.add(track("reference", ref_cols["x_m"], ref_cols["y_m"], {"kind": "reference"}))
+        if survey is not None:
+            line = survey.centreline(direction)
+            pts = np.asarray(line.points, np.float64)
+            if line.closed:  # RFC 7946 §3.1.4 LineString: a closed ring repeats its first position
+                pts = np.vstack([pts, pts[:1]])
+            props = {"kind": "survey", "direction": direction}
+            out.add(track("survey", pts[:, 0], pts[:, 1], props))
+    finally:
+        out.close()
