@@ -28,6 +28,38 @@ STYLE = {
 }
 
 
+#: Most points a line of a figure draws: longer series are drawn every k-th sample (k the
+#: smallest stride that fits), so that a 1-hour 1 kHz log's figures cost what a short run's do.
+#: Only the drawing is thinned: every number in the tables and metrics uses all samples, and
+#: series derived from the data (integrals, unwrapped angles) are computed before thinning.
+DRAW_MAX_POINTS = 50_000
+
+
+def _thin(args: tuple[Any, ...], kw: dict[str, Any]) -> tuple[tuple[Any, ...], dict[str, Any]]:
+    """The arrays among ``args`` and ``kw`` (those of the longest length n), every k-th sample."""
+    lens = [np.size(a) for a in (*args, *kw.values()) if isinstance(a, np.ndarray) and a.ndim == 1]
+    n = max(lens, default=0)
+    if n <= DRAW_MAX_POINTS:
+        return args, kw
+    k = -(-n // DRAW_MAX_POINTS)
+
+    def f(a: Any) -> Any:
+        return a[::k] if isinstance(a, np.ndarray) and a.ndim == 1 and a.size == n else a
+
+    return tuple(f(a) for a in args), {key: f(v) for key, v in kw.items()}
+
+
+def _plot(ax: plt.Axes, *args: Any, **kw: Any) -> Any:
+    """``ax.plot`` of a series thinned for drawing (:data:`DRAW_MAX_POINTS`)."""
+    a, k = _thin(args, kw)
+    return ax.plot(*a, **k)
+
+
+def _fill_between(ax: plt.Axes, *args: Any, **kw: Any) -> Any:
+    a, k = _thin(args, kw)
+    return ax.fill_between(*a, **k)
+
+
 def _save(fig: plt.Figure, out: str | Path) -> None:
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=130, metadata=PNG_META)
@@ -60,12 +92,12 @@ def draw_survey(ax: plt.Axes, survey: RoundedRectangle | None, direction: str = 
     right = np.column_stack([-d[:, 1], d[:, 0]])
     for sgn in (-1, 1):
         edge = closed + sgn * survey.half_width_m * right
-        ax.plot(edge[:, 1], edge[:, 0], color="0.55", lw=0.8)
+        _plot(ax, edge[:, 1], edge[:, 0], color="0.55", lw=0.8)
     outer = closed + survey.half_width_m * right
     inner = closed - survey.half_width_m * right
     ring = np.vstack([outer, inner[::-1]])
     ax.fill(ring[:, 1], ring[:, 0], color="0.88", lw=0, zorder=0)
-    ax.plot(closed[:, 1], closed[:, 0], color="0.6", lw=0.6, ls=(0, (4, 4)))
+    _plot(ax, closed[:, 1], closed[:, 0], color="0.6", lw=0.6, ls=(0, (4, 4)))
     ax.set_aspect("equal")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
@@ -93,10 +125,10 @@ def figure_run_paths(
     t0 = None
     pose = None
     if ref["t_ns"].size:
-        ax.plot(ref["y_m"], ref["x_m"], **ref_style)
+        _plot(ax, ref["y_m"], ref["x_m"], **ref_style)
         t0 = int(ref["t_ns"][0])
         if np.isfinite(ref["roll_rad"]).any():
-            ax_r.plot((ref["t_ns"] - t0) * 1e-9, np.rad2deg(ref["roll_rad"]), **ref_style)
+            _plot(ax_r, (ref["t_ns"] - t0) * 1e-9, np.rad2deg(ref["roll_rad"]), **ref_style)
     for algo, p in paths.items():
         cols, meta = read_table(p, "path")
         if not cols["t_ns"].size:  # a skipped variant (its reason is in metrics.json)
@@ -106,22 +138,23 @@ def figure_run_paths(
         lam = meta["provenance"].get("lambda")
         if algo == "basic" and lam is not None:
             st["label"] = f"Basic, λ = {lam:g}"
-        ax.plot(cols["y_m"], cols["x_m"], **st)
+        _plot(ax, cols["y_m"], cols["x_m"], **st)
         ts = (cols["t_ns"] - t0) * 1e-9
         if survey is not None:
             xte = survey.cross_track_error(cols["x_m"], cols["y_m"], run["direction"])
-            ax_x.plot(ts, xte, **st)
+            _plot(ax_x, ts, xte, **st)
         elif ref["t_ns"].size:
             err = np.hypot(
                 cols["x_m"] - np.interp(cols["t_ns"], ref["t_ns"], ref["x_m"]),
                 cols["y_m"] - np.interp(cols["t_ns"], ref["t_ns"], ref["y_m"]),
             )
-            ax_x.plot(ts, err, **st)
+            _plot(ax_x, ts, err, **st)
         if algo != "noroll":
-            ax_r.plot(ts, np.rad2deg(cols["roll_rad"]), **st)
+            _plot(ax_r, ts, np.rad2deg(cols["roll_rad"]), **st)
         pose = meta["provenance"].get("initial_pose")
     if pose:
-        ax.plot(
+        _plot(
+            ax,
             pose["y_m"],
             pose["x_m"],
             marker="o",
@@ -195,7 +228,7 @@ def sweep_table_and_figure(
             )
             if key == "time_to_leave_road_s":  # never left: the whole run
                 y = np.where(np.isnan(y), np.array(d["duration_s"])[m], y)
-            ax.plot(lam, y, color=color, lw=1.4, label=f"{r} ({direction})")
+            _plot(ax, lam, y, color=color, lw=1.4, label=f"{r} ({direction})")
     for ax, (_, label) in zip(axes.flat, panels, strict=True):
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -246,7 +279,7 @@ def figure_campaign_montage(
                     st = dict(STYLE.get(algo, {"label": algo}))
                     if algo == "reference":
                         st["label"] = reference_label(meta)
-                    ax.plot(cols["y_m"], cols["x_m"], **st)
+                    _plot(ax, cols["y_m"], cols["x_m"], **st)
             ax.set_title(f"{run} ({'clockwise' if col == 0 else 'counter-clockwise'})", fontsize=10)
     h, lab = axes[0, 0].get_legend_handles_labels()
     fig.legend(h, lab, loc="outside lower center", ncol=3, frameon=False)
@@ -266,12 +299,19 @@ def figure_model_tracking(weave: dict, city: dict, out: str) -> None:
         ax, ax_e = axes[row]
         if "block" in d:
             draw_survey(ax, d["block"])
-        ax.plot(d[yk], d[xk], color="0.1", lw=2.2, label="model (truth)")
+        _plot(ax, d[yk], d[xk], color="0.1", lw=2.2, label="model (truth)")
         for lam, e in d["est"].items():
-            ax.plot(
-                e["y"], e["x"], ls="--", lw=1.3, color=colors.get(lam), label=f"Basic, λ = {lam:g}"
+            _plot(
+                ax,
+                e["y"],
+                e["x"],
+                ls="--",
+                lw=1.3,
+                color=colors.get(lam),
+                label=f"Basic, λ = {lam:g}",
             )
-            ax_e.plot(
+            _plot(
+                ax_e,
                 d["t"],
                 e["pos_err"],
                 color=colors.get(lam),
@@ -364,8 +404,8 @@ def figure_run_signals(
     fig, axes = plt.subplots(4, 1, figsize=(11, 12), layout="constrained", sharex=True)
     ax = axes[0]
     for a, c in zip("xyz", ("#1f77b4", "#2ca02c", "#d62728"), strict=True):
-        ax.plot(ti, imu[f"accel_{a}"], color=c, lw=0.4, alpha=0.35)
-        ax.plot(ts, sig[f"accel_{a}"], color=c, lw=1.2, label=f"f_{a}")
+        _plot(ax, ti, imu[f"accel_{a}"], color=c, lw=0.4, alpha=0.35)
+        _plot(ax, ts, sig[f"accel_{a}"], color=c, lw=1.2, label=f"f_{a}")
     ax.set_ylabel("specific force [m/s²]\n(body FRD)")
     ax.set_title(
         f"Run {run_id} — Fig. 9: accelerometers, raw (faint) and Butterworth-filtered", fontsize=10
@@ -374,8 +414,8 @@ def figure_run_signals(
     ax = axes[1]
     bias = meta["provenance"].get("gyro_bias_rad_s")
     for a, c in zip("xyz", ("#1f77b4", "#2ca02c", "#d62728"), strict=True):
-        ax.plot(ti, imu[f"gyro_{a}"], color=c, lw=0.4, alpha=0.35)
-        ax.plot(ts, sig[f"gyro_{a}"], color=c, lw=1.2, label=f"ω_{a}")
+        _plot(ax, ti, imu[f"gyro_{a}"], color=c, lw=0.4, alpha=0.35)
+        _plot(ax, ts, sig[f"gyro_{a}"], color=c, lw=1.2, label=f"ω_{a}")
     ax.set_ylabel("angular rate [rad/s]")
     ax.set_title(
         "Fig. 10: gyros, raw (faint) and filtered with the rest-interval bias removed", fontsize=10
@@ -387,32 +427,48 @@ def figure_run_signals(
         [[0.0], np.cumsum(0.5 * (sig["accel_x"][1:] + sig["accel_x"][:-1]) * dt)]
     )
     rest = sig["stationary"]
-    ax.fill_between(
-        ts, 0, 1, where=rest, transform=ax.get_xaxis_transform(), color="0.9", label="detected rest"
+    _fill_between(
+        ax,
+        ts,
+        0,
+        1,
+        where=rest,
+        transform=ax.get_xaxis_transform(),
+        color="0.9",
+        label="detected rest",
     )
-    ax.plot(ts, raw_int, color="0.5", ls=":", lw=1.2, label="∫ forward accelerometer (D.26)")
-    ax.plot(
-        ts, sig["speed_accel_mps"], color="#1f5fbf", lw=1.4, label="after the linear adjustment"
+    _plot(ax, ts, raw_int, color="0.5", ls=":", lw=1.2, label="∫ forward accelerometer (D.26)")
+    _plot(
+        ax, ts, sig["speed_accel_mps"], color="#1f5fbf", lw=1.4, label="after the linear adjustment"
     )
     ax.set_ylabel("speed [m/s]")
     ax.set_title("Fig. 11: velocity from the forward accelerometer", fontsize=10)
     ax.legend(fontsize=8)
     ax = axes[3]
-    ax.plot(
+    _plot(
+        ax,
         (spd["t_ns"] - t0) * 1e-9,
         spd["speed_mps"],
         color="0.2",
         lw=1.0,
         label="speed circuit (logged)",
     )
-    ax.plot(
-        ts, sig["speed_accel_mps"], color="#1f5fbf", ls=":", lw=1.2, label="accelerometer, adjusted"
+    _plot(
+        ax,
+        ts,
+        sig["speed_accel_mps"],
+        color="#1f5fbf",
+        ls=":",
+        lw=1.2,
+        label="accelerometer, adjusted",
     )
     if wt["t_ns"].size > 3:
         tt, v = speed_from_ticks(
             wt["t_ns"], float(wt["increment_rad"][0]), wheel_radius_m, formula="E.3"
         )
-        ax.plot((tt - t0) * 1e-9, v, color="#e08214", lw=0.8, alpha=0.8, label="wheel ticks (E.3)")
+        _plot(
+            ax, (tt - t0) * 1e-9, v, color="#e08214", lw=0.8, alpha=0.8, label="wheel ticks (E.3)"
+        )
     ax.set_ylabel("speed [m/s]")
     ax.set_xlabel("time [s]")
     ax.set_title(
@@ -460,16 +516,16 @@ def figure_run_algorithms(
     }
     if ref["t_ns"].size:
         tr = (ref["t_ns"] - t0) * 1e-9
-        ax_psi.plot(tr, np.rad2deg(np.unwrap(ref["yaw_rad"])), color="0.1", lw=2, label=ref_name)
+        _plot(ax_psi, tr, np.rad2deg(np.unwrap(ref["yaw_rad"])), color="0.1", lw=2, label=ref_name)
         if np.isfinite(ref["roll_rad"]).any():
-            ax_phi.plot(tr, np.rad2deg(ref["roll_rad"]), color="0.1", lw=2, label=ref_name)
+            _plot(ax_phi, tr, np.rad2deg(ref["roll_rad"]), color="0.1", lw=2, label=ref_name)
     for name, c in cols.items():
         color = palette.get(name, None)
         lw = 1.3 if name in palette else 0.8
         tt = (c["t_ns"] - t0) * 1e-9
-        ax_psi.plot(tt, np.rad2deg(np.unwrap(c["yaw_rad"])), color=color, lw=lw, label=name)
+        _plot(ax_psi, tt, np.rad2deg(np.unwrap(c["yaw_rad"])), color=color, lw=lw, label=name)
         if name != "noroll":
-            ax_phi.plot(tt, np.rad2deg(c["roll_rad"]), color=color, lw=lw, label=name)
+            _plot(ax_phi, tt, np.rad2deg(c["roll_rad"]), color=color, lw=lw, label=name)
     ax_psi.set_ylabel("yaw ψ [deg]")
     ax_psi.set_title(f"Run {run_id} — Fig. 12: Euler angles (yaw) of every algorithm", fontsize=10)
     ax_phi.set_ylabel("roll φ [deg]")
@@ -482,11 +538,16 @@ def figure_run_algorithms(
     ax_psi.legend(fontsize=7, ncol=2)
     draw_survey(ax_map, survey, run["direction"])
     if ref["t_ns"].size:
-        ax_map.plot(ref["y_m"], ref["x_m"], color="0.1", lw=1, label=ref_name)
+        _plot(ax_map, ref["y_m"], ref["x_m"], color="0.1", lw=1, label=ref_name)
     for name in ("basic", "simplified"):
         if name in cols:
-            ax_map.plot(
-                cols[name]["y_m"], cols[name]["x_m"], color=palette[name], lw=1.4, label=name
+            _plot(
+                ax_map,
+                cols[name]["y_m"],
+                cols[name]["x_m"],
+                color=palette[name],
+                lw=1.4,
+                label=name,
             )
     ax_map.legend(fontsize=8)
     ax_map.set_title("Fig. 14: Basic against Simplified", fontsize=10)
