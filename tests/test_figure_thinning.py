@@ -5,10 +5,10 @@ from __future__ import annotations
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from pipeline.report import figures  # noqa: E402
+from pipeline.report import figures
 
 
 def test_long_series_are_drawn_every_kth_sample_short_ones_whole() -> None:
