@@ -416,7 +416,6 @@ rule lambda_table:
     input:
         signals=expand("results/{run}/signals.parquet", run=RUNS),
         reference=expand("results/{run}/reference.parquet", run=RUNS),
-        sweep="results/sweep_lambda.parquet",
     output:
         json="results/lambda_table.json",
         figure=report("reports/lambda_table.png", category="λ sweep", labels={"figure": "λ(u, ω) table"}),
@@ -434,7 +433,7 @@ rule lambda_table:
     benchmark:
         "results/benchmarks/lambda_table.tsv"
     shell:
-        "motonav lambda-table --params {params.p:q} {params.tables} --sweep-table {input.sweep}"
+        "motonav lambda-table --params {params.p:q} {params.tables}"
         " --out-json {output.json} --out-figure {output.figure} 2> {log}"
 
 

@@ -8,7 +8,8 @@ campaign:
   name: richmond-field-station-sim
   description: >-
     Simulated re-run of Kessler (2004) Fig. 15: a 167 m x 124 m block with a 7.3 m road,
-    driven three times each way at about 7 m/s.
+    driven three times each way: cw1, cw3, ccw1, ccw3 at about 7.5 m/s cornering at 0.35 g, cw2 and
+    ccw2 at 11 m/s cornering at 0.5 g (a second speed range in the turns for the lambda(u, omega) table).
 
 survey:
   length_m: 167.0          # first side (from the origin corner along heading_deg)
@@ -20,10 +21,10 @@ survey:
 
 runs:
   cw1: {direction: cw, start: {along_m: 40.0}, simulate: {seed: 101, laps: 1.70, cruise_speed_mps: 7.8}}
-  cw2: {direction: cw, start: {along_m: 60.0}, simulate: {seed: 102, laps: 1.75, cruise_speed_mps: 8.2}}
+  cw2: {direction: cw, start: {along_m: 60.0}, simulate: {seed: 102, laps: 1.75, cruise_speed_mps: 11.0, max_lateral_accel_g: 0.5}}
   cw3: {direction: cw, start: {along_m: 50.0}, simulate: {seed: 103, laps: 1.65, cruise_speed_mps: 7.5}}
   ccw1: {direction: ccw, start: {along_m: 40.0}, simulate: {seed: 201, laps: 1.70, cruise_speed_mps: 7.8}}
-  ccw2: {direction: ccw, start: {along_m: 55.0}, simulate: {seed: 202, laps: 1.75, cruise_speed_mps: 8.0}}
+  ccw2: {direction: ccw, start: {along_m: 55.0}, simulate: {seed: 202, laps: 1.75, cruise_speed_mps: 11.0, max_lateral_accel_g: 0.5}}
   ccw3: {direction: ccw, start: {along_m: 45.0}, simulate: {seed: 203, laps: 1.65, cruise_speed_mps: 7.6}}
 
 ingest:

@@ -117,6 +117,7 @@ $defs:
           amplitude_m: {type: number, minimum: 0, default: 3.0, description: "weave: lateral amplitude"}
           wavelength_m: {type: number, exclusiveMinimum: 0, default: 60.0, description: "weave: wavelength"}
           cruise_speed_mps: {type: number, exclusiveMinimum: 0, default: 8.0}
+          max_lateral_accel_g: {type: number, exclusiveMinimum: 0, description: "this run's lateral-acceleration limit (overrides simulation.max_lateral_accel_g): the corner speed is sqrt(a R), so a run that corners harder fills a second speed range of the λ(u, ω) table"}
           rest_start_s: {type: number, minimum: 0, default: 15.0}
           rest_end_s: {type: number, minimum: 0, default: 15.0}
           format: {enum: [mcap, crossbow], default: mcap, description: "mcap: a ROS 2 MCAP with truth; crossbow: a raw IMU300CC serial capture plus a companion log (no truth)"}
@@ -434,6 +435,21 @@ properties:
       sideslip_per_g_rad: {type: number, minimum: 0, default: 0.09, description: "body sideslip per g of lateral acceleration (about 1/11 rad: the load-normalised cornering stiffness of Sharp 1971); the nose points into the turn"}
       stops: {type: array, items: {type: number, minimum: 0}, default: [], description: "mid-run stops: distances along the route [m] where the rider comes to rest"}
       stop_s: {type: number, minimum: 0, default: 5.0, description: "duration of each mid-run stop"}
+      effects:
+        description: "Switches for the simulator's effects, all on by default; the λ decomposition (lambda_study) measures each by switching it off. vibration, road, lever_arm and rider_lean are accepted but not modelled yet (no-ops)."
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          lean_dynamics: {type: boolean, default: true, description: "off: roll is the steady-turn lean, without rider lag"}
+          sideslip: {type: boolean, default: true, description: "off: no body sideslip (sideslip_per_g_rad 0)"}
+          leaned_wheel_radius: {type: boolean, default: true, description: "off: the rear wheel rolls on its upright radius when leaned (the speed circuit no longer reads high in turns)"}
+          braking_pitch: {type: boolean, default: true, description: "off: no suspension pitch under braking and acceleration"}
+          sensor_errors: {type: boolean, default: true, description: "off: a noiseless, aligned IMU and a speed circuit without calibration error, timer quantisation or residual at rest"}
+          vibration: {type: boolean, default: true, description: "engine and road vibration on the IMU (not modelled yet: no-op)"}
+          road: {type: boolean, default: true, description: "road grade and camber (not modelled yet: no-op)"}
+          lever_arm: {type: boolean, default: true, description: "the IMU's lever arm from the centre of mass (not modelled yet: no-op)"}
+          rider_lean: {type: boolean, default: true, description: "rider lean relative to the frame (not modelled yet: no-op)"}
       imu:
         description: "Crossbow IMU300CC-100 error model (pipeline/sim/sensors.py). Defaults are priors, not datasheet values (none was found): see the module docstring for their sources."
         type: object

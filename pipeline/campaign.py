@@ -204,16 +204,69 @@ def lambda_grid(spec: dict[str, float]) -> np.ndarray:
     return np.round(spec["start"] + spec["step"] * np.arange(n), 9)
 
 
+#: The simulator's effects that ``simulation.effects`` switches (all on by default). Each one off
+#: is what the λ decomposition measures (issue #16 item 4).
+SIM_EFFECTS = (
+    "lean_dynamics",
+    "sideslip",
+    "leaned_wheel_radius",
+    "braking_pitch",
+    "sensor_errors",
+    "vibration",
+    "road",
+    "lever_arm",
+    "rider_lean",
+)
+#: Effects today's simulator does not model (no vibration, flat road, no IMU lever arm, rider and
+#: frame lean together): switching them off is accepted and changes nothing.
+NOOP_EFFECTS = ("vibration", "road", "lever_arm", "rider_lean")
+
+
+def sim_effects(sim: dict[str, Any]) -> dict[str, bool]:
+    """``simulation.effects`` with every missing switch on."""
+    given = sim.get("effects") or {}
+    unknown = set(given) - set(SIM_EFFECTS)
+    if unknown:
+        raise ValueError(f"simulation.effects: unknown {sorted(unknown)}; known {SIM_EFFECTS}")
+    return {e: bool(given.get(e, True)) for e in SIM_EFFECTS}
+
+
+def effect_overrides(sim: dict[str, Any]) -> dict[str, Any]:
+    """The one place where ``simulation.effects`` becomes simulator settings.
+
+    ``vehicle``: :class:`~pipeline.sim.vehicle.VehicleParams` fields (sideslip off → no slip
+    angle; braking pitch off → no suspension pitch; lean dynamics off → the steady-turn lean
+    without rider lag; leaned wheel radius off → the rear wheel rolls on its upright radius).
+    ``ideal_sensors``: sensor errors off → a noiseless, aligned IMU and a speed circuit without
+    calibration error, jitter, timer quantisation or residual at rest (its pulse counting stays:
+    that is the measurement itself). The effects in :data:`NOOP_EFFECTS` map to nothing.
+    """
+    on = sim_effects(sim)
+    vehicle: dict[str, Any] = {}
+    if not on["sideslip"]:
+        vehicle["sideslip_per_g_rad"] = 0.0
+    if not on["braking_pitch"]:
+        vehicle["pitch_per_accel_rad"] = 0.0
+    if not on["lean_dynamics"]:
+        vehicle["lean_dynamics"] = False
+    if not on["leaned_wheel_radius"]:
+        vehicle["leaned_wheel_radius"] = False
+    return {"vehicle": vehicle, "ideal_sensors": not on["sensor_errors"]}
+
+
 def vehicle_params(sim: dict[str, Any]):
     from pipeline.sim.vehicle import VehicleParams
 
     return VehicleParams(
-        com_height_m=sim["com_height_m"],
-        crown_radius_front_m=sim["crown_radius_front_m"],
-        crown_radius_rear_m=sim["crown_radius_rear_m"],
-        wheel_radius_rear_m=sim["wheel_radius_rear_m"],
-        roll_natural_freq_rad_s=sim["roll_natural_freq_rad_s"],
-        sideslip_per_g_rad=sim["sideslip_per_g_rad"],
+        **{
+            "com_height_m": sim["com_height_m"],
+            "crown_radius_front_m": sim["crown_radius_front_m"],
+            "crown_radius_rear_m": sim["crown_radius_rear_m"],
+            "wheel_radius_rear_m": sim["wheel_radius_rear_m"],
+            "roll_natural_freq_rad_s": sim["roll_natural_freq_rad_s"],
+            "sideslip_per_g_rad": sim["sideslip_per_g_rad"],
+            **effect_overrides(sim)["vehicle"],
+        }
     )
 
 
@@ -240,6 +293,8 @@ def imu_model(sim: dict[str, Any]):
     from pipeline.sim.sensors import IMU300CC
 
     m = sim["imu"]
+    if effect_overrides(sim)["ideal_sensors"]:
+        return IMU300CC.noiseless()
     gyro = replace(
         IMU300CC.gyro,
         turn_on_bias_sigma=float(np.deg2rad(m["gyro_turn_on_bias_deg_s"])),
@@ -268,6 +323,15 @@ def speed_circuit_model(sim: dict[str, Any]):
     from pipeline.sim.sensors import SpeedCircuitModel
 
     c = sim["speed_circuit"]
+    if effect_overrides(sim)["ideal_sensors"]:
+        return SpeedCircuitModel(
+            pulses_per_rev=c["pulses_per_rev"],
+            calibrated_radius_m=sim["wheel_radius_rear_m"],
+            rate_hz=c["rate_hz"],
+            window_s=c["window_s"],
+            timer_resolution_s=0.0,
+            residual_probability=0.0,
+        )
     return SpeedCircuitModel(
         pulses_per_rev=c["pulses_per_rev"],
         calibrated_radius_m=sim["wheel_radius_rear_m"],

@@ -117,7 +117,6 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--out-figure", required=True)
     sp = add("lambda-table", "λ(u, ω) table fitted on the truth, leave-one-run-out validated")
     sp.add_argument("--run-tables", action="append", required=True, metavar="RUN:SIGNALS:REFERENCE")
-    sp.add_argument("--sweep-table", required=True)
     sp.add_argument("--out-json", required=True)
     sp.add_argument("--out-figure", required=True)
     sp = add("report-sweep", "figure of metrics against λ")
@@ -387,7 +386,6 @@ def _dispatch(args: argparse.Namespace) -> int:
             runs[rid] = {"signals": sig, "reference": ref}
         lambda_table_cv(
             runs,
-            args.sweep_table,
             args.out_json,
             args.out_figure,
             prm["runs"],

@@ -1,8 +1,13 @@
-"""A λ(u, ω) correction table (the thesis's Section 6 future work), fitted where truth has roll.
+"""A λ(u, ω) correction table (the thesis's Section 6 future work), fitted where truth has yaw.
 
-Where a reference gives the true roll φ, each sample says which λ eq. 2 would have needed:
-λ = g sin φ / (u ω). Binning those over (u, |ω|) gives a table; the Basic Algorithm then looks up
-λ per sample instead of using one constant.
+The path depends on λ only through the yaw rate the Basic Algorithm integrates,
+ψ̇ = ω / cos φ with sin φ = λuω/g (Kessler 2004, eqs. 2–3). So each (u, |ω|) bin's λ is the one
+whose predicted ψ̇ best matches the true ψ̇ over the bin's samples (least squares) — not the median
+of a per-sample λ = g sin φ/(uω), which blows up where uω is small and weights every sample
+alike whatever its effect on the heading. Samples are selected where the turn is hard enough for
+λ to matter (|uω/g| ≥ ``min_c``), a bin needs ``min_count`` samples, and the fallback is the
+constant λ fitted to the same target on the same samples, so a table and a constant can be
+compared on equal terms.
 """
 
 from __future__ import annotations
@@ -11,13 +16,17 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import minimize_scalar
 
 from pipeline.frames import G
+
+#: Search range of a fitted λ (eq. 2 has λ = 1 for a knife-edge tyre; real ones lie near it).
+LAMBDA_BOUNDS = (0.3, 3.0)
 
 
 @dataclass(frozen=True)
 class LambdaTable:
-    """Median λ per (u, |ω|) bin; ``fallback`` (the median over all samples) fills empty bins."""
+    """λ per (u, |ω|) bin; ``fallback`` (the constant fit on the same samples) fills the rest."""
 
     u_edges: NDArray
     w_edges: NDArray
@@ -26,65 +35,88 @@ class LambdaTable:
     fallback: float
 
     def lookup(self, u: NDArray, omega: NDArray) -> NDArray:
-        """λ for every sample (the bin's median, or ``fallback`` outside the table)."""
+        """λ for every sample (its bin's value, or ``fallback`` for an empty bin or outside)."""
+        u = np.asarray(u, float)
         iu = np.searchsorted(self.u_edges, u, side="right") - 1
         iw = np.searchsorted(self.w_edges, np.abs(omega), side="right") - 1
         inside = (iu >= 0) & (iu < self.values.shape[0]) & (iw >= 0) & (iw < self.values.shape[1])
-        lam = np.full(np.shape(u), self.fallback)
+        lam = np.full(u.shape, self.fallback)
         v = self.values[iu[inside], iw[inside]]
         lam[inside] = np.where(np.isfinite(v), v, self.fallback)
         return lam
 
 
-def lambda_needed(
-    u: NDArray, omega: NDArray, phi_true: NDArray, *, min_sin_roll: float = 0.05
+def predicted_yaw_rate(
+    lam: float | NDArray, u: NDArray, omega: NDArray, max_roll: float | None = None
 ) -> NDArray:
-    """Per-sample λ that makes eq. 2 return the true roll; NaN where the turn is too gentle."""
-    c = u * omega / G
-    lam = np.full(np.shape(u), np.nan)
-    ok = (
-        (np.abs(np.sin(phi_true)) >= min_sin_roll)
-        & (np.abs(c) > 1e-3)
-        & (np.sign(c) == np.sign(phi_true))
-    )
-    lam[ok] = np.sin(phi_true[ok]) / c[ok]
-    return lam
+    """ψ̇ = ω / cos φ, sin φ = λuω/g (eqs. 2–3), sin φ clipped at ±sin(max_roll) as navigate does."""
+    s2 = (np.asarray(lam) * u * omega / G) ** 2
+    s2 = np.minimum(s2, np.sin(max_roll) ** 2 if max_roll is not None else 1.0 - 1e-12)
+    return omega / np.sqrt(1.0 - s2)
 
 
-def lambda_needed_yaw(
-    u: NDArray, omega: NDArray, psi_dot_true: NDArray, *, min_rate: float = 0.15
-) -> NDArray:
-    """Per-sample λ that makes eqs. 2–3 return the true yaw rate (what the path depends on).
+def turning(u: NDArray, omega: NDArray, min_c: float) -> NDArray:
+    """Samples where |uω/g| ≥ ``min_c``: where λ changes the heading rate measurably.
 
-    ψ̇ = ω / cos φ needs cos φ = ω/ψ̇, so sin φ = √(1 − (ω/ψ̇)²) and λ = g sin φ / (uω); NaN where
-    the turn is too gentle (|ψ̇| < ``min_rate``) or the ratio is not in (0, 1].
+    At c = uω/g the yaw rate's sensitivity to λ is ω·λc²/(1 − λ²c²)^{3/2}, about ωc²: a
+    straight (c → 0) tells nothing about λ, whatever roll the truth shows there.
     """
-    lam = np.full(np.shape(u), np.nan)
-    ok = (np.abs(psi_dot_true) >= min_rate) & (np.abs(u * omega) > 1e-3)
-    r = np.where(ok, omega / np.where(ok, psi_dot_true, 1.0), np.nan)
-    ok &= (r > 0) & (r <= 1)
-    s = np.sqrt(1.0 - r[ok] ** 2) * np.sign(omega[ok])
-    lam[ok] = G * s / (u[ok] * omega[ok])
-    return lam
+    return np.abs(u * omega / G) >= min_c
+
+
+def fit_lambda_yaw(
+    u: NDArray,
+    omega: NDArray,
+    psi_dot: NDArray,
+    *,
+    max_roll: float | None = None,
+    bounds: tuple[float, float] = LAMBDA_BOUNDS,
+) -> float:
+    """The constant λ minimising Σ (ψ̇_pred(λ) − ψ̇_true)² over the given samples.
+
+    A coarse grid first, then a bounded Brent search around its best point, so a second local
+    minimum of the sum of squares cannot capture the search.
+    """
+    if np.size(u) == 0:
+        raise ValueError("fit_lambda_yaw: no sample to fit")
+
+    def sse(lam: float) -> float:
+        return float(np.sum((predicted_yaw_rate(lam, u, omega, max_roll) - psi_dot) ** 2))
+
+    grid = np.linspace(*bounds, 55)
+    k = int(np.argmin([sse(g) for g in grid]))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    res = minimize_scalar(sse, bounds=(lo, hi), method="bounded", options={"xatol": 1e-7})
+    return float(res.x)
 
 
 def fit_lambda_table(
     u: NDArray,
     omega: NDArray,
-    lam: NDArray,
+    psi_dot: NDArray,
     u_edges: NDArray,
     w_edges: NDArray,
-    min_count: int = 50,
+    *,
+    min_count: int = 300,
+    min_c: float = 0.05,
+    max_roll: float | None = None,
 ) -> LambdaTable:
-    """Median of the finite ``lam`` samples per bin (bins with fewer than ``min_count`` stay NaN)."""
-    ok = np.isfinite(lam)
-    if not ok.any():
+    """Per (u, |ω|) bin the λ that best matches the true yaw rate (:func:`fit_lambda_yaw`).
+
+    Only turning samples (:func:`turning`) count; a bin with fewer than ``min_count`` of them
+    stays NaN and looks up the fallback, the constant fitted to all turning samples.
+    """
+    u, omega, psi_dot = (np.asarray(a, float) for a in (u, omega, psi_dot))
+    ok = turning(u, omega, min_c) & np.isfinite(psi_dot)
+    if ok.sum() < min_count:
         raise ValueError(
-            "no sample with enough roll to fit a λ table (is there a reference with roll?)"
+            f"only {int(ok.sum())} samples with |uω/g| >= {min_c} (need {min_count}): "
+            "no λ table (are there turns, and a reference with yaw?)"
         )
-    u, w, lam = u[ok], np.abs(omega[ok]), lam[ok]
+    u, omega, psi_dot = u[ok], omega[ok], psi_dot[ok]
+    fallback = fit_lambda_yaw(u, omega, psi_dot, max_roll=max_roll)
     iu = np.searchsorted(u_edges, u, side="right") - 1
-    iw = np.searchsorted(w_edges, w, side="right") - 1
+    iw = np.searchsorted(w_edges, np.abs(omega), side="right") - 1
     shape = (len(u_edges) - 1, len(w_edges) - 1)
     values = np.full(shape, np.nan)
     counts = np.zeros(shape, int)
@@ -93,11 +125,7 @@ def fit_lambda_table(
             m = (iu == i) & (iw == j)
             counts[i, j] = int(m.sum())
             if counts[i, j] >= min_count:
-                values[i, j] = float(np.median(lam[m]))
+                values[i, j] = fit_lambda_yaw(u[m], omega[m], psi_dot[m], max_roll=max_roll)
     return LambdaTable(
-        np.asarray(u_edges, float),
-        np.asarray(w_edges, float),
-        values,
-        counts,
-        float(np.median(lam)),
+        np.asarray(u_edges, float), np.asarray(w_edges, float), values, counts, fallback
     )

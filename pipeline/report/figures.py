@@ -326,12 +326,13 @@ def figure_lambda_table(table: Any, cv: list[dict], out: str) -> None:
     runs = [r["held_out"] for r in cv]
     xx = np.arange(len(runs))
     bars = [
-        ("constant_xte_rms_m", "best constant λ (other runs)", "0.6"),
-        ("table_yaw_xte_rms_m", "λ(u, ω) fitted to the true yaw rate", "#1f5fbf"),
-        ("table_roll_xte_rms_m", "λ(u, ω) fitted to the true roll", "#e08214"),
+        ("constant_yaw_xte_rms_m", "constant λ, fitted to the yaw rate", "0.75"),
+        ("table_yaw_xte_rms_m", "λ(u, ω), fitted to the yaw rate", "#7fa7df"),
+        ("constant_xte_xte_rms_m", "constant λ, fitted to the XTE", "0.35"),
+        ("table_xte_xte_rms_m", "λ(u, ω) shape, scale fitted to the XTE", "#1f5fbf"),
     ]
-    for off, (key, label, color) in zip((-0.27, 0.0, 0.27), bars, strict=True):
-        ax2.bar(xx + off, [r[key] for r in cv], 0.27, label=label, color=color)
+    for off, (key, label, color) in zip((-0.3, -0.1, 0.1, 0.3), bars, strict=True):
+        ax2.bar(xx + off, [r[key] for r in cv], 0.2, label=label, color=color)
     ax2.set_xticks(xx, runs)
     ax2.set_ylabel("XTE RMS on the held-out run [m]")
     ax2.set_title("leave-one-run-out cross-validation")

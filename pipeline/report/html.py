@@ -66,6 +66,40 @@ def _fmt(v: Any, f: str | None) -> str:
     return f.format(v) if f else str(v)
 
 
+def lambda_table_section(lt: dict[str, Any]) -> list[str]:
+    """The λ(u, ω) table against constants fitted on the same target and data, held out."""
+    h = ["<h3>A λ(u, ω) table (the thesis's future work)</h3>"]
+    h.append(
+        "<p class='note'>Each (u, |ω|) bin's λ is the one whose yaw rate ω / cos φ (eqs. 2–3) best "
+        "matches the truth's over the bin's samples with |uω/g| ≥ "
+        f"{lt['min_abs_u_omega_over_g']:g}; a bin with fewer than {lt['min_count']} samples uses "
+        "the constant fitted to the same target on the same samples. On the path objective (mean "
+        "XTE RMS of the training runs, the sweep's), the constant λ is fitted directly and the "
+        "table keeps its shape with one fitted scale. Leave-one-run-out: fitted on the other runs, "
+        "scored on the held-out one.</p>"
+    )
+    names = [
+        ("constant_yaw", "constant, yaw rate"),
+        ("table_yaw", "λ(u,ω), yaw rate"),
+        ("constant_xte", "constant, XTE"),
+        ("table_xte", "λ(u,ω) × scale, XTE"),
+    ]
+    rows = [
+        [html.escape(r["held_out"])] + [f"{r[f'{k}_xte_rms_m']:.2f}" for k, _ in names]
+        for r in lt["cross_validation"]
+    ]
+    rows.append(["mean"] + [f"{lt[f'mean_xte_rms_{k}_m']:.2f}" for k, _ in names])
+    h += _table(["held-out run"] + [f"XTE RMS [m], {label}" for _, label in names], rows)
+    h.append(
+        f"<p class='note'>Fitted on all runs: constant λ {lt['constant_yaw_lambda']:.3f} on the "
+        f"yaw rate, {lt['constant_xte_lambda']:.3f} on the XTE; table scale on the XTE "
+        f"{lt['table_xte_scale']:.3f}. The yaw-rate target cannot see the speed the wheel reads "
+        "high when leaned (it moves the path, not the heading rate); the path objective can, "
+        "which is one reason the two constants differ.</p>"
+    )
+    return h
+
+
 def best_lambda(sweep: dict[str, list], objective: str = "xte_rms_m") -> list[dict[str, Any]]:
     """Best λ (smallest ``objective``) per run, per direction (mean over its runs) and overall.
 
@@ -442,41 +476,7 @@ def campaign_report(
     h += roll_section(rows, sweep, obj_key, obj_label, tl)
     lt = extras.get("lambda_table")
     if lt and "cross_validation" in lt:
-        h.append("<h3>A λ(u, ω) table (the thesis's future work)</h3>")
-        h.append(
-            "<p class='note'>Fitted where the truth has roll: per (u, |ω|) bin the median λ that makes eqs. 2–3 "
-            "return the true yaw rate (or, second table, the true roll). Leave-one-run-out: fitted on the other "
-            "runs, applied to the held-out one, against the constant λ that was best on the other runs.</p>"
-        )
-        crow = [
-            [
-                html.escape(r["held_out"]),
-                f"{r['constant_lambda']:.2f}",
-                f"{r['constant_xte_rms_m']:.2f}",
-                f"{r['table_yaw_xte_rms_m']:.2f}",
-                f"{r['table_roll_xte_rms_m']:.2f}",
-            ]
-            for r in lt["cross_validation"]
-        ]
-        crow.append(
-            [
-                "mean",
-                "",
-                f"{lt['mean_xte_rms_constant_m']:.2f}",
-                f"{lt['mean_xte_rms_table_yaw_m']:.2f}",
-                f"{lt['mean_xte_rms_table_roll_m']:.2f}",
-            ]
-        )
-        h += _table(
-            [
-                "held-out run",
-                "constant λ",
-                "XTE RMS, constant [m]",
-                "XTE RMS, λ(u,ω) yaw [m]",
-                "XTE RMS, λ(u,ω) roll [m]",
-            ],
-            crow,
-        )
+        h += lambda_table_section(lt)
         for extra in by_name.get("lambda_table.png", []):
             h.append(
                 _img(

@@ -37,6 +37,11 @@ class VehicleParams:
     # load-normalised cornering stiffness (Sharp 1971, reference doc §2a); the nose points into
     # the turn by that angle while the velocity follows the path.
     sideslip_per_g_rad: float = 0.09
+    # Switches for the λ decomposition (``simulation.effects``): without lean dynamics the roll is
+    # the steady-turn lean itself (no rider lag); without the leaned wheel radius the rear wheel
+    # rolls on its upright radius whatever the lean (the speed circuit then reads the true speed).
+    lean_dynamics: bool = True
+    leaned_wheel_radius: bool = True
 
     @property
     def crown_radius_m(self) -> float:
@@ -152,7 +157,11 @@ def simulate_truth(
     # A motorcycle must lean before it can turn (counter-steering): the lateral acceleration
     # follows the roll through the rider's steering, so the roll *leads* φ_ss by the rider's lag.
     # Running the causal lag backwards in time gives exactly that anticipation.
-    phi = _second_order(phi_ss[::-1], fs_hz, vehicle.roll_natural_freq_rad_s, 1.0)[::-1]
+    phi = (
+        _second_order(phi_ss[::-1], fs_hz, vehicle.roll_natural_freq_rad_s, 1.0)[::-1]
+        if vehicle.lean_dynamics
+        else phi_ss
+    )
     # Pitch: suspension response to braking and acceleration, plus the static pitch of unequal
     # crown radii (the rear centre drops t_r(1 − cos φ), the front t_f(1 − cos φ)).
     theta_susp = _second_order(
@@ -192,10 +201,8 @@ def simulate_truth(
     f_n = a_n - np.array([0.0, 0.0, G])
     r_nb = rot_nb(psi_body, phi, theta)
     f_b = np.einsum("nji,nj->ni", r_nb, f_n)  # R_nbᵀ f
-    r_roll = (
-        vehicle.wheel_radius_rear_m
-        - vehicle.crown_radius_rear_m
-        + vehicle.crown_radius_rear_m * np.cos(phi)
+    r_roll = vehicle.wheel_radius_rear_m - vehicle.crown_radius_rear_m * (
+        1.0 - (np.cos(phi) if vehicle.leaned_wheel_radius else np.ones_like(phi))
     )
     t_ns = t0_ns + np.round(t * 1e9).astype(np.int64)
     return Truth(t_ns, x, y, psi_body, phi, theta, speed, gyro, f_b, r_roll)

@@ -1,8 +1,15 @@
-"""Stage ``lambda_table``: fit λ(u, ω) where truth has roll, with leave-one-run-out validation.
+"""Stage ``lambda_table``: a λ(u, ω) table against a constant λ, both fitted on equal terms.
 
-For each held-out run the table is fitted on the other runs and the Basic Algorithm is run on
-the held-out run with (a) λ(u, ω) looked up per sample and (b) the constant λ that was best on
-the other runs (from the λ sweep); both are scored against the survey.
+Two targets, each with a table and a constant fitted to it on the same training samples:
+
+* heading rate: per bin (and, for the constant, over all bins) the λ whose ψ̇ = ω/cos φ best
+  matches the truth's yaw rate where |uω/g| is large enough to matter
+  (:func:`pipeline.core.lambda_table.fit_lambda_table`);
+* path: the sweep's objective, mean XTE RMS over the training runs — the constant λ that
+  minimises it, and the heading-rate table's shape times the scale that minimises it.
+
+Leave-one-run-out: fitted on the other runs, every variant drives the held-out run and is
+scored against the survey, so neither the table nor the constant is judged on its own data.
 """
 
 from __future__ import annotations
@@ -12,29 +19,115 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow.parquet as pq
 
 from pipeline.campaign import survey_from_config
-from pipeline.core.lambda_table import fit_lambda_table, lambda_needed, lambda_needed_yaw
+from pipeline.core.lambda_table import LambdaTable, fit_lambda_table, turning
 from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
 from pipeline.core.navigate import integrate_position, integrate_yaw, yaw_rate_basic
 from pipeline.io.tables import read_table
 from pipeline.stages.navigate import initial_pose
 
-U_EDGES = np.array([0.5, 4.0, 5.5, 7.0, 8.5, 12.0])
-W_EDGES = np.array([0.0, 0.15, 0.3, 0.45, 0.6, 1.0])
+#: Speed bins: the default campaign corners at about 5.8 m/s (0.35 g) and 7 m/s (0.5 g).
+U_EDGES = np.array([0.5, 4.0, 6.4, 8.5, 12.0])
+#: |ω| bins: corner entries and exits below 0.4 rad/s, the corners' arcs at 0.55–0.75 rad/s.
+W_EDGES = np.array([0.0, 0.2, 0.4, 0.55, 0.65, 1.0])
+MIN_COUNT = 300  # 3 s at 100 Hz: a bin is fitted on at least one corner's worth of samples
+MIN_C = 0.05  # |uω/g|: below, λ moves ψ̇ by under 0.25 % (see turning)
+#: λ (constant) and scale (table) grids for the path objective, refined to the grid step.
+LAMBDA_GRID = np.round(np.arange(0.80, 1.60 + 1e-9, 0.005), 6)
+SCALE_GRID = np.round(np.arange(0.80, 1.25 + 1e-9, 0.005), 6)
+VARIANTS = ("constant_yaw", "table_yaw", "constant_xte", "table_xte")
 
 
-def _basic_with_lambda(sig: dict, pose0: Any, lam: np.ndarray | float, max_roll: float):
-    t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
-    _, psi_dot, _ = yaw_rate_basic(u, w, lam, max_roll)
-    psi = integrate_yaw(t, psi_dot, pose0.psi)
-    return integrate_position(t, u, psi, pose0.x, pose0.y)
+def true_yaw_rate(sig_t_ns: np.ndarray, ref: dict[str, np.ndarray]) -> np.ndarray:
+    """The reference's yaw rate at the signal times (central differences of the unwrapped yaw)."""
+    t_ref = (ref["t_ns"] - ref["t_ns"][0]) * 1e-9
+    rate = np.gradient(np.unwrap(ref["yaw_rad"]), t_ref)
+    return np.interp(sig_t_ns, ref["t_ns"], rate)
+
+
+class RunData:
+    """One run's signals, true yaw rate, start pose and survey scoring."""
+
+    def __init__(
+        self,
+        sig: dict[str, np.ndarray],
+        psi_dot: np.ndarray,
+        pose0: Any,
+        direction: str,
+        survey: Any,
+        max_roll: float,
+    ) -> None:
+        self.t, self.u, self.w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
+        self.psi_dot, self.pose0, self.direction = psi_dot, pose0, direction
+        self.survey, self.max_roll = survey, max_roll
+        self.dist = distance_travelled(self.t, self.u)
+        self.lap = first_lap_index(self.dist, survey.perimeter_m)
+
+    def scores(self, lam: np.ndarray | float) -> dict[str, Any]:
+        """XTE scores of the Basic Algorithm with λ per sample (or one constant)."""
+        _, psi_dot, _ = yaw_rate_basic(self.u, self.w, lam, self.max_roll)
+        psi = integrate_yaw(self.t, psi_dot, self.pose0.psi)
+        x, y = integrate_position(self.t, self.u, psi, self.pose0.x, self.pose0.y)
+        xte = self.survey.cross_track_error(x, y, self.direction)
+        return xte_scores(self.t, xte, self.dist, self.survey.half_width_m, self.lap)
+
+    def sweep(self, lambdas: np.ndarray) -> np.ndarray:
+        """XTE RMS for each constant λ (the sweep's compiled pass, the same objective)."""
+        from pipeline.core.sweep import sweep_lambda
+
+        m = sweep_lambda(
+            self.t, self.u, self.w, self.pose0, lambdas, self.survey, self.direction,
+            self.dist, self.lap, max_roll=self.max_roll,
+        )  # fmt: skip
+        return m["xte_rms_m"]
+
+
+def _concat(runs: list[RunData], key: str) -> np.ndarray:
+    return np.concatenate([getattr(r, key) for r in runs])
+
+
+def fit_variants(train: list[RunData]) -> tuple[dict[str, Any], LambdaTable]:
+    """The four variants' λ (a constant or a table lookup function) fitted on ``train``."""
+    u, w, pd = _concat(train, "u"), _concat(train, "w"), _concat(train, "psi_dot")
+    max_roll = train[0].max_roll
+    table = fit_lambda_table(
+        u, w, pd, U_EDGES, W_EDGES, min_count=MIN_COUNT, min_c=MIN_C, max_roll=max_roll
+    )
+    xte = np.mean([r.sweep(LAMBDA_GRID) for r in train], axis=0)
+    lam_xte = float(LAMBDA_GRID[int(np.argmin(xte))])
+    shapes = [table.lookup(r.u, r.w) for r in train]
+    per_scale = [
+        np.mean([r.scores(s * sh)["xte_rms_m"] for r, sh in zip(train, shapes, strict=True)])
+        for s in SCALE_GRID
+    ]
+    scale = float(SCALE_GRID[int(np.argmin(per_scale))])
+    return {
+        "constant_yaw": table.fallback,
+        "table_yaw": table,
+        "constant_xte": lam_xte,
+        "table_xte": (table, scale),
+    }, table
+
+
+def _apply(v: Any, run: RunData) -> np.ndarray | float:
+    if isinstance(v, LambdaTable):
+        return v.lookup(run.u, run.w)
+    if isinstance(v, tuple):
+        return v[1] * v[0].lookup(run.u, run.w)
+    return float(v)
+
+
+def _table_json(tb: LambdaTable) -> dict[str, Any]:
+    return {
+        "values": [[None if not np.isfinite(v) else v for v in r] for r in tb.values.tolist()],
+        "counts": tb.counts.tolist(),
+        "fallback_lambda": tb.fallback,
+    }
 
 
 def lambda_table_cv(
     runs: dict[str, dict[str, str]],
-    sweep_table: str,
     out_json: str,
     out_figure: str,
     cfg_runs: dict[str, Any],
@@ -44,82 +137,73 @@ def lambda_table_cv(
     """``runs``: run id → {"signals": path, "reference": path}."""
     from pipeline.report.figures import figure_lambda_table
 
-    data = {}
+    survey = survey_from_config(survey_cfg)
+    max_roll = np.deg2rad(navigate["max_roll_deg"])
+    data: dict[str, RunData] = {}
     for rid, p in runs.items():
         sig, _ = read_table(p["signals"], "signals")
         ref, _ = read_table(p["reference"], "reference")
-        if ref["t_ns"].size == 0 or not np.isfinite(ref["roll_rad"]).all():
+        if survey is None or ref["t_ns"].size < 2 or not np.isfinite(ref["yaw_rad"]).all():
             continue
-        phi = np.interp(sig["t_ns"], ref["t_ns"], ref["roll_rad"])
-        t_ref = (ref["t_ns"] - ref["t_ns"][0]) * 1e-9
-        psi_dot = np.interp(sig["t_ns"], ref["t_ns"], np.gradient(np.unwrap(ref["yaw_rad"]), t_ref))
-        targets = {
-            "roll": lambda_needed(sig["speed_mps"], sig["gyro_z"], phi),
-            "yaw": lambda_needed_yaw(sig["speed_mps"], sig["gyro_z"], psi_dot),
-        }
-        data[rid] = (sig, targets, p["reference"])
-    out: dict[str, Any] = {"u_edges_mps": U_EDGES.tolist(), "omega_edges_rad_s": W_EDGES.tolist()}
-    if len(data) < 2:
-        out["note"] = "fewer than two runs with a reference roll: no λ(u, ω) table"
-        Path(out_json).write_text(json.dumps(out, indent=1) + "\n")
-        figure_lambda_table(None, [], out_figure)
-        return
-    sweep = pq.read_table(sweep_table).to_pydict()
-    survey = survey_from_config(survey_cfg)
-    max_roll = np.deg2rad(navigate["max_roll_deg"])
+        pose0, _ = initial_pose(
+            navigate["initial_pose"], cfg_runs[rid], survey_cfg, p["reference"], navigate
+        )
+        psi_dot = true_yaw_rate(sig["t_ns"], ref)
+        data[rid] = RunData(sig, psi_dot, pose0, cfg_runs[rid]["direction"], survey, max_roll)
+    out: dict[str, Any] = {
+        "u_edges_mps": U_EDGES.tolist(),
+        "omega_edges_rad_s": W_EDGES.tolist(),
+        "min_count": MIN_COUNT,
+        "min_abs_u_omega_over_g": MIN_C,
+    }
+    note = "fewer than two runs with a reference yaw and a survey: no λ(u, ω) table"
+    if len(data) >= 2:
+        try:
+            _cross_validate(data, out)
+        except ValueError as e:  # too few turning samples in some training set
+            note = f"no λ(u, ω) table: {e}"
+        else:
+            table = out.pop("_table")
+            Path(out_json).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+            figure_lambda_table(table, out["cross_validation"], out_figure)
+            return
+    out["note"] = note
+    Path(out_json).write_text(json.dumps(out, indent=1) + "\n")
+    figure_lambda_table(None, [], out_figure)
 
-    def fit(ids: list[str], target: str):
-        u = np.concatenate([data[r][0]["speed_mps"] for r in ids])
-        w = np.concatenate([data[r][0]["gyro_z"] for r in ids])
-        lam = np.concatenate([data[r][1][target] for r in ids])
-        return fit_lambda_table(u, w, lam, U_EDGES, W_EDGES)
 
-    def best_constant(ids: list[str]) -> float:
-        keys = zip(sweep["run"], sweep["algorithm"], sweep["roll_model"], strict=True)
-        rows = [
-            i for i, (r, a, m) in enumerate(keys) if r in ids and a == "basic" and m == "pendulum"
-        ]
-        grid = sorted({sweep["lambda"][i] for i in rows})
-        mean = [
-            np.mean([sweep["xte_rms_m"][i] for i in rows if sweep["lambda"][i] == g]) for g in grid
-        ]
-        return float(grid[int(np.argmin(mean))])
-
+def _cross_validate(data: dict[str, RunData], out: dict[str, Any]) -> None:
+    """Leave-one-run-out rows and the all-runs fit, into ``out`` (its table under ``_table``)."""
     cv = []
     for held in data:
-        train = [r for r in data if r != held]
-        lam_c = best_constant(train)
-        tables = {target: fit(train, target) for target in ("roll", "yaw")}
-        sig = data[held][0]
-        pose0, _ = initial_pose(
-            navigate["initial_pose"], cfg_runs[held], survey_cfg, data[held][2], navigate
-        )
-        dist = distance_travelled(sig["t_ns"], sig["speed_mps"])
-        lap = first_lap_index(dist, survey.perimeter_m)
+        fitted, table = fit_variants([data[r] for r in data if r != held])
+        run = data[held]
         row: dict[str, Any] = {
             "held_out": held,
-            "direction": cfg_runs[held]["direction"],
-            "constant_lambda": lam_c,
+            "direction": run.direction,
+            "constant_yaw_lambda": fitted["constant_yaw"],
+            "constant_xte_lambda": fitted["constant_xte"],
+            "table_xte_scale": fitted["table_xte"][1],
+            "table_bins_fitted": int(np.isfinite(table.values).sum()),
         }
-        cases = [
-            (f"table_{k}", tb.lookup(sig["speed_mps"], sig["gyro_z"])) for k, tb in tables.items()
-        ]
-        for name, lam in [*cases, ("constant", lam_c)]:
-            x, y = _basic_with_lambda(sig, pose0, lam, max_roll)
-            xte = survey.cross_track_error(x, y, cfg_runs[held]["direction"])
-            sc = xte_scores(sig["t_ns"], xte, dist, survey.half_width_m, lap)
+        for name in VARIANTS:
+            sc = run.scores(_apply(fitted[name], run))
             row[f"{name}_xte_rms_m"] = sc["xte_rms_m"]
             row[f"{name}_on_road_fraction"] = sc["on_road_fraction"]
         cv.append(row)
-    full = {target: fit(list(data), target) for target in ("roll", "yaw")}
-    for target, tb in full.items():
-        out[f"lambda_table_{target}"] = [
-            [None if not np.isfinite(v) else v for v in r] for r in tb.values.tolist()
-        ]
-        out[f"counts_{target}"] = tb.counts.tolist()
-        out[f"fallback_lambda_{target}"] = tb.fallback
+    fitted, table = fit_variants(list(data.values()))
+    out["table_yaw"] = _table_json(table)
+    out["constant_yaw_lambda"] = fitted["constant_yaw"]
+    out["constant_xte_lambda"] = fitted["constant_xte"]
+    out["table_xte_scale"] = fitted["table_xte"][1]
+    out["turning_samples"] = int(sum(int(turning(r.u, r.w, MIN_C).sum()) for r in data.values()))
+    out["in_sample_xte_rms_m"] = {
+        name: float(
+            np.mean([r.scores(_apply(fitted[name], r))["xte_rms_m"] for r in data.values()])
+        )
+        for name in VARIANTS
+    }
     out["cross_validation"] = cv
-    for name in ("table_roll", "table_yaw", "constant"):
+    for name in VARIANTS:
         out[f"mean_xte_rms_{name}_m"] = float(np.mean([r[f"{name}_xte_rms_m"] for r in cv]))
-    Path(out_json).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
-    figure_lambda_table(full["yaw"], cv, out_figure)
+    out["_table"] = table

@@ -70,7 +70,8 @@ def simulate_run_truth(
     route = add_wander(route, rng, sim["wander_m"], 60.0)
     rider = RiderParams(
         cruise_speed_mps=spec["cruise_speed_mps"],
-        max_lateral_accel_mps2=sim["max_lateral_accel_g"] * G,
+        # A run may corner harder than the campaign's rider (a second speed range in the turns).
+        max_lateral_accel_mps2=spec.get("max_lateral_accel_g", sim["max_lateral_accel_g"]) * G,
         rest_start_s=spec["rest_start_s"],
         rest_end_s=spec["rest_end_s"],
         stops_m=tuple(sim["stops"]),

@@ -1,0 +1,101 @@
+"""One configured run simulated straight to the pipeline's tables in memory (no MCAP).
+
+The λ study (:mod:`pipeline.stages.lambda_study`) re-simulates the campaign dozens of times with
+effects switched off or parameters moved; writing and re-ingesting an MCAP each time would cost
+more than the study itself. This produces the columns the ``simulate`` → ``ingest`` stages would
+(the same truth, IMU and speed-circuit models and random streams as
+:func:`pipeline.stages.simulate.simulate_run`, the IMU already in body FRD as ingest leaves it),
+then conditions them with the pipeline's own :func:`pipeline.stages.condition.condition_signals`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pipeline.campaign import imu_model, speed_circuit_model
+from pipeline.sim.sensors import simulate_imu, wheel_speed_circuit, wheel_tick_times
+from pipeline.sim.vehicle import Truth
+
+
+@dataclass
+class SimulatedRun:
+    """A run's canonical tables (column dicts, as :func:`pipeline.io.tables.read_table` gives them)."""
+
+    imu: dict[str, np.ndarray]
+    speed: dict[str, np.ndarray]
+    wheel_ticks: dict[str, np.ndarray]
+    reference: dict[str, np.ndarray]
+    truth: Truth  # at the IMU rate
+
+
+def simulate_tables(
+    run: dict[str, Any], survey_cfg: dict[str, Any], sim: dict[str, Any], t0_ns: int = 0
+) -> SimulatedRun:
+    """Simulate ``run`` (a ``runs.<id>`` section with ``simulate``) with the ``simulation`` config."""
+    from pipeline.stages.simulate import TRUTH_RATE_HZ, simulate_run_truth
+
+    truth = simulate_run_truth(run, survey_cfg, sim, t0_ns)
+    seed = run["simulate"]["seed"]
+    # The same streams as the simulate stage, so a run here is the run the pipeline processes.
+    rng_imu = np.random.default_rng(np.random.SeedSequence([seed, 1]))
+    rng_speed = np.random.default_rng(np.random.SeedSequence([seed, 2]))
+    step = round(TRUTH_RATE_HZ / sim["imu_rate_hz"])
+    idx = np.arange(0, truth.t_ns.size, step)
+    t_s = (truth.t_ns - truth.t_ns[0]) * 1e-9
+    gyro, accel, _, _ = simulate_imu(
+        rng_imu, t_s[idx], truth.gyro[idx], truth.specific_force[idx], imu_model(sim)
+    )
+    circuit = speed_circuit_model(sim)
+    t_v, v = wheel_speed_circuit(rng_speed, t_s, truth.speed, truth.rolling_radius, circuit)
+    t_tick = wheel_tick_times(
+        t_s, truth.speed, truth.rolling_radius, circuit.increment_rad, resolution_s=1e-6
+    )
+    tt = truth.take(idx)
+    t_imu = tt.t_ns
+    imu = {"t_ns": t_imu}
+    imu.update({f"gyro_{a}": gyro[:, i] for i, a in enumerate("xyz")})
+    imu.update({f"accel_{a}": accel[:, i] for i, a in enumerate("xyz")})
+    t_tick_ns = truth.t_ns[0] + np.round(t_tick * 1e9).astype(np.int64)
+    return SimulatedRun(
+        imu=imu,
+        speed={
+            "t_ns": truth.t_ns[0] + np.round(t_v * 1e9).astype(np.int64),
+            "speed_mps": v,
+        },
+        wheel_ticks={
+            "t_ns": t_tick_ns,
+            "count": np.arange(1, t_tick_ns.size + 1, dtype=np.int64),
+            "increment_rad": np.full(t_tick_ns.size, circuit.increment_rad),
+        },
+        reference={
+            "t_ns": t_imu,
+            "x_m": tt.x,
+            "y_m": tt.y,
+            "yaw_rad": tt.psi,
+            "roll_rad": tt.phi,
+            "pitch_rad": tt.theta,
+        },
+        truth=tt,
+    )
+
+
+def simulate_signals(
+    run: dict[str, Any],
+    survey_cfg: dict[str, Any],
+    sim: dict[str, Any],
+    condition: dict[str, Any],
+    wheel_radius_m: float,
+    t0_ns: int = 0,
+) -> tuple[dict[str, np.ndarray], SimulatedRun]:
+    """The conditioned ``signals`` columns of a simulated run, and its tables."""
+    from pipeline.stages.condition import condition_signals
+
+    tables = simulate_tables(run, survey_cfg, sim, t0_ns)
+    ref = tables.reference if condition.get("use_reference") else None
+    sig, _ = condition_signals(
+        tables.imu, tables.speed, tables.wheel_ticks, condition, wheel_radius_m, ref
+    )
+    return sig, tables
