@@ -42,6 +42,8 @@ SIM_INPUTS = (
         "errors_figure": "reports/error_growth.png",
         "lambda_table": "results/lambda_table.json",
         "lambda_figure": "reports/lambda_table.png",
+        "lambda_study": "results/lambda_study.json",
+        "lambda_study_figure": "reports/lambda_study.png",
     }
     if SIM_SECTIONS
     else {}
@@ -437,6 +439,24 @@ rule lambda_table:
         " --out-json {output.json} --out-figure {output.figure} 2> {log}"
 
 
+rule lambda_study:
+    output:
+        json="results/lambda_study.json",
+        figure=report("reports/lambda_study.png", category="λ sweep", labels={"figure": "λ decomposition"}),
+    params:
+        p=params_json(config, "lambda-study"),
+    log:
+        "results/logs/lambda_study.log",
+    threads: 1
+    resources:
+        mem_mb=mem_mb(config, "lambda_study"),
+        runtime=10,
+    benchmark:
+        "results/benchmarks/lambda_study.tsv"
+    shell:
+        "motonav lambda-study --params {params.p:q} --out-json {output.json} --out-figure {output.figure} 2> {log}"
+
+
 rule report_montage:
     input:
         **{v: expand(f"results/{{run}}/path_{v}.parquet", run=RUNS) for v in MAP_VARIANTS},
@@ -488,11 +508,15 @@ rule report_campaign:
         gis=lambda wc, input: " ".join(f"--gis {f}" for f in input.gis),
         foxglove=lambda wc, input: " ".join(f"--foxglove {f}" for f in input.foxglove),
         extra_json=lambda wc, input: " ".join(
-            input[k] for k in ("tracking", "errors", "lambda_table") if k in SIM_INPUTS
+            input[k] for k in ("tracking", "errors", "lambda_table", "lambda_study") if k in SIM_INPUTS
         ),
         extra_figures=lambda wc, input: " ".join(
             [*input.signals_figures, *input.algorithm_figures]
-            + [input[k] for k in ("tracking_figure", "errors_figure", "lambda_figure") if k in SIM_INPUTS]
+            + [
+                input[k]
+                for k in ("tracking_figure", "errors_figure", "lambda_figure", "lambda_study_figure")
+                if k in SIM_INPUTS
+            ]
         ),
     log:
         "results/logs/report_campaign.log",

@@ -415,6 +415,22 @@ properties:
       monte_carlo_runs: {type: integer, minimum: 2, default: 40}
       duration_s: {type: number, exclusiveMinimum: 0, default: 300.0}
       seed: {type: integer, minimum: 0, default: 17}
+  lambda_study:
+    description: "The λ decomposition and sensitivity study (rule lambda_study, pipeline/stages/lambda_study.py): the simulated block runs re-simulated in memory with each effect off, each uncertain parameter moved, and one run per direction over several seeds."
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      lambda_step: {type: number, exclusiveMinimum: 0, default: 0.005, description: "step of the λ grid 0.7-1.7 on which λ* is found"}
+      seeds_per_direction: {type: integer, minimum: 0, default: 10, description: "seeds per direction for the cw/ccw comparison (0 or 1: skipped)"}
+      seed_base: {type: integer, minimum: 0, default: 5000, description: "first seed of the cw runs (ccw: + 1000)"}
+      seed_templates:
+        type: object
+        additionalProperties: false
+        default: {cw: cw1, ccw: ccw1}
+        properties:
+          cw: {type: string}
+          ccw: {type: string}
   simulation:
     description: Parameters of the built-in simulator shared by all simulated runs.
     type: object

@@ -119,6 +119,11 @@ def main(argv: list[str] | None = None) -> int:
     sp.add_argument("--run-tables", action="append", required=True, metavar="RUN:SIGNALS:REFERENCE")
     sp.add_argument("--out-json", required=True)
     sp.add_argument("--out-figure", required=True)
+    sp = add(
+        "lambda-study", "λ* with each simulated effect off, parameter sensitivity, cw/ccw seeds"
+    )
+    sp.add_argument("--out-json", required=True)
+    sp.add_argument("--out-figure", required=True)
     sp = add("report-sweep", "figure of metrics against λ")
     sp.add_argument("--sweep", action="append", required=True)
     sp.add_argument("--out-table", required=True)
@@ -377,6 +382,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         from pipeline.stages.error_analysis import error_analysis
 
         error_analysis(args.out_json, args.out_figure, prm)
+    elif args.cmd == "lambda-study":
+        from pipeline.stages.lambda_study import lambda_study
+
+        lambda_study(prm, args.out_json, args.out_figure)
     elif args.cmd == "lambda-table":
         from pipeline.stages.lambda_table import lambda_table_cv
 

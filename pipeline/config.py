@@ -51,6 +51,16 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
         return cfg["error_analysis"]
     if stage == "model-tracking":
         return {}
+    if stage == "lambda-study":
+        return {
+            "runs": cfg["runs"],
+            "survey": cfg["survey"],
+            "simulation": cfg["simulation"],
+            "condition": cfg["condition"],
+            "wheel_radius_m": cfg["ingest"]["wheel_radius_m"],
+            "navigate": cfg["navigate"],
+            "lambda_study": cfg["lambda_study"],
+        }
     if stage == "lambda-table":
         return {"runs": cfg["runs"], "survey": cfg["survey"], "navigate": cfg["navigate"]}
     if stage == "report-montage":

@@ -41,10 +41,10 @@ def test_default_campaign_declares_the_floor(cfg: dict) -> None:
 
 
 def test_simulated_duration_close_to_the_simulator(cfg: dict) -> None:
-    # cw2 of the default campaign: 168.35 s of IMU data (qa.json span_s).
-    assert simulated_duration_s(cfg, "cw2") == pytest.approx(168.35, rel=0.1)
-    imu, truth = run_samples(cfg, "cw2")
-    assert imu == pytest.approx(0.016836, rel=0.1)
+    # cw1 of the default campaign: 16 609 IMU samples at 100 Hz (166.1 s, its signals table).
+    assert simulated_duration_s(cfg, "cw1") == pytest.approx(166.08, rel=0.1)
+    imu, truth = run_samples(cfg, "cw1")
+    assert imu == pytest.approx(0.016609, rel=0.1)
     assert truth == pytest.approx(10 * imu)
 
 

@@ -533,3 +533,60 @@ def figure_error_growth(mc: dict, out: str) -> None:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     _save(fig, out)
+
+
+def figure_lambda_study(study: dict | None, out: str) -> None:
+    """Δλ* per effect switched off, λ* sensitivity to each parameter, and cw/ccw over seeds."""
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), layout="constrained")
+    if study is None:
+        for a in axes:
+            a.text(0.5, 0.5, "no λ study", ha="center", va="center", transform=a.transAxes)
+            a.set_axis_off()
+        _save(fig, out)
+        return
+    ax, ax2, ax3 = axes
+    dec = study["decomposition"]
+    rows = dec["rows"][1:]
+    base = dec["rows"][0]["lambda_star"]
+    yy = np.arange(len(rows))
+    ax.barh(yy, [r["delta_lambda_star"] for r in rows], color="#1f5fbf")
+    ax.set_yticks(yy, [r["switched_off"].replace("_", " ") for r in rows])
+    ax.axvline(0.0, color="k", lw=0.8)
+    tl = dec["tyre_lambda_0p3g"]
+    ax.axvline(tl - base, color="#e08214", ls="--", label=f"tyre λ (0.3 g) − λ* = {tl - base:+.3f}")
+    ax.set_xlabel(f"Δλ* against all effects on (λ* = {base:.3f})")
+    ax.set_title("effect switched off")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="x")
+    sens = study["sensitivity"]
+    ys = np.arange(len(sens))
+    for r, y in zip(sens, ys, strict=True):
+        lo, hi = r["lambda_star_minus"] - base, r["lambda_star_plus"] - base
+        ax2.plot([lo, hi], [y, y], color="0.6", lw=3)
+        ax2.plot([lo], [y], "o", color="#1f5fbf", label="−" if y == 0 else None)
+        ax2.plot([hi], [y], "o", color="#e08214", label="+" if y == 0 else None)
+    ax2.set_yticks(
+        ys, [f"{r['parameter']} ±{100 * r['relative_change']:g} %" for r in sens], fontsize=8
+    )
+    ax2.axvline(0.0, color="k", lw=0.8)
+    ax2.set_xlabel("λ* − nominal λ*")
+    ax2.set_title("sensitivity")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3, axis="x")
+    d = study.get("direction")
+    if d:
+        for k, (name, color) in enumerate((("cw", "#1f5fbf"), ("ccw", "#e08214"))):
+            v = np.asarray(d["lambda_star"][name])
+            ax3.plot(np.full(v.size, k) + np.linspace(-0.1, 0.1, v.size), v, "o", color=color)
+            ax3.errorbar([k + 0.25], [v.mean()], [v.std(ddof=1)], fmt="s", color="k", capsize=4)
+        ax3.set_xticks([0, 1], [f"cw ({d['templates']['cw']})", f"ccw ({d['templates']['ccw']})"])
+        lo, hi = d["bootstrap_95ci"]
+        ax3.set_title(
+            f"per-run λ* over {d['seeds_per_direction']} seeds; cw − ccw 95 % CI [{lo:+.3f}, {hi:+.3f}]",
+            fontsize=9,
+        )
+        ax3.set_ylabel("λ* of one run")
+        ax3.grid(alpha=0.3, axis="y")
+    else:
+        ax3.set_axis_off()
+    _save(fig, out)

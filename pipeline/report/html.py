@@ -100,6 +100,75 @@ def lambda_table_section(lt: dict[str, Any]) -> list[str]:
     return h
 
 
+def lambda_study_section(ls: dict[str, Any]) -> list[str]:
+    """Where λ* comes from: effects switched off, parameter sensitivity, cw/ccw over seeds."""
+    dec = ls["decomposition"]
+    rows = dec["rows"]
+    base = rows[0]["lambda_star"]
+    tl = dec["tyre_lambda_0p3g"]
+    lo_, hi_ = ls["lambda_grid"][0], ls["lambda_grid"][1]
+    h = ["<h3>Where the best λ comes from (simulated campaign)</h3>"]
+    h.append(
+        "<p class='note'>The campaign's simulated runs re-simulated in memory (same models and "
+        "seeds as the simulate stage) with one effect of <code>simulation.effects</code> switched "
+        f"off at a time; λ* is the best constant on the sweep's objective ({html.escape(ls['objective'])}; "
+        f"grid {lo_:g}–{hi_:g} step {ls['lambda_grid'][2]:g}). The steady-turn tyre λ "
+        f"(tan φ / tan φ₀ at 0.3 g) is {tl:.3f}; with every modelled effect off λ* is "
+        f"{rows[-1]['lambda_star']:.3f}. Each Δλ* is measured with the other effects on, so "
+        "they need not add up. Not modelled yet (no-ops): "
+        f"{html.escape(', '.join(ls['not_modelled_effects']))}.</p>"
+    )
+    h += _table(
+        ["effect switched off", "λ*", "Δλ* vs all on", "mean XTE RMS at λ* [m]"],
+        [
+            [
+                html.escape(r["switched_off"].replace("_", " ")),
+                f"{r['lambda_star']:.3f}",
+                f"{r['delta_lambda_star']:+.3f}",
+                f"{r['xte_rms_m']:.2f}",
+            ]
+            for r in rows
+        ]
+        + [["(tyre geometry, steady turn, 0.3 g)", f"{tl:.3f}", f"{tl - base:+.3f}", "–"]],
+    )
+    h.append(
+        "<p class='note'>Sensitivity: λ* with each uncertain simulator parameter at its nominal "
+        "value × (1 ± the change), all effects on.</p>"
+    )
+    h += _table(
+        ["parameter", "change", "λ* at −", "λ* at +", "dλ*/(relative change)"],
+        [
+            [
+                html.escape(r["parameter"]),
+                f"±{100 * r['relative_change']:g} %",
+                f"{r['lambda_star_minus']:.3f}",
+                f"{r['lambda_star_plus']:.3f}",
+                f"{r['dlambda_star_per_unit_change']:+.2f}",
+            ]
+            for r in ls["sensitivity"]
+        ],
+    )
+    d = ls.get("direction")
+    if d:
+        lo, hi = d["bootstrap_95ci"]
+        verdict = (
+            "larger than the seed-to-seed spread: a direction effect"
+            if d["exceeds_seed_spread"]
+            else "within the seed-to-seed spread: the per-direction best λ above does not "
+            "show an effect of the direction"
+        )
+        h.append(
+            f"<p class='note'>Clockwise against counter-clockwise: run {html.escape(d['templates']['cw'])} "
+            f"and run {html.escape(d['templates']['ccw'])} each driven with {d['seeds_per_direction']} "
+            "seeds (route wander, IMU unit, speed circuit). Per-run λ*: cw "
+            f"{d['mean_cw']:.3f} ± {d['sd_cw']:.3f}, ccw {d['mean_ccw']:.3f} ± {d['sd_ccw']:.3f} "
+            f"(mean ± SD); cw − ccw = {d['difference_cw_minus_ccw']:+.3f}, bootstrap 95 % interval "
+            f"[{lo:+.3f}, {hi:+.3f}], Welch t = {d['welch']['t']:.2f} (p = {d['welch']['p']:.2f}): "
+            f"{verdict}.</p>"
+        )
+    return h
+
+
 def best_lambda(sweep: dict[str, list], objective: str = "xte_rms_m") -> list[dict[str, Any]]:
     """Best λ (smallest ``objective``) per run, per direction (mean over its runs) and overall.
 
@@ -437,6 +506,12 @@ def campaign_report(
     if tl:
         brows.append(["tyre geometry (simulator, steady turn)", f"{tl:.3f}", "–"])
     h += _table(["scope", "best λ", f"{obj_label} at best λ"], brows)
+    if (extras.get("lambda_study") or {}).get("direction"):
+        h.append(
+            "<p class='note'>The clockwise and counter-clockwise rows differ by each run's own "
+            "draw (wander, IMU unit, speed circuit) as much as by its direction: see the seed "
+            "comparison under \u201cWhere the best λ comes from\u201d below.</p>"
+        )
     if any(b["on_grid_edge"] for b in best):
         h.append(
             "<p class='note'><strong>Warning:</strong> a best λ on the edge of the grid is a bound, "
@@ -485,6 +560,20 @@ def campaign_report(
                     "lambda table",
                     "The fitted λ(u, |ω|) table (sample counts in brackets) and its "
                     "cross-validated effect.",
+                )
+            )
+    ls = extras.get("lambda_study")
+    if ls and "decomposition" in ls:
+        h += lambda_study_section(ls)
+        for extra in by_name.get("lambda_study.png", []):
+            h.append(
+                _img(
+                    extra,
+                    out,
+                    "lambda decomposition",
+                    "Δλ* with each simulated effect switched off (dashed: the tyre geometry's λ), "
+                    "λ* at ± each parameter's uncertainty, and the per-run λ* of one run per "
+                    "direction over several seeds (mean ± SD).",
                 )
             )
     mt = extras.get("model_tracking")

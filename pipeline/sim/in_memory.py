@@ -89,11 +89,17 @@ def simulate_signals(
     condition: dict[str, Any],
     wheel_radius_m: float,
     t0_ns: int = 0,
+    speed_scale: float = 1.0,
 ) -> tuple[dict[str, np.ndarray], SimulatedRun]:
-    """The conditioned ``signals`` columns of a simulated run, and its tables."""
+    """The conditioned ``signals`` columns of a simulated run, and its tables.
+
+    ``speed_scale`` multiplies the speed circuit's output: a calibration error of its radius R₀
+    (v = R₀Φ·n/Δt, thesis eq. E.2), for which the simulator has no key yet.
+    """
     from pipeline.stages.condition import condition_signals
 
     tables = simulate_tables(run, survey_cfg, sim, t0_ns)
+    tables.speed["speed_mps"] = tables.speed["speed_mps"] * speed_scale
     ref = tables.reference if condition.get("use_reference") else None
     sig, _ = condition_signals(
         tables.imu, tables.speed, tables.wheel_ticks, condition, wheel_radius_m, ref

@@ -1,0 +1,254 @@
+"""Stage ``lambda_study``: why the best constant λ differs from the tyre geometry's (#16 item 4).
+
+The campaign's simulated runs are re-simulated in memory (:mod:`pipeline.sim.in_memory`: the
+simulate stage's models and random streams, conditioned by the condition stage's code) and the
+best constant λ* is found on the sweep's objective — the mean over runs of the Basic
+Algorithm's XTE RMS against the survey (:func:`pipeline.core.sweep.sweep_lambda`) — for:
+
+* **decomposition**: every effect of ``simulation.effects`` that the simulator models switched off
+  in turn, and all of them off; Δλ* against all on says how much of the gap between the
+  steady-turn tyre λ (tan φ / tan φ₀, :func:`pipeline.campaign.tyre_lambda`) and λ* each one
+  carries. The effects do not add: each Δλ* is measured with the others on.
+* **sensitivity**: each uncertain model parameter moved by its stated uncertainty, λ* at both ends.
+* **direction**: one run template per direction driven with ``seeds_per_direction`` different
+  seeds (route wander, IMU unit, speed circuit); whether the cw-vs-ccw difference of the per-run
+  λ* is larger than the seed-to-seed spread (Welch's t test and a bootstrap interval).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.campaign import NOOP_EFFECTS, SIM_EFFECTS, start_pose, survey_from_config, tyre_lambda
+from pipeline.core.metrics import distance_travelled, first_lap_index
+from pipeline.core.sweep import sweep_lambda
+from pipeline.sim.in_memory import simulate_signals
+
+#: The effects measured (those :data:`pipeline.campaign.NOOP_EFFECTS` does not list).
+MODELLED_EFFECTS = tuple(e for e in SIM_EFFECTS if e not in NOOP_EFFECTS)
+
+#: (label, config key or "speed_scale", relative change) of the sensitivity table. Geometry and
+#: tyre priors at ±10 %; the speed circuit's calibration at ±1 % (the 1–2 % σ of issue #16).
+SENSITIVITY = (
+    ("centre-of-mass height h", "com_height_m", 0.10),
+    ("front crown radius", "crown_radius_front_m", 0.10),
+    ("rear crown radius", "crown_radius_rear_m", 0.10),
+    ("sideslip per g", "sideslip_per_g_rad", 0.10),
+    ("rider lean lag ωn", "roll_natural_freq_rad_s", 0.10),
+    ("speed calibration", "speed_scale", 0.01),
+)
+
+
+def lambda_grid(step: float, lo: float = 0.7, hi: float = 1.7) -> np.ndarray:
+    return np.round(np.arange(lo, hi + 1e-9, step), 9)
+
+
+def run_objective(
+    run: dict[str, Any],
+    survey_cfg: dict[str, Any],
+    sim: dict[str, Any],
+    condition: dict[str, Any],
+    wheel_radius_m: float,
+    max_roll: float,
+    lambdas: np.ndarray,
+    speed_scale: float = 1.0,
+) -> np.ndarray:
+    """XTE RMS of one simulated run for every λ of ``lambdas`` (``speed_scale``: see
+    :func:`pipeline.sim.in_memory.simulate_signals`)."""
+    sig, _ = simulate_signals(
+        run, survey_cfg, sim, condition, wheel_radius_m, speed_scale=speed_scale
+    )
+    survey = survey_from_config(survey_cfg)
+    t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
+    dist = distance_travelled(t, u)
+    m = sweep_lambda(
+        t, u, w, start_pose(run, survey), lambdas, survey, run["direction"], dist,
+        first_lap_index(dist, survey.perimeter_m), max_roll=max_roll,
+    )  # fmt: skip
+    return m["xte_rms_m"]
+
+
+def best_lambda(lambdas: np.ndarray, objective: np.ndarray) -> float:
+    return float(lambdas[int(np.nanargmin(objective))])
+
+
+class Campaign:
+    """The study's view of the config: simulated block runs and how to score them."""
+
+    def __init__(self, p: dict[str, Any]) -> None:
+        self.runs = {
+            r: v
+            for r, v in p["runs"].items()
+            if "simulate" in v and v["simulate"].get("route", "block") == "block"
+        }
+        self.survey_cfg = p["survey"]
+        self.sim = p["simulation"]
+        self.condition = p["condition"]
+        self.wheel_radius_m = p["wheel_radius_m"]
+        self.max_roll = float(np.deg2rad(p["navigate"]["max_roll_deg"]))
+        self.study = p["lambda_study"]
+        self.lambdas = lambda_grid(self.study["lambda_step"])
+
+    def objective(
+        self, run: dict[str, Any], sim: dict[str, Any] | None = None, speed_scale: float = 1.0
+    ) -> np.ndarray:
+        return run_objective(
+            run, self.survey_cfg, sim or self.sim, self.condition, self.wheel_radius_m,
+            self.max_roll, self.lambdas, speed_scale,
+        )  # fmt: skip
+
+    def lambda_star(
+        self, sim: dict[str, Any] | None = None, speed_scale: float = 1.0
+    ) -> dict[str, Any]:
+        """λ* of the campaign (mean objective over its runs) and of each run."""
+        per = {r: self.objective(v, sim, speed_scale) for r, v in self.runs.items()}
+        mean = np.mean(list(per.values()), axis=0)
+        return {
+            "lambda_star": best_lambda(self.lambdas, mean),
+            "xte_rms_m": float(np.nanmin(mean)),
+            "per_run": {r: best_lambda(self.lambdas, o) for r, o in per.items()},
+        }
+
+
+def _with_effects(sim: dict[str, Any], off: tuple[str, ...]) -> dict[str, Any]:
+    return {**sim, "effects": {**(sim.get("effects") or {}), **dict.fromkeys(off, False)}}
+
+
+def decomposition(c: Campaign) -> dict[str, Any]:
+    """λ* with all effects on, each modelled one off in turn, and all of them off."""
+    base = c.lambda_star()
+    rows = [{"switched_off": "none (all on)", **base, "delta_lambda_star": 0.0}]
+    for eff in (*((e,) for e in MODELLED_EFFECTS), MODELLED_EFFECTS):
+        r = c.lambda_star(_with_effects(c.sim, eff))
+        label = eff[0] if len(eff) == 1 else "all of them"
+        rows.append(
+            {
+                "switched_off": label,
+                **r,
+                "delta_lambda_star": r["lambda_star"] - base["lambda_star"],
+            }
+        )
+    return {
+        "rows": rows,
+        "tyre_lambda_0p3g": tyre_lambda(c.sim, 0.3),
+        "tyre_lambda_at_max_lateral_accel": {
+            f"{a:g}": tyre_lambda(c.sim, a)
+            for a in sorted(
+                {c.sim["max_lateral_accel_g"]}
+                | {
+                    float(v["simulate"]["max_lateral_accel_g"])
+                    for v in c.runs.values()
+                    if "max_lateral_accel_g" in v["simulate"]
+                }
+            )
+        },
+    }
+
+
+def sensitivity(c: Campaign, base: float) -> list[dict[str, Any]]:
+    """λ* with each uncertain parameter at its nominal value × (1 ± its relative uncertainty)."""
+    rows = []
+    for label, key, rel in SENSITIVITY:
+        row: dict[str, Any] = {"parameter": label, "key": key, "relative_change": rel}
+        for sign, name in ((-1, "minus"), (1, "plus")):
+            if key == "speed_scale":
+                r = c.lambda_star(speed_scale=1.0 + sign * rel)
+                row[f"value_{name}"] = 1.0 + sign * rel
+            else:
+                v = c.sim[key] * (1.0 + sign * rel)
+                r = c.lambda_star({**c.sim, key: v})
+                row[f"value_{name}"] = v
+            row[f"lambda_star_{name}"] = r["lambda_star"]
+        row["dlambda_star_per_unit_change"] = (
+            row["lambda_star_plus"] - row["lambda_star_minus"]
+        ) / (2 * rel)
+        rows.append(row)
+    return rows
+
+
+def welch(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
+    """Welch's t statistic and two-sided p value for mean(a) − mean(b)."""
+    from scipy import stats
+
+    res = stats.ttest_ind(a, b, equal_var=False)
+    return {"t": float(res.statistic), "p": float(res.pvalue)}
+
+
+def bootstrap_ci(
+    a: np.ndarray, b: np.ndarray, rng: np.random.Generator, n: int = 10_000
+) -> tuple[float, float]:
+    """95 % percentile interval of mean(a) − mean(b), resampling each group."""
+    da = rng.choice(a, (n, a.size)).mean(axis=1)
+    db = rng.choice(b, (n, b.size)).mean(axis=1)
+    lo, hi = np.percentile(da - db, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def direction_seeds(c: Campaign) -> dict[str, Any]:
+    """Per-run λ* of one template run per direction over ``seeds_per_direction`` seeds."""
+    n = int(c.study["seeds_per_direction"])
+    out: dict[str, Any] = {"seeds_per_direction": n, "templates": {}, "lambda_star": {}}
+    for d in ("cw", "ccw"):
+        rid = c.study["seed_templates"][d]
+        if rid not in c.runs or c.runs[rid]["direction"] != d:
+            raise ValueError(
+                f"lambda_study.seed_templates.{d}: {rid!r} is not a simulated {d} block run"
+            )
+        tmpl = c.runs[rid]
+        out["templates"][d] = rid
+        vals = []
+        for k in range(n):
+            run = copy.deepcopy(tmpl)
+            run["simulate"]["seed"] = int(c.study["seed_base"]) + 1000 * (d == "ccw") + k
+            vals.append(best_lambda(c.lambdas, c.objective(run)))
+        out["lambda_star"][d] = vals
+    a, b = np.array(out["lambda_star"]["cw"]), np.array(out["lambda_star"]["ccw"])
+    rng = np.random.default_rng(int(c.study["seed_base"]))
+    lo, hi = bootstrap_ci(a, b, rng)
+    out.update(
+        {
+            "mean_cw": float(a.mean()),
+            "mean_ccw": float(b.mean()),
+            "sd_cw": float(a.std(ddof=1)),
+            "sd_ccw": float(b.std(ddof=1)),
+            "difference_cw_minus_ccw": float(a.mean() - b.mean()),
+            "welch": welch(a, b),
+            "bootstrap_95ci": [lo, hi],
+            "exceeds_seed_spread": bool(lo > 0 or hi < 0),
+        }
+    )
+    return out
+
+
+def lambda_study(p: dict[str, Any], out_json: str, out_figure: str) -> None:
+    """Run the three parts and write ``out_json`` and the figure."""
+    from pipeline.report.figures import figure_lambda_study
+
+    t0 = time.perf_counter()
+    c = Campaign(p)
+    out: dict[str, Any] = {
+        "objective": "mean over runs of the Basic Algorithm's XTE RMS against the survey",
+        "lambda_grid": [float(c.lambdas[0]), float(c.lambdas[-1]), c.study["lambda_step"]],
+        "runs": list(c.runs),
+        "modelled_effects": list(MODELLED_EFFECTS),
+        "not_modelled_effects": list(NOOP_EFFECTS),
+    }
+    if len(c.runs) == 0 or survey_from_config(c.survey_cfg) is None:
+        out["note"] = "no simulated block run with a survey: no λ study"
+        Path(out_json).write_text(json.dumps(out, indent=1) + "\n")
+        figure_lambda_study(None, out_figure)
+        return
+    out["decomposition"] = decomposition(c)
+    base = out["decomposition"]["rows"][0]["lambda_star"]
+    out["sensitivity"] = sensitivity(c, base)
+    out["direction"] = direction_seeds(c) if c.study["seeds_per_direction"] >= 2 else None
+    out["runtime_s"] = time.perf_counter() - t0
+    Path(out_json).parent.mkdir(parents=True, exist_ok=True)
+    Path(out_json).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    figure_lambda_study(out, out_figure)

@@ -1,0 +1,98 @@
+"""The λ study: in-memory runs equal the pipeline's, and λ* returns to the tyre λ with the effects off."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+
+from pipeline.campaign import tyre_lambda
+from pipeline.config import stage_params
+from pipeline.io.tables import read_table
+from pipeline.sim.in_memory import simulate_signals
+
+
+def _short(cfg: dict, runs: tuple[str, ...], laps: float = 1.1) -> dict:
+    c = copy.deepcopy(cfg)
+    c["runs"] = {r: c["runs"][r] for r in runs}
+    for r in runs:
+        c["runs"][r]["simulate"].update(laps=laps, rest_start_s=8.0, rest_end_s=5.0)
+    return c
+
+
+def test_in_memory_run_is_the_pipeline_run(tmp_path, default_config) -> None:
+    """simulate → MCAP → ingest → condition gives the same signals as the in-memory path."""
+    from pipeline.stages.condition import condition_run
+    from pipeline.stages.ingest import ingest_mcap
+    from pipeline.stages.simulate import simulate_run
+
+    cfg = _short(default_config, ("ccw2",), laps=0.4)
+    p = stage_params(cfg, "simulate", "ccw2")
+    mcap = tmp_path / "r.mcap"
+    simulate_run(mcap, "ccw2", p["run"], p["survey"], p["simulation"], p["topics"], p["t0_ns"])
+    ingest_mcap(mcap, tmp_path, cfg["ingest"])
+    c = stage_params(cfg, "condition", "ccw2")
+    condition_run(
+        tmp_path / "imu.parquet",
+        tmp_path / "speed.parquet",
+        tmp_path / "sig.parquet",
+        tmp_path / "cond.json",
+        c["condition"],
+        tmp_path / "wheel_ticks.parquet",
+        c["wheel_radius_m"],
+    )
+    disk, _ = read_table(tmp_path / "sig.parquet", "signals")
+    mem, _ = simulate_signals(
+        p["run"], p["survey"], p["simulation"], cfg["condition"], c["wheel_radius_m"], p["t0_ns"]
+    )
+    for k in ("t_ns", "speed_mps", "gyro_z", "gyro_x", "accel_y"):
+        np.testing.assert_array_equal(mem[k], disk[k], err_msg=k)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory, default_config) -> dict:
+    from pipeline.stages.lambda_study import lambda_study
+
+    cfg = _short(default_config, ("cw1", "ccw1"))
+    cfg["lambda_study"] = {**cfg["lambda_study"], "seeds_per_direction": 3, "lambda_step": 0.01}
+    out = tmp_path_factory.mktemp("study")
+    lambda_study(
+        stage_params(cfg, "lambda-study", None),
+        str(out / "s.json"),
+        str(out / "s.png"),
+    )
+    assert (out / "s.png").stat().st_size > 0
+    return {"res": json.loads((out / "s.json").read_text()), "cfg": cfg}
+
+
+def test_all_effects_off_recovers_the_tyre_lambda(study) -> None:
+    """With every modelled effect off the simulated lean is the steady toroidal lean and the
+    sensors are ideal, so the best constant is the tyre's tan φ / tan φ₀ at the corners' lateral
+    acceleration (the rider's limit), up to the grid step and the corner transitions."""
+    res, cfg = study["res"], study["cfg"]
+    rows = {r["switched_off"]: r for r in res["decomposition"]["rows"]}
+    expected = tyre_lambda(cfg["simulation"], cfg["simulation"]["max_lateral_accel_g"])
+    assert rows["all of them"]["lambda_star"] == pytest.approx(expected, abs=0.03)
+    assert rows["none (all on)"]["delta_lambda_star"] == 0.0
+    # Switching the lean dynamics off moves λ* towards the tyre λ: the lead of the roll over
+    # the steady lean is what lowers it (issue #16).
+    base = rows["none (all on)"]["lambda_star"]
+    assert abs(rows["lean_dynamics"]["lambda_star"] - expected) < abs(base - expected)
+
+
+def test_sensitivity_and_direction_tables_are_consistent(study) -> None:
+    res = study["res"]
+    keys = {r["key"] for r in res["sensitivity"]}
+    assert {"com_height_m", "crown_radius_rear_m", "speed_scale"} <= keys
+    for r in res["sensitivity"]:
+        d = r["dlambda_star_per_unit_change"]
+        assert d == pytest.approx(
+            (r["lambda_star_plus"] - r["lambda_star_minus"]) / (2 * r["relative_change"])
+        )
+    d = res["direction"]
+    assert len(d["lambda_star"]["cw"]) == len(d["lambda_star"]["ccw"]) == 3
+    lo, hi = d["bootstrap_95ci"]
+    assert lo <= d["difference_cw_minus_ccw"] <= hi
+    assert d["exceeds_seed_spread"] == (lo > 0 or hi < 0)
