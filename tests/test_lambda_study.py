@@ -96,3 +96,16 @@ def test_sensitivity_and_direction_tables_are_consistent(study) -> None:
     lo, hi = d["bootstrap_95ci"]
     assert lo <= d["difference_cw_minus_ccw"] <= hi
     assert d["exceeds_seed_spread"] == (lo > 0 or hi < 0)
+
+
+def test_seed_templates_fall_back_to_the_first_run_each_way(default_config) -> None:
+    from pipeline.stages.lambda_study import Campaign, _template
+
+    cfg = _short(default_config, ("cw3", "ccw2", "ccw3"))
+    c = Campaign(stage_params(cfg, "lambda-study", None))
+    assert (_template(c, "cw"), _template(c, "ccw")) == ("cw3", "ccw2")  # cw1, ccw1 absent
+    cfg["lambda_study"]["seed_templates"] = {"cw": "cw3", "ccw": "ccw3"}
+    c = Campaign(stage_params(cfg, "lambda-study", None))
+    assert _template(c, "ccw") == "ccw3"
+    c.runs = {r: v for r, v in c.runs.items() if v["direction"] == "ccw"}
+    assert _template(c, "cw") is None

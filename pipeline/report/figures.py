@@ -556,7 +556,7 @@ def figure_lambda_study(study: dict | None, out: str) -> None:
     ax.axvline(tl - base, color="#e08214", ls="--", label=f"tyre λ (0.3 g) − λ* = {tl - base:+.3f}")
     ax.set_xlabel(f"Δλ* against all effects on (λ* = {base:.3f})")
     ax.set_title("effect switched off")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="center right")
     ax.grid(alpha=0.3, axis="x")
     sens = study["sensitivity"]
     ys = np.arange(len(sens))

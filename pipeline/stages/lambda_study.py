@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import copy
 import json
-import time
 from pathlib import Path
 from typing import Any
 
@@ -190,16 +189,24 @@ def bootstrap_ci(
     return float(lo), float(hi)
 
 
-def direction_seeds(c: Campaign) -> dict[str, Any]:
-    """Per-run λ* of one template run per direction over ``seeds_per_direction`` seeds."""
+def _template(c: Campaign, direction: str) -> str | None:
+    """``lambda_study.seed_templates.<direction>`` if it is a simulated block run that way, else
+    the campaign's first such run (None: there is none)."""
+    rid = (c.study.get("seed_templates") or {}).get(direction)
+    if rid in c.runs and c.runs[rid]["direction"] == direction:
+        return rid
+    return next((r for r, v in c.runs.items() if v["direction"] == direction), None)
+
+
+def direction_seeds(c: Campaign) -> dict[str, Any] | None:
+    """Per-run λ* of one template run per direction over ``seeds_per_direction`` seeds (None
+    without a simulated block run in both directions)."""
     n = int(c.study["seeds_per_direction"])
     out: dict[str, Any] = {"seeds_per_direction": n, "templates": {}, "lambda_star": {}}
     for d in ("cw", "ccw"):
-        rid = c.study["seed_templates"][d]
-        if rid not in c.runs or c.runs[rid]["direction"] != d:
-            raise ValueError(
-                f"lambda_study.seed_templates.{d}: {rid!r} is not a simulated {d} block run"
-            )
+        rid = _template(c, d)
+        if rid is None:
+            return None
         tmpl = c.runs[rid]
         out["templates"][d] = rid
         vals = []
@@ -230,7 +237,6 @@ def lambda_study(p: dict[str, Any], out_json: str, out_figure: str) -> None:
     """Run the three parts and write ``out_json`` and the figure."""
     from pipeline.report.figures import figure_lambda_study
 
-    t0 = time.perf_counter()
     c = Campaign(p)
     out: dict[str, Any] = {
         "objective": "mean over runs of the Basic Algorithm's XTE RMS against the survey",
@@ -248,7 +254,6 @@ def lambda_study(p: dict[str, Any], out_json: str, out_figure: str) -> None:
     base = out["decomposition"]["rows"][0]["lambda_star"]
     out["sensitivity"] = sensitivity(c, base)
     out["direction"] = direction_seeds(c) if c.study["seeds_per_direction"] >= 2 else None
-    out["runtime_s"] = time.perf_counter() - t0
     Path(out_json).parent.mkdir(parents=True, exist_ok=True)
     Path(out_json).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     figure_lambda_study(out, out_figure)
