@@ -210,3 +210,13 @@ def test_stage_in_a_constant_lambda_world(tmp_path) -> None:
         for k in ("constant_yaw", "table_yaw", "constant_xte", "table_xte"):
             assert row[f"{k}_xte_rms_m"] < 0.5, (row["held_out"], k)
             assert row[f"{k}_on_road_fraction"] == 1.0
+
+
+def test_bin_whose_optimum_is_off_the_search_range_falls_back() -> None:
+    u, w = _samples(seed=4)
+    lam = np.where(np.abs(w) < 0.4, 3.5, 1.1)  # 3.5: beyond LAMBDA_BOUNDS' upper edge
+    ok = np.abs(lam * u * w / G) < 0.95
+    u, w, lam = u[ok], w[ok], lam[ok]
+    tb = fit_lambda_table(u, w, _psi_dot(lam, u, w), U_EDGES, W_EDGES, min_count=50)
+    assert np.isnan(tb.values[:, 0]).all() and (tb.counts[:, 0] >= 50).all()
+    np.testing.assert_allclose(tb.values[:, 1], 1.1, atol=1e-5)

@@ -103,8 +103,9 @@ def fit_lambda_table(
 ) -> LambdaTable:
     """Per (u, |ω|) bin the λ that best matches the true yaw rate (:func:`fit_lambda_yaw`).
 
-    Only turning samples (:func:`turning`) count; a bin with fewer than ``min_count`` of them
-    stays NaN and looks up the fallback, the constant fitted to all turning samples.
+    Only turning samples (:func:`turning`) count; a bin with fewer than ``min_count`` of them,
+    or whose best λ lies on the edge of :data:`LAMBDA_BOUNDS`, stays NaN and looks up the
+    fallback, the constant fitted to all turning samples.
     """
     u, omega, psi_dot = (np.asarray(a, float) for a in (u, omega, psi_dot))
     ok = turning(u, omega, min_c) & np.isfinite(psi_dot)
@@ -125,7 +126,10 @@ def fit_lambda_table(
             m = (iu == i) & (iw == j)
             counts[i, j] = int(m.sum())
             if counts[i, j] >= min_count:
-                values[i, j] = fit_lambda_yaw(u[m], omega[m], psi_dot[m], max_roll=max_roll)
+                v = fit_lambda_yaw(u[m], omega[m], psi_dot[m], max_roll=max_roll)
+                # An optimum on the search bound is a bound, not a fit: use the constant there.
+                lo, hi = LAMBDA_BOUNDS
+                values[i, j] = v if lo + 1e-4 < v < hi - 1e-4 else np.nan
     return LambdaTable(
         np.asarray(u_edges, float), np.asarray(w_edges, float), values, counts, fallback
     )

@@ -319,7 +319,7 @@ def figure_lambda_table(table: Any, cv: list[dict], out: str) -> None:
                     fontsize=7,
                     color="w",
                 )
-    fig.colorbar(im, ax=ax, label="median λ needed")
+    fig.colorbar(im, ax=ax, label="λ fitted to the yaw rate")
     ax.set_xlabel("|ω| [rad/s]")
     ax.set_ylabel("u [m/s]")
     ax.set_title(f"λ(u, ω) matching the true yaw rate (empty bins: {table.fallback:.3f})")
