@@ -4,13 +4,13 @@ import copy
 import json
 import shlex
 
+from pipeline.runs import SIMULATED_DIR
 from pipeline.workflow import (
-    SIMULATED_DIR,
     check_runs,
+    ingest_inputs,
     mem_mb,
     params_json,
     path_variants,
-    run_inputs,
     sim_run_pattern,
     simulation_sections,
     validate_config,
@@ -111,7 +111,7 @@ rule simulate_crossbow:
 
 rule ingest:
     input:
-        unpack(run_inputs(config)),
+        unpack(ingest_inputs(config)),
     output:
         imu="results/{run}/imu.parquet",
         speed="results/{run}/speed.parquet",

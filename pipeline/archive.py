@@ -44,7 +44,6 @@ import sys
 import tarfile
 from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 from pipeline.io.digest import SOURCE_HASH, sha256_file, source_hash_file
@@ -186,10 +185,9 @@ def environment() -> dict[str, Any]:
 
 def raw_inputs(config: dict[str, Any]) -> dict[str, dict[str, str]]:
     """Every raw file each run reads, by role (``log``, ``companion``...), as the ingest rule does."""
-    from pipeline.workflow import run_inputs
+    from pipeline.runs import run_inputs
 
-    files = run_inputs(config)
-    return {run: dict(files(SimpleNamespace(run=run))) for run in config["runs"]}
+    return {run: run_inputs(config, run) for run in config["runs"]}
 
 
 def _inside(path: Path, folder: Path) -> str | None:

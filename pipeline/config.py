@@ -9,6 +9,8 @@ from typing import Any
 
 import yaml
 
+from pipeline.runs import companion_log, run_format, run_index, run_survey
+
 
 def default_schema_path(config_path: str | Path) -> Path:
     return Path(config_path).resolve().parent / "schema.yaml"
@@ -21,19 +23,6 @@ def load_config(path: str | Path, schema: str | Path | None = None) -> dict[str,
     cfg = yaml.safe_load(Path(path).read_text())
     validate(cfg, str(schema or default_schema_path(path)))
     return copy.deepcopy(cfg)
-
-
-def run_survey(cfg: dict[str, Any], run_id: str) -> dict[str, Any]:
-    """The survey a run is scored on: its own ``runs.<run>.survey``, else the campaign's."""
-    survey = cfg["runs"][run_id].get("survey") or cfg["survey"]
-    if survey.get("crs") == "wgs84" and not survey.get("gnss_origin"):
-        # A WGS-84 survey lives in the GNSS reference's frame: the same origin.
-        survey = {**survey, "gnss_origin": cfg["ingest"]["gnss_origin"]}
-    return survey
-
-
-def run_index(cfg: dict[str, Any], run_id: str) -> int:
-    return list(cfg["runs"]).index(run_id)
 
 
 def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
@@ -78,8 +67,6 @@ def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
         "navigate": cfg["navigate"],
     }
     if stage == "ingest":
-        from pipeline.workflow import companion_log, run_format
-
         run = {**run, "format": run_format(run)}
         if run["format"] == "crossbow":
             run["companion_log"] = companion_log(cfg, run_id)

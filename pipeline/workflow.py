@@ -14,15 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.config import stage_params
-
-SIMULATED_DIR = "raw/simulated"
-
-
-def run_format(run: dict[str, Any]) -> str:
-    """``mcap`` or ``crossbow``: a simulated run's ``simulate.format``, else the run's ``format``."""
-    if "simulate" in run:
-        return run["simulate"].get("format", "mcap")
-    return run.get("format", "mcap")
+from pipeline.runs import SIMULATED_DIR, run_format, run_inputs, run_survey
 
 
 def _under_simulated_dir(path: str) -> bool:
@@ -165,7 +157,6 @@ def check_surveys(config: dict[str, Any]) -> None:
     any job runs, so a missing or garbled file stops the campaign naming the key and the file,
     not a navigate job half-way through."""
     from pipeline.campaign import survey_from_config
-    from pipeline.config import run_survey
 
     places = {
         f"runs.{r}.survey" if run.get("survey") else "survey": run_survey(config, r)
@@ -257,30 +248,11 @@ def variant_args(flag: str, paths: Any, names: list[str]) -> str:
     return " ".join(f"{flag} {n}={p}" for n, p in zip(names, paths, strict=True))
 
 
-def run_input(config: dict[str, Any], run_id: str) -> str:
-    """The raw log of a run: the configured file, or the simulator's output."""
-    run = config["runs"][run_id]
-    if "input" in run:
-        return run["input"]
-    ext = "xbow" if run_format(run) == "crossbow" else "mcap"
-    return f"{SIMULATED_DIR}/{run_id}.{ext}"
-
-
-def companion_log(config: dict[str, Any], run_id: str) -> str:
-    """The companion speed / wheel-tick log of a Crossbow run."""
-    run = config["runs"][run_id]
-    return f"{SIMULATED_DIR}/{run_id}.companion.csv" if "simulate" in run else run["companion_log"]
-
-
-def run_inputs(config: dict[str, Any]) -> Callable[[Any], dict[str, str]]:
-    """Input function of the ingest rule: the raw log, plus the companion log of a capture."""
+def ingest_inputs(config: dict[str, Any]) -> Callable[[Any], dict[str, str]]:
+    """Input function of the ingest rule: :func:`pipeline.runs.run_inputs` of the job's run."""
 
     def f(wildcards: Any) -> dict[str, str]:
-        run = config["runs"][wildcards.run]
-        files = {"log": run_input(config, wildcards.run)}
-        if run_format(run) == "crossbow":
-            files["companion"] = companion_log(config, wildcards.run)
-        return files
+        return run_inputs(config, wildcards.run)
 
     return f
 
@@ -348,7 +320,6 @@ _TRUTH_RATE_HZ = 1000.0
 def simulated_duration_s(config: dict[str, Any], run_id: str) -> float:
     """About how long a simulated run lasts [s]: its route over its cruise speed, with rests."""
     from pipeline.campaign import survey_from_config
-    from pipeline.config import run_survey
 
     spec = config["runs"][run_id]["simulate"]
     sim = config.get("simulation", {})

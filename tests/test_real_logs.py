@@ -511,7 +511,7 @@ def test_explicit_bias_choices(bias, expected_z):
 
 
 def test_a_run_may_name_its_own_survey():
-    from pipeline.config import run_survey
+    from pipeline.runs import run_survey
 
     cfg = {
         "survey": {"type": "rectangle", "length_m": 167.0},
