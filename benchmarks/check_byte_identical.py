@@ -5,6 +5,7 @@ Usage::
     python benchmarks/check_byte_identical.py main arch           # two git refs of this repo
     python benchmarks/check_byte_identical.py /path/a /path/b     # two working trees
     python benchmarks/check_byte_identical.py main .  --keep /tmp/bytes   # keep both copies
+    python benchmarks/check_byte_identical.py main . --keep /tmp/bytes --reuse-a  # A built before
 
 Each side is copied to the *same* temporary folder in turn (a git ref with ``git archive``, a
 working tree with its tracked and untracked-but-not-ignored files), ``snakemake --cores 2`` runs
@@ -82,18 +83,22 @@ def build(src: str, work: Path, out: Path, cores: int) -> str:
     _copy_source(src, work)
     env = {**os.environ, "PYTHONPATH": str(work)}
     print(f"[{src}] snakemake --cores {cores} in {work}", file=sys.stderr, flush=True)
-    res = subprocess.run(
-        ["snakemake", "--cores", str(cores), "--quiet", "rules"], cwd=work, env=env, check=False
-    )
+    log = out.with_suffix(".snakemake.log")
+    with log.open("wb") as f:
+        res = subprocess.run(
+            ["snakemake", "--cores", str(cores)], cwd=work, env=env, stdout=f, stderr=f, check=False
+        )
     if res.returncode != 0:
-        raise SystemExit(f"[{src}] snakemake failed ({res.returncode})")
+        raise SystemExit(f"[{src}] snakemake failed ({res.returncode}); see {log}")
     out.mkdir(parents=True)
+    (out / "VERSION").write_text(_version(work))
     for d in OUTPUT_DIRS:
         shutil.move(work / d, out / d)
     return _version(work)
 
 
 def _files(root: Path) -> dict[str, Path]:
+    """Every output file under ``root``'s results/ and reports/, by relative path."""
     out = {}
     for d in OUTPUT_DIRS:
         for p in sorted((root / d).rglob("*")):
@@ -103,6 +108,7 @@ def _files(root: Path) -> dict[str, Path]:
 
 
 def _same(a: Path, b: Path) -> bool:
+    """Byte-for-byte equality, in 1 MB blocks."""
     if a.stat().st_size != b.stat().st_size:
         return False
     with a.open("rb") as fa, b.open("rb") as fb:
@@ -137,12 +143,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("b", help="git ref or working-tree folder (the candidate)")
     p.add_argument("--cores", type=int, default=2)
     p.add_argument("--keep", type=Path, help="folder to keep both builds in (default: temporary)")
+    p.add_argument(
+        "--reuse-a",
+        action="store_true",
+        help="take A's outputs from an earlier run with the same --keep (KEEP/A) instead of building",
+    )
     args = p.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="motonav-bytes-")) if args.keep is None else args.keep
     tmp.mkdir(parents=True, exist_ok=True)
     try:
         work = tmp / "work"
-        va = build(args.a, work, tmp / "A", args.cores)
+        if args.reuse_a and (tmp / "A" / "VERSION").is_file():
+            va = (tmp / "A" / "VERSION").read_text()
+            print(f"[{args.a}] outputs reused from {tmp / 'A'}", file=sys.stderr)
+        else:
+            shutil.rmtree(tmp / "A", ignore_errors=True)
+            va = build(args.a, work, tmp / "A", args.cores)
+        shutil.rmtree(tmp / "B", ignore_errors=True)
         vb = build(args.b, work, tmp / "B", args.cores)
         if va != vb:
             print(f"__version__ differs ({va} vs {vb}): outputs record it; not compared")

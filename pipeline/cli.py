@@ -174,8 +174,13 @@ def main(argv: list[str] | None = None) -> int:
         sub.add_parser("archive", help="one byte-reproducible archive of the campaign")
     )
     args = p.parse_args(argv)
+    from pipeline.errors import MotonavError
+
     try:
         return _dispatch(args)
+    except MotonavError as e:  # input refused: one line naming file and place, no traceback
+        print(f"motonav {args.cmd}: error: {e.one_line()}", file=sys.stderr)
+        return 2
     except (ValueError, OSError) as e:
         print(f"motonav {args.cmd}: error: {e}", file=sys.stderr)
         return 2

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.config import stage_params
+from pipeline.errors import ConfigError
 from pipeline.runs import SIMULATED_DIR, run_format, run_inputs, run_survey
 
 
@@ -42,10 +43,6 @@ def sim_run_pattern(config: dict[str, Any], fmt: str) -> str:
 #: Run ids: they name folders and files. Matched with fullmatch: the schema's ``^...$`` pattern
 #: lets ``"a\n"`` through (``$`` matches before a trailing newline; JSON Schema has no ``\Z``).
 RUN_ID = re.compile(r"[A-Za-z0-9_-]+")
-
-
-class ConfigError(ValueError):
-    """A config refused at start-up; the message names the config key and the problem."""
 
 
 def _key(path: Any) -> str:

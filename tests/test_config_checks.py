@@ -13,7 +13,8 @@ import pytest
 import yaml
 from _campaigns import tiny_config
 
-from pipeline.workflow import ConfigError, check_finite, check_runs, validate_config
+from pipeline.errors import ConfigError
+from pipeline.workflow import check_finite, check_runs, validate_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = ROOT / "config" / "schema.yaml"

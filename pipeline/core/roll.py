@@ -13,10 +13,11 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from pipeline.errors import ModelError
 from pipeline.frames import G
 
 
-class RollDomainError(ValueError):
+class RollDomainError(ModelError):
     """λuω/g reached ±1: the pendulum model has no real roll angle there."""
 
 

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.errors import LogError
+
 NS_PER_S = 1_000_000_000
 ENCAPSULATION_CDR_LE = bytes((0, 1, 0, 0))
 
@@ -40,7 +42,7 @@ class CdrLayoutError(ValueError):
     """The vectorised fast path does not apply to these payloads (use the generic decoder)."""
 
 
-class CdrEncodingError(ValueError):
+class CdrEncodingError(LogError):
     """Payloads cannot be decoded at all (unsupported encapsulation, unknown type, bad data)."""
 
 

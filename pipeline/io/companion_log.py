@@ -45,6 +45,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.errors import LogError
+
 __all__ = [
     "MAGIC",
     "ClockOffsetError",
@@ -84,7 +86,7 @@ def _int64(field: str) -> int:
     return v
 
 
-class CompanionLogError(ValueError):
+class CompanionLogError(LogError):
     """The file is not a companion log (bad magic line, kind or header)."""
 
 
@@ -92,7 +94,7 @@ class CompanionLogWarning(UserWarning):
     """Malformed rows were skipped."""
 
 
-class ClockOffsetError(ValueError):
+class ClockOffsetError(LogError):
     """A clock offset cannot be estimated (or not trusted): the user must give it."""
 
 

@@ -94,6 +94,8 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from pipeline.errors import LogError
+
 __all__ = [
     "G0",
     "PACKET_LEN",
@@ -120,7 +122,7 @@ _LINK_TOL = 0.25  # a chain link supports a candidate if its timer step is withi
 _VALID_DIVISORS = (32768, 32767)  # sources disagree (reference doc §3); nothing else is plausible
 
 
-class CrossbowError(ValueError):
+class CrossbowError(LogError):
     """A capture that cannot be decoded at all (empty, or no valid packet)."""
 
 

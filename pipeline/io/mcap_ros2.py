@@ -41,6 +41,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from zlib_ng.zlib_ng import crc32
 
 from pipeline import __version__
+from pipeline.errors import LogError
 from pipeline.io import cdr
 from pipeline.io.ros2_msgs import SCHEMAS
 
@@ -106,7 +107,7 @@ def _read_errors() -> tuple[type[BaseException], ...]:
 _READ_ERRORS = _read_errors()
 
 
-class McapIngestError(ValueError):
+class McapIngestError(LogError):
     """An MCAP file cannot be ingested as asked; the message names file, topic and offset."""
 
 

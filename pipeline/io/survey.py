@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pipeline.core.geometry import Polyline
+from pipeline.errors import InputError
 
 __all__ = [
     "SurveyFormatError",
@@ -46,7 +47,7 @@ __all__ = [
 ]
 
 
-class SurveyFormatError(ValueError):
+class SurveyFormatError(InputError):
     """A survey file that cannot be read as a centreline; the message names file and location."""
 
 

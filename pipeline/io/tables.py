@@ -18,6 +18,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.errors import TableError
+
 SCHEMA_VERSION = "1"
 
 _NED = "navigation NED (x north, y east, z down)"
@@ -126,10 +128,6 @@ SCHEMAS: dict[str, pa.Schema] = {
 
 
 _WRITE_BATCH_ROWS = 1 << 16
-
-
-class TableError(ValueError):
-    """A table does not match its canonical schema."""
 
 
 def _jsonable(obj: Any) -> Any:

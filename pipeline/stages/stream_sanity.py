@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.errors import LogError
 from pipeline.io.mcap_ros2 import TopicData
 
 DEFAULT_TIMING: dict[str, Any] = {
@@ -46,7 +47,7 @@ CLIP_MARGIN_NS = 1_000_000_000
 _LISTED = 20  # breaks / intervals listed per stream in qa.json (all are counted)
 
 
-class TimingError(ValueError):
+class TimingError(LogError):
     """A stream's time stamps break ``ingest.timing`` and ``on_violation`` is ``refuse``."""
 
 
