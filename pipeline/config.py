@@ -1,5 +1,5 @@
 """Campaign config outside Snakemake: load, validate against ``config/schema.yaml``, select the
-parameters each stage needs (the same selection the Snakefile makes)."""
+parameters each stage needs (the same selection the Snakefile makes, from the stage registry)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,6 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-
-from pipeline.runs import companion_log, run_format, run_index, run_survey
 
 
 def default_schema_path(config_path: str | Path) -> Path:
@@ -26,78 +24,8 @@ def load_config(path: str | Path, schema: str | Path | None = None) -> dict[str,
 
 
 def stage_params(cfg: dict[str, Any], stage: str, run_id: str | None) -> Any:
-    """The JSON-able parameters of ``stage`` for ``run_id`` (what the Snakefile's rules pass)."""
-    if stage == "condition":
-        return {"condition": cfg["condition"], "wheel_radius_m": cfg["ingest"]["wheel_radius_m"]}
-    if stage == "report-sweep":
-        return {
-            "campaign": cfg["campaign"],
-            "navigate": cfg["navigate"],
-            "simulation": cfg["simulation"],
-            "tyre_lambda": _tyre_lambda(cfg),
-        }
-    if stage == "error-analysis":
-        return cfg["error_analysis"]
-    if stage == "model-tracking":
-        return {}
-    if stage == "lambda-table":
-        return {"runs": cfg["runs"], "survey": cfg["survey"], "navigate": cfg["navigate"]}
-    if stage == "report-montage":
-        return {
-            "runs": cfg["runs"],
-            "survey": cfg["survey"],
-            "run_surveys": {r: run_survey(cfg, r) for r in cfg["runs"]},
-        }
-    if stage == "report-campaign":
-        return {
-            "campaign": cfg["campaign"],
-            "survey": cfg["survey"],
-            "navigate": cfg["navigate"],
-            "runs": cfg["runs"],
-            "sweep": cfg["sweep"],
-            "tyre_lambda": _tyre_lambda(cfg),
-        }
-    if run_id is None or run_id not in cfg["runs"]:
-        raise ValueError(f"stage {stage}: give --run, one of {sorted(cfg['runs'])}")
-    run = cfg["runs"][run_id]
-    base = {
-        "run_id": run_id,
-        "run": run,
-        "survey": run_survey(cfg, run_id),
-        "navigate": cfg["navigate"],
-    }
-    if stage == "ingest":
-        run = {**run, "format": run_format(run)}
-        if run["format"] == "crossbow":
-            run["companion_log"] = companion_log(cfg, run_id)
-        return {"ingest": cfg["ingest"], "run": run}
-    if stage in ("simulate", "simulate-crossbow"):
-        return {
-            **base,
-            "simulation": cfg["simulation"],
-            "topics": cfg["ingest"]["topics"],
-            "t0_ns": cfg["simulation"]["epoch_ns"] + run_index(cfg, run_id) * 3_600_000_000_000,
-        }
-    if stage in ("report-signals", "report-algorithms"):
-        return {**base, "wheel_radius_m": cfg["ingest"]["wheel_radius_m"]}
-    if stage == "score":
-        return {**base, "score": cfg["score"]}
-    if stage in ("export-gis", "export-foxglove"):
-        return {**base, "ingest": {"gnss_origin": cfg["ingest"].get("gnss_origin")}}
-    if stage == "sweep":
-        return {
-            **base,
-            "sweep": cfg["sweep"],
-            "condition": cfg["condition"],
-            "wheel_radius_m": cfg["ingest"]["wheel_radius_m"],
-            "score": cfg["score"],
-        }
-    return base
+    """The JSON-able parameters of ``stage`` for ``run_id`` (what the Snakefile's rules pass),
+    as the stage declares them (:mod:`pipeline.stages.registry`)."""
+    from pipeline.stages.registry import stage_params as declared
 
-
-def _tyre_lambda(cfg: dict[str, Any]) -> float | None:
-    from pipeline.campaign import tyre_lambda
-
-    if not any("simulate" in r for r in cfg["runs"].values()):
-        return None
-    return tyre_lambda(cfg["simulation"])
+    return declared(cfg, stage, run_id)

@@ -40,6 +40,7 @@ from pipeline.core.velocity import (
 )
 from pipeline.frames import G
 from pipeline.io.tables import read_table, write_table
+from pipeline.stages.registry import Arg, Param, Stage
 
 
 def _rel_s(t: int, t0: int) -> float:
@@ -363,3 +364,36 @@ def _bias_from_motion(
             "bias_sigma_rad_s": 1.4826 * mad / np.sqrt(moving.sum() / fs),
         }
     raise ValueError(f"condition.bias: unknown method {method!r}")
+
+
+STAGES = (
+    Stage(
+        name="condition",
+        help="filter, rest intervals, gyro bias -> signals table",
+        inputs=(
+            Arg("--imu"),
+            Arg("--speed"),
+            Arg("--wheel-ticks", required=False),
+            Arg(
+                "--reference",
+                required=False,
+                help="reference table (read when condition.use_reference)",
+            ),
+        ),
+        outputs=(Arg("--out"), Arg("--summary")),
+        params=(
+            Param("condition", dict, "condition"),
+            Param("wheel_radius_m", float, "ingest.wheel_radius_m"),
+        ),
+        call=lambda a, p: condition_run(
+            a.imu,
+            a.speed,
+            a.out,
+            a.summary,
+            p["condition"],
+            a.wheel_ticks,
+            p["wheel_radius_m"],
+            a.reference,
+        ),
+    ),
+)

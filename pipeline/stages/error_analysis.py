@@ -21,6 +21,7 @@ from pipeline.core.error_budget import gyro_error_allowed
 from pipeline.core.navigate import Pose2D, navigate_basic
 from pipeline.frames import G
 from pipeline.sim.sensors import GYRO_IMU300CC, gauss_markov
+from pipeline.stages.registry import Arg, Stage
 
 
 def _gyro_errors(rng: np.random.Generator, n: int, fs: float, rest_s: float) -> np.ndarray:
@@ -104,3 +105,14 @@ def error_analysis(out_json: str | Path, out_figure: str | Path, params: dict[st
     Path(out_json).parent.mkdir(parents=True, exist_ok=True)
     Path(out_json).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     figure_error_growth(mc, out_figure)
+
+
+STAGES = (
+    Stage(
+        name="error-analysis",
+        help="gyro budget of eq. E.17 and Monte-Carlo error growth (Appendix E)",
+        outputs=(Arg("--out-json"), Arg("--out-figure")),
+        section="error_analysis",
+        call=lambda a, p: error_analysis(a.out_json, a.out_figure, p),
+    ),
+)

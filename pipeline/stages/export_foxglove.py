@@ -52,7 +52,8 @@ from pipeline.io.foxglove_mcap import (
     write_foxglove_mcap,
 )
 from pipeline.io.tables import read_table
-from pipeline.stages.export_gis import gnss_origin, ned_to_geodetic
+from pipeline.stages.export_gis import EXPORT_PARAMS, gnss_origin, ned_to_geodetic
+from pipeline.stages.registry import Arg, Stage, pairs
 
 #: Rate cap of the per-sample topics (poses, fixes, series) [Hz]; slower tables are kept whole.
 POSE_RATE_HZ = 25.0
@@ -75,6 +76,7 @@ STATE_SCHEMA = series_schema(
     },
     "A path's state against time (motonav path or reference table)",
 )
+
 SIGNALS_SCHEMA = series_schema(
     "motonav.Signals",
     {
@@ -275,3 +277,19 @@ def export_foxglove(
             "no GNSS origin known (ingest.gnss_origin unset, reference not NavSatFix): no LocationFix topics"
         )
     write_foxglove_mcap(out, topics, meta)
+
+
+STAGES = (
+    Stage(
+        name="export-foxglove",
+        help="paths, reference, signals and survey as one MCAP for Foxglove",
+        inputs=(
+            Arg("--path", many="append", metavar="ALGO=PATH"),
+            Arg("--reference"),
+            Arg("--signals"),
+        ),
+        outputs=(Arg("--out"),),
+        params=EXPORT_PARAMS,
+        call=lambda a, p: export_foxglove(pairs(a.path), a.reference, a.signals, p, a.out),
+    ),
+)

@@ -18,6 +18,7 @@ import numpy as np
 from pipeline.campaign import survey_from_config
 from pipeline.io.gis import LOCAL, WGS84, Track, write_geojson, write_gpx
 from pipeline.io.tables import read_table
+from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage, pairs
 
 
 def gnss_origin(params: dict[str, Any], ref_meta: dict[str, Any]) -> tuple[list[float], str] | None:
@@ -95,3 +96,23 @@ def export_gis(
     crs = WGS84 if org else LOCAL
     write_geojson(out_geojson, tracks, crs, meta)
     write_gpx(out_gpx, tracks, crs, f"motonav run {params.get('run_id')}: paths, reference, survey")
+
+
+def _gnss_origin(cfg: dict[str, Any], run_id: str | None) -> dict[str, Any]:
+    """Only the GNSS origin of the ingest section (what places a local path on the globe)."""
+    return {"gnss_origin": cfg["ingest"].get("gnss_origin")}
+
+
+#: The export stages' parameters (export_foxglove's too).
+EXPORT_PARAMS = (*RUN_PARAMS, Param("ingest", dict, _gnss_origin))
+
+STAGES = (
+    Stage(
+        name="export-gis",
+        help="paths, reference and survey as GeoJSON and GPX (WGS-84 if known)",
+        inputs=(Arg("--path", many="append", metavar="ALGO=PATH"), Arg("--reference")),
+        outputs=(Arg("--out-geojson"), Arg("--out-gpx")),
+        params=EXPORT_PARAMS,
+        call=lambda a, p: export_gis(pairs(a.path), a.reference, p, a.out_geojson, a.out_gpx),
+    ),
+)

@@ -30,6 +30,7 @@ from pipeline.io.mcap_ros2 import (
 )
 from pipeline.io.tables import empty_columns, write_table
 from pipeline.progress import HashProgress, Progress
+from pipeline.stages.registry import Arg, Param, Stage
 from pipeline.stages.stream_sanity import imu_sanity, mcap_timing
 
 #: Where the forward speed sits in each supported speed message type.
@@ -685,3 +686,28 @@ def ingest_crossbow(
     # median) misses the one- and two-packet losses that make most of them.
     qa["imu"]["gaps"] = max(qa["imu"].get("gaps", 0), len(st.gaps))
     _write_qa(out / "qa.json", qa)
+
+
+# --------------------------------------------------------------------------------------------
+# Stage contract (pipeline.stages.registry)
+# --------------------------------------------------------------------------------------------
+def _ingest_run(cfg: dict[str, Any], run_id: str | None) -> dict[str, Any]:
+    """The run's config with its format, and the companion log of a capture, filled in."""
+    from pipeline.runs import companion_log, run_format
+
+    run = {**cfg["runs"][run_id], "format": run_format(cfg["runs"][run_id])}
+    if run["format"] == "crossbow":
+        run["companion_log"] = companion_log(cfg, run_id)
+    return run
+
+
+STAGES = (
+    Stage(
+        name="ingest",
+        help="MCAP log -> imu, speed, reference tables",
+        inputs=(Arg("--input"),),
+        outputs=(Arg("--out-dir"),),
+        params=(Param("ingest", dict, "ingest"), Param("run", dict, _ingest_run, per_run=True)),
+        call=lambda a, p: ingest(a.input, a.out_dir, p["ingest"], p["run"]),
+    ),
+)

@@ -20,6 +20,7 @@ from pipeline.core.metrics import distance_travelled, first_lap_index, xte_score
 from pipeline.core.navigate import integrate_position, integrate_yaw, yaw_rate_basic
 from pipeline.io.tables import read_table
 from pipeline.stages.navigate import initial_pose
+from pipeline.stages.registry import Arg, Param, Stage
 
 U_EDGES = np.array([0.5, 4.0, 5.5, 7.0, 8.5, 12.0])
 W_EDGES = np.array([0.0, 0.15, 0.3, 0.45, 0.6, 1.0])
@@ -123,3 +124,42 @@ def lambda_table_cv(
         out[f"mean_xte_rms_{name}_m"] = float(np.mean([r[f"{name}_xte_rms_m"] for r in cv]))
     Path(out_json).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     figure_lambda_table(full["yaw"], cv, out_figure)
+
+
+# --------------------------------------------------------------------------------------------
+# Stage contract (pipeline.stages.registry)
+# --------------------------------------------------------------------------------------------
+def _run_tables(items: list[str]) -> dict[str, dict[str, str]]:
+    """``RUN:SIGNALS:REFERENCE`` options -> ``{run: {"signals": ..., "reference": ...}}``."""
+    runs = {}
+    for item in items:
+        rid, sig, ref = item.split(":")
+        runs[rid] = {"signals": sig, "reference": ref}
+    return runs
+
+
+STAGES = (
+    Stage(
+        name="lambda-table",
+        help="λ(u, ω) table fitted on the truth, leave-one-run-out validated",
+        inputs=(
+            Arg("--run-tables", many="append", metavar="RUN:SIGNALS:REFERENCE"),
+            Arg("--sweep-table"),
+        ),
+        outputs=(Arg("--out-json"), Arg("--out-figure")),
+        params=(
+            Param("runs", dict, "runs"),
+            Param("survey", dict, "survey"),
+            Param("navigate", dict, "navigate"),
+        ),
+        call=lambda a, p: lambda_table_cv(
+            _run_tables(a.run_tables),
+            a.sweep_table,
+            a.out_json,
+            a.out_figure,
+            p["runs"],
+            p["survey"],
+            p["navigate"],
+        ),
+    ),
+)

@@ -18,6 +18,7 @@ from pipeline.core.navigate import NavPath, Pose2D, navigate_basic, navigate_nor
 from pipeline.core.refined import navigate_refined
 from pipeline.core.strapdown import navigate_complete, navigate_simplified
 from pipeline.io.tables import read_table, write_table
+from pipeline.stages.registry import RUN_PARAMS, Arg, Stage, pairs
 
 ALGORITHMS = ("basic", "noroll", "simplified", "complete", "refined")
 
@@ -288,3 +289,23 @@ def align_to_reference(nav: NavPath, ref: dict[str, np.ndarray], seconds: float)
         "samples": int(mask.sum()),
         "seconds_of_motion": float(seconds),
     }
+
+
+STAGES = (
+    Stage(
+        name="navigate",
+        help="signals -> path tables (Basic, No-roll, Simplified, Complete, Refined)",
+        inputs=(Arg("--signals"), Arg("--reference"), Arg("--wheel-ticks", required=False)),
+        outputs=(Arg("--out", many="append", metavar="ALGO=PATH"),),
+        params=RUN_PARAMS,
+        call=lambda a, p: navigate_run(
+            a.signals,
+            a.reference,
+            pairs(a.out),
+            p["run"],
+            p["survey"],
+            p["navigate"],
+            a.wheel_ticks,
+        ),
+    ),
+)

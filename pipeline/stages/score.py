@@ -25,6 +25,7 @@ from pipeline.core.trajectory_metrics import (
     roll_rms_error,
 )
 from pipeline.io.tables import read_table
+from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage, pairs
 
 POLICY_TEXT = {
     "survey": "paths start at the run's surveyed start point and heading (config runs.<run>.start)",
@@ -247,3 +248,24 @@ def _clean(o: Any) -> Any:
     if isinstance(o, np.generic):
         return _clean(o.item())
     return o
+
+
+STAGES = (
+    Stage(
+        name="score",
+        help="paths -> metrics against the survey",
+        inputs=(Arg("--path", many="append", metavar="ALGO=PATH"), Arg("--reference")),
+        outputs=(Arg("--out"),),
+        params=(*RUN_PARAMS, Param("score", dict, "score")),
+        call=lambda a, p: score_paths(
+            pairs(a.path),
+            a.reference,
+            a.out,
+            p["run_id"],
+            p["run"],
+            p["survey"],
+            p["navigate"],
+            p["score"],
+        ),
+    ),
+)

@@ -34,6 +34,7 @@ from pipeline.sim.sensors import (
     wheel_tick_times,
 )
 from pipeline.sim.vehicle import RiderParams, Truth, simulate_truth
+from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 
 TRUTH_RATE_HZ = 1000.0
 
@@ -228,3 +229,45 @@ def simulate_crossbow(
         imu_rate_hz=sim["imu_rate_hz"],
         speed_model=speed_circuit_model(sim),
     )
+
+
+# --------------------------------------------------------------------------------------------
+# Stage contracts (pipeline.stages.registry)
+# --------------------------------------------------------------------------------------------
+def _t0_ns(cfg: dict[str, Any], run_id: str | None) -> int:
+    """A simulated run's clock epoch: ``simulation.epoch_ns`` plus one hour per run before it."""
+    from pipeline.runs import run_index
+
+    return cfg["simulation"]["epoch_ns"] + run_index(cfg, run_id) * 3_600_000_000_000
+
+
+_SIM_PARAMS = (*RUN_PARAMS, Param("simulation", dict, "simulation"))
+
+STAGES = (
+    Stage(
+        name="simulate",
+        help="write a simulated run as ROS 2 MCAP",
+        outputs=(Arg("--out"),),
+        params=(
+            *_SIM_PARAMS,
+            Param("topics", dict, "ingest.topics"),
+            Param("t0_ns", int, _t0_ns, per_run=True),
+        ),
+        call=lambda a, p: simulate_run(
+            a.out, p["run_id"], p["run"], p["survey"], p["simulation"], p["topics"], p["t0_ns"]
+        ),
+    ),
+    Stage(
+        name="simulate-crossbow",
+        help="write a simulated run as a Crossbow serial capture plus companion log",
+        outputs=(Arg("--out"), Arg("--out-log")),
+        params=(
+            *_SIM_PARAMS,
+            Param("topics", dict, "ingest.topics"),
+            Param("t0_ns", int, _t0_ns, per_run=True),
+        ),
+        call=lambda a, p: simulate_crossbow(
+            a.out, a.out_log, p["run_id"], p["run"], p["survey"], p["simulation"], p["t0_ns"]
+        ),
+    ),
+)

@@ -24,6 +24,7 @@ from pipeline.io.tables import read_table
 from pipeline.progress import Progress
 from pipeline.stages.condition import condition_signals
 from pipeline.stages.navigate import from_start, initial_pose, navigate_variant, variants
+from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 
 METRICS = (*METRIC_KEYS, "on_road_first_lap")
 #: Scores against the reference trajectory (NaN where the run has none), per λ and variant.
@@ -237,3 +238,37 @@ def sweep_run(
     table = table.replace_schema_metadata({"motonav": json.dumps(meta, sort_keys=True)})
     Path(out_path).parent.mkdir(parents=True, exist_ok=True)
     pq.write_table(table, out_path, compression="zstd")
+
+
+STAGES = (
+    Stage(
+        name="sweep",
+        help="the λ grid, roll models, algorithms and cutoffs of one run, scored",
+        inputs=(Arg("--imu"), Arg("--speed"), Arg("--wheel-ticks"), Arg("--reference")),
+        outputs=(Arg("--out"),),
+        params=(
+            *RUN_PARAMS,
+            Param("sweep", dict, "sweep"),
+            Param("condition", dict, "condition"),
+            Param("wheel_radius_m", float, "ingest.wheel_radius_m"),
+            Param("score", dict, "score"),
+        ),
+        call=lambda a, p: sweep_run(
+            {
+                "imu": a.imu,
+                "speed": a.speed,
+                "wheel_ticks": a.wheel_ticks,
+                "reference": a.reference,
+            },
+            a.out,
+            p["run_id"],
+            p["run"],
+            p["survey"],
+            p["navigate"],
+            p["sweep"],
+            p["condition"],
+            p["wheel_radius_m"],
+            p.get("score"),
+        ),
+    ),
+)

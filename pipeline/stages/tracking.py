@@ -23,6 +23,7 @@ from pipeline.frames import G
 from pipeline.sim.route import block_route
 from pipeline.sim.tracking import track_cdlf_weave
 from pipeline.sim.vehicle import RiderParams, VehicleParams, simulate_truth
+from pipeline.stages.registry import Arg, Stage
 
 
 def track_city_block(lambdas: tuple[float, ...] = (1.0, 1.1), laps: float = 1.0) -> dict[str, Any]:
@@ -90,3 +91,13 @@ def model_tracking(out_json: str | Path, out_figure: str | Path) -> None:
     Path(out_json).parent.mkdir(parents=True, exist_ok=True)
     Path(out_json).write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
     figure_model_tracking(weave, city, out_figure)
+
+
+STAGES = (
+    Stage(
+        name="model-tracking",
+        help="Basic Algorithm on the CDLF weave and a city block (Figs. 5, 7)",
+        outputs=(Arg("--out-json"), Arg("--out-figure")),
+        call=lambda a, p: model_tracking(a.out_json, a.out_figure),
+    ),
+)
