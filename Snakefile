@@ -1,16 +1,20 @@
 # motonav workflow: raw logs -> canonical tables -> conditioned signals -> paths -> scores -> reports.
-# Rules only; every numeric step is one `motonav <stage>` call (see pipeline/cli.py).
+# Rules only; every numeric step is one `motonav <stage>` call (declared in pipeline/stages/;
+# see pipeline/stages/registry.py). Output paths come from pipeline/paths.py, resources from
+# pipeline.workflow.resources (defaults plus per-rule overrides).
 import copy
 import json
+import os
 import shlex
 
+from pipeline import paths as P
 from pipeline.runs import SIMULATED_DIR
 from pipeline.workflow import (
     check_runs,
     ingest_inputs,
-    mem_mb,
     params_json,
     path_variants,
+    resources,
     sim_run_pattern,
     simulation_sections,
     validate_config,
@@ -36,12 +40,12 @@ SIM_RUNS = [r for r in RUNS if "simulate" in config["runs"][r]]
 SIM_SECTIONS = simulation_sections(config)
 SIM_INPUTS = (
     {
-        "tracking": "results/model_tracking.json",
-        "tracking_figure": "reports/model_tracking.png",
-        "errors": "results/error_analysis.json",
-        "errors_figure": "reports/error_growth.png",
-        "lambda_table": "results/lambda_table.json",
-        "lambda_figure": "reports/lambda_table.png",
+        "tracking": P.MODEL_TRACKING,
+        "tracking_figure": P.MODEL_TRACKING_FIGURE,
+        "errors": P.ERROR_ANALYSIS,
+        "errors_figure": P.ERROR_FIGURE,
+        "lambda_table": P.LAMBDA_TABLE,
+        "lambda_figure": P.LAMBDA_FIGURE,
     }
     if SIM_SECTIONS
     else {}
@@ -57,15 +61,15 @@ wildcard_constraints:
 
 rule all:
     input:
-        expand("results/{run}/metrics.json", run=RUNS),
-        "results/sweep_lambda.parquet",
-        "reports/index.html",
+        expand(P.METRICS, run=RUNS),
+        P.SWEEP_TABLE,
+        P.INDEX,
 
 
 rule sweep:
     input:
-        "results/sweep_lambda.parquet",
-        "reports/sweep_lambda.png",
+        P.SWEEP_TABLE,
+        P.SWEEP_FIGURE,
 
 
 # The simulate rules produce only the simulated runs' logs: never claim (or, with --forceall,
@@ -78,13 +82,11 @@ rule simulate:
     params:
         p=params_json(config, "simulate"),
     log:
-        "results/logs/simulate/{run}.log",
-    threads: 1
+        P.log("simulate"),
     resources:
-        mem_mb=mem_mb(config, "simulate"),
-        runtime=5,
+        **resources(config, "simulate"),
     benchmark:
-        "results/benchmarks/simulate/{run}.tsv"
+        P.benchmark("simulate")
     shell:
         "motonav simulate --params {params.p:q} --out {output} 2> {log}"
 
@@ -98,13 +100,11 @@ rule simulate_crossbow:
     params:
         p=params_json(config, "simulate-crossbow"),
     log:
-        "results/logs/simulate_crossbow/{run}.log",
-    threads: 1
+        P.log("simulate_crossbow"),
     resources:
-        mem_mb=mem_mb(config, "simulate_crossbow"),
-        runtime=5,
+        **resources(config, "simulate_crossbow"),
     benchmark:
-        "results/benchmarks/simulate_crossbow/{run}.tsv"
+        P.benchmark("simulate_crossbow")
     shell:
         "motonav simulate-crossbow --params {params.p:q} --out {output.capture} --out-log {output.log} 2> {log}"
 
@@ -113,44 +113,41 @@ rule ingest:
     input:
         unpack(ingest_inputs(config)),
     output:
-        imu="results/{run}/imu.parquet",
-        speed="results/{run}/speed.parquet",
-        reference="results/{run}/reference.parquet",
-        wheel_ticks="results/{run}/wheel_ticks.parquet",
-        qa="results/{run}/qa.json",
+        imu=P.IMU,
+        speed=P.SPEED,
+        reference=P.REFERENCE,
+        wheel_ticks=P.WHEEL_TICKS,
+        qa=P.QA,
     params:
         p=params_json(config, "ingest"),
+        out_dir=lambda wc: P.RUN_DIR.format(run=wc.run),
     log:
-        "results/logs/ingest/{run}.log",
-    threads: 1
+        P.log("ingest"),
     resources:
-        mem_mb=mem_mb(config, "ingest"),
-        runtime=10,
+        **resources(config, "ingest"),
     benchmark:
-        "results/benchmarks/ingest/{run}.tsv"
+        P.benchmark("ingest")
     shell:
-        "motonav ingest --params {params.p:q} --input {input.log:q} --out-dir results/{wildcards.run} 2> {log}"
+        "motonav ingest --params {params.p:q} --input {input.log:q} --out-dir {params.out_dir} 2> {log}"
 
 
 rule condition:
     input:
-        imu="results/{run}/imu.parquet",
-        speed="results/{run}/speed.parquet",
-        wheel_ticks="results/{run}/wheel_ticks.parquet",
-        reference="results/{run}/reference.parquet",
+        imu=P.IMU,
+        speed=P.SPEED,
+        wheel_ticks=P.WHEEL_TICKS,
+        reference=P.REFERENCE,
     output:
-        signals="results/{run}/signals.parquet",
-        summary="results/{run}/condition.json",
+        signals=P.SIGNALS,
+        summary=P.CONDITION,
     params:
         p=params_json(config, "condition"),
     log:
-        "results/logs/condition/{run}.log",
-    threads: 1
+        P.log("condition"),
     resources:
-        mem_mb=mem_mb(config, "condition"),
-        runtime=10,
+        **resources(config, "condition"),
     benchmark:
-        "results/benchmarks/condition/{run}.tsv"
+        P.benchmark("condition")
     shell:
         "motonav condition --params {params.p:q} --imu {input.imu} --speed {input.speed}"
         " --wheel-ticks {input.wheel_ticks} --reference {input.reference} --out {output.signals}"
@@ -159,22 +156,20 @@ rule condition:
 
 rule navigate:
     input:
-        signals="results/{run}/signals.parquet",
-        reference="results/{run}/reference.parquet",
-        wheel_ticks="results/{run}/wheel_ticks.parquet",
+        signals=P.SIGNALS,
+        reference=P.REFERENCE,
+        wheel_ticks=P.WHEEL_TICKS,
     output:
-        expand("results/{{run}}/path_{variant}.parquet", variant=VARIANTS),
+        P.variant_paths(VARIANTS),
     params:
         p=params_json(config, "navigate"),
         out=lambda wc, output: variant_args("--out", output, VARIANTS),
     log:
-        "results/logs/navigate/{run}.log",
-    threads: 1
+        P.log("navigate"),
     resources:
-        mem_mb=mem_mb(config, "navigate"),
-        runtime=10,
+        **resources(config, "navigate"),
     benchmark:
-        "results/benchmarks/navigate/{run}.tsv"
+        P.benchmark("navigate")
     shell:
         "motonav navigate --params {params.p:q} --signals {input.signals} --reference {input.reference}"
         " --wheel-ticks {input.wheel_ticks} {params.out} 2> {log}"
@@ -182,43 +177,39 @@ rule navigate:
 
 rule score:
     input:
-        paths=expand("results/{{run}}/path_{variant}.parquet", variant=VARIANTS),
-        reference="results/{run}/reference.parquet",
+        paths=P.variant_paths(VARIANTS),
+        reference=P.REFERENCE,
     output:
-        "results/{run}/metrics.json",
+        P.METRICS,
     params:
         p=params_json(config, "score"),
         paths=lambda wc, input: variant_args("--path", input.paths, VARIANTS),
     log:
-        "results/logs/score/{run}.log",
-    threads: 1
+        P.log("score"),
     resources:
-        mem_mb=mem_mb(config, "score"),
-        runtime=5,
+        **resources(config, "score"),
     benchmark:
-        "results/benchmarks/score/{run}.tsv"
+        P.benchmark("score")
     shell:
         "motonav score --params {params.p:q} {params.paths} --reference {input.reference} --out {output} 2> {log}"
 
 
 rule export_gis:
     input:
-        paths=expand("results/{{run}}/path_{variant}.parquet", variant=VARIANTS),
-        reference="results/{run}/reference.parquet",
+        paths=P.variant_paths(VARIANTS),
+        reference=P.REFERENCE,
     output:
-        geojson="results/{run}/paths.geojson",
-        gpx="results/{run}/paths.gpx",
+        geojson=P.GIS.format(run="{run}", ext="geojson"),
+        gpx=P.GIS.format(run="{run}", ext="gpx"),
     params:
         p=params_json(config, "export-gis"),
         paths=lambda wc, input: variant_args("--path", input.paths, VARIANTS),
     log:
-        "results/logs/export_gis/{run}.log",
-    threads: 1
+        P.log("export_gis"),
     resources:
-        mem_mb=mem_mb(config, "export_gis"),
-        runtime=5,
+        **resources(config, "export_gis"),
     benchmark:
-        "results/benchmarks/export_gis/{run}.tsv"
+        P.benchmark("export_gis")
     shell:
         "motonav export-gis --params {params.p:q} {params.paths} --reference {input.reference}"
         " --out-geojson {output.geojson} --out-gpx {output.gpx} 2> {log}"
@@ -226,22 +217,20 @@ rule export_gis:
 
 rule export_foxglove:
     input:
-        paths=expand("results/{{run}}/path_{variant}.parquet", variant=VARIANTS),
-        reference="results/{run}/reference.parquet",
-        signals="results/{run}/signals.parquet",
+        paths=P.variant_paths(VARIANTS),
+        reference=P.REFERENCE,
+        signals=P.SIGNALS,
     output:
-        "results/{run}/navigation.mcap",
+        P.FOXGLOVE,
     params:
         p=params_json(config, "export-foxglove"),
         paths=lambda wc, input: variant_args("--path", input.paths, VARIANTS),
     log:
-        "results/logs/export_foxglove/{run}.log",
-    threads: 1
+        P.log("export_foxglove"),
     resources:
-        mem_mb=mem_mb(config, "export_foxglove"),
-        runtime=5,
+        **resources(config, "export_foxglove"),
     benchmark:
-        "results/benchmarks/export_foxglove/{run}.tsv"
+        P.benchmark("export_foxglove")
     shell:
         "motonav export-foxglove --params {params.p:q} {params.paths} --reference {input.reference}"
         " --signals {input.signals} --out {output} 2> {log}"
@@ -249,22 +238,20 @@ rule export_foxglove:
 
 rule sweep_run:
     input:
-        imu="results/{run}/imu.parquet",
-        speed="results/{run}/speed.parquet",
-        wheel_ticks="results/{run}/wheel_ticks.parquet",
-        reference="results/{run}/reference.parquet",
+        imu=P.IMU,
+        speed=P.SPEED,
+        wheel_ticks=P.WHEEL_TICKS,
+        reference=P.REFERENCE,
     output:
-        "results/{run}/sweep_lambda.parquet",
+        P.RUN_SWEEP,
     params:
         p=params_json(config, "sweep"),
     log:
-        "results/logs/sweep/{run}.log",
-    threads: 1
+        P.log("sweep"),
     resources:
-        mem_mb=mem_mb(config, "sweep_run"),
-        runtime=15,
+        **resources(config, "sweep_run"),
     benchmark:
-        "results/benchmarks/sweep_run/{run}.tsv"
+        P.benchmark("sweep_run")
     shell:
         "motonav sweep --params {params.p:q} --imu {input.imu} --speed {input.speed}"
         " --wheel-ticks {input.wheel_ticks} --reference {input.reference} --out {output} 2> {log}"
@@ -272,11 +259,11 @@ rule sweep_run:
 
 rule sweep_campaign:
     input:
-        expand("results/{run}/sweep_lambda.parquet", run=RUNS),
+        expand(P.RUN_SWEEP, run=RUNS),
     output:
-        table="results/sweep_lambda.parquet",
+        table=P.SWEEP_TABLE,
         figure=report(
-            "reports/sweep_lambda.png",
+            P.SWEEP_FIGURE,
             category="λ sweep",
             labels={"figure": "metrics against λ"},
         ),
@@ -284,13 +271,11 @@ rule sweep_campaign:
         p=params_json(config, "report-sweep"),
         sweeps=lambda wc, input: " ".join(f"--sweep {s}" for s in input),
     log:
-        "results/logs/sweep_campaign.log",
-    threads: 1
+        P.log("sweep_campaign", per_run=False),
     resources:
-        mem_mb=mem_mb(config, "sweep_campaign"),
-        runtime=5,
+        **resources(config, "sweep_campaign"),
     benchmark:
-        "results/benchmarks/sweep_campaign.tsv"
+        P.benchmark("sweep_campaign", per_run=False)
     shell:
         "motonav report-sweep --params {params.p:q} {params.sweeps} --out-table {output.table}"
         " --out-figure {output.figure} 2> {log}"
@@ -298,12 +283,12 @@ rule sweep_campaign:
 
 rule report_run:
     input:
-        paths=expand("results/{{run}}/path_{variant}.parquet", variant=MAP_VARIANTS),
-        reference="results/{run}/reference.parquet",
-        signals="results/{run}/signals.parquet",
+        paths=P.variant_paths(MAP_VARIANTS),
+        reference=P.REFERENCE,
+        signals=P.SIGNALS,
     output:
         report(
-            "reports/{run}/paths.png",
+            P.RUN_PATHS_FIGURE,
             category="Runs",
             labels={"run": "{run}", "figure": "paths over the survey"},
         ),
@@ -311,13 +296,11 @@ rule report_run:
         p=params_json(config, "report-run"),
         paths=lambda wc, input: variant_args("--path", input.paths, MAP_VARIANTS),
     log:
-        "results/logs/report_run/{run}.log",
-    threads: 1
+        P.log("report_run"),
     resources:
-        mem_mb=mem_mb(config, "report_run"),
-        runtime=5,
+        **resources(config, "report_run"),
     benchmark:
-        "results/benchmarks/report_run/{run}.tsv"
+        P.benchmark("report_run")
     shell:
         "motonav report-run --params {params.p:q} {params.paths}"
         " --reference {input.reference} --signals {input.signals} --out {output} 2> {log}"
@@ -325,26 +308,24 @@ rule report_run:
 
 rule report_signals:
     input:
-        imu="results/{run}/imu.parquet",
-        signals="results/{run}/signals.parquet",
-        speed="results/{run}/speed.parquet",
-        wheel_ticks="results/{run}/wheel_ticks.parquet",
+        imu=P.IMU,
+        signals=P.SIGNALS,
+        speed=P.SPEED,
+        wheel_ticks=P.WHEEL_TICKS,
     output:
         report(
-            "reports/{run}/signals.png",
+            P.SIGNALS_FIGURE,
             category="Runs",
             labels={"run": "{run}", "figure": "signals (Figs. 9, 10, 11, 16)"},
         ),
     params:
         p=params_json(config, "report-signals"),
     log:
-        "results/logs/report_signals/{run}.log",
-    threads: 1
+        P.log("report_signals"),
     resources:
-        mem_mb=mem_mb(config, "report_signals"),
-        runtime=5,
+        **resources(config, "report_signals"),
     benchmark:
-        "results/benchmarks/report_signals/{run}.tsv"
+        P.benchmark("report_signals")
     shell:
         "motonav report-signals --params {params.p:q} --imu {input.imu} --signals {input.signals}"
         " --speed {input.speed} --wheel-ticks {input.wheel_ticks} --out {output} 2> {log}"
@@ -352,11 +333,11 @@ rule report_signals:
 
 rule report_algorithms:
     input:
-        paths=expand("results/{{run}}/path_{variant}.parquet", variant=VARIANTS),
-        reference="results/{run}/reference.parquet",
+        paths=P.variant_paths(VARIANTS),
+        reference=P.REFERENCE,
     output:
         report(
-            "reports/{run}/algorithms.png",
+            P.ALGORITHMS_FIGURE,
             category="Runs",
             labels={"run": "{run}", "figure": "algorithms (Figs. 12, 13, 14)"},
         ),
@@ -364,13 +345,11 @@ rule report_algorithms:
         p=params_json(config, "report-algorithms"),
         paths=lambda wc, input: variant_args("--path", input.paths, VARIANTS),
     log:
-        "results/logs/report_algorithms/{run}.log",
-    threads: 1
+        P.log("report_algorithms"),
     resources:
-        mem_mb=mem_mb(config, "report_algorithms"),
-        runtime=5,
+        **resources(config, "report_algorithms"),
     benchmark:
-        "results/benchmarks/report_algorithms/{run}.tsv"
+        P.benchmark("report_algorithms")
     shell:
         "motonav report-algorithms --params {params.p:q} {params.paths} --reference {input.reference}"
         " --out {output} 2> {log}"
@@ -378,61 +357,55 @@ rule report_algorithms:
 
 rule model_tracking:
     output:
-        json="results/model_tracking.json",
-        figure=report("reports/model_tracking.png", category="Models", labels={"figure": "Figs. 5 and 7"}),
+        json=P.MODEL_TRACKING,
+        figure=report(P.MODEL_TRACKING_FIGURE, category="Models", labels={"figure": "Figs. 5 and 7"}),
     params:
         p=params_json(config, "model-tracking"),
     log:
-        "results/logs/model_tracking.log",
-    threads: 1
+        P.log("model_tracking", per_run=False),
     resources:
-        mem_mb=mem_mb(config, "model_tracking"),
-        runtime=10,
+        **resources(config, "model_tracking"),
     benchmark:
-        "results/benchmarks/model_tracking.tsv"
+        P.benchmark("model_tracking", per_run=False)
     shell:
         "motonav model-tracking --params {params.p:q} --out-json {output.json} --out-figure {output.figure} 2> {log}"
 
 
 rule error_analysis:
     output:
-        json="results/error_analysis.json",
-        figure=report("reports/error_growth.png", category="Error analysis", labels={"figure": "Appendix E"}),
+        json=P.ERROR_ANALYSIS,
+        figure=report(P.ERROR_FIGURE, category="Error analysis", labels={"figure": "Appendix E"}),
     params:
         p=params_json(config, "error-analysis"),
     log:
-        "results/logs/error_analysis.log",
-    threads: 1
+        P.log("error_analysis", per_run=False),
     resources:
-        mem_mb=mem_mb(config, "error_analysis"),
-        runtime=5,
+        **resources(config, "error_analysis"),
     benchmark:
-        "results/benchmarks/error_analysis.tsv"
+        P.benchmark("error_analysis", per_run=False)
     shell:
         "motonav error-analysis --params {params.p:q} --out-json {output.json} --out-figure {output.figure} 2> {log}"
 
 
 rule lambda_table:
     input:
-        signals=expand("results/{run}/signals.parquet", run=RUNS),
-        reference=expand("results/{run}/reference.parquet", run=RUNS),
-        sweep="results/sweep_lambda.parquet",
+        signals=expand(P.SIGNALS, run=RUNS),
+        reference=expand(P.REFERENCE, run=RUNS),
+        sweep=P.SWEEP_TABLE,
     output:
-        json="results/lambda_table.json",
-        figure=report("reports/lambda_table.png", category="λ sweep", labels={"figure": "λ(u, ω) table"}),
+        json=P.LAMBDA_TABLE,
+        figure=report(P.LAMBDA_FIGURE, category="λ sweep", labels={"figure": "λ(u, ω) table"}),
     params:
         p=params_json(config, "lambda-table"),
         tables=lambda wc, input: " ".join(
             f"--run-tables {r}:{s}:{f}" for r, s, f in zip(RUNS, input.signals, input.reference)
         ),
     log:
-        "results/logs/lambda_table.log",
-    threads: 1
+        P.log("lambda_table", per_run=False),
     resources:
-        mem_mb=mem_mb(config, "lambda_table"),
-        runtime=10,
+        **resources(config, "lambda_table"),
     benchmark:
-        "results/benchmarks/lambda_table.tsv"
+        P.benchmark("lambda_table", per_run=False)
     shell:
         "motonav lambda-table --params {params.p:q} {params.tables} --sweep-table {input.sweep}"
         " --out-json {output.json} --out-figure {output.figure} 2> {log}"
@@ -440,10 +413,10 @@ rule lambda_table:
 
 rule report_montage:
     input:
-        **{v: expand(f"results/{{run}}/path_{v}.parquet", run=RUNS) for v in MAP_VARIANTS},
-        reference=expand("results/{run}/reference.parquet", run=RUNS),
+        **{v: expand(P.PATH, run=RUNS, variant=v) for v in MAP_VARIANTS},
+        reference=expand(P.REFERENCE, run=RUNS),
     output:
-        report("reports/campaign_paths.png", category="Campaign", labels={"figure": "all runs (Fig. 15)"}),
+        report(P.MONTAGE, category="Campaign", labels={"figure": "all runs (Fig. 15)"}),
     params:
         p=params_json(config, "report-montage"),
         paths=lambda wc, input: " ".join(
@@ -452,13 +425,11 @@ rule report_montage:
             for run, path in zip(RUNS, input[algo])
         ),
     log:
-        "results/logs/report_montage.log",
-    threads: 1
+        P.log("report_montage", per_run=False),
     resources:
-        mem_mb=mem_mb(config, "report_montage"),
-        runtime=5,
+        **resources(config, "report_montage"),
     benchmark:
-        "results/benchmarks/report_montage.tsv"
+        P.benchmark("report_montage", per_run=False)
     shell:
         "motonav report-montage --params {params.p:q} {params.paths} --out {output} 2> {log}"
 
@@ -466,22 +437,23 @@ rule report_montage:
 rule report_campaign:
     input:
         unpack(lambda wc: SIM_INPUTS),
-        metrics=expand("results/{run}/metrics.json", run=RUNS),
-        signals_figures=expand("reports/{run}/signals.png", run=RUNS),
-        algorithm_figures=expand("reports/{run}/algorithms.png", run=RUNS),
-        qa=expand("results/{run}/qa.json", run=RUNS),
-        conditions=expand("results/{run}/condition.json", run=RUNS),
-        gis=expand("results/{run}/paths.{ext}", run=RUNS, ext=["geojson", "gpx"]),
-        foxglove=expand("results/{run}/navigation.mcap", run=RUNS),
-        montage="reports/campaign_paths.png",
-        figures=expand("reports/{run}/paths.png", run=RUNS),
-        sweep_table="results/sweep_lambda.parquet",
-        sweep_figure="reports/sweep_lambda.png",
+        metrics=expand(P.METRICS, run=RUNS),
+        signals_figures=expand(P.SIGNALS_FIGURE, run=RUNS),
+        algorithm_figures=expand(P.ALGORITHMS_FIGURE, run=RUNS),
+        qa=expand(P.QA, run=RUNS),
+        conditions=expand(P.CONDITION, run=RUNS),
+        gis=expand(P.GIS, run=RUNS, ext=["geojson", "gpx"]),
+        foxglove=expand(P.FOXGLOVE, run=RUNS),
+        montage=P.MONTAGE,
+        figures=expand(P.RUN_PATHS_FIGURE, run=RUNS),
+        sweep_table=P.SWEEP_TABLE,
+        sweep_figure=P.SWEEP_FIGURE,
     output:
-        html=report("reports/index.html", category="Campaign", labels={"figure": "campaign report"}),
-        table="results/metrics.csv",
+        html=report(P.INDEX, category="Campaign", labels={"figure": "campaign report"}),
+        table=P.METRICS_TABLE,
     params:
         p=params_json(config, "report-campaign"),
+        out_dir=lambda wc, output: os.path.dirname(output.html),
         metrics=lambda wc, input: " ".join(f"--metrics {m}" for m in input.metrics),
         figures=lambda wc, input: " ".join(f"--figure {f}" for f in input.figures),
         qa=lambda wc, input: " ".join(f"--qa {f}" for f in input.qa),
@@ -496,18 +468,16 @@ rule report_campaign:
             + [input[k] for k in ("tracking_figure", "errors_figure", "lambda_figure") if k in SIM_INPUTS]
         ),
     log:
-        "results/logs/report_campaign.log",
-    threads: 1
+        P.log("report_campaign", per_run=False),
     resources:
-        mem_mb=mem_mb(config, "report_campaign"),
-        runtime=5,
+        **resources(config, "report_campaign"),
     benchmark:
-        "results/benchmarks/report_campaign.tsv"
+        P.benchmark("report_campaign", per_run=False)
     shell:
         "motonav report-campaign --params {params.p:q} {params.metrics} {params.figures} {params.qa}"
         " {params.conditions} {params.gis} {params.foxglove} --montage {input.montage} --extra-json {params.extra_json}"
         " --extra-figure {params.extra_figures}"
-        " --sweep-table {input.sweep_table} --sweep-figure {input.sweep_figure} --out-dir reports"
+        " --sweep-table {input.sweep_table} --sweep-figure {input.sweep_figure} --out-dir {params.out_dir}"
         " --out-table {output.table} 2> {log}"
 
 
@@ -515,21 +485,19 @@ rule archive:
     input:
         rules.all.input,
         rules.sweep.input,
-        "results/metrics.csv",
+        P.METRICS_TABLE,
     output:
-        "reports/campaign.tar.gz",
+        P.ARCHIVE,
     params:
         config=lambda wc: json.dumps(config),  # the validated config, key order kept
         configfiles=lambda wc: " ".join(f"--configfile {shlex.quote(str(f))}" for f in workflow.configfiles),
         code=workflow.basedir,
     log:
-        "results/logs/archive.log",
-    threads: 1
+        P.log("archive", per_run=False),
     resources:
-        mem_mb=mem_mb(config, "archive"),
-        runtime=10,
+        **resources(config, "archive"),
     benchmark:
-        "results/benchmarks/archive.tsv"
+        P.benchmark("archive", per_run=False)
     shell:
         "motonav archive --config-json {params.config:q} {params.configfiles}"
         " --code-dir {params.code:q} --out {output} 2> {log}"

@@ -346,6 +346,27 @@ def run_samples(config: dict[str, Any], run_id: str) -> tuple[float, float]:
     return size / LOG_BYTES_PER_IMU_SAMPLE / 1e6, 0.0
 
 
+#: ``resources: runtime`` [min] of a rule (a cluster's time limit): the default, and the rules
+#: that need longer.
+DEFAULT_RUNTIME_MIN = 5
+RUNTIME_MIN: dict[str, int] = {
+    "ingest": 10,
+    "condition": 10,
+    "navigate": 10,
+    "sweep_run": 15,
+    "model_tracking": 10,
+    "lambda_table": 10,
+    "archive": 10,
+}
+
+
+def resources(config: dict[str, Any], rule: str) -> dict[str, Any]:
+    """A rule's ``resources``: ``mem_mb`` from :func:`mem_mb`, ``runtime`` from
+    :data:`RUNTIME_MIN` (else :data:`DEFAULT_RUNTIME_MIN`). Threads stay Snakemake's default, 1:
+    every stage runs on one core."""
+    return {"mem_mb": mem_mb(config, rule), "runtime": RUNTIME_MIN.get(rule, DEFAULT_RUNTIME_MIN)}
+
+
 def mem_mb(config: dict[str, Any], rule: str) -> Callable[[Any], int]:
     """``resources: mem_mb`` of ``rule``: a function of the job's run (or of all runs, for a
     campaign-level rule), from :data:`MEM_MODEL`, never below the rule's floor."""

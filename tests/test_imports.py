@@ -1,7 +1,7 @@
 """No import cycles, and the layering holds: a module imports only from its own layer or below.
 
 Layers, bottom up (see ARCHITECTURE.md): frames / errors / progress < core < io < sim <
-campaign / runs < report < stages < workflow / config < cli / archive / init_campaign.
+campaign / runs / paths < report < stages < workflow / config < cli / archive / init_campaign.
 
 The graph is read with ``ast`` (every ``import`` in the file, also those inside functions, which
 run later but still make a loop); each module is also imported alone in a fresh interpreter, which
@@ -31,6 +31,7 @@ LAYERS = {
     "sim": 3,
     "campaign": 4,
     "runs": 4,
+    "paths": 4,
     "report": 5,
     "stages": 6,
     "workflow": 7,
