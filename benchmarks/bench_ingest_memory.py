@@ -7,7 +7,7 @@ the peak grows linearly with duration.
 Method: two files (default 30 and 60 min) are written *streaming*, one block of messages at a
 time (``cdr.encode`` per block → ``mcap.writer.Writer.add_message``), so the generator never
 holds more than one block. Each file is then read by a fresh subprocess that imports motonav,
-calls :func:`pipeline.io.mcap_ros2.read_topic` with ``fields`` — and once more a fresh one that
+calls :func:`pipeline.io.mcap.read_topic` with ``fields`` — and once more a fresh one that
 runs the whole IMU stage, :func:`pipeline.stages.ingest.imu_mcap_to_table` (read, BLAKE3,
 rotation, canonical Parquet write) — and reports its own peak RSS
 (``/proc/self/status`` VmHWM, cross-checked with ``getrusage(RUSAGE_SELF).ru_maxrss``) and the
@@ -33,8 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pipeline import __version__  # noqa: E402
-from pipeline.io import cdr  # noqa: E402
-from pipeline.io.ros2_msgs import SCHEMAS  # noqa: E402
+from pipeline.io.ros2 import cdr  # noqa: E402
+from pipeline.io.ros2.msgs import SCHEMAS  # noqa: E402
 
 TOPIC = "/imu/data"
 SCHEMA = "sensor_msgs/msg/Imu"
@@ -52,7 +52,7 @@ def status(key):
     return float("nan")
 sys.path.insert(0, sys.argv[1])
 import numpy as np
-from pipeline.io.mcap_ros2 import read_topic
+from pipeline.io.mcap import read_topic
 if sys.argv[5] == "stage":
     import tempfile
     from pathlib import Path

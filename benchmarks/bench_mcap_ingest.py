@@ -8,7 +8,7 @@ same file/payloads so the ratios are meaningful on any machine:
   (:func:`pipeline.stages.ingest.imu_mcap_to_table`): BLAKE3 of the file (fed by the reader's
   own reads), decode, rotation into the body frame, Parquet write (the issue's "MCAP →
   canonical Parquet");
-* ours   — :func:`pipeline.io.mcap_ros2.read_topic` end to end (open, index, decompress, CRC check,
+* ours   — :func:`pipeline.io.mcap.read_topic` end to end (open, index, decompress, CRC check,
   record walk, decode, sort) into numpy columns; once with all 37 Imu floats, once with
   ``fields=("stamp_ns", "angular_velocity", "linear_acceleration")`` (what ingest needs);
 * mcap_ros2 — ``make_reader(...).iter_decoded_messages(log_time_order=False)`` with its
@@ -52,9 +52,9 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.io import cdr  # noqa: E402
 from pipeline.io.digest import sha256_file, source_hash_file  # noqa: E402
-from pipeline.io.mcap_ros2 import Channel, read_topic, write_ros2_mcap  # noqa: E402
+from pipeline.io.mcap import Channel, read_topic, write_ros2_mcap  # noqa: E402
+from pipeline.io.ros2 import cdr  # noqa: E402
 from pipeline.io.tables import read_table  # noqa: E402
 from pipeline.stages.ingest import imu_mcap_to_table  # noqa: E402
 
@@ -122,7 +122,8 @@ FIELDS = ("stamp_ns", "angular_velocity", "linear_acceleration")
 
 def _chunk_bounds(path: Path) -> tuple[Callable[[], None], Callable[[], None]]:
     """zstd alone and zstd + CRC32 over the file's chunks (same code path as ours), to time."""
-    from pipeline.io.mcap_ros2 import _Inflater, _parse_chunk, _summary, crc32
+    from pipeline.io.mcap.passes import _summary, crc32
+    from pipeline.io.mcap.records import _Inflater, _parse_chunk
 
     summary = _summary(str(path), os.path.getsize(path))
     raws = []

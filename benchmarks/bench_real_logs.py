@@ -33,7 +33,7 @@ import numpy as np
 
 from pipeline.core.navigate import Pose2D, navigate_basic
 from pipeline.io.geodesy import fixes_to_enu
-from pipeline.io.mcap_ros2 import TopicRequest, inspect, read_topics
+from pipeline.io.mcap import TopicRequest, inspect, read_topics
 from pipeline.io.tables import read_table
 
 

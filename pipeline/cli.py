@@ -115,7 +115,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         print(f"  a constant gyro bias below {bias:.5f} °/s = {bias * 3600:.1f} °/h")
         return 0
     if args.cmd == "inspect":
-        from pipeline.io.mcap_ros2 import inspect
+        from pipeline.io.mcap import inspect
 
         rows = inspect(args.file)
         print(f"{'topic':<28} {'schema':<40} {'count':>9} {'rate_hz':>9} {'span_s':>9}")

@@ -57,7 +57,7 @@ def sensor_to_body_frd_columns(
     an infinite reading on one axis does not turn the others into NaN (inf · 0).
 
     ``overwrite=True`` lets a signed axis permutation work in place on ``vectors`` when its
-    columns are contiguous (a column-major array, as :func:`pipeline.io.mcap_ros2.read_topic`
+    columns are contiguous (a column-major array, as :func:`pipeline.io.mcap.read_topic`
     returns): the result is then views of ``vectors``, negated where the sign flips.
     """
     r = FLU_TO_FRD @ check_rotation(r_flu_sensor, "mounting rotation")

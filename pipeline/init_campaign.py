@@ -281,7 +281,7 @@ def init_campaign(
     """Write (or return) the config for ``logs``; prints the per-log summary through ``echo``."""
     from snakemake.utils import validate
 
-    from pipeline.io.mcap_ros2 import inspect
+    from pipeline.io.mcap import inspect
 
     if not logs:
         raise ValueError("motonav init: give at least one log")

@@ -100,7 +100,7 @@ class Progress:
 class HashProgress:
     """A hash object (``update``, ``hexdigest``) that also counts the bytes it is fed into a
     :class:`Progress` in MB: the MCAP reader feeds its digest every byte of the file once, in
-    order, as it reads (:func:`pipeline.io.mcap_ros2.read_topics`), so this is the read's progress
+    order, as it reads (:func:`pipeline.io.mcap.read_topics`), so this is the read's progress
     at no cost to the reader's loop."""
 
     def __init__(self, h: object, progress: Progress) -> None:

@@ -15,8 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
-from pipeline.io import cdr
-from pipeline.io.ros2_msgs import SCHEMAS
+from pipeline.io.ros2 import cdr
+from pipeline.io.ros2.msgs import SCHEMAS
 
 NAMES = list(SCHEMAS)
 

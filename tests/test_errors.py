@@ -8,10 +8,10 @@ import pytest
 from pipeline.cli import main
 from pipeline.core.roll import RollDomainError
 from pipeline.errors import ConfigError, InputError, LogError, ModelError, MotonavError, TableError
-from pipeline.io.cdr import CdrEncodingError
 from pipeline.io.companion_log import ClockOffsetError, CompanionLogError
 from pipeline.io.crossbow import CrossbowError
-from pipeline.io.mcap_ros2 import McapIngestError
+from pipeline.io.mcap import McapIngestError
+from pipeline.io.ros2.cdr import CdrEncodingError
 from pipeline.io.survey import SurveyFormatError
 from pipeline.stages.stream_sanity import TimingError
 

@@ -24,11 +24,10 @@ from _fuzz import fuzz_examples
 from _mcap_layout import records, set_u64, size_fields, zero_summary_crc
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
-from test_mcap_ros2 import IMU, VARIANTS, WHEEL, imu_columns, wheel_columns
+from test_mcap import IMU, VARIANTS, WHEEL, imu_columns, wheel_columns
 
-from pipeline.io import cdr
 from pipeline.io.digest import source_hasher
-from pipeline.io.mcap_ros2 import (
+from pipeline.io.mcap import (
     Channel,
     McapIngestError,
     TopicRequest,
@@ -37,6 +36,7 @@ from pipeline.io.mcap_ros2 import (
     read_topics,
     write_ros2_mcap,
 )
+from pipeline.io.ros2 import cdr
 
 N_IMU = 240  # about 15 chunks of 4 KiB: damage lands in chunks, indexes and the summary alike
 

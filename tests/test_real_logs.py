@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from pipeline.config import stage_params
-from pipeline.io import cdr
 from pipeline.io.geodesy import enu_to_geodetic
-from pipeline.io.mcap_ros2 import Channel, read_topic, write_ros2_mcap
+from pipeline.io.mcap import Channel, read_topic, write_ros2_mcap
+from pipeline.io.ros2 import cdr
 from pipeline.io.tables import read_table
 from pipeline.stages.simulate import simulate_run
 
@@ -335,7 +335,7 @@ def test_non_finite_samples_are_dropped_at_ingest_and_do_not_spread(sim_log, tmp
     speed turned 6603 of 8417 filtered speeds NaN); they are dropped and counted at ingest."""
     log = tmp_path / "nan.mcap"
     faulted_log(sim_log, log)
-    from pipeline.io.mcap_ros2 import read_topics, TopicRequest  # noqa: I001
+    from pipeline.io.mcap import read_topics, TopicRequest  # noqa: I001
 
     imu, spd, fix = read_topics(
         log,

@@ -63,7 +63,7 @@ def test_mid_run_stop_and_sideslip():
 def test_simulated_run_on_other_routes(route, tmp_path, default_config):
     """A figure-eight or weave run is simulated from its start pose and navigated close to truth."""
     from pipeline.config import stage_params
-    from pipeline.io.mcap_ros2 import read_topic
+    from pipeline.io.mcap import read_topic
     from pipeline.stages.simulate import simulate_run
 
     p = stage_params(default_config, "simulate", "cw1")

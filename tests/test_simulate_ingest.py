@@ -11,8 +11,8 @@ from scipy.optimize import brentq
 
 from pipeline.config import stage_params
 from pipeline.frames import G
-from pipeline.io import cdr
-from pipeline.io.mcap_ros2 import Channel, read_topic, write_ros2_mcap
+from pipeline.io.mcap import Channel, read_topic, write_ros2_mcap
+from pipeline.io.ros2 import cdr
 from pipeline.io.tables import SCHEMAS, read_table
 from pipeline.sim.vehicle import roll_steady_toroidal
 from pipeline.stages.ingest import ingest_mcap

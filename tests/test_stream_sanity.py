@@ -13,8 +13,8 @@ import json
 import numpy as np
 import pytest
 
-from pipeline.io import cdr
-from pipeline.io.mcap_ros2 import Channel, write_ros2_mcap
+from pipeline.io.mcap import Channel, write_ros2_mcap
+from pipeline.io.ros2 import cdr
 from pipeline.io.tables import read_table
 from pipeline.stages.ingest import ingest_mcap
 from pipeline.stages.stream_sanity import (

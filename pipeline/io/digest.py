@@ -35,7 +35,7 @@ def source_hasher() -> blake3.blake3:
 def source_hash_file(path: str | Path) -> str:
     """Hex BLAKE3 of a file, read in blocks into one reused buffer (no file-sized memory).
 
-    The MCAP ingest does not call this: :func:`pipeline.io.mcap_ros2.read_topics` feeds the
+    The MCAP ingest does not call this: :func:`pipeline.io.mcap.read_topics` feeds the
     hash from the reads that decode (``digest=``), so a log is read once.
     """
     with open(path, "rb", buffering=0) as f:

@@ -21,7 +21,7 @@ from pipeline.frames import (
     sensor_to_body_frd_columns,
 )
 from pipeline.io.digest import source_hash_file, source_hasher
-from pipeline.io.mcap_ros2 import (
+from pipeline.io.mcap import (
     McapIngestError,
     TopicData,
     TopicRequest,
@@ -49,6 +49,8 @@ def _provenance(
     prov = {
         "source_path": src,
         "source_blake3": src_hash,
+        # The reader's name as recorded since the first release (the code now lives in
+        # pipeline.io.mcap): kept, so tables made before and after the move compare equal.
         "reader": "pipeline.io.mcap_ros2 ("
         + ("vectorised CDR fast path" if s.fast_path else "generic decoder")
         + ")",

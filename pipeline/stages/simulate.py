@@ -24,8 +24,8 @@ from pipeline.campaign import (
     vehicle_params,
 )
 from pipeline.frames import FLU_TO_FRD, G, euler_ned_to_quat_enu_flu
-from pipeline.io import cdr
-from pipeline.io.mcap_ros2 import Channel, write_ros2_mcap
+from pipeline.io.mcap import Channel, write_ros2_mcap
+from pipeline.io.ros2 import cdr
 from pipeline.progress import Progress
 from pipeline.sim.route import add_wander, block_route, figure_eight_route, weave_route
 from pipeline.sim.sensors import (

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import LogError
-from pipeline.io.mcap_ros2 import TopicData
+from pipeline.io.mcap import TopicData
 
 DEFAULT_TIMING: dict[str, Any] = {
     "max_backward_jump_s": 1.0,

@@ -5,7 +5,7 @@ Why: ``mcap_ros2`` decodes field by field in Python (≈40 k Imu msg/s); an hour
 primitives, so once the string lengths are known the byte offset of every field is a constant and
 a whole batch of equally-long payloads decodes with a handful of numpy views. Pure numpy, no I/O.
 
-Layout rules (``mcap_ros2/_cdr.py``; see ``shared/reference/mcap-snakemake-metrics.md`` §1.3):
+Layout rules (as in the mcap-ros2-support package's ``mcap_ros2/_cdr.py``; OMG DDS-XTypes, CDR):
 
 * bytes 0–1: encapsulation kind (big-endian u16), ``00 01`` = CDR_LE; bytes 2–3: options;
 * alignment of a primitive of size s is counted from buffer offset 4 (after the encapsulation);

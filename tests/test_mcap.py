@@ -18,9 +18,8 @@ from mcap.reader import SeekingReader, make_reader
 from mcap.writer import IndexType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
-from pipeline.io import cdr
 from pipeline.io.digest import source_hasher
-from pipeline.io.mcap_ros2 import (
+from pipeline.io.mcap import (
     Channel,
     McapIngestError,
     TopicRequest,
@@ -29,6 +28,7 @@ from pipeline.io.mcap_ros2 import (
     read_topics,
     write_ros2_mcap,
 )
+from pipeline.io.ros2 import cdr
 
 IMU = "sensor_msgs/msg/Imu"
 WHEEL = "motonav_msgs/msg/WheelTicks"
@@ -167,7 +167,7 @@ def test_read_variants(tmp_path: Path, variant: str) -> None:
 @pytest.mark.parametrize("variant", list(VARIANTS))
 def test_summary_equals_mcap_library(tmp_path: Path, variant: str) -> None:
     # Our summary parser (speed) must see exactly what mcap's SeekingReader sees.
-    from pipeline.io.mcap_ros2 import _summary
+    from pipeline.io.mcap.passes import _summary
 
     p = tmp_path / f"{variant}.mcap"
     make_file(p, **VARIANTS[variant])
@@ -247,7 +247,7 @@ def test_digest_is_the_files_hash_from_one_read(
     # The stage's provenance hash comes from the reads that decode: it must equal hashing the
     # file on its own, whatever was skipped (the other topic's chunks), damaged or cut off —
     # and the file must be read about once, not once for decoding and once for hashing.
-    from pipeline.io import mcap_ros2
+    from pipeline.io.mcap import passes, reader
 
     p = tmp_path / f"{variant}.mcap"
     make_file(p, **VARIANTS[variant])
@@ -261,7 +261,8 @@ def test_digest_is_the_files_hash_from_one_read(
         p.write_bytes(bytes(data))
     want = blake3.blake3(p.read_bytes()).hexdigest()
     size = p.stat().st_size
-    monkeypatch.setattr(mcap_ros2, "open", _CountingFile, raising=False)
+    for module in (passes, reader):  # the modules that open the file to read it
+        monkeypatch.setattr(module, "open", _CountingFile, raising=False)
     for requests in (
         [TopicRequest("/wheel", time_source="log")],
         [TopicRequest("/imu"), TopicRequest("/wheel", time_source="log")],
@@ -289,10 +290,10 @@ def test_digest_covers_chunks_the_reader_skips(
     ]
     write_ros2_mcap(p, chans, chunk_size=32 * 1024)
     calls = []
-    from pipeline.io import mcap_ros2
+    from pipeline.io.mcap import collector
 
-    real = mcap_ros2._Collector.add_buffer
-    monkeypatch.setattr(mcap_ros2._Collector, "add_buffer", lambda *a: calls.append(1) or real(*a))
+    real = collector._Collector.add_buffer
+    monkeypatch.setattr(collector._Collector, "add_buffer", lambda *a: calls.append(1) or real(*a))
     h = hashlib.sha256()
     d = read_topics(p, [TopicRequest("/wheel")], digest=h)[0]
     assert d.stats.messages_read == 300 and d.stats.indexed
@@ -341,20 +342,20 @@ def test_read_topics_equals_reading_one_by_one(tmp_path: Path, variant: str) -> 
 def test_read_topics_decompresses_each_chunk_once(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from pipeline.io import mcap_ros2
+    from pipeline.io.mcap import records
 
     p = tmp_path / "x.mcap"
     make_file(p)
     with open(p, "rb") as fh:
         n_chunks = len(SeekingReader(fh).get_summary().chunk_indexes)
     calls = []
-    real = mcap_ros2._Inflater.__call__
+    real = records._Inflater.__call__
 
     def counting(self, compression, data, usize):
         calls.append(usize)
         return real(self, compression, data, usize)
 
-    monkeypatch.setattr(mcap_ros2._Inflater, "__call__", counting)
+    monkeypatch.setattr(records._Inflater, "__call__", counting)
     read_topics(p, [TopicRequest("/imu"), TopicRequest("/wheel", time_source="log")])
     assert len(calls) == n_chunks  # both topics share every chunk: one pass reads each once
     calls.clear()
@@ -656,7 +657,7 @@ def test_unchunked_statistics_lie_is_not_allocated(tmp_path: Path, lie_sources) 
 
 _RSS_CHILD = """
 import resource, sys
-from pipeline.io.mcap_ros2 import McapIngestError, inspect, read_topic
+from pipeline.io.mcap import McapIngestError, inspect, read_topic
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 for p in sys.argv[1:]:
     try:
@@ -811,7 +812,7 @@ def test_inspect_cut_off_log_reads_times_from_the_message_indexes(
 ) -> None:
     # A recorder that lost power leaves no summary, but a MessageIndex after every chunk: the
     # listing must count what the complete chunks hold without decompressing each of them.
-    from pipeline.io import mcap_ros2
+    from pipeline.io.mcap import records
 
     src = tmp_path / "src.mcap"
     make_file(src, n=3000)
@@ -821,8 +822,8 @@ def test_inspect_cut_off_log_reads_times_from_the_message_indexes(
     imu_chunks = _complete_chunk_counts(src, "/imu")
     wheel_chunks = _complete_chunk_counts(src, "/wheel")
     inflated = []
-    real = mcap_ros2._Inflater.__call__
-    monkeypatch.setattr(mcap_ros2._Inflater, "__call__", lambda *a: inflated.append(1) or real(*a))
+    real = records._Inflater.__call__
+    monkeypatch.setattr(records._Inflater, "__call__", lambda *a: inflated.append(1) or real(*a))
     info = {r["topic"]: r for r in inspect(p)}
     assert info["/imu"]["message_count"] == sum(n for end, n in imu_chunks if end <= cut)
     assert info["/wheel"]["message_count"] == sum(n for end, n in wheel_chunks if end <= cut)
@@ -1057,7 +1058,7 @@ def _poke(u8: np.ndarray, at: list[int], length: int) -> np.ndarray:
 def test_scan_message_positions_checks_every_record() -> None:
     # The index check is the guard against decoding a message twice or reading garbage: each
     # kind of bad index must be refused, on the equal-spacing shortcut and the general path.
-    from pipeline.io.mcap_ros2 import (
+    from pipeline.io.mcap.records import (
         _INDEX_BAD,
         _INDEX_OK,
         _INDEX_UNSORTED,
