@@ -12,11 +12,15 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from pipeline.io.crossbow import decode_crossbow, encode_crossbow, timer_for_times
-from pipeline.io.crossbow_reference import reference_parse
+
+# The pure-Python oracle lives with the tests (the pipeline never calls it).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from _crossbow_reference import reference_parse
 
 TARGET_PPS = 10_000_000
 

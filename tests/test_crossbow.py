@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _crossbow_reference import reference_parse, timer_median
 from _fuzz import fuzz_examples
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
@@ -19,7 +20,6 @@ from pipeline.io.crossbow import (
     read_crossbow,
     timer_for_times,
 )
-from pipeline.io.crossbow_reference import reference_parse, timer_median
 
 DOC_EXAMPLE = bytes.fromhex("ff0100ff0003e82aabd555000008" + "00fff0e1")
 

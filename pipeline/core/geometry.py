@@ -98,7 +98,7 @@ class RoundedRectangle:
     def cross_track_error(self, x: NDArray, y: NDArray, direction: str) -> NDArray[np.float64]:
         """Signed XTE [m], positive right of travel, for a run driven ``"cw"`` or ``"ccw"``."""
         d = self.signed_distance(x, y)
-        return -d if _direction_sign(direction) > 0 else d
+        return -d if direction_sign(direction) > 0 else d
 
     def centreline(self, direction: str = "cw", max_step_deg: float = 1.0) -> Polyline:
         """The centreline as a closed polyline in the direction of travel (corners as fine arcs)."""
@@ -121,12 +121,13 @@ class RoundedRectangle:
             ang = a0 + np.linspace(0.0, np.pi / 2, n)
             pts.extend(centre + rc * np.column_stack([np.cos(ang), np.sin(ang)]))
         p = np.array(pts)
-        if _direction_sign(direction) < 0:
+        if direction_sign(direction) < 0:
             p = p[::-1]
         return Polyline(p, closed=True)
 
 
-def _direction_sign(direction: str) -> int:
+def direction_sign(direction: str) -> int:
+    """+1 for a clockwise run (``"cw"``: yaw grows, right turns), -1 for ``"ccw"``; else refused."""
     if direction == "cw":
         return 1
     if direction == "ccw":

@@ -286,7 +286,7 @@ def sweep_lambda(
     ±sin(max_roll). ``lambda_block`` λ values are advanced together (32 fill the SIMD lanes
     well; memory is about 0.4 MB per λ of a block).
     """
-    from pipeline.core.geometry import _direction_sign
+    from pipeline.core.geometry import direction_sign
     from pipeline.core.roll import RollDomainError
 
     t_ns = np.asarray(t_ns, dtype=np.int64)
@@ -298,7 +298,7 @@ def sweep_lambda(
         raise ValueError(
             f"sweep_lambda needs t_ns, u, omega of one non-zero length, got {n}, {u.size}, {w.size}"
         )
-    _direction_sign(direction)  # validates it; the statistics need only |XTE|, the same either way
+    direction_sign(direction)  # validates it; the statistics need only |XTE|, the same either way
     hw = float(survey.half_width_m)
     c = u * w / G  # eq. 2 without λ
     c2 = c * c

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from pipeline.core.geometry import RoundedRectangle, _direction_sign
+from pipeline.core.geometry import RoundedRectangle, direction_sign
 
 
 @dataclass(frozen=True)
@@ -77,7 +77,7 @@ def block_route(
     Starts on the first side of the survey, ``start_along_m`` from its first corner (in the
     direction of travel), and covers ``laps`` laps of the rider's own line.
     """
-    sign = _direction_sign(direction)
+    sign = direction_sign(direction)
     off_in = sign * lane_offset_m  # towards the block interior
     lp, wp = survey.length_m - 2 * off_in, survey.width_m - 2 * off_in
     # Choose the arc radius so that the corner's apex lies on the line's fillet, a circle of radius

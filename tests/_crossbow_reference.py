@@ -3,7 +3,8 @@
 :func:`pipeline.io.crossbow.decode_crossbow` implements the rule of its module docstring with
 vectorised checksums and a compiled greedy scan. This is the same rule as a direct transcription,
 with no shared code: the oracle the tests compare the decoder with, and the pure-Python speed
-baseline of ``benchmarks/bench_crossbow.py``. The pipeline never calls it.
+baseline of ``benchmarks/bench_crossbow.py``. The pipeline never calls it, so it lives with the
+tests.
 """
 
 from __future__ import annotations
