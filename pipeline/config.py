@@ -10,8 +10,16 @@ from typing import Any
 import yaml
 
 
+def schema_path() -> Path:
+    """The campaign schema of this code: ``config/schema.yaml`` of the checkout the package is
+    in (the file the Snakefile validates with), wherever the config being read lives."""
+    return Path(__file__).resolve().parent.parent / "config" / "schema.yaml"
+
+
 def default_schema_path(config_path: str | Path) -> Path:
-    return Path(config_path).resolve().parent / "schema.yaml"
+    """The schema a config is validated with when none is given: the package's
+    (:func:`schema_path`), not a file beside the config, so a config elsewhere keeps its schema."""
+    return schema_path()
 
 
 def load_config(path: str | Path, schema: str | Path | None = None) -> dict[str, Any]:

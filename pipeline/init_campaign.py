@@ -33,11 +33,6 @@ SPEED_SCHEMAS = (
 REFERENCE_SCHEMAS = ("sensor_msgs/msg/NavSatFix", "nav_msgs/msg/Odometry")
 
 
-def schema_path() -> Path:
-    """The campaign schema of this checkout (``config/schema.yaml`` beside the package)."""
-    return Path(__file__).resolve().parent.parent / "config" / "schema.yaml"
-
-
 def run_id_for(path: str, taken: set[str]) -> str:
     """The file stem as a run id (letters, digits, - and _), made unique."""
     stem = re.sub(r"[^A-Za-z0-9_-]", "_", Path(path).stem) or "run"
@@ -325,6 +320,8 @@ def init_campaign(
     for rid in crossbow:
         cfg["runs"][rid].pop("topics", None)
     full = copy.deepcopy(cfg)
+    from pipeline.config import schema_path
+
     validate(full, str(schema_path()))
     notes: dict[str, list[str]] = {}
     left_out: list[str] = list(pre_left)

@@ -170,3 +170,15 @@ def test_survey_file_is_parsed_at_start_up(tmp_path: Path, content, word: str) -
         check_runs(cfg)
     assert "survey.path" in str(e.value)
     assert word in str(e.value)
+
+
+def test_config_elsewhere_keeps_the_schema(tmp_path) -> None:
+    """A config outside config/ is validated with the package's schema (defaults filled), not a
+    schema.yaml that would have to sit beside it."""
+    from pipeline.config import load_config, schema_path
+
+    mine = tmp_path / "mine.yaml"
+    mine.write_text((ROOT / "config" / "config.yaml").read_text())
+    assert schema_path() == SCHEMA.resolve()
+    cfg = load_config(mine)
+    assert "wheel_radius_m" in cfg["ingest"]  # a default the schema fills

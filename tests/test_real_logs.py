@@ -124,7 +124,8 @@ def _run_stages(log, tmp_path, cfg_text: str | None = None):
     import yaml
     from snakemake.utils import validate
 
-    from pipeline.init_campaign import init_campaign, schema_path
+    from pipeline.config import schema_path
+    from pipeline.init_campaign import init_campaign
     from pipeline.stages.condition import condition_run
     from pipeline.stages.ingest import ingest
     from pipeline.stages.navigate import navigate_run, variants
