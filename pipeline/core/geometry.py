@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 
 @dataclass(frozen=True)
@@ -124,6 +124,14 @@ class RoundedRectangle:
         if direction_sign(direction) < 0:
             p = p[::-1]
         return Polyline(p, closed=True)
+
+
+def as_xy(a: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``a`` as an (n, 2) float array of (x north, y east) points; refused naming ``name``."""
+    xy = np.asarray(a, dtype=np.float64)
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise ValueError(f"{name} must have shape (n, 2) as (x north, y east), got {xy.shape}")
+    return xy
 
 
 def direction_sign(direction: str) -> int:

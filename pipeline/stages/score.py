@@ -15,15 +15,15 @@ from typing import Any
 import numpy as np
 
 from pipeline.campaign import survey_from_config
-from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
-from pipeline.core.trajectory_metrics import (
+from pipeline.core.metrics import (
     along_track_error_at_distance_laps,
     along_track_error_at_laps,
-    ate,
     corner_cutting,
-    drift_percent,
-    roll_rms_error,
+    distance_travelled,
+    first_lap_index,
+    xte_scores,
 )
+from pipeline.core.trajectory_metrics import ate, drift_percent, roll_rms_error
 from pipeline.io.tables import read_table
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage, pairs
 
