@@ -301,6 +301,8 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "report_campaign": (1000, 139.0, 50.0, 0.0),
     "archive": (1000, 0.0, 0.0, 0.0),
 }
+#: A rule not measured yet (a new stage) declares the smallest floor until it is fitted.
+DEFAULT_MEM_MODEL: tuple[int, float, float, float] = (1000, 0.0, 0.0, 0.0)
 #: Headroom over the fitted peak: RSS varies with the data (rest, stops, damage), and the fits
 #: are extrapolated from runs of at most 10 min.
 MEM_MARGIN = 1.5
@@ -369,8 +371,9 @@ def resources(config: dict[str, Any], rule: str) -> dict[str, Any]:
 
 def mem_mb(config: dict[str, Any], rule: str) -> Callable[[Any], int]:
     """``resources: mem_mb`` of ``rule``: a function of the job's run (or of all runs, for a
-    campaign-level rule), from :data:`MEM_MODEL`, never below the rule's floor."""
-    floor, base, per_imu, per_truth = MEM_MODEL[rule]
+    campaign-level rule), from :data:`MEM_MODEL` (:data:`DEFAULT_MEM_MODEL` for a rule not in
+    it), never below the rule's floor."""
+    floor, base, per_imu, per_truth = MEM_MODEL.get(rule, DEFAULT_MEM_MODEL)
     simulation_only = rule in ("model_tracking", "error_analysis")
 
     def f(wildcards: Any) -> int:

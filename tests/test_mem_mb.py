@@ -68,3 +68,10 @@ def test_logged_run_from_file_size(cfg: dict, tmp_path: Path) -> None:
     c["runs"] = {"a": {"direction": "cw", "input": str(log), "start": {"along_m": 0.0}}}
     imu, truth = run_samples(c, "a")
     assert imu == pytest.approx(2e6 / 200.0 / 1e6) and truth == 0.0
+
+
+def test_unmeasured_rule_declares_the_default_floor(default_config):
+    """A new rule needs no MEM_MODEL entry to run: it declares the default floor."""
+    from pipeline.workflow import DEFAULT_MEM_MODEL
+
+    assert mem_mb(default_config, "a_new_stage")(SimpleNamespace()) == DEFAULT_MEM_MODEL[0]
