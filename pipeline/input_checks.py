@@ -36,7 +36,7 @@ def check_mcap_input(
     key: str, path: str, topics: dict[str, Any], topics_key: str, speed_from_reference: bool
 ) -> None:
     """The MCAP's magic and, when its summary is intact, the IMU and speed topics ingest needs."""
-    from pipeline.io.mcap_ros2 import McapIngestError, summary_topics
+    from pipeline.io.mcap import McapIngestError, summary_topics
 
     try:
         found = summary_topics(path)

@@ -14,15 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.config import stage_params
-
-SIMULATED_DIR = "raw/simulated"
-
-
-def run_format(run: dict[str, Any]) -> str:
-    """``mcap`` or ``crossbow``: a simulated run's ``simulate.format``, else the run's ``format``."""
-    if "simulate" in run:
-        return run["simulate"].get("format", "mcap")
-    return run.get("format", "mcap")
+from pipeline.errors import ConfigError
+from pipeline.runs import SIMULATED_DIR, run_format, run_inputs, run_survey
 
 
 def _under_simulated_dir(path: str) -> bool:
@@ -50,10 +43,6 @@ def sim_run_pattern(config: dict[str, Any], fmt: str) -> str:
 #: Run ids: they name folders and files. Matched with fullmatch: the schema's ``^...$`` pattern
 #: lets ``"a\n"`` through (``$`` matches before a trailing newline; JSON Schema has no ``\Z``).
 RUN_ID = re.compile(r"[A-Za-z0-9_-]+")
-
-
-class ConfigError(ValueError):
-    """A config refused at start-up; the message names the config key and the problem."""
 
 
 def _key(path: Any) -> str:
@@ -165,7 +154,6 @@ def check_surveys(config: dict[str, Any]) -> None:
     any job runs, so a missing or garbled file stops the campaign naming the key and the file,
     not a navigate job half-way through."""
     from pipeline.campaign import survey_from_config
-    from pipeline.config import run_survey
 
     places = {
         f"runs.{r}.survey" if run.get("survey") else "survey": run_survey(config, r)
@@ -279,30 +267,11 @@ def variant_args(flag: str, paths: Any, names: list[str]) -> str:
     return " ".join(f"{flag} {n}={p}" for n, p in zip(names, paths, strict=True))
 
 
-def run_input(config: dict[str, Any], run_id: str) -> str:
-    """The raw log of a run: the configured file, or the simulator's output."""
-    run = config["runs"][run_id]
-    if "input" in run:
-        return run["input"]
-    ext = "xbow" if run_format(run) == "crossbow" else "mcap"
-    return f"{SIMULATED_DIR}/{run_id}.{ext}"
-
-
-def companion_log(config: dict[str, Any], run_id: str) -> str:
-    """The companion speed / wheel-tick log of a Crossbow run."""
-    run = config["runs"][run_id]
-    return f"{SIMULATED_DIR}/{run_id}.companion.csv" if "simulate" in run else run["companion_log"]
-
-
-def run_inputs(config: dict[str, Any]) -> Callable[[Any], dict[str, str]]:
-    """Input function of the ingest rule: the raw log, plus the companion log of a capture."""
+def ingest_inputs(config: dict[str, Any]) -> Callable[[Any], dict[str, str]]:
+    """Input function of the ingest rule: :func:`pipeline.runs.run_inputs` of the job's run."""
 
     def f(wildcards: Any) -> dict[str, str]:
-        run = config["runs"][wildcards.run]
-        files = {"log": run_input(config, wildcards.run)}
-        if run_format(run) == "crossbow":
-            files["companion"] = companion_log(config, wildcards.run)
-        return files
+        return run_inputs(config, wildcards.run)
 
     return f
 
@@ -355,6 +324,8 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "report_campaign": (1000, 139.0, 50.0, 0.0),
     "archive": (1000, 0.0, 0.0, 0.0),
 }
+#: A rule not measured yet (a new stage) declares the smallest floor until it is fitted.
+DEFAULT_MEM_MODEL: tuple[int, float, float, float] = (1000, 0.0, 0.0, 0.0)
 #: Headroom over the fitted peak: RSS varies with the data (rest, stops, damage), and the fits
 #: are extrapolated from runs of at most 10 min.
 MEM_MARGIN = 1.5
@@ -371,7 +342,6 @@ _TRUTH_RATE_HZ = 1000.0
 def simulated_duration_s(config: dict[str, Any], run_id: str) -> float:
     """About how long a simulated run lasts [s]: its route over its cruise speed, with rests."""
     from pipeline.campaign import survey_from_config
-    from pipeline.config import run_survey
 
     spec = config["runs"][run_id]["simulate"]
     sim = config.get("simulation", {})
@@ -401,10 +371,33 @@ def run_samples(config: dict[str, Any], run_id: str) -> tuple[float, float]:
     return size / LOG_BYTES_PER_IMU_SAMPLE / 1e6, 0.0
 
 
+#: ``resources: runtime`` [min] of a rule (a cluster's time limit): the default, and the rules
+#: that need longer.
+DEFAULT_RUNTIME_MIN = 5
+RUNTIME_MIN: dict[str, int] = {
+    "ingest": 10,
+    "condition": 10,
+    "navigate": 10,
+    "sweep_run": 15,
+    "model_tracking": 10,
+    "lambda_table": 10,
+    "lambda_study": 10,
+    "archive": 10,
+}
+
+
+def resources(config: dict[str, Any], rule: str) -> dict[str, Any]:
+    """A rule's ``resources``: ``mem_mb`` from :func:`mem_mb`, ``runtime`` from
+    :data:`RUNTIME_MIN` (else :data:`DEFAULT_RUNTIME_MIN`). Threads stay Snakemake's default, 1:
+    every stage runs on one core."""
+    return {"mem_mb": mem_mb(config, rule), "runtime": RUNTIME_MIN.get(rule, DEFAULT_RUNTIME_MIN)}
+
+
 def mem_mb(config: dict[str, Any], rule: str) -> Callable[[Any], int]:
     """``resources: mem_mb`` of ``rule``: a function of the job's run (or of all runs, for a
-    campaign-level rule), from :data:`MEM_MODEL`, never below the rule's floor."""
-    floor, base, per_imu, per_truth = MEM_MODEL[rule]
+    campaign-level rule), from :data:`MEM_MODEL` (:data:`DEFAULT_MEM_MODEL` for a rule not in
+    it), never below the rule's floor."""
+    floor, base, per_imu, per_truth = MEM_MODEL.get(rule, DEFAULT_MEM_MODEL)
     simulation_only = rule in ("model_tracking", "error_analysis")
 
     def f(wildcards: Any) -> int:

@@ -12,7 +12,7 @@ from _campaigns import tiny_config
 from test_crossbow_capture import _truth, _write
 
 from pipeline.input_checks import InputCheckError
-from pipeline.io.mcap_ros2 import Channel, write_ros2_mcap
+from pipeline.io.mcap import Channel, write_ros2_mcap
 from pipeline.workflow import check_runs, validate_config
 
 ROOT = Path(__file__).resolve().parents[1]

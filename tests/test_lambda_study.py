@@ -11,7 +11,7 @@ import pytest
 from pipeline.campaign import tyre_lambda
 from pipeline.config import stage_params
 from pipeline.io.tables import read_table
-from pipeline.sim.in_memory import simulate_signals
+from pipeline.stages.in_memory import simulate_signals
 
 
 def _short(cfg: dict, runs: tuple[str, ...], laps: float = 1.1) -> dict:

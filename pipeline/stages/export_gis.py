@@ -18,6 +18,7 @@ import numpy as np
 from pipeline.campaign import survey_from_config
 from pipeline.io.gis import LOCAL, WGS84, GisWriter, Track
 from pipeline.io.tables import read_table
+from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage, pairs
 
 
 def gnss_origin(params: dict[str, Any], ref_meta: dict[str, Any]) -> tuple[list[float], str] | None:
@@ -109,3 +110,23 @@ def export_gis(
             out.add(track("survey", pts[:, 0], pts[:, 1], props))
     finally:
         out.close()
+
+
+def _gnss_origin(cfg: dict[str, Any], run_id: str | None) -> dict[str, Any]:
+    """Only the GNSS origin of the ingest section (what places a local path on the globe)."""
+    return {"gnss_origin": cfg["ingest"].get("gnss_origin")}
+
+
+#: The export stages' parameters (export_foxglove's too).
+EXPORT_PARAMS = (*RUN_PARAMS, Param("ingest", dict, _gnss_origin))
+
+STAGES = (
+    Stage(
+        name="export-gis",
+        help="paths, reference and survey as GeoJSON and GPX (WGS-84 if known)",
+        inputs=(Arg("--path", many="append", metavar="ALGO=PATH"), Arg("--reference")),
+        outputs=(Arg("--out-geojson"), Arg("--out-gpx")),
+        params=EXPORT_PARAMS,
+        call=lambda a, p: export_gis(pairs(a.path), a.reference, p, a.out_geojson, a.out_gpx),
+    ),
+)

@@ -21,7 +21,7 @@ from pipeline.frames import (
     sensor_to_body_frd_columns,
 )
 from pipeline.io.digest import source_hash_file, source_hasher
-from pipeline.io.mcap_ros2 import (
+from pipeline.io.mcap import (
     McapIngestError,
     TopicData,
     TopicRequest,
@@ -30,6 +30,7 @@ from pipeline.io.mcap_ros2 import (
 )
 from pipeline.io.tables import empty_columns, write_table
 from pipeline.progress import HashProgress, Progress
+from pipeline.stages.registry import Arg, Param, Stage
 from pipeline.stages.stream_sanity import imu_sanity, mcap_timing
 
 #: Where the forward speed sits in each supported speed message type.
@@ -48,6 +49,8 @@ def _provenance(
     prov = {
         "source_path": src,
         "source_blake3": src_hash,
+        # The reader's name as recorded since the first release (the code now lives in
+        # pipeline.io.mcap): kept, so tables made before and after the move compare equal.
         "reader": "pipeline.io.mcap_ros2 ("
         + ("vectorised CDR fast path" if s.fast_path else "generic decoder")
         + ")",
@@ -728,3 +731,28 @@ def ingest_crossbow(
     # median) misses the one- and two-packet losses that make most of them.
     qa["imu"]["gaps"] = max(qa["imu"].get("gaps", 0), len(st.gaps))
     _write_qa(out / "qa.json", qa)
+
+
+# --------------------------------------------------------------------------------------------
+# Stage contract (pipeline.stages.registry)
+# --------------------------------------------------------------------------------------------
+def _ingest_run(cfg: dict[str, Any], run_id: str | None) -> dict[str, Any]:
+    """The run's config with its format, and the companion log of a capture, filled in."""
+    from pipeline.runs import companion_log, run_format
+
+    run = {**cfg["runs"][run_id], "format": run_format(cfg["runs"][run_id])}
+    if run["format"] == "crossbow":
+        run["companion_log"] = companion_log(cfg, run_id)
+    return run
+
+
+STAGES = (
+    Stage(
+        name="ingest",
+        help="MCAP log -> imu, speed, reference tables",
+        inputs=(Arg("--input"),),
+        outputs=(Arg("--out-dir"),),
+        params=(Param("ingest", dict, "ingest"), Param("run", dict, _ingest_run, per_run=True)),
+        call=lambda a, p: ingest(a.input, a.out_dir, p["ingest"], p["run"]),
+    ),
+)

@@ -1,6 +1,6 @@
 """Stage ``lambda_study``: why the best constant λ differs from the tyre geometry's (#16 item 4).
 
-The campaign's simulated runs are re-simulated in memory (:mod:`pipeline.sim.in_memory`: the
+The campaign's simulated runs are re-simulated in memory (:mod:`pipeline.stages.in_memory`: the
 simulate stage's models and random streams, conditioned by the condition stage's code) and the
 best constant λ* is found on the sweep's objective — the mean over runs of the Basic
 Algorithm's XTE RMS against the survey (:func:`pipeline.core.sweep.sweep_lambda`) — for:
@@ -27,7 +27,8 @@ import numpy as np
 from pipeline.campaign import NOOP_EFFECTS, SIM_EFFECTS, start_pose, survey_from_config, tyre_lambda
 from pipeline.core.metrics import distance_travelled, first_lap_index
 from pipeline.core.sweep import sweep_lambda
-from pipeline.sim.in_memory import simulate_signals
+from pipeline.stages.in_memory import simulate_signals
+from pipeline.stages.registry import Arg, Param, Stage
 
 #: The effects measured (those :data:`pipeline.campaign.NOOP_EFFECTS` does not list).
 MODELLED_EFFECTS = tuple(e for e in SIM_EFFECTS if e not in NOOP_EFFECTS)
@@ -59,7 +60,7 @@ def run_objective(
     speed_scale: float = 1.0,
 ) -> np.ndarray:
     """XTE RMS of one simulated run for every λ of ``lambdas`` (``speed_scale``: see
-    :func:`pipeline.sim.in_memory.simulate_signals`)."""
+    :func:`pipeline.stages.in_memory.simulate_signals`)."""
     sig, _ = simulate_signals(
         run, survey_cfg, sim, condition, wheel_radius_m, speed_scale=speed_scale
     )
@@ -257,3 +258,22 @@ def lambda_study(p: dict[str, Any], out_json: str, out_figure: str) -> None:
     Path(out_json).parent.mkdir(parents=True, exist_ok=True)
     Path(out_json).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     figure_lambda_study(out, out_figure)
+
+
+STAGES = (
+    Stage(
+        name="lambda-study",
+        help="λ* with each simulated effect off, parameter sensitivity, cw/ccw seeds",
+        outputs=(Arg("--out-json"), Arg("--out-figure")),
+        params=(
+            Param("runs", dict, "runs"),
+            Param("survey", dict, "survey"),
+            Param("simulation", dict, "simulation"),
+            Param("condition", dict, "condition"),
+            Param("wheel_radius_m", float, "ingest.wheel_radius_m"),
+            Param("navigate", dict, "navigate"),
+            Param("lambda_study", dict, "lambda_study"),
+        ),
+        call=lambda a, p: lambda_study(p, a.out_json, a.out_figure),
+    ),
+)

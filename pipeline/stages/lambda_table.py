@@ -26,6 +26,7 @@ from pipeline.core.metrics import distance_travelled, first_lap_index, xte_score
 from pipeline.core.navigate import integrate_position, integrate_yaw, yaw_rate_basic
 from pipeline.io.tables import read_table
 from pipeline.stages.navigate import initial_pose
+from pipeline.stages.registry import Arg, Param, Stage
 
 #: Speed bins: the default campaign corners at about 5.8 m/s (0.35 g) and 7 m/s (0.5 g).
 U_EDGES = np.array([0.5, 4.0, 6.4, 8.5, 12.0])
@@ -207,3 +208,38 @@ def _cross_validate(data: dict[str, RunData], out: dict[str, Any]) -> None:
     for name in VARIANTS:
         out[f"mean_xte_rms_{name}_m"] = float(np.mean([r[f"{name}_xte_rms_m"] for r in cv]))
     out["_table"] = table
+
+
+# --------------------------------------------------------------------------------------------
+# Stage contract (pipeline.stages.registry)
+# --------------------------------------------------------------------------------------------
+def _run_tables(items: list[str]) -> dict[str, dict[str, str]]:
+    """``RUN:SIGNALS:REFERENCE`` options -> ``{run: {"signals": ..., "reference": ...}}``."""
+    runs = {}
+    for item in items:
+        rid, sig, ref = item.split(":")
+        runs[rid] = {"signals": sig, "reference": ref}
+    return runs
+
+
+STAGES = (
+    Stage(
+        name="lambda-table",
+        help="λ(u, ω) table fitted on the truth, leave-one-run-out validated",
+        inputs=(Arg("--run-tables", many="append", metavar="RUN:SIGNALS:REFERENCE"),),
+        outputs=(Arg("--out-json"), Arg("--out-figure")),
+        params=(
+            Param("runs", dict, "runs"),
+            Param("survey", dict, "survey"),
+            Param("navigate", dict, "navigate"),
+        ),
+        call=lambda a, p: lambda_table_cv(
+            _run_tables(a.run_tables),
+            a.out_json,
+            a.out_figure,
+            p["runs"],
+            p["survey"],
+            p["navigate"],
+        ),
+    ),
+)

@@ -15,16 +15,17 @@ from typing import Any
 import numpy as np
 
 from pipeline.campaign import survey_from_config
-from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
-from pipeline.core.trajectory_metrics import (
+from pipeline.core.metrics import (
     along_track_error_at_distance_laps,
     along_track_error_at_laps,
-    ate,
     corner_cutting,
-    drift_percent,
-    roll_rms_error,
+    distance_travelled,
+    first_lap_index,
+    xte_scores,
 )
+from pipeline.core.trajectory_metrics import ate, drift_percent, roll_rms_error
 from pipeline.io.tables import read_table
+from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage, pairs
 
 POLICY_TEXT = {
     "survey": "paths start at the run's surveyed start point and heading (config runs.<run>.start)",
@@ -247,3 +248,24 @@ def _clean(o: Any) -> Any:
     if isinstance(o, np.generic):
         return _clean(o.item())
     return o
+
+
+STAGES = (
+    Stage(
+        name="score",
+        help="paths -> metrics against the survey",
+        inputs=(Arg("--path", many="append", metavar="ALGO=PATH"), Arg("--reference")),
+        outputs=(Arg("--out"),),
+        params=(*RUN_PARAMS, Param("score", dict, "score")),
+        call=lambda a, p: score_paths(
+            pairs(a.path),
+            a.reference,
+            a.out,
+            p["run_id"],
+            p["run"],
+            p["survey"],
+            p["navigate"],
+            p["score"],
+        ),
+    ),
+)
