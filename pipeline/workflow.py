@@ -301,7 +301,10 @@ def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
 #: and ``archive`` (streamed) as flat; neither was measured. The floor is what every rule
 #: declared before the estimate, so a campaign of the default's size declares what it did.
 #: Campaign-level rules sum the samples of the runs they read; the simulation-only ones (model
-#: tracking, error analysis) do not read runs and declare their floor.
+#: tracking, error analysis) do not read runs and declare their floor. The slopes of export_gis,
+#: export_foxglove, report_signals and report_algorithms were re-measured after they stopped
+#: holding every full-rate table at once (one 20.5-minute run at 1 kHz, 1.23 M samples: 635, 858,
+#: 638 and 885 MB peak RSS, was 1331, ≈9700 (modelled), 1264 and 1911), rounded up.
 MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "simulate": (1500, 160.0, 2170.0, 370.0),
     "simulate_crossbow": (1500, 160.0, 2170.0, 370.0),
@@ -309,13 +312,13 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "condition": (1500, 200.0, 220.0, 0.0),
     "navigate": (1500, 300.0, 705.0, 0.0),
     "score": (1000, 284.0, 500.0, 0.0),
-    "export_gis": (1000, 190.0, 1220.0, 0.0),
-    "export_foxglove": (1000, 196.0, 7930.0, 0.0),
+    "export_gis": (1000, 190.0, 400.0, 0.0),
+    "export_foxglove": (1000, 196.0, 600.0, 0.0),
     "sweep_run": (2500, 311.0, 650.0, 0.0),
     "sweep_campaign": (1000, 245.0, 30.0, 0.0),
     "report_run": (1000, 226.0, 515.0, 0.0),
-    "report_signals": (1000, 298.0, 1010.0, 0.0),
-    "report_algorithms": (1000, 227.0, 2110.0, 0.0),
+    "report_signals": (1000, 298.0, 300.0, 0.0),
+    "report_algorithms": (1000, 227.0, 600.0, 0.0),
     "model_tracking": (1500, 227.0, 0.0, 0.0),
     "error_analysis": (1000, 245.0, 0.0, 0.0),
     "lambda_table": (2000, 285.0, 230.0, 0.0),
