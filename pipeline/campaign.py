@@ -237,7 +237,7 @@ def imu_model(sim: dict[str, Any]):
     """The simulator's IMU300CC model with the ``simulation.imu`` overrides (SI inside)."""
     from dataclasses import replace
 
-    from pipeline.sim.sensors import IMU300CC
+    from pipeline.sim.imu_sensor import IMU300CC
 
     m = sim["imu"]
     gyro = replace(
@@ -265,7 +265,7 @@ def imu_model(sim: dict[str, Any]):
 
 def speed_circuit_model(sim: dict[str, Any]):
     """The wheel-speed circuit with the ``simulation.speed_circuit`` settings."""
-    from pipeline.sim.sensors import SpeedCircuitModel
+    from pipeline.sim.wheel_sensor import SpeedCircuitModel
 
     c = sim["speed_circuit"]
     return SpeedCircuitModel(

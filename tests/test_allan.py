@@ -16,7 +16,7 @@ from pipeline.sim.allan import (
     local_slope,
     rate_random_walk,
 )
-from pipeline.sim.sensors import (
+from pipeline.sim.imu_sensor import (
     GYRO_IMU300CC,
     Imu300ccModel,
     TemperatureProfile,

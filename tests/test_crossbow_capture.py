@@ -9,7 +9,8 @@ from pipeline.frames import G
 from pipeline.io.companion_log import estimate_clock_offset, read_companion_log
 from pipeline.io.crossbow import decode_crossbow, read_crossbow
 from pipeline.sim.crossbow_capture import DEFAULT_VERSION, write_crossbow_run
-from pipeline.sim.sensors import IMU300CC, SpeedCircuitModel, wheel_angle
+from pipeline.sim.imu_sensor import IMU300CC
+from pipeline.sim.wheel_sensor import SpeedCircuitModel, wheel_angle
 
 R1, R2 = 0.23, 0.09
 KAPPA = 0.05  # 1/m: a gentle curve whenever moving, so |ω| rises with speed

@@ -34,12 +34,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from pipeline.io.companion_log import write_companion_log
 from pipeline.io.crossbow import DEFAULT_TICK_S, encode_crossbow, timer_for_times
-from pipeline.sim.sensors import (
-    IMU300CC,
+from pipeline.sim.imu_sensor import IMU300CC, Imu300ccModel, simulate_imu
+from pipeline.sim.wheel_sensor import (
     SPEED_CIRCUIT_DEFAULT,
-    Imu300ccModel,
     SpeedCircuitModel,
-    simulate_imu,
     wheel_speed_circuit,
     wheel_tick_times,
 )

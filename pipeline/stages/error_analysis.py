@@ -20,7 +20,7 @@ import numpy as np
 from pipeline.core.error_budget import gyro_error_allowed
 from pipeline.core.navigate import Pose2D, navigate_basic
 from pipeline.frames import G
-from pipeline.sim.sensors import GYRO_IMU300CC, gauss_markov
+from pipeline.sim.imu_sensor import GYRO_IMU300CC, gauss_markov
 
 
 def _gyro_errors(rng: np.random.Generator, n: int, fs: float, rest_s: float) -> np.ndarray:
@@ -99,7 +99,7 @@ def error_analysis(out_json: str | Path, out_figure: str | Path, params: dict[st
     out = {
         "budget_E17": budget,
         "monte_carlo": {k: v for k, v in mc.items() if not isinstance(v, np.ndarray)},
-        "gyro_model": "IMU300CC prior of pipeline.sim.sensors (ARW, Gauss-Markov bias instability), turn-on bias removed over a rest interval",
+        "gyro_model": "IMU300CC prior of pipeline.sim.imu_sensor (ARW, Gauss-Markov bias instability), turn-on bias removed over a rest interval",
     }
     Path(out_json).parent.mkdir(parents=True, exist_ok=True)
     Path(out_json).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")

@@ -1,7 +1,7 @@
 """Stage ``simulate``: write one simulated run as a ROS 2 MCAP (the default campaign's raw data).
 
 Topics: ``sensor_msgs/msg/Imu`` at the IMU rate (REP-103 FLU; the full IMU300CC error model of
-:mod:`pipeline.sim.sensors`, mounting misalignment and warm-up drift included), speed as
+:mod:`pipeline.sim.imu_sensor`, mounting misalignment and warm-up drift included), speed as
 ``geometry_msgs/msg/TwistStamped`` (twist.linear.x) from the pulse-counting wheel-speed circuit,
 rear-wheel ticks as ``motonav_msgs/msg/WheelTicks`` (one message per tick, eq. E.1 radius), and
 the truth as ``nav_msgs/msg/Odometry`` (ENU pose with the full attitude, so roll is in the
@@ -27,13 +27,10 @@ from pipeline.frames import FLU_TO_FRD, G, euler_ned_to_quat_enu_flu
 from pipeline.io import cdr
 from pipeline.io.mcap_ros2 import Channel, write_ros2_mcap
 from pipeline.progress import Progress
+from pipeline.sim.imu_sensor import simulate_imu
 from pipeline.sim.route import add_wander, block_route, figure_eight_route, weave_route
-from pipeline.sim.sensors import (
-    simulate_imu,
-    wheel_speed_circuit,
-    wheel_tick_times,
-)
 from pipeline.sim.vehicle import RiderParams, Truth, simulate_truth
+from pipeline.sim.wheel_sensor import wheel_speed_circuit, wheel_tick_times
 
 TRUTH_RATE_HZ = 1000.0
 
