@@ -429,11 +429,79 @@ properties:
       crown_radius_front_m: {type: number, minimum: 0, default: 0.06}
       crown_radius_rear_m: {type: number, minimum: 0, default: 0.09}
       wheel_radius_rear_m: {type: number, exclusiveMinimum: 0, default: 0.32}
-      roll_natural_freq_rad_s: {type: number, exclusiveMinimum: 0, default: 5.0}
+      roll_natural_freq_rad_s: {type: number, exclusiveMinimum: 0, default: 5.0, description: "unused since roll comes from the lean equation of motion (kept so old configs validate)"}
       epoch_ns: {type: integer, default: 1066212000000000000, description: "start time of the first run (2003-10-15 10:00 UTC)"}
       sideslip_per_g_rad: {type: number, minimum: 0, default: 0.09, description: "body sideslip per g of lateral acceleration (about 1/11 rad: the load-normalised cornering stiffness of Sharp 1971); the nose points into the turn"}
       stops: {type: array, items: {type: number, minimum: 0}, default: [], description: "mid-run stops: distances along the route [m] where the rider comes to rest"}
       stop_s: {type: number, minimum: 0, default: 5.0, description: "duration of each mid-run stop"}
+      effects:
+        description: "Physical effects of the simulator, each switchable off for a study (pipeline/sim/effects.py)."
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          lean_dynamics: {type: boolean, default: true, description: "roll from the lean equation of motion and a path-following rider; false: the steady toroidal lean, no lead"}
+          sideslip: {type: boolean, default: true}
+          leaned_wheel_radius: {type: boolean, default: true, description: "false: the wheel turns on its upright radius whatever the lean"}
+          braking_pitch: {type: boolean, default: true}
+          sensor_errors: {type: boolean, default: true, description: "false: ideal IMU and speed circuit, no calibration, mounting or start-heading error"}
+          vibration: {type: boolean, default: true, description: "engine and road vibration on the IMU"}
+          road: {type: boolean, default: true, description: "false: a flat smooth road (no grade, camber, roughness)"}
+          lever_arm: {type: boolean, default: true, description: "false: the IMU at the centre of mass"}
+          rider_lean: {type: boolean, default: true, description: "false: rider and frame lean together"}
+          machine_draws: {type: boolean, default: true, description: "false: the simulated machine is exactly the catalogue one (no tyre/crown/CoM draws)"}
+      draws:
+        description: "Per-run draws of the simulated machine and sensors about the catalogue values above (truth kept from the estimator; recorded in the MCAP metadata)."
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          tyre_radius_sigma: {type: number, minimum: 0, default: 0.005, description: "relative 1-sigma of the rear rolling radius (pressure, wear, load)"}
+          crown_radius_sigma: {type: number, minimum: 0, default: 0.1, description: "relative 1-sigma of each crown radius"}
+          com_height_sigma_m: {type: number, minimum: 0, default: 0.02}
+          speed_calibration_sigma: {type: number, minimum: 0, default: 0.015, description: "relative 1-sigma of the radius the speed circuit is calibrated on"}
+          start_heading_sigma_deg: {type: number, minimum: 0, default: 1.0, description: "rider's start heading minus the surveyed side's direction"}
+          rider_lean_ratio_mean: {type: number, default: 0.0, description: "rider lean relative to the frame per unit lean (>0 leans in)"}
+          rider_lean_ratio_sigma: {type: number, minimum: 0, default: 0.3}
+      imu_lever_arm_m: {type: array, items: {type: number}, minItems: 3, maxItems: 3, default: [0.2, 0.0, -0.15], description: "IMU position from the centre of mass, body FRD (forward, right, down)"}
+      road:
+        description: "Road of a block route (pipeline/sim/road.py); sides in the survey's order (0 = the first side, then clockwise)."
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          grade_pct: {type: array, items: {type: number}, minItems: 4, maxItems: 4, default: [0, 0, 0, 0], description: "grade along each side in the survey's clockwise direction, uphill positive [%]; shifted by a common amount if it does not close"}
+          camber_pct: {type: array, items: {type: number}, minItems: 4, maxItems: 4, default: [0, 0, 0, 0], description: "cross slope of each side falling towards the block's outside [%]"}
+          roughness_gd_n0_m3: {type: number, minimum: 0, default: 1.6e-5, description: "ISO 8608 displacement PSD at 0.1 cycle/m (class A 16e-6, B 64e-6)"}
+          blend_m: {type: number, exclusiveMinimum: 0, default: 15.0}
+          heave_hz: {type: number, exclusiveMinimum: 0, default: 1.5}
+          pitch_hz: {type: number, exclusiveMinimum: 0, default: 2.0}
+          suspension_damping_ratio: {type: number, exclusiveMinimum: 0, default: 0.35}
+      vibration:
+        description: "Engine and road vibration on the IMU (pipeline/sim/vibration.py); all priors."
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          internal_rate_hz: {type: number, exclusiveMinimum: 0, default: 4000.0}
+          idle_rpm: {type: number, exclusiveMinimum: 0, default: 1100.0}
+          shift_rpm: {type: number, exclusiveMinimum: 0, default: 4500.0}
+          engine_accel_mps2: {type: array, items: {type: number, minimum: 0}, minItems: 3, maxItems: 3, default: [0.4, 0.6, 1.2], description: "firing-frequency amplitude per FRD axis at 3000 rpm"}
+          engine_gyro_rad_s: {type: array, items: {type: number, minimum: 0}, minItems: 3, maxItems: 3, default: [0.006, 0.004, 0.003]}
+          road_accel_rms_mps2: {type: array, items: {type: number, minimum: 0}, minItems: 3, maxItems: 3, default: [0.15, 0.2, 0.6], description: "rms at 10 m/s (scales with speed)"}
+          road_gyro_rms_rad_s: {type: array, items: {type: number, minimum: 0}, minItems: 3, maxItems: 3, default: [0.01, 0.01, 0.004]}
+      rider:
+        description: "The path-following rider (pipeline/sim/vehicle.py RiderParams)."
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          preview_s: {type: number, minimum: 0, default: 0.5}
+          lean_natural_freq_rad_s: {type: number, exclusiveMinimum: 0, default: 3.5}
+          lean_damping_ratio: {type: number, exclusiveMinimum: 0, default: 0.8}
+          path_natural_freq_rad_s: {type: number, exclusiveMinimum: 0, default: 0.8}
+          path_damping_ratio: {type: number, exclusiveMinimum: 0, default: 0.9}
+          steer_lag_s: {type: number, exclusiveMinimum: 0, default: 0.05}
       imu:
         description: "Crossbow IMU300CC-100 error model (pipeline/sim/sensors.py). Defaults are priors, not datasheet values (none was found): see the module docstring for their sources."
         type: object
@@ -449,7 +517,8 @@ properties:
           accel_turn_on_bias_mg: {type: number, minimum: 0, default: 10.0}
           accel_bias_instability_mg: {type: number, minimum: 0, default: 1.2}
           accel_vrw_mg_rt_hz: {type: number, minimum: 0, default: 0.5}
-          misalignment_deg: {type: number, minimum: 0, default: 0.5, description: "1-sigma mounting misalignment per axis"}
+          misalignment_deg: {type: number, minimum: 0, default: 1.0, description: "1-sigma IMU mounting error per axis, drawn per run (issue #16: about 1 deg)"}
+          anti_alias_hz: {type: number, exclusiveMinimum: 0, default: 50.0, description: "the IMU's anti-alias low-pass (2-pole Butterworth) corner; a prior, no IMU300CC figure found (pipeline/sim/vibration.py)"}
       speed_circuit:
         type: object
         additionalProperties: false

@@ -23,6 +23,9 @@ class RoutePath:
     y: NDArray[np.float64]
     psi: NDArray[np.float64]
     kappa: NDArray[np.float64]  # curvature [1/m], positive for right turns
+    # Block routes: which side of the survey (0..3, the survey's own order: 0 = the first side,
+    # 1 = the one after it clockwise) each sample is on; corners count to the side they leave.
+    side: NDArray[np.int64] | None = None
 
 
 def _corner_kappa(s: NDArray, radius: float, transition: float) -> NDArray:
@@ -125,7 +128,16 @@ def block_route(
     b = off_in + np.concatenate([[0.0], np.cumsum(cb)])
     x, y = survey.from_local(a, b)
     psi = survey.heading + heading_a + psi_local
-    return RoutePath(s, x, y, psi, kappa)
+    # Survey side of each sample: cw runs take the sides in order 0, 1, 2, 3 from the first;
+    # ccw runs leave along side 0 backwards, then 3, 2, 1.
+    side_seq = np.zeros_like(s, dtype=np.int64)
+    acc = 0.0
+    for j, (_kind, length) in enumerate(seq):
+        m = (sl >= acc) & (sl < acc + length)
+        side_seq[m] = j // 2
+        acc += length
+    side = side_seq if sign > 0 else (-side_seq) % 4
+    return RoutePath(s, x, y, psi, kappa, side)
 
 
 def add_wander(
@@ -155,7 +167,7 @@ def add_wander(
     seg = np.hypot(dx, dy)
     kappa = np.gradient(psi) / seg
     s_new = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
-    return RoutePath(s_new, x, y, psi, kappa)
+    return RoutePath(s_new, x, y, psi, kappa, route.side)
 
 
 def figure_eight_route(

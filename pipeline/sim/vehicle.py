@@ -1,35 +1,95 @@
-"""Vehicle truth along a route: speed profile, yaw, roll, pitch, body rates and specific force.
+"""Vehicle truth along a route: a lean equation of motion, a path-following rider, and the road.
 
-Roll is the steady-turn balance of a motorcycle with toroidal tyres,
-φ_ss = φ₀ + asin(t·sin φ₀ / (h − t)), tan φ₀ = vψ̇/g (Cossalter; reference doc §3), followed by a
-second-order rider lag. It is *not* the estimator's sin φ = λuω/g, so the λ that fits best is a
-property of the simulated machine (≈ tan φ / tan φ₀), not of the code under test.
+Lean equation of motion (issue #16 item 1)
+------------------------------------------
+The machine and rider are one rigid body of mass m, centre of mass G, roll radius of gyration
+k about G, on toroidal tyres of crown radius t (mean of both), so the cross-section centre C of
+the crown sits a height t above the contact point P, directly above it, and G is l = h − t from C
+along the lean (Cossalter, *Motorcycle Dynamics* 2nd ed. 2006, §4 steady turning with real
+tyres; Kessler 2004 Appendix A, eq. A.17 puts the traction force r_t sin φ from the knife-edge
+point; reference doc §3). With P moving on the road with lateral acceleration a (horizontal,
+the path's u²κ) and the ground force acting at P, the moment balance about P (d'Alembert,
+G at (l sin φ, t + l cos φ) from P in the road's lateral/normal plane) is
+
+    [k² + l(l + t cos φ)] φ̈ = N l sin φ − (t + (l + e) cos φ) A + t l φ̇² sin φ,       (1)
+
+with e = I_e/m the wheels' spin inertia I_e = Σ I_wi/R_i per unit mass (the gyroscopic roll
+couple I_e u ψ̇ cos φ of CDLF eq. A.19, Ḣ₁; Cossalter §4), and, on a road with camber c (right
+side low, φ measured from the road normal there, φ_abs = φ + c)
+
+    N = g cos c + a sin c,   A = a cos c − g sin c      (the effective gravity in the road plane).
+
+On a flat road with k = e = 0 and small angles this is (h − t)·h φ̈ ≈ g(h − t)φ − h a, the
+inverted pendulum (h − t)φ̈ ≈ g(φ − φ_ss) of the issue; its equilibrium is the toroidal steady
+lean tan φ₀ = a/g = l sin φ/(t + l cos φ), i.e. φ = φ₀ + asin(t sin φ₀/(h − t))
+(:func:`roll_steady_toroidal`), and with e > 0 the steady roll of CDLF's B₁ = 0
+(:func:`pipeline.sim.cdlf.steady_roll_common_crown`, to the h cos φ vs t + l cos φ height).
+The road frame's own roll rate (ċ) and the ψ̇² inertia terms (J₃ − J₂)ψ̇² sin φ cos φ are
+neglected (≤ 10⁻³ of the gravity term here).
+
+Rider (path following with preview)
+-----------------------------------
+The rider's control is the path curvature κ (steer), reached through a steer lag τ_s
+(κ̇ = (κ_cmd − κ)/τ_s). Outer loop, after the preview rider models of Sharp (2007, "Motorcycle
+steering control by road preview", J. Dyn. Sys. Meas. Control 129) reduced to one preview point:
+the wanted lateral acceleration is the route's u²κ_r at the preview distance u·T_p, corrected
+by lateral and heading error (e_y, e_ψ, Frenet coordinates about the route),
+
+    a_d = u² κ_r(s + u T_p) − k_y e_y − k_v u sin e_ψ.
+
+Inner loop, the lean: the steady lean φ_d that a_d needs (inverse of (1)'s equilibrium), then
+
+    A_cmd = A_eq(φ) + c₁(φ − φ_d) + c₂ φ̇,   A_eq(φ) = N l sin φ/(t + (l + e) cos φ),
+
+c₁, c₂ placing the linearised lean loop at ω_n, ζ (c₁ = Lω_n²/H, c₂ = 2ζω_n L/H). To lean into
+a right turn (φ_d > φ) this commands A < A_eq: the path first curves *left* — counter-steering —
+the machine falls right and the turn follows. So the lean lead comes out of (1) and the rider,
+not out of a filter on a steady lean. The path is the integral of the vehicle's own κ: it
+deviates slightly from the route and the rider tracks it (the Frenet integration below). Below
+``feet_down_speed_mps`` the rider holds the machine upright (feet down) and steers kinematically.
+
+With ``effects.lean_dynamics`` off the rider commands κ without preview, κ_cmd = a_d/u², and
+the roll is the steady lean of the path's a (no dynamics, no lead).
+
+Everything else
+---------------
+Sideslip (rear slip ≈ a_y/(g C), Sharp 1971), braking pitch, crown-radius pitch, road grade and
+camber, the suspension's road-excited heave and pitch modes (:mod:`pipeline.sim.road`), the
+rider's lean relative to the frame (frame roll φ_f = φ − μ Δ, Δ the rider's lean relative to
+the frame and μ the share of the lean moment his upper body carries), and the IMU's lever arm:
+the specific force is d²p_IMU/dt² − g at the IMU's own position p_IMU = p_G + R_nb r (so it
+carries α × r + ω × (ω × r) exactly), resolved in body axes.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
 
 from pipeline.frames import G, rot_nb
+from pipeline.sim.effects import Effects
 from pipeline.sim.route import RoutePath
 
 
 @dataclass(frozen=True)
 class VehicleParams:
     """Machine and rider parameters (SI). Defaults: Sharp–Evangelou–Limebeer GSX-R1000 tyres
-    (crown radii 0.06 m front, 0.09 m rear, Cossalter & Lot 2002 via reference doc §2c) and a
-    combined centre-of-mass height of 0.55 m."""
+    (crown radii 0.06 m front, 0.09 m rear, Cossalter & Lot 2002 via reference doc §2c), a
+    combined centre-of-mass height of 0.55 m, and the GSX-R1000 lumped roll radius of gyration
+    (√(J₁/m) = 0.35 m) and spin inertia per mass (I_e/m = 0.0154 m) of :func:`cdlf.gsxr_params`."""
 
     com_height_m: float = 0.55
     crown_radius_front_m: float = 0.06
     crown_radius_rear_m: float = 0.09
     wheel_radius_rear_m: float = 0.32
     wheelbase_m: float = 1.41
-    roll_natural_freq_rad_s: float = 5.0
+    roll_gyration_m: float = 0.35
+    spin_inertia_per_mass_m: float = 0.0154
+    roll_natural_freq_rad_s: float = 5.0  # unused since the lean EOM (kept for old configs)
     pitch_per_accel_rad: float = 0.004  # nose-down pitch per m/s² of braking (suspension)
     pitch_natural_freq_rad_s: float = 9.0
     pitch_damping_ratio: float = 0.5
@@ -37,6 +97,15 @@ class VehicleParams:
     # load-normalised cornering stiffness (Sharp 1971, reference doc §2a); the nose points into
     # the turn by that angle while the velocity follows the path.
     sideslip_per_g_rad: float = 0.09
+    # IMU position from the centre of mass, body FRD [m] (PRIOR: under the tank, ahead of and
+    # above G).
+    imu_lever_arm_m: tuple[float, float, float] = (0.20, 0.0, -0.15)
+    # Rider lean relative to the frame, Δ = ratio · φ (lagged): > 0 leans in (hang-off), < 0
+    # leans out; μ = share of the lean moment carried by the rider's upper body (PRIOR:
+    # 34 kg upper body 0.35 m above the seat against m h = 250 · 0.55 kg m ⇒ μ ≈ 0.09).
+    rider_lean_ratio: float = 0.0
+    rider_moment_share: float = 0.09
+    rider_lean_lag_s: float = 0.3
 
     @property
     def crown_radius_m(self) -> float:
@@ -46,7 +115,7 @@ class VehicleParams:
 
 @dataclass(frozen=True)
 class RiderParams:
-    """How the rider drives the route."""
+    """How the rider drives the route (speed schedule and the path-following loop)."""
 
     cruise_speed_mps: float = 8.0
     max_lateral_accel_mps2: float = 0.35 * G
@@ -56,11 +125,28 @@ class RiderParams:
     rest_end_s: float = 15.0
     stops_m: tuple[float, ...] = ()  # distances along the route where the rider stops
     stop_s: float = 5.0  # how long each stop lasts
+    # Path-following loop (see the module docstring). PRIORS chosen for a calm street rider:
+    # lean loop ≈ 0.5 Hz, path loop ≈ 0.13 Hz, preview ≈ the lean loop's lag 2ζ/ω_n.
+    preview_s: float = 0.5
+    lean_natural_freq_rad_s: float = 3.5
+    lean_damping_ratio: float = 0.8
+    path_natural_freq_rad_s: float = 0.8
+    path_damping_ratio: float = 0.9
+    steer_lag_s: float = 0.05
+    max_curvature_per_m: float = 0.4
+    feet_down_speed_mps: float = 1.0
+    heading_error_rad: float = 0.0  # start heading minus the route's (the rider corrects it)
 
 
 @dataclass
 class Truth:
-    """Truth sampled at ``t_ns`` (navigation frame NED, body FRD; see :mod:`pipeline`)."""
+    """Truth sampled at ``t_ns`` (navigation frame NED, body FRD; see :mod:`pipeline`).
+
+    ``x, y, z`` are the rear contact point's path (z down: minus the road's elevation);
+    ``phi`` is the frame's roll, ``lean`` the centre of mass's lean (what (1) governs), both
+    from the vertical; ``lat_accel`` the path's horizontal lateral acceleration u²κ [m/s²];
+    ``camber`` the road's camber, ``grade`` its grade angle (uphill positive) [rad].
+    """
 
     t_ns: NDArray[np.int64]
     x: NDArray
@@ -70,17 +156,76 @@ class Truth:
     theta: NDArray
     speed: NDArray  # ground speed of the rear contact point [m/s]
     gyro: NDArray  # (n, 3) body rates ω₁, ω₂, ω₃ [rad/s], FRD
-    specific_force: NDArray  # (n, 3) f = a − g in FRD [m/s²]
+    specific_force: NDArray  # (n, 3) f = a − g at the IMU, in FRD [m/s²]
     rolling_radius: NDArray  # rear wheel effective radius r₁ + r₂ cos φ [m] (eq. E.1)
+    z: NDArray = field(default=None)  # type: ignore[assignment]
+    lean: NDArray = field(default=None)  # type: ignore[assignment]
+    lat_accel: NDArray = field(default=None)  # type: ignore[assignment]
+    camber: NDArray = field(default=None)  # type: ignore[assignment]
+    grade: NDArray = field(default=None)  # type: ignore[assignment]
+    route_s: NDArray = field(default=None)  # type: ignore[assignment]
 
     def take(self, idx: NDArray) -> Truth:
-        return Truth(*(getattr(self, f)[idx] for f in self.__dataclass_fields__))
+        return Truth(
+            *(
+                None if getattr(self, f) is None else getattr(self, f)[idx]
+                for f in self.__dataclass_fields__
+            )
+        )
 
 
 def roll_steady_toroidal(lat_accel: NDArray, h: float, t: float, g: float = G) -> NDArray:
     """Steady-turn roll with toroidal tyres: φ = φ₀ + asin(t sin φ₀ / (h − t)), tan φ₀ = a_y/g."""
     phi0 = np.arctan2(lat_accel, g)
     return phi0 + np.arcsin(t * np.sin(phi0) / (h - t))
+
+
+def roll_steady_balance(
+    lat_accel: NDArray | float,
+    h: float,
+    t: float,
+    e: float = 0.0,
+    camber: NDArray | float = 0.0,
+    g: float = G,
+) -> NDArray:
+    """Equilibrium of (1): the lean from the vertical at which a steady lateral acceleration
+    ``lat_accel`` balances, on a road of camber ``camber``, with spin inertia per mass ``e``.
+
+    N l sin φ_r = (t + (l + e) cos φ_r) A ⇔ R sin(φ_r − α) = A t with R = √((Nl)² + (A(l+e))²),
+    α = atan2(A(l + e), N l); returns φ_r + c. For e = c = 0 it is :func:`roll_steady_toroidal`.
+    """
+    a = np.asarray(lat_accel, dtype=np.float64)
+    c = np.asarray(camber, dtype=np.float64)
+    l_ = h - t
+    n_ = g * np.cos(c) + a * np.sin(c)
+    a_ = a * np.cos(c) - g * np.sin(c)
+    r = np.hypot(n_ * l_, a_ * (l_ + e))
+    alpha = np.arctan2(a_ * (l_ + e), n_ * l_)
+    return alpha + np.arcsin(a_ * t / r) + c
+
+
+def lean_accel(
+    phi_r: NDArray | float,
+    phi_dot: NDArray | float,
+    lat_accel: NDArray | float,
+    camber: NDArray | float,
+    h: float,
+    t: float,
+    k: float,
+    e: float,
+    g: float = G,
+) -> NDArray:
+    """φ̈ from the lean equation of motion (1), φ_r the lean from the road normal."""
+    l_ = h - t
+    c = np.asarray(camber, dtype=np.float64)
+    a = np.asarray(lat_accel, dtype=np.float64)
+    n_ = g * np.cos(c) + a * np.sin(c)
+    a_ = a * np.cos(c) - g * np.sin(c)
+    s, co = np.sin(phi_r), np.cos(phi_r)
+    inertia = k * k + l_ * (l_ + t * co)
+    return (n_ * l_ * s - (t + (l_ + e) * co) * a_ + t * l_ * np.asarray(phi_dot) ** 2 * s) / (
+        inertia
+    )
 
 
 def speed_profile(route: RoutePath, rider: RiderParams) -> NDArray:
@@ -108,20 +253,18 @@ def speed_profile(route: RoutePath, rider: RiderParams) -> NDArray:
 
 
 def _second_order(x: NDArray, fs: float, wn: float, zeta: float) -> NDArray:
-    """Causal second-order low-pass with unit DC gain, starting at rest (the rider's lag)."""
+    """Causal second-order low-pass with unit DC gain, starting at rest."""
     b, a = signal.bilinear([wn**2], [1.0, 2 * zeta * wn, wn**2], fs=fs)
     return signal.lfilter(b, a, x)
 
 
-def simulate_truth(
-    route: RoutePath,
-    vehicle: VehicleParams,
-    rider: RiderParams,
-    *,
-    fs_hz: float = 1000.0,
-    t0_ns: int = 0,
-) -> Truth:
-    """Time-parameterise the route and compute attitude, rates and specific force at ``fs_hz``."""
+def _first_order(x: NDArray, fs: float, tau: float) -> NDArray:
+    a = math.exp(-1.0 / (fs * tau))
+    return signal.lfilter([1 - a], [1.0, -a], x)
+
+
+def _schedule(route: RoutePath, rider: RiderParams, fs_hz: float):
+    """The rider's speed schedule: time grid, scheduled arc length and speed."""
     v_s = speed_profile(route, rider)
     ds = np.diff(route.s)
     # t(s) by the trapezoid rule in 1/v written as 2 ds / (v_i + v_{i+1}): finite from rest.
@@ -141,61 +284,225 @@ def simulate_truth(
     s = np.interp(tm, t_move, s_knots)
     speed = np.interp(s, route.s, v_s)
     speed[(t < rider.rest_start_s) | (t > rider.rest_start_s + t_move[-1])] = 0.0
-    x = np.interp(s, route.s, route.x)
-    y = np.interp(s, route.s, route.y)
-    psi = np.interp(s, route.s, route.psi)
-    kappa = np.interp(s, route.s, route.kappa)
-    psi_dot = speed * kappa
+    return t, s, speed
+
+
+def _ride(
+    t: NDArray,
+    speed: NDArray,
+    route: RoutePath,
+    camber_s: NDArray,
+    vehicle: VehicleParams,
+    rider: RiderParams,
+    dynamic: bool,
+) -> dict[str, NDArray]:
+    """Integrate the rider + lean EOM + Frenet path (semi-implicit Euler at the truth rate)."""
+    n = t.size
+    dt = float(t[1] - t[0]) if n > 1 else 1e-3
+    # The route on a uniform arc-length grid (index arithmetic instead of np.interp per step).
+    ds = 0.05
+    sg = np.arange(0.0, route.s[-1] + ds, ds)
+    kap_g = np.interp(sg, route.s, route.kappa).tolist()
+    cam_g = np.interp(sg, route.s, camber_s).tolist()
+    last = len(kap_g) - 1
+    h, tc = vehicle.com_height_m, vehicle.crown_radius_m
+    l_, k2, e = h - tc, vehicle.roll_gyration_m**2, vehicle.spin_inertia_per_mass_m
+    big_l, big_h = k2 + l_ * (l_ + tc), tc + l_ + e
+    wn, zt = rider.lean_natural_freq_rad_s, rider.lean_damping_ratio
+    c1, c2 = big_l * wn * wn / big_h, 2 * zt * wn * big_l / big_h
+    wo, zo = rider.path_natural_freq_rad_s, rider.path_damping_ratio
+    ky, kv = wo * wo, 2 * zo * wo
+    tp = rider.preview_s if dynamic else 0.0
+    kmax, tau_s, v_feet = rider.max_curvature_per_m, rider.steer_lag_s, rider.feet_down_speed_mps
+    g = G
+    sin, cos, atan2, asin, hypot = math.sin, math.cos, math.atan2, math.asin, math.hypot
+
+    def lookup(arr: list[float], s: float) -> float:
+        x = s / ds
+        i = int(x)
+        if i >= last:
+            return arr[last]
+        if i < 0:
+            return arr[0]
+        f = x - i
+        return arr[i] + f * (arr[i + 1] - arr[i])
+
+    def steady_r(a: float, c: float) -> float:  # inverse of (1)'s equilibrium, from the normal
+        nn = g * cos(c) + a * sin(c)
+        aa = a * cos(c) - g * sin(c)
+        return atan2(aa * (l_ + e), nn * l_) + asin(aa * tc / hypot(nn * l_, aa * (l_ + e)))
+
+    out_s = np.empty(n)
+    out_ey = np.empty(n)
+    out_ep = np.empty(n)
+    out_phi = np.empty(n)
+    out_kap = np.empty(n)
+    s, ey, ep = 0.0, 0.0, float(rider.heading_error_rad)
+    phi, phid, kap = 0.0, 0.0, 0.0
+    spd = speed.tolist()
+    for i in range(n):
+        u = spd[i]
+        kr = lookup(kap_g, s)
+        c = lookup(cam_g, s)
+        out_s[i], out_ey[i], out_ep[i], out_kap[i] = s, ey, ep, kap
+        a = u * u * kap  # the path's lateral acceleration this step
+        a_d = u * u * lookup(kap_g, s + u * tp) - ky * ey - kv * u * sin(ep)
+        if dynamic:
+            out_phi[i] = phi
+            phr = phi - c
+            if u >= v_feet:
+                nn = g * cos(c) + a * sin(c)
+                aa = a * cos(c) - g * sin(c)
+                sp, cp = sin(phr), cos(phr)
+                phdd = (nn * l_ * sp - (tc + (l_ + e) * cp) * aa + tc * l_ * phid * phid * sp) / (
+                    k2 + l_ * (l_ + tc * cp)
+                )
+                # Inner loop: lean towards the steady lean a_d needs (counter-steering).
+                phr_d = steady_r(a_d, c)
+                nd = g * cos(c) + a_d * sin(c)
+                a_eq = nd * l_ * sp / (tc + (l_ + e) * cp)
+                a_cmd_r = a_eq + c1 * (phr - phr_d) + c2 * phid
+                k_cmd = (a_cmd_r + g * sin(c)) / cos(c) / (u * u)
+            else:  # feet down: held upright, steered kinematically
+                phdd = -16.0 * phr - 8.0 * phid
+                k_cmd = a_d / max(u * u, 0.25)
+            phid += dt * phdd
+            phi += dt * phid
+        else:
+            k_cmd = a_d / max(u * u, 0.25)
+        k_cmd = min(max(k_cmd, -kmax), kmax)
+        kap += dt * (k_cmd - kap) / tau_s
+        sd = u * cos(ep) / (1.0 - kr * ey)
+        ey += dt * u * sin(ep)
+        ep += dt * (u * out_kap[i] - kr * sd)
+        s += dt * sd
+    res = {"s": out_s, "ey": out_ey, "epsi": out_ep, "kappa": out_kap}
+    if dynamic:
+        res["lean"] = out_phi
+    return res
+
+
+def simulate_truth(
+    route: RoutePath,
+    vehicle: VehicleParams,
+    rider: RiderParams,
+    *,
+    fs_hz: float = 1000.0,
+    t0_ns: int = 0,
+    effects: Effects | None = None,
+    road=None,
+) -> Truth:
+    """Drive the route: the rider's speed schedule, the lean EOM and path loop, then attitude,
+    body rates and specific force at the IMU, all at ``fs_hz``.
+
+    ``road`` is a :class:`pipeline.sim.road.RoadProfile` on ``route.s`` (None: flat and smooth).
+    """
+    fx = effects or Effects()
+    t, _s_sched, speed = _schedule(route, rider, fs_hz)
+    zeros_s = np.zeros_like(route.s)
+    use_road = road is not None and fx.road
+    camber_s = road.camber if use_road else zeros_s
+    ride = _ride(t, speed, route, camber_s, vehicle, rider, fx.lean_dynamics)
+    s = ride["s"]
+    psi_r = np.interp(s, route.s, route.psi)
+    x = np.interp(s, route.s, route.x) - ride["ey"] * np.sin(psi_r)
+    y = np.interp(s, route.s, route.y) + ride["ey"] * np.cos(psi_r)
+    psi_path = psi_r + ride["epsi"]
+    lat = speed**2 * ride["kappa"]
+    camber = np.interp(s, route.s, camber_s)
+    h, tc = vehicle.com_height_m, vehicle.crown_radius_m
+    e = vehicle.spin_inertia_per_mass_m
+    if fx.lean_dynamics:
+        lean = ride["lean"]
+    else:
+        lean = roll_steady_balance(lat, h, tc, e, camber)
+    # Rider lean relative to the frame: Δ = ratio·lean (lagged); frame roll = lean − μΔ.
+    if fx.rider_lean and vehicle.rider_lean_ratio != 0.0:
+        delta = vehicle.rider_lean_ratio * _first_order(lean, fs_hz, vehicle.rider_lean_lag_s)
+        phi = lean - vehicle.rider_moment_share * delta
+    else:
+        phi = lean.copy()
     a_long = np.gradient(speed, 1.0 / fs_hz)
-    lat = speed * psi_dot
-    phi_ss = roll_steady_toroidal(lat, vehicle.com_height_m, vehicle.crown_radius_m)
-    # A motorcycle must lean before it can turn (counter-steering): the lateral acceleration
-    # follows the roll through the rider's steering, so the roll *leads* φ_ss by the rider's lag.
-    # Running the causal lag backwards in time gives exactly that anticipation.
-    phi = _second_order(phi_ss[::-1], fs_hz, vehicle.roll_natural_freq_rad_s, 1.0)[::-1]
-    # Pitch: suspension response to braking and acceleration, plus the static pitch of unequal
-    # crown radii (the rear centre drops t_r(1 − cos φ), the front t_f(1 − cos φ)).
-    theta_susp = _second_order(
-        vehicle.pitch_per_accel_rad * a_long,
-        fs_hz,
-        vehicle.pitch_natural_freq_rad_s,
-        vehicle.pitch_damping_ratio,
-    )
+    # Pitch: suspension response to braking and acceleration, the static pitch of unequal
+    # crown radii (the rear centre drops t_r(1 − cos φ), the front t_f(1 − cos φ)), the road's
+    # grade and its road-excited pitch mode.
     theta = (
-        theta_susp
-        + (vehicle.crown_radius_rear_m - vehicle.crown_radius_front_m)
+        (vehicle.crown_radius_rear_m - vehicle.crown_radius_front_m)
         * (1 - np.cos(phi))
         / vehicle.wheelbase_m
     )
+    if fx.braking_pitch:
+        theta = theta + _second_order(
+            vehicle.pitch_per_accel_rad * a_long,
+            fs_hz,
+            vehicle.pitch_natural_freq_rad_s,
+            vehicle.pitch_damping_ratio,
+        )
+    if use_road:
+        grade = np.interp(s, route.s, road.grade)
+        elev = np.interp(s, route.s, road.elevation)
+        heave, pitch_mode = road.suspension_response(s, fs_hz, vehicle.wheelbase_m)
+        theta = theta + grade + pitch_mode
+    else:
+        grade = np.zeros_like(s)
+        elev = np.zeros_like(s)
+        heave = np.zeros_like(s)
     phi_dot = np.gradient(phi, 1.0 / fs_hz)
     theta_dot = np.gradient(theta, 1.0 / fs_hz)
     # The body yaws with the path plus the sideslip angle; the velocity follows the path.
     # The slip builds up through the tyre's relaxation (σ ≈ 0.25 m, a few hundredths of a second
-    # at these speeds); a 10 rad/s second-order lag also keeps numerical curvature noise of the
-    # rider's wander out of the yaw rate.
-    beta = vehicle.sideslip_per_g_rad * _second_order(lat, fs_hz, 10.0, 1.0) / G
-    psi_body = psi + beta
-    psi_dot = psi_dot + np.gradient(beta, 1.0 / fs_hz)  # body yaw rate from here on
+    # at these speeds); a 10 rad/s second-order lag keeps it smooth.
+    if fx.sideslip:
+        beta = vehicle.sideslip_per_g_rad * _second_order(lat, fs_hz, 10.0, 1.0) / G
+    else:
+        beta = np.zeros_like(lat)
+    psi_body = psi_path + beta
+    psi_dot = np.gradient(np.unwrap(psi_body), 1.0 / fs_hz)
     # Body rates from the Euler rates (eq. D.6).
     w1 = -psi_dot * np.cos(phi) * np.sin(theta) + phi_dot * np.cos(theta)
     w2 = psi_dot * np.sin(phi) + theta_dot
     w3 = psi_dot * np.cos(phi) * np.cos(theta) + phi_dot * np.sin(theta)
     gyro = np.column_stack([w1, w2, w3])
-    # Acceleration of the rider's line in NED: tangential a_long, normal v²κ to the right.
-    a_n = np.column_stack(
-        [
-            a_long * np.cos(psi) - lat * np.sin(psi),
-            a_long * np.sin(psi) + lat * np.cos(psi),
-            np.zeros_like(psi),
-        ]
-    )
-    f_n = a_n - np.array([0.0, 0.0, G])
+    # Positions in NED: contact point P, centre of mass G (t along the road normal to the crown
+    # centre, l along the lean; heave of the sprung mass), the IMU at R_nb r from G.
+    z = -elev
+    lat_n = np.column_stack([-np.sin(psi_path), np.cos(psi_path), np.zeros_like(s)])
+    up = np.array([0.0, 0.0, -1.0])
+    off_lat = tc * np.sin(camber) + (h - tc) * np.sin(lean)
+    off_up = tc * np.cos(camber) + (h - tc) * np.cos(lean) + heave
+    p_g = np.column_stack([x, y, z]) + off_lat[:, None] * lat_n + off_up[:, None] * up
     r_nb = rot_nb(psi_body, phi, theta)
+    p_imu = p_g
+    if fx.lever_arm:
+        p_imu = p_g + np.einsum("nij,j->ni", r_nb, np.asarray(vehicle.imu_lever_arm_m))
+    dt = 1.0 / fs_hz
+    acc = np.gradient(np.gradient(p_imu, dt, axis=0), dt, axis=0)
+    f_n = acc - np.array([0.0, 0.0, G])
     f_b = np.einsum("nji,nj->ni", r_nb, f_n)  # R_nbᵀ f
-    r_roll = (
-        vehicle.wheel_radius_rear_m
-        - vehicle.crown_radius_rear_m
-        + vehicle.crown_radius_rear_m * np.cos(phi)
-    )
+    if fx.leaned_wheel_radius:
+        r_roll = (
+            vehicle.wheel_radius_rear_m
+            - vehicle.crown_radius_rear_m
+            + vehicle.crown_radius_rear_m * np.cos(phi - camber)
+        )
+    else:
+        r_roll = np.full_like(phi, vehicle.wheel_radius_rear_m)
     t_ns = t0_ns + np.round(t * 1e9).astype(np.int64)
-    return Truth(t_ns, x, y, psi_body, phi, theta, speed, gyro, f_b, r_roll)
+    return Truth(
+        t_ns,
+        x,
+        y,
+        psi_body,
+        phi,
+        theta,
+        speed,
+        gyro,
+        f_b,
+        r_roll,
+        z=z,
+        lean=lean,
+        lat_accel=lat,
+        camber=camber,
+        grade=grade,
+        route_s=s,
+    )

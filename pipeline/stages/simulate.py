@@ -1,79 +1,38 @@
 """Stage ``simulate``: write one simulated run as a ROS 2 MCAP (the default campaign's raw data).
 
-Topics: ``sensor_msgs/msg/Imu`` at the IMU rate (REP-103 FLU; the full IMU300CC error model of
+The arrays come from :func:`pipeline.sim.campaign_sim.simulate_run_in_memory`; this stage only
+encodes them. Topics: ``sensor_msgs/msg/Imu`` at the IMU rate (REP-103 FLU; the full IMU300CC error model of
 :mod:`pipeline.sim.imu_sensor`, mounting misalignment and warm-up drift included), speed as
 ``geometry_msgs/msg/TwistStamped`` (twist.linear.x) from the pulse-counting wheel-speed circuit,
 rear-wheel ticks as ``motonav_msgs/msg/WheelTicks`` (one message per tick, eq. E.1 radius), and
 the truth as ``nav_msgs/msg/Odometry`` (ENU pose with the full attitude, so roll is in the
-orientation).
+orientation). The per-run draws (the truth kept from the estimator) are the MCAP metadata
+record ``motonav`` key ``sim_truth`` (JSON), for reports only.
 """
 
 from __future__ import annotations
 
+import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pipeline import __version__
-from pipeline.campaign import (
-    imu_model,
-    speed_circuit_model,
-    start_pose,
-    survey_from_config,
-    vehicle_params,
-)
-from pipeline.frames import FLU_TO_FRD, G, euler_ned_to_quat_enu_flu
+from pipeline.campaign import imu_model, speed_circuit_model
+from pipeline.frames import FLU_TO_FRD, euler_ned_to_quat_enu_flu
 from pipeline.io import cdr
 from pipeline.io.mcap_ros2 import Channel, write_ros2_mcap
 from pipeline.progress import Progress
-from pipeline.sim.imu_sensor import simulate_imu
-from pipeline.sim.route import add_wander, block_route, figure_eight_route, weave_route
-from pipeline.sim.vehicle import RiderParams, Truth, simulate_truth
-from pipeline.sim.wheel_sensor import wheel_speed_circuit, wheel_tick_times
+from pipeline.sim.campaign_sim import (
+    TRUTH_RATE_HZ,
+    draw_run,
+    simulate_run_in_memory,
+    simulate_run_truth,
+)
 
-TRUTH_RATE_HZ = 1000.0
-
-
-def simulate_run_truth(
-    run: dict[str, Any], survey_cfg: dict[str, Any], sim: dict[str, Any], t0_ns: int
-) -> Truth:
-    """Vehicle truth at 1 kHz for one configured run."""
-    survey = survey_from_config(survey_cfg)
-    spec = run["simulate"]
-    rng = np.random.default_rng(np.random.SeedSequence([spec["seed"], 0]))
-    kind = spec["route"]
-    if kind == "block":
-        route = block_route(
-            survey,
-            run["direction"],
-            laps=spec["laps"],
-            start_along_m=run["start"]["along_m"],
-            lane_offset_m=sim["lane_offset_m"],
-            corner_radius_m=max(survey.corner_radius_m, 8.0),
-            transition_m=sim["corner_transition_m"],
-        )
-    else:  # laid out from the run's start pose; scored against its truth rather than the block
-        p0 = start_pose(run, survey)
-        if kind == "figure_eight":
-            route = figure_eight_route(
-                spec["radius_m"], spec["laps"], x0=p0.x, y0=p0.y, psi0=p0.psi
-            )
-        else:
-            length = spec["laps"] * spec["wavelength_m"]
-            route = weave_route(
-                spec["amplitude_m"], spec["wavelength_m"], length, x0=p0.x, y0=p0.y, psi0=p0.psi
-            )
-    route = add_wander(route, rng, sim["wander_m"], 60.0)
-    rider = RiderParams(
-        cruise_speed_mps=spec["cruise_speed_mps"],
-        max_lateral_accel_mps2=sim["max_lateral_accel_g"] * G,
-        rest_start_s=spec["rest_start_s"],
-        rest_end_s=spec["rest_end_s"],
-        stops_m=tuple(sim["stops"]),
-        stop_s=sim["stop_s"],
-    )
-    return simulate_truth(route, vehicle_params(sim), rider, fs_hz=TRUTH_RATE_HZ, t0_ns=t0_ns)
+__all__ = ["TRUTH_RATE_HZ", "simulate_crossbow", "simulate_run", "simulate_run_truth"]
 
 
 def simulate_run(
@@ -92,25 +51,18 @@ def simulate_run(
         raise ValueError(f"runs.{run_id}.start.along_m is needed to place a simulated run")
     # Steps: truth, IMU, speed and ticks, messages encoded, then the MCAP written (1 step).
     progress = Progress(f"simulate {run_id}", 5)
-    truth = simulate_run_truth(run, survey_cfg, sim, t0_ns)
-    progress.update()
+    sim_run = simulate_run_in_memory(run, survey_cfg, sim, t0_ns)
+    truth, idx = sim_run.truth, sim_run.imu_idx
+    progress.update(k=2)
     seed = run["simulate"]["seed"]
-    rng_imu = np.random.default_rng(np.random.SeedSequence([seed, 1]))
-    rng_speed = np.random.default_rng(np.random.SeedSequence([seed, 2]))
-    step = round(TRUTH_RATE_HZ / sim["imu_rate_hz"])
-    idx = np.arange(0, truth.t_ns.size, step)
-    t_imu = truth.t_ns[idx]
-    t_s = (truth.t_ns - truth.t_ns[0]) * 1e-9
-    # The IMU's own axes are the body FRD axes up to its mounting misalignment (not corrected by
-    # the pipeline, as on a real bike); the message carries them as FLU, a 180° turn about x.
-    gyro_frd, accel_frd, _, _ = simulate_imu(
-        rng_imu, t_s[idx], truth.gyro[idx], truth.specific_force[idx], imu_model(sim)
-    )
-    progress.update()
+    t_imu = sim_run.imu["t_ns"]
+    gyro_frd, accel_frd = sim_run.imu["gyro"], sim_run.imu["accel"]
     n = idx.size
     quat_zero = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
     orient_cov = np.zeros((n, 9))
     orient_cov[:, 0] = -1.0  # REP-145: orientation not provided
+    # The IMU's own axes are the body FRD axes up to its mounting misalignment (not corrected by
+    # the pipeline, as on a real bike); the message carries them as FLU, a 180° turn about x.
     imu_rows = cdr.encode(
         "sensor_msgs/msg/Imu",
         frame_id="imu_link",
@@ -120,9 +72,7 @@ def simulate_run(
         angular_velocity=gyro_frd @ FLU_TO_FRD.T,
         linear_acceleration=accel_frd @ FLU_TO_FRD.T,
     )
-    circuit = speed_circuit_model(sim)
-    t_v, v_meas = wheel_speed_circuit(rng_speed, t_s, truth.speed, truth.rolling_radius, circuit)
-    t_speed = truth.t_ns[0] + np.round(t_v * 1e9).astype(np.int64)
+    t_speed, v_meas = sim_run.speed["t_ns"], sim_run.speed["speed"]
     ns = t_speed.size
     speed_rows = cdr.encode(
         "geometry_msgs/msg/TwistStamped",
@@ -132,17 +82,14 @@ def simulate_run(
         angular=np.zeros((ns, 3)),
     )
     # Rear-wheel ticks: the same tone ring as the speed circuit, time-stamped to 1 µs.
-    t_tick = wheel_tick_times(
-        t_s, truth.speed, truth.rolling_radius, circuit.increment_rad, resolution_s=1e-6
-    )
-    t_tick_ns = truth.t_ns[0] + np.round(t_tick * 1e9).astype(np.int64)
-    progress.update()
+    t_tick_ns = sim_run.ticks_ns
+    increment = 2.0 * np.pi / sim["speed_circuit"]["pulses_per_rev"]
     tick_rows = cdr.encode(
         "motonav_msgs/msg/WheelTicks",
         frame_id="rear_wheel",
         stamp_ns=t_tick_ns,
         count=np.arange(1, t_tick_ns.size + 1, dtype=np.uint32),
-        increment_rad=np.full(t_tick_ns.size, circuit.increment_rad),
+        increment_rad=np.full(t_tick_ns.size, increment),
     )
     tt = truth.take(idx)
     odom_rows = cdr.encode(
@@ -150,7 +97,7 @@ def simulate_run(
         frame_id="map",
         child_frame_id="base_link",
         stamp_ns=t_imu,
-        position=np.column_stack([tt.y, tt.x, np.zeros(n)]),  # ENU: east, north, up
+        position=np.column_stack([tt.y, tt.x, -tt.z]),  # ENU: east, north, up
         orientation=euler_ned_to_quat_enu_flu(tt.psi, tt.phi, tt.theta),
         linear=np.column_stack([tt.speed, np.zeros(n), np.zeros(n)]),
         angular=tt.gyro @ FLU_TO_FRD.T,
@@ -182,6 +129,9 @@ def simulate_run(
             "run": run_id,
             "seed": str(seed),
             "direction": run["direction"],
+            # Truth kept from the estimator (issue #16 item 2): for reports only, read by no
+            # ingest/condition/navigate code.
+            "sim_truth": json.dumps(sim_run.drawn, sort_keys=True),
         },
         progress=lambda done, total: progress.update(k=4 + done / total),
     )
@@ -206,7 +156,10 @@ def simulate_crossbow(
     from pipeline.sim.crossbow_capture import write_crossbow_run
 
     spec = run["simulate"]
-    truth = simulate_run_truth(run, survey_cfg, sim, t0_ns)
+    # The drawn machine and road as in simulate_run; the Crossbow path has no vibration or
+    # anti-alias stage (its IMU model is applied to the rigid-body truth directly).
+    drawn = draw_run(run, sim)
+    truth = simulate_run_truth(run, survey_cfg, sim, t0_ns, drawn)
     rng = np.random.default_rng(np.random.SeedSequence([spec["seed"], 3]))
     t_s = (truth.t_ns - truth.t_ns[0]) * 1e-9
     Path(out_capture).parent.mkdir(parents=True, exist_ok=True)
@@ -223,5 +176,9 @@ def simulate_crossbow(
         clock_offset_ns=round(spec["clock_offset_s"] * 1e9),
         log_kind=spec["companion"],
         imu_rate_hz=sim["imu_rate_hz"],
-        speed_model=speed_circuit_model(sim),
+        speed_model=replace(
+            speed_circuit_model(sim),
+            calibrated_radius_m=drawn["wheel_radius_rear_m"]
+            * (1 + drawn["speed_calibration_error"]),
+        ),
     )

@@ -1,0 +1,130 @@
+"""The road under the simulated machine: grade, camber, roughness, and the suspension's response.
+
+* **Grade and camber per side** of the surveyed block (config ``simulation.road``): grade in %
+  along the side in the survey's clockwise direction (uphill positive), camber in % as the cross
+  slope falling towards the block's *outside* (a crowned street's near lane). A rider sees
+  +grade clockwise and −grade counter-clockwise; camber is "right side low" (c > 0) for a
+  counter-clockwise rider (the outside is on his right) and c < 0 clockwise. Both are blended
+  across the corners over ``blend_m``. Grades that do not close around the block (L(g₀ + g₂) +
+  W(g₁ + g₃) ≠ 0) are shifted by a common amount so the elevation closes.
+* **Roughness**: an ISO 8608 displacement PSD G_d(n) = G_d(n₀)(n/n₀)^−2, n₀ = 0.1 cycle/m
+  (class A: G_d(n₀) = 16·10⁻⁶ m³, class B 64·10⁻⁶), realised as a random-phase sum on the
+  route's arc length for 0.01 ≤ n ≤ 10 cycle/m (ISO 8608:2016; the same form as Sharp's road
+  preview studies).
+* **Suspension modes** (PRIORS, a sports motorcycle): heave f_h = 1.5 Hz and pitch f_p = 2.0 Hz,
+  ζ = 0.35, each a base-excited mode with transmissibility (2ζωs + ω²)/(s² + 2ζωs + ω²), heave
+  driven by the mean of the wheels' road inputs, pitch by their difference over the wheelbase
+  (front wheel ``wheelbase`` ahead of the rear).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import signal
+
+from pipeline.sim.route import RoutePath
+
+
+@dataclass(frozen=True)
+class RoadProfile:
+    """Road quantities on a route's arc-length samples ``s`` (SI, radians)."""
+
+    s: NDArray
+    grade: NDArray  # uphill positive, in the direction of travel [rad]
+    camber: NDArray  # road surface roll, right side low positive [rad]
+    elevation: NDArray  # [m]
+    roughness: NDArray  # road-surface displacement about the mean surface [m]
+    heave_hz: float = 1.5
+    pitch_hz: float = 2.0
+    damping_ratio: float = 0.35
+
+    def suspension_response(
+        self, s_t: NDArray, fs_hz: float, wheelbase_m: float
+    ) -> tuple[NDArray, NDArray]:
+        """(heave [m, up], pitch [rad, nose up]) of the sprung mass along ``s_t`` (time samples)."""
+        z_r = np.interp(s_t, self.s, self.roughness)
+        z_f = np.interp(s_t + wheelbase_m, self.s, self.roughness)
+
+        def mode(x: NDArray, f: float) -> NDArray:
+            w, z = 2 * np.pi * f, self.damping_ratio
+            b, a = signal.bilinear([2 * z * w, w * w], [1.0, 2 * z * w, w * w], fs=fs_hz)
+            return signal.lfilter(b, a, x - x[0]) + x[0]
+
+        return mode(0.5 * (z_r + z_f), self.heave_hz), mode(
+            (z_f - z_r) / wheelbase_m, self.pitch_hz
+        )
+
+
+def flat_road(route: RoutePath) -> RoadProfile:
+    z = np.zeros_like(route.s)
+    return RoadProfile(route.s, z, z, z, z)
+
+
+def iso8608_profile(
+    s: NDArray, rng: np.random.Generator, gd_n0_m3: float, n_min: float = 0.01, n_max: float = 10.0
+) -> NDArray:
+    """A random road profile with displacement PSD G_d(n) = G_d(n₀)(n/n₀)^−2 (ISO 8608).
+
+    Random-phase harmonic sum (by inverse FFT) on a uniform grid: z = Σ √(2 G_d(n_k) Δn) cos(2π n_k s + θ_k);
+    var z = ∫ G_d dn over [n_min, n_max]. Draws: one uniform phase per harmonic.
+    """
+    if gd_n0_m3 <= 0 or s.size < 2:
+        return np.zeros_like(s)
+    ds = 0.5 / n_max  # Nyquist at n_max
+    nfft = 1 << int(np.ceil(np.log2(max(float(s[-1] - s[0]), 1.0 / n_min) / ds + 2)))
+    dn = 1.0 / (nfft * ds)
+    k = np.arange(1, nfft // 2)
+    n = k * dn
+    keep = (n >= n_min) & (n < n_max)
+    amp = np.sqrt(2 * gd_n0_m3 * (n / 0.1) ** -2 * dn) * keep
+    ph = rng.uniform(0, 2 * np.pi, k.size)
+    spec = np.zeros(nfft // 2 + 1, dtype=complex)
+    spec[k] = amp * np.exp(1j * ph) * nfft / 2  # irfft: x_j = Σ amp cos(2π n_k s_j + θ_k)
+    z = np.fft.irfft(spec, nfft)
+    grid = np.arange(nfft) * ds
+    return np.interp(s - s[0], grid, z)
+
+
+def block_road(
+    route: RoutePath,
+    direction: str,
+    length_m: float,
+    width_m: float,
+    spec: dict[str, Any],
+    rng: np.random.Generator,
+) -> RoadProfile:
+    """Grade, camber and roughness of the block along a block route (``route.side`` needed)."""
+    if route.side is None:
+        raise ValueError("block_road needs a block route (RoutePath.side)")
+    g = np.asarray(spec.get("grade_pct", [0, 0, 0, 0]), dtype=np.float64) / 100.0
+    c = np.asarray(spec.get("camber_pct", [0, 0, 0, 0]), dtype=np.float64) / 100.0
+    # Close the elevation: L(g0 + g2) + W(g1 + g3) = 0 after a common shift.
+    lens = np.array([length_m, width_m, length_m, width_m])
+    g = g - float(lens @ g) / float(lens.sum())
+    sign = 1.0 if direction == "cw" else -1.0
+    grade_s = np.arctan(sign * g[route.side])
+    camber_s = np.arctan(-sign * c[route.side])
+    blend = float(spec.get("blend_m", 15.0))
+    ds = float(np.median(np.diff(route.s)))
+    w = max(1, round(blend / ds))
+    ker = np.ones(w) / w
+    grade_s = np.convolve(np.pad(grade_s, (w // 2, w - 1 - w // 2), mode="edge"), ker, "valid")
+    camber_s = np.convolve(np.pad(camber_s, (w // 2, w - 1 - w // 2), mode="edge"), ker, "valid")
+    elev = np.concatenate(
+        [[0.0], np.cumsum(np.tan(0.5 * (grade_s[1:] + grade_s[:-1])) * np.diff(route.s))]
+    )
+    rough = iso8608_profile(route.s, rng, float(spec.get("roughness_gd_n0_m3", 16e-6)))
+    return RoadProfile(
+        route.s,
+        grade_s,
+        camber_s,
+        elev,
+        rough,
+        heave_hz=float(spec.get("heave_hz", 1.5)),
+        pitch_hz=float(spec.get("pitch_hz", 2.0)),
+        damping_ratio=float(spec.get("suspension_damping_ratio", 0.35)),
+    )

@@ -1,0 +1,125 @@
+"""Engine and road vibration on the IMU, and the IMU's anti-alias filter before decimation.
+
+The vibration is generated at ``internal_rate_hz`` (default 4 kHz, above every harmonic kept),
+added to the rigid-body truth, passed through the IMU's analogue anti-alias filter and only
+then sampled at the IMU rate, so whatever the filter lets through above the IMU's Nyquist
+frequency aliases as it would in a real unit.
+
+Engine (PRIORS for a four-cylinder four-stroke, e.g. the thesis's BMW K1200; not measured):
+crank speed n = u/R · i_gear (overall ratios 11.0, 8.0, 6.4, 5.4, 4.8, 4.4; the rider shifts up
+at ``shift_rpm``), idle ``idle_rpm`` at rest. A four-stroke four fires twice per crank turn, so
+the fundamental is f₁ = 2n (≈ 40 Hz at idle, 60–150 Hz riding: the 30–200 Hz of issue #16);
+harmonics 0.5·f₁ (crank order 1, imbalance), f₁, 2f₁, 3f₁ with relative amplitudes 0.3, 1, 0.5,
+0.25, amplitude ∝ (n/3000 rpm)², per-axis amplitudes ``engine_accel_mps2`` (FRD) and
+``engine_gyro_rad_s`` at 3000 rpm, random phases per run. Road (PRIOR): white noise band-passed
+8–80 Hz (wheel hop ≈ 12 Hz and frame modes), rms ∝ speed, ``road_accel_rms_mps2`` and
+``road_gyro_rms_rad_s`` at 10 m/s.
+
+Anti-alias filter (PRIOR, no IMU300CC datasheet figure found): an ``anti_alias_order``-pole
+Butterworth low-pass at ``anti_alias_hz`` (default half the 100 Hz output rate, the common
+default of current units, e.g. MicroStrain's "−3 dB at half the reporting frequency"),
+discretised by the bilinear transform with pre-warping at the rate it runs at.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import signal
+
+GEAR_RATIOS = (11.0, 8.0, 6.4, 5.4, 4.8, 4.4)
+ENGINE_ORDERS = ((0.5, 0.3), (1.0, 1.0), (2.0, 0.5), (3.0, 0.25))  # (× firing freq, rel. amp)
+
+
+@dataclass(frozen=True)
+class VibrationParams:
+    internal_rate_hz: float = 4000.0
+    idle_rpm: float = 1100.0
+    shift_rpm: float = 4500.0
+    wheel_radius_m: float = 0.32
+    engine_accel_mps2: tuple[float, float, float] = (0.4, 0.6, 1.2)
+    engine_gyro_rad_s: tuple[float, float, float] = (0.006, 0.004, 0.003)
+    road_accel_rms_mps2: tuple[float, float, float] = (0.15, 0.2, 0.6)
+    road_gyro_rms_rad_s: tuple[float, float, float] = (0.01, 0.01, 0.004)
+    road_band_hz: tuple[float, float] = (8.0, 80.0)
+    anti_alias_hz: float = 50.0
+    anti_alias_order: int = 2
+
+
+def engine_rpm(speed: NDArray, p: VibrationParams) -> NDArray:
+    """Crank speed [rpm]: the lowest gear above idle that stays under the shift point."""
+    wheel_rpm = np.maximum(speed, 0.0) / p.wheel_radius_m * 60.0 / (2 * np.pi)
+    rpm = np.full(speed.shape, p.idle_rpm)
+    chosen = np.zeros(speed.shape, dtype=bool)
+    for ratio in GEAR_RATIOS:
+        r = wheel_rpm * ratio
+        take = ~chosen & (r <= p.shift_rpm)
+        rpm[take] = np.maximum(r[take], p.idle_rpm)
+        chosen |= take
+    rpm[~chosen] = wheel_rpm[~chosen] * GEAR_RATIOS[-1]
+    return rpm
+
+
+def vibration(
+    t_s: NDArray, speed: NDArray, p: VibrationParams, rng: np.random.Generator
+) -> tuple[NDArray, NDArray]:
+    """(gyro, accel) vibration, each (n, 3) FRD, at the uniformly spaced times ``t_s``.
+
+    Draws, in order: engine phases (4 orders × 6 channels), road noise (n × 6).
+    """
+    fs = 1.0 / float(t_s[1] - t_s[0])
+    rpm = engine_rpm(speed, p)
+    f_fire = 2.0 * rpm / 60.0
+    phase = 2 * np.pi * np.cumsum(f_fire) / fs  # instantaneous phase of the firing frequency
+    amp = (rpm / 3000.0) ** 2
+    amp6 = np.concatenate([p.engine_gyro_rad_s, p.engine_accel_mps2])
+    ph0 = rng.uniform(0, 2 * np.pi, (len(ENGINE_ORDERS), 6))
+    out = np.zeros((t_s.size, 6))
+    for j, (order, rel) in enumerate(ENGINE_ORDERS):
+        ok = order * f_fire < 0.45 * fs
+        out += (ok * amp * rel)[:, None] * amp6 * np.sin(order * phase[:, None] + ph0[j])
+    sos = signal.butter(2, p.road_band_hz, btype="bandpass", fs=fs, output="sos")
+    w = signal.sosfilt(sos, rng.standard_normal((t_s.size, 6)), axis=0)
+    w /= max(float(np.std(w)), 1e-12)
+    rms6 = np.concatenate([p.road_gyro_rms_rad_s, p.road_accel_rms_mps2])
+    out += w * rms6 * (np.maximum(speed, 0.0) / 10.0)[:, None]
+    return out[:, :3], out[:, 3:]
+
+
+def anti_alias(x: NDArray, fs_hz: float, p: VibrationParams) -> NDArray:
+    """The IMU's analogue anti-alias low-pass applied along axis 0 (starting from x[0])."""
+    sos = signal.butter(p.anti_alias_order, p.anti_alias_hz, fs=fs_hz, output="sos")
+    zi = signal.sosfilt_zi(sos)[:, :, None] * x[0]
+    return signal.sosfilt(sos, x, axis=0, zi=zi)[0]
+
+
+def imu_input(
+    t_truth_s: NDArray,
+    gyro: NDArray,
+    f: NDArray,
+    speed: NDArray,
+    imu_idx: NDArray,
+    p: VibrationParams,
+    rng: np.random.Generator | None,
+) -> tuple[NDArray, NDArray]:
+    """What the IMU's sampler sees at the truth samples ``imu_idx``: AA(truth + vibration).
+
+    The rigid-body truth is filtered at its own rate; the vibration (``rng`` None: none) at the
+    internal rate, then both are sampled at the IMU times (the filter is linear, so this is
+    AA(truth + vibration) sampled).
+    """
+    fs = 1.0 / float(t_truth_s[1] - t_truth_s[0])
+    g = anti_alias(np.asarray(gyro, float), fs, p)[imu_idx]
+    a = anti_alias(np.asarray(f, float), fs, p)[imu_idx]
+    if rng is None:
+        return g, a
+    up = max(1, round(p.internal_rate_hz / fs))
+    t_hi = t_truth_s[0] + np.arange((t_truth_s.size - 1) * up + 1) / (fs * up)
+    v_hi = np.interp(t_hi, t_truth_s, speed)
+    vg, va = vibration(t_hi, v_hi, p, rng)
+    fs_hi = fs * up
+    vg = anti_alias(vg, fs_hi, p)[imu_idx * up]
+    va = anti_alias(va, fs_hi, p)[imu_idx * up]
+    return g + vg, a + va
