@@ -11,21 +11,25 @@ point; reference doc §3). With P moving on the road with lateral acceleration a
 the path's u²κ) and the ground force acting at P, the moment balance about P (d'Alembert,
 G at (l sin φ, t + l cos φ) from P in the road's lateral/normal plane) is
 
-    [k² + l(l + t cos φ)] φ̈ = N l sin φ − (t + (l + e) cos φ) A + t l φ̇² sin φ,       (1)
+    [k² + l(l + t cos φ)] φ̈ = N l sin φ − (t + l cos φ) A − e a cos φ − d ψ̇² sin φ cos φ
+                              + t l φ̇² sin φ,                                         (1)
 
 with e = I_e/m the wheels' spin inertia I_e = Σ I_wi/R_i per unit mass (the gyroscopic roll
-couple I_e u ψ̇ cos φ of CDLF eq. A.19, Ḣ₁; Cossalter §4), and, on a road with camber c (right
-side low, φ measured from the road normal there, φ_abs = φ + c)
+couple I_e u ψ̇ cos φ = I_e a cos φ of CDLF eq. A.19, Ḣ₁; Cossalter §4), d = (J₃ − J₂)/m the
+yaw-pitch inertia difference (A.19's (J₃ − J₂)ψ̇² sin φ cos φ), ψ̇ = a/u, and, on a road with
+camber c (right side low, φ measured from the road normal there, φ_abs = φ + c)
 
-    N = g cos c + a sin c,   A = a cos c − g sin c      (the effective gravity in the road plane).
+    N = g cos c + a_G sin c,   A = a_G cos c − g sin c  (the effective gravity in the road plane),
+    a_G = a − ψ̇² (t sin c + l sin φ_abs)               (G runs on a smaller circle than P: the
+                                                        a₂ balance F = mψ̇(u − hψ̇ sin φ) of A.12).
 
 On a flat road with k = e = 0 and small angles this is (h − t)·h φ̈ ≈ g(h − t)φ − h a, the
 inverted pendulum (h − t)φ̈ ≈ g(φ − φ_ss) of the issue; its equilibrium is the toroidal steady
 lean tan φ₀ = a/g = l sin φ/(t + l cos φ), i.e. φ = φ₀ + asin(t sin φ₀/(h − t))
 (:func:`roll_steady_toroidal`), and with e > 0 the steady roll of CDLF's B₁ = 0
-(:func:`pipeline.sim.cdlf.steady_roll_common_crown`, to the h cos φ vs t + l cos φ height).
-The road frame's own roll rate (ċ) and the ψ̇² inertia terms (J₃ − J₂)ψ̇² sin φ cos φ are
-neglected (≤ 10⁻³ of the gravity term here).
+(:func:`pipeline.sim.cdlf.steady_turn`, to the h cos φ vs t + l cos φ height: tested to 0.15°).
+The road frame's own roll rate (ċ) and the product of inertia J₄ (ψ̈ coupling) are neglected;
+the rider's controller uses the equilibrium without the ψ̇² terms (its feedback absorbs them).
 
 Rider (path following with preview)
 -----------------------------------
@@ -89,6 +93,7 @@ class VehicleParams:
     wheelbase_m: float = 1.41
     roll_gyration_m: float = 0.35
     spin_inertia_per_mass_m: float = 0.0154
+    yaw_pitch_inertia_diff_per_mass_m2: float = -0.0993  # (J₃ − J₂)/m of the lumped GSX-R1000
     roll_natural_freq_rad_s: float = 5.0  # unused since the lean EOM (kept for old configs)
     pitch_per_accel_rad: float = 0.004  # nose-down pitch per m/s² of braking (suspension)
     pitch_natural_freq_rad_s: float = 9.0
@@ -187,12 +192,16 @@ def roll_steady_balance(
     e: float = 0.0,
     camber: NDArray | float = 0.0,
     g: float = G,
+    speed: NDArray | float | None = None,
+    d: float = 0.0,
 ) -> NDArray:
     """Equilibrium of (1): the lean from the vertical at which a steady lateral acceleration
     ``lat_accel`` balances, on a road of camber ``camber``, with spin inertia per mass ``e``.
 
-    N l sin φ_r = (t + (l + e) cos φ_r) A ⇔ R sin(φ_r − α) = A t with R = √((Nl)² + (A(l+e))²),
-    α = atan2(A(l + e), N l); returns φ_r + c. For e = c = 0 it is :func:`roll_steady_toroidal`.
+    Without ``speed`` (ψ̇² terms left out): N l sin φ_r = (t + l cos φ_r) A + e A cos φ_r ⇔
+    R sin(φ_r − α) = A t, R = √((Nl)² + (A(l+e))²), α = atan2(A(l + e), N l); returns φ_r + c
+    (for e = c = 0 it is :func:`roll_steady_toroidal`). With ``speed`` (ψ̇ = a/u) the full
+    balance (1) with a_G and the (J₃ − J₂) term ``d`` is solved by Newton from there.
     """
     a = np.asarray(lat_accel, dtype=np.float64)
     c = np.asarray(camber, dtype=np.float64)
@@ -201,7 +210,15 @@ def roll_steady_balance(
     a_ = a * np.cos(c) - g * np.sin(c)
     r = np.hypot(n_ * l_, a_ * (l_ + e))
     alpha = np.arctan2(a_ * (l_ + e), n_ * l_)
-    return alpha + np.arcsin(a_ * t / r) + c
+    phi = alpha + np.arcsin(a_ * t / r) + c
+    if speed is None:
+        return phi
+    u = np.maximum(np.asarray(speed, dtype=np.float64), 1e-6)
+    for _ in range(8):
+        f = lean_accel(phi - c, 0.0, a, c, h, t, 0.0, e, g, psi_dot=a / u, d=d)
+        df = (lean_accel(phi + 1e-7 - c, 0.0, a, c, h, t, 0.0, e, g, psi_dot=a / u, d=d) - f) / 1e-7
+        phi = phi - f / df
+    return phi
 
 
 def lean_accel(
@@ -214,18 +231,27 @@ def lean_accel(
     k: float,
     e: float,
     g: float = G,
+    psi_dot: NDArray | float = 0.0,
+    d: float = 0.0,
 ) -> NDArray:
     """φ̈ from the lean equation of motion (1), φ_r the lean from the road normal."""
     l_ = h - t
     c = np.asarray(camber, dtype=np.float64)
     a = np.asarray(lat_accel, dtype=np.float64)
-    n_ = g * np.cos(c) + a * np.sin(c)
-    a_ = a * np.cos(c) - g * np.sin(c)
+    w2 = np.asarray(psi_dot, dtype=np.float64) ** 2
     s, co = np.sin(phi_r), np.cos(phi_r)
+    a_g = a - w2 * (t * np.sin(c) + l_ * np.sin(phi_r + c))
+    n_ = g * np.cos(c) + a_g * np.sin(c)
+    a_ = a_g * np.cos(c) - g * np.sin(c)
     inertia = k * k + l_ * (l_ + t * co)
-    return (n_ * l_ * s - (t + (l_ + e) * co) * a_ + t * l_ * np.asarray(phi_dot) ** 2 * s) / (
-        inertia
+    rhs = (
+        n_ * l_ * s
+        - (t + l_ * co) * a_
+        - e * a * co
+        - d * w2 * s * co
+        + t * l_ * np.asarray(phi_dot) ** 2 * s
     )
+    return rhs / inertia
 
 
 def speed_profile(route: RoutePath, rider: RiderParams) -> NDArray:
@@ -307,6 +333,7 @@ def _ride(
     last = len(kap_g) - 1
     h, tc = vehicle.com_height_m, vehicle.crown_radius_m
     l_, k2, e = h - tc, vehicle.roll_gyration_m**2, vehicle.spin_inertia_per_mass_m
+    dj = vehicle.yaw_pitch_inertia_diff_per_mass_m2
     big_l, big_h = k2 + l_ * (l_ + tc), tc + l_ + e
     wn, zt = rider.lean_natural_freq_rad_s, rider.lean_damping_ratio
     c1, c2 = big_l * wn * wn / big_h, 2 * zt * wn * big_l / big_h
@@ -351,12 +378,18 @@ def _ride(
             out_phi[i] = phi
             phr = phi - c
             if u >= v_feet:
-                nn = g * cos(c) + a * sin(c)
-                aa = a * cos(c) - g * sin(c)
+                w2 = (a / u) ** 2  # ψ̇²
+                a_g = a - w2 * (tc * sin(c) + l_ * sin(phi))
+                nn = g * cos(c) + a_g * sin(c)
+                aa = a_g * cos(c) - g * sin(c)
                 sp, cp = sin(phr), cos(phr)
-                phdd = (nn * l_ * sp - (tc + (l_ + e) * cp) * aa + tc * l_ * phid * phid * sp) / (
-                    k2 + l_ * (l_ + tc * cp)
-                )
+                phdd = (
+                    nn * l_ * sp
+                    - (tc + l_ * cp) * aa
+                    - e * a * cp
+                    - dj * w2 * sp * cp
+                    + tc * l_ * phid * phid * sp
+                ) / (k2 + l_ * (l_ + tc * cp))
                 # Inner loop: lean towards the steady lean a_d needs (counter-steering).
                 phr_d = steady_r(a_d, c)
                 nd = g * cos(c) + a_d * sin(c)
@@ -404,10 +437,15 @@ def simulate_truth(
     camber_s = road.camber if use_road else zeros_s
     ride = _ride(t, speed, route, camber_s, vehicle, rider, fx.lean_dynamics)
     s = ride["s"]
-    psi_r = np.interp(s, route.s, route.psi)
-    x = np.interp(s, route.s, route.x) - ride["ey"] * np.sin(psi_r)
-    y = np.interp(s, route.s, route.y) + ride["ey"] * np.cos(psi_r)
-    psi_path = psi_r + ride["epsi"]
+    # The path is the integral of the vehicle's own curvature (explicit Euler, as the loop's
+    # Frenet states): ψ̇ = uκ, (ẋ, ẏ) = u(cos ψ, sin ψ). The Frenet states only steer the rider.
+    dt = 1.0 / fs_hz
+    step = speed * ride["kappa"] * dt
+    psi_path = (
+        route.psi[0] + rider.heading_error_rad + np.concatenate([[0.0], np.cumsum(step[:-1])])
+    )
+    x = route.x[0] + np.concatenate([[0.0], np.cumsum((speed * np.cos(psi_path))[:-1] * dt)])
+    y = route.y[0] + np.concatenate([[0.0], np.cumsum((speed * np.sin(psi_path))[:-1] * dt)])
     lat = speed**2 * ride["kappa"]
     camber = np.interp(s, route.s, camber_s)
     h, tc = vehicle.com_height_m, vehicle.crown_radius_m
@@ -415,7 +453,9 @@ def simulate_truth(
     if fx.lean_dynamics:
         lean = ride["lean"]
     else:
-        lean = roll_steady_balance(lat, h, tc, e, camber)
+        lean = roll_steady_balance(
+            lat, h, tc, e, camber, speed=speed, d=vehicle.yaw_pitch_inertia_diff_per_mass_m2
+        )
     # Rider lean relative to the frame: Δ = ratio·lean (lagged); frame roll = lean − μΔ.
     if fx.rider_lean and vehicle.rider_lean_ratio != 0.0:
         delta = vehicle.rider_lean_ratio * _first_order(lean, fs_hz, vehicle.rider_lean_lag_s)
@@ -475,7 +515,6 @@ def simulate_truth(
     p_imu = p_g
     if fx.lever_arm:
         p_imu = p_g + np.einsum("nij,j->ni", r_nb, np.asarray(vehicle.imu_lever_arm_m))
-    dt = 1.0 / fs_hz
     acc = np.gradient(np.gradient(p_imu, dt, axis=0), dt, axis=0)
     f_n = acc - np.array([0.0, 0.0, G])
     f_b = np.einsum("nji,nj->ni", r_nb, f_n)  # R_nbᵀ f
