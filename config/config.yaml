@@ -26,6 +26,19 @@ runs:
   ccw2: {direction: ccw, start: {along_m: 55.0}, simulate: {seed: 202, laps: 1.75, cruise_speed_mps: 8.0}}
   ccw3: {direction: ccw, start: {along_m: 45.0}, simulate: {seed: 203, laps: 1.65, cruise_speed_mps: 7.6}}
 
+simulation:
+  # Issue #16: the simulated machine is not the catalogue one and the sensors are not told the
+  # truth. Per run (seeded): tyre, crown-radius and CoM-height draws, a 1.5 % speed-circuit
+  # calibration error, a 1 deg start-heading error and 1 deg IMU mounting error (schema defaults,
+  # simulation.draws / simulation.imu); roll from the lean equation of motion with a
+  # counter-steering rider; engine and road vibration through the IMU's anti-alias filter.
+  effects: {lean_dynamics: true, sideslip: true, leaned_wheel_radius: true, braking_pitch: true,
+            sensor_errors: true, vibration: true, road: true, lever_arm: true, rider_lean: true}
+  road:
+    grade_pct: [1.5, 0.0, -1.0, 0.5]   # along each side in the survey's clockwise direction
+    camber_pct: [2.0, 2.0, 2.5, 2.0]   # crossfall towards the block's outside
+    roughness_gd_n0_m3: 1.6e-5         # ISO 8608 class A
+
 ingest:
   topics: {imu: /imu/data, speed: /vehicle/speed, wheel_ticks: /vehicle/wheel_ticks, reference: /truth/odom}
 
