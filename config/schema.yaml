@@ -315,8 +315,8 @@ properties:
             additionalProperties: false
             default: {}
             properties:
-              h: {type: number, exclusiveMinimum: 0, default: 0.55, description: "centre-of-mass height [m]"}
-              t: {type: number, minimum: 0, default: 0.075, description: "tyre crown radius [m]"}
+              h: {type: number, exclusiveMinimum: 0, default: 0.55, description: "centre-of-mass height [m]; nominal catalogue value (= simulation.com_height_m; the simulator draws each run's machine around it)"}
+              t: {type: number, minimum: 0, default: 0.075, description: "tyre crown radius [m]; nominal catalogue value (mean of simulation.crown_radius_front_m and _rear_m)"}
           fused:
             description: "Pendulum (or another model) roll below crossover_hz, the integrated roll-rate gyro above it: a zero-phase complementary filter (pipeline/core/roll.py)."
             type: object
@@ -343,8 +343,8 @@ properties:
         default: {}
         properties:
           formula: {enum: [E.2, E.3], default: E.3}
-          r1_m: {type: number, exclusiveMinimum: 0, default: 0.23, description: "torus major radius r1 (E.1) [m]"}
-          r2_m: {type: number, minimum: 0, default: 0.09, description: "torus minor radius r2 (E.1) [m]"}
+          r1_m: {type: number, exclusiveMinimum: 0, default: 0.23, description: "torus major radius r1 (E.1) [m]; the nominal catalogue value (r1 + r2 = simulation.wheel_radius_rear_m), not a simulated run's drawn tyre"}
+          r2_m: {type: number, minimum: 0, default: 0.09, description: "torus minor radius r2 (E.1) [m]; nominal catalogue value (= simulation.crown_radius_rear_m)"}
           roll_model: {enum: [pendulum, slab, avery, arctan, toroidal], default: pendulum}
   score:
     description: Metrics against the survey and, where the log has one, the reference trajectory.
@@ -425,7 +425,7 @@ properties:
       wander_m: {type: number, minimum: 0, default: 0.25}
       corner_transition_m: {type: number, exclusiveMinimum: 0, default: 4.0}
       max_lateral_accel_g: {type: number, exclusiveMinimum: 0, default: 0.35}
-      com_height_m: {type: number, exclusiveMinimum: 0, default: 0.55}
+      com_height_m: {type: number, exclusiveMinimum: 0, default: 0.55, description: "catalogue (nominal) values from here to wheel_radius_rear_m: what the estimator is told; each run's machine is drawn around them (simulation.draws)"}
       crown_radius_front_m: {type: number, minimum: 0, default: 0.06}
       crown_radius_rear_m: {type: number, minimum: 0, default: 0.09}
       wheel_radius_rear_m: {type: number, exclusiveMinimum: 0, default: 0.32}

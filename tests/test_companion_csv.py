@@ -67,7 +67,10 @@ def test_crossbow_ingest_takes_a_plain_csv(tmp_path, default_config):
     p = stage_params(default_config, "simulate-crossbow", "cw1")
     p["run"] = {**p["run"], "simulate": {**p["run"]["simulate"], "laps": 0.3, "format": "crossbow"}}
     cap, v1 = tmp_path / "r.xbow", tmp_path / "r.companion.csv"
-    simulate_crossbow(cap, v1, "cw1", p["run"], p["survey"], p["simulation"], p["t0_ns"])
+    # A flat road: on a 0.3-lap run the grade's g·sin γ in the forward accelerometer weakens the
+    # accel/d(speed)/dt correlation the clock-offset estimate needs below its quality bar.
+    sim = {**p["simulation"], "effects": {**p["simulation"]["effects"], "road": False}}
+    simulate_crossbow(cap, v1, "cw1", p["run"], p["survey"], sim, p["t0_ns"])
     log = read_companion_log(v1)
     plain = tmp_path / "plain.csv"
     rows = [f"{t * 1e-9:.9f},{v * 3.6:.9f}" for t, v in zip(log.t_ns, log.values, strict=True)]

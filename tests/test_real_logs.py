@@ -216,7 +216,9 @@ def test_no_rest_gnss_late_and_tilted_mount_are_found(sim_log, tmp_path):
     assert cond["bias_method"] == "course" and cond["bias_method_requested"] == "auto"
     assert cond["gyro_bias_rad_s"][2] == pytest.approx(true["gyro_bias_frd_z"], abs=1.5e-3)
     basic = next(r for r in metrics["metrics"] if r["algorithm"] == "basic")
-    assert basic["position_error_mean_m"] < 3.0
+    # The simulated run carries its drawn speed-circuit calibration error (cw1: −2.4 %) and
+    # start-heading error (issue #16), which no fault handling can remove: a few metres.
+    assert basic["position_error_mean_m"] < 8.0
     assert "xte_rms_m" not in basic  # no survey, no survey metrics
     # Simplified needs a rest to anchor its accelerometer speed: skipped, with its reason,
     # while the other variants scored.
@@ -271,7 +273,8 @@ def test_a_phone_log_without_speed_takes_the_gnss_ground_speed(sim_log, tmp_path
     _, meta = read_table(out / "speed.parquet", "speed")
     assert "not independent" in meta["provenance"]["speed"]
     basic = next(r for r in metrics["metrics"] if r["algorithm"] == "basic")
-    assert basic["position_error_mean_m"] < 3.0
+    # The run's drawn start-heading and IMU-mounting errors (issue #16) remain: a few metres.
+    assert basic["position_error_mean_m"] < 8.0
 
 
 def test_streams_that_do_not_overlap_are_refused_with_both_spans():
@@ -523,7 +526,7 @@ def test_a_run_may_name_its_own_survey():
     assert own["path"] == "b.csv" and own["gnss_origin"] == [57.0, 12.0, 0.0]
 
 
-def test_speed_scale_against_gnss_is_estimated(sim_log, tmp_path):
+def test_speed_scale_against_gnss_is_estimated(sim_log, tmp_path, default_config):
     """The logged speed reads 3 % high: QA reports reference / speed ≈ 1 / 1.03."""
     log = tmp_path / "scaled.mcap"
     spd = sim_log["speed"]
@@ -539,7 +542,14 @@ def test_speed_scale_against_gnss_is_estimated(sim_log, tmp_path):
     }
     faulted_log(scaled, log)
     _, _, cond, _, _ = _run_stages(log, tmp_path)
-    assert cond["speed_check"]["scale_reference_over_speed"] == pytest.approx(1 / 1.03, abs=0.01)
+    # The simulated circuit already reads (1 + ε) high, ε its drawn calibration error (issue #16).
+    from pipeline.sim.campaign_sim import draw_run
+
+    eps = draw_run(default_config["runs"]["cw1"], default_config["simulation"])[
+        "speed_calibration_error"
+    ]
+    expect = 1 / (1.03 * (1 + eps))
+    assert cond["speed_check"]["scale_reference_over_speed"] == pytest.approx(expect, abs=0.005)
 
 
 def test_best_lambda_flags_the_grid_edge_and_cross_validates():
@@ -582,4 +592,5 @@ def test_an_accelerometer_reporting_acceleration_is_caught_by_the_turns(sim_log,
     _, qa, _, metrics, _ = _run_stages(log, tmp_path)
     assert qa["mounting"]["up_axis_check"].startswith("flipped")
     basic = next(r for r in metrics["metrics"] if r["algorithm"] == "basic")
-    assert basic["position_error_mean_m"] < 3.0
+    # The run's drawn speed-calibration and start-heading errors (issue #16) remain.
+    assert basic["position_error_mean_m"] < 8.0

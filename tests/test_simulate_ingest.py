@@ -35,6 +35,27 @@ def test_simulation_is_byte_reproducible(sim_cw, tmp_path):
     assert again.read_bytes() == out.read_bytes()
 
 
+def test_drawn_truth_is_in_the_mcap_metadata_only(sim_cw):
+    """The per-run draws (truth kept from the estimator) are recorded in the MCAP's metadata for
+    reports; they are not the catalogue values the estimator is configured with."""
+    import json
+
+    from mcap.reader import make_reader
+
+    from pipeline.sim.campaign_sim import draw_run
+
+    out, p = sim_cw
+    with open(out, "rb") as fh:
+        meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
+    truth = json.loads(meta["motonav"]["sim_truth"])
+    drawn = draw_run(p["run"], p["simulation"])
+    for k, v in drawn.items():
+        assert truth[k] == pytest.approx(v)
+    assert truth["wheel_radius_rear_m"] != p["simulation"]["wheel_radius_rear_m"]
+    assert len(truth["imu_mounting_rotvec_rad"]) == 3
+    assert max(abs(v) for v in truth["imu_mounting_rotvec_rad"]) > 1e-3
+
+
 def test_clockwise_run_turns_right_with_positive_roll(sim_cw):
     out, _ = sim_cw
     imu = read_topic(out, "/imu/data")

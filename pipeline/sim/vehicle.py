@@ -53,7 +53,8 @@ deviates slightly from the route and the rider tracks it (the Frenet integration
 ``feet_down_speed_mps`` the rider holds the machine upright (feet down) and steers kinematically.
 
 With ``effects.lean_dynamics`` off the rider commands κ without preview, κ_cmd = a_d/u², and
-the roll is the steady lean of the path's a (no dynamics, no lead).
+the roll is the steady toroidal lean of the path's a (:func:`roll_steady_balance` without the
+ψ̇² terms; no dynamics, no lead).
 
 Everything else
 ---------------
@@ -365,7 +366,7 @@ def _ride(
     out_phi = np.empty(n)
     out_kap = np.empty(n)
     s, ey, ep = 0.0, 0.0, float(rider.heading_error_rad)
-    phi, phid, kap = 0.0, 0.0, 0.0
+    phi, phid, kap = steady_r(0.0, lookup(cam_g, 0.0)) + lookup(cam_g, 0.0), 0.0, 0.0
     spd = speed.tolist()
     for i in range(n):
         u = spd[i]
@@ -396,8 +397,8 @@ def _ride(
                 a_eq = nd * l_ * sp / (tc + (l_ + e) * cp)
                 a_cmd_r = a_eq + c1 * (phr - phr_d) + c2 * phid
                 k_cmd = (a_cmd_r + g * sin(c)) / cos(c) / (u * u)
-            else:  # feet down: held upright, steered kinematically
-                phdd = -16.0 * phr - 8.0 * phid
+            else:  # feet down: held at the balance lean of a = 0, steered kinematically
+                phdd = -16.0 * (phr - steady_r(0.0, c)) - 8.0 * phid
                 k_cmd = a_d / max(u * u, 0.25)
             phid += dt * phdd
             phi += dt * phid
@@ -453,9 +454,9 @@ def simulate_truth(
     if fx.lean_dynamics:
         lean = ride["lean"]
     else:
-        lean = roll_steady_balance(
-            lat, h, tc, e, camber, speed=speed, d=vehicle.yaw_pitch_inertia_diff_per_mass_m2
-        )
+        # The steady toroidal lean (with the wheel gyroscopes e and camber; no ψ̇² terms):
+        # for e = c = 0 exactly :func:`roll_steady_toroidal`.
+        lean = roll_steady_balance(lat, h, tc, e, camber)
     # Rider lean relative to the frame: Δ = ratio·lean (lagged); frame roll = lean − μΔ.
     if fx.rider_lean and vehicle.rider_lean_ratio != 0.0:
         delta = vehicle.rider_lean_ratio * _first_order(lean, fs_hz, vehicle.rider_lean_lag_s)
