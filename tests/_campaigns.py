@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from pipeline.core.geometry import RoundedRectangle
+from pipeline.sim.effects import Effects
 from pipeline.sim.route import block_route
 from pipeline.sim.vehicle import RiderParams, Truth, VehicleParams, simulate_truth
 
@@ -24,14 +25,19 @@ def tiny_config(name: str = "tiny", laps: float = 1.1, **simulate: Any) -> dict[
 
 
 #: A machine whose signals are mutually consistent: θ ≡ 0 (no suspension pitch, equal crown
-#: radii), a fast rider (roll lag negligible) and no sideslip (velocity along the body axis), so
+#: radii), the steady toroidal lean (no lean dynamics, no wheel gyroscopes) and no sideslip
+#: (velocity along the body axis), flat road, the specific force of the contact path itself, so
 #: ω₃ = ψ̇ cos φ holds to the sim's numerical accuracy and the toroidal roll model is its own.
 CONSISTENT_VEHICLE = VehicleParams(
-    roll_natural_freq_rad_s=60.0,
     pitch_per_accel_rad=0.0,
     crown_radius_front_m=0.075,
     crown_radius_rear_m=0.075,
     sideslip_per_g_rad=0.0,
+    spin_inertia_per_mass_m=0.0,
+    imu_on_contact_path=True,
+)
+CONSISTENT_EFFECTS = Effects(
+    lean_dynamics=False, sideslip=False, braking_pitch=False, road=False, rider_lean=False
 )
 
 
@@ -48,5 +54,9 @@ def consistent_block_truth(direction: str, fs_hz: float) -> Truth:
         transition_m=6.0,
     )
     return simulate_truth(
-        route, CONSISTENT_VEHICLE, RiderParams(rest_start_s=5.0, rest_end_s=5.0), fs_hz=fs_hz
+        route,
+        CONSISTENT_VEHICLE,
+        RiderParams(rest_start_s=5.0, rest_end_s=5.0),
+        fs_hz=fs_hz,
+        effects=CONSISTENT_EFFECTS,
     )

@@ -130,7 +130,8 @@ def test_complete_simplified_basic_agree_on_consistent_signals(consistent_truth)
     assert np.max(np.abs(tr.theta)) == 0
     sign = 1 if direction == "cw" else -1
     assert np.rad2deg(sign * tr.phi).max() > 15  # right turns lean right, left turns left
-    assert np.rad2deg(sign * tr.phi).min() > -1e-6
+    # The path-following rider's small corrections after a corner lean the other way by ≈ 1°.
+    assert np.rad2deg(sign * tr.phi).min() > -2.0
     pose0 = Pose2D(tr.x[0], tr.y[0], tr.psi[0])
     comp = navigate_complete(tr.t_ns, tr.gyro, tr.specific_force, pose0, phi0=tr.phi[0])
     simp = navigate_simplified(tr.t_ns, tr.gyro, tr.speed, pose0, phi0=tr.phi[0])

@@ -112,6 +112,9 @@ class VehicleParams:
     rider_lean_ratio: float = 0.0
     rider_moment_share: float = 0.09
     rider_lean_lag_s: float = 0.3
+    # Test hook: the specific force of the contact point's path instead of the IMU's (the
+    # pre-#16 kinematic sim), so strapdown consistency tests integrate the same path as x, y.
+    imu_on_contact_path: bool = False
 
     @property
     def crown_radius_m(self) -> float:
@@ -514,7 +517,9 @@ def simulate_truth(
     p_g = np.column_stack([x, y, z]) + off_lat[:, None] * lat_n + off_up[:, None] * up
     r_nb = rot_nb(psi_body, phi, theta)
     p_imu = p_g
-    if fx.lever_arm:
+    if vehicle.imu_on_contact_path:
+        p_imu = np.column_stack([x, y, z])
+    elif fx.lever_arm:
         p_imu = p_g + np.einsum("nij,j->ni", r_nb, np.asarray(vehicle.imu_lever_arm_m))
     acc = np.gradient(np.gradient(p_imu, dt, axis=0), dt, axis=0)
     f_n = acc - np.array([0.0, 0.0, G])
