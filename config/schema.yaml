@@ -503,7 +503,7 @@ properties:
           path_damping_ratio: {type: number, exclusiveMinimum: 0, default: 0.9}
           steer_lag_s: {type: number, exclusiveMinimum: 0, default: 0.05}
       imu:
-        description: "Crossbow IMU300CC-100 error model (pipeline/sim/sensors.py). Defaults are priors, not datasheet values (none was found): see the module docstring for their sources."
+        description: "Crossbow IMU300CC-100 error model (pipeline/sim/imu_sensor.py). Defaults are priors, not datasheet values (none was found): see the module docstring for their sources."
         type: object
         additionalProperties: false
         default: {}

@@ -19,7 +19,7 @@ rate ramp                       +1     R = √2·σ(τ = √2 s)
 
 The helpers fit the asymptote of the stated slope over a τ range (least squares in log σ with the
 slope fixed) and read it at the IEEE τ, which is more robust than reading one point of the curve.
-A first-order Gauss–Markov bias (:mod:`pipeline.sim.sensors`) has no flat floor; its curve has a
+A first-order Gauss–Markov bias (:mod:`pipeline.sim.imu_sensor`) has no flat floor; its curve has a
 zero-slope *peak* of 0.6183·σ_GM at τ ≈ 1.89 τ_c, which :func:`bias_instability` also finds.
 """
 

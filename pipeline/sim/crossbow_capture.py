@@ -17,7 +17,7 @@ timer (0.79 µs/tick) starts at a random value and stamps each sample
 Companion log (:mod:`pipeline.io.companion_log`, clock ``host``): host time =
 IMU time (decoder convention: 0 at the first packet) + ``clock_offset_ns``, so that
 ``estimate_clock_offset`` should return ``clock_offset_ns``. ``log_kind="speed"``: the output of
-:func:`pipeline.sim.sensors.wheel_speed_circuit`. ``log_kind="wheel_ticks"``: one row per rear-wheel
+:func:`pipeline.sim.wheel_sensor.wheel_speed_circuit`. ``log_kind="wheel_ticks"``: one row per rear-wheel
 pulse (the thesis's t_i, Appendix E), cumulative count 1, 2, …, stamped to ``host_resolution_ns``.
 
 Reproducible: every random draw comes from ``rng`` through two spawned child generators (IMU,
