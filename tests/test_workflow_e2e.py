@@ -64,9 +64,13 @@ def test_basic_beats_noroll_and_stays_on_the_road(tiny_campaign: Path):
         m = json.loads((tiny_campaign / "results" / run / "metrics.json").read_text())
         assert m["initial_pose_policy"] == "survey"
         rows = {r["algorithm"]: r for r in m["metrics"]}
-        assert rows["basic"]["on_road_first_lap"] is True
+        # Since issue #16 the simulated machine, speed circuit, start heading and lean dynamics
+        # are not the estimator's (λ = 1.1 is above this machine's best λ): Basic need not stay
+        # on the road through lap 1, but it stays on longer than No-roll and ends far closer.
         assert rows["noroll"]["on_road_first_lap"] is False
-        assert rows["noroll"]["time_to_leave_road_s"] < rows["basic"]["first_lap_time_s"]
+        basic_leaves = rows["basic"]["time_to_leave_road_s"]
+        assert basic_leaves is None or basic_leaves >= rows["noroll"]["time_to_leave_road_s"]
+        assert rows["basic"]["on_road_fraction"] > rows["noroll"]["on_road_fraction"]
         assert (
             rows["basic"]["position_error_final_m"]
             < 0.25 * rows["noroll"]["position_error_final_m"]
@@ -181,9 +185,11 @@ def test_crossbow_campaign_runs_like_mcap(tmp_path: Path):
         assert (tmp_path / "raw" / "simulated" / f"{run}.xbow").read_bytes()[:1] != b""
         qa = json.loads((tmp_path / "results" / run / "qa.json").read_text())
         assert qa["format"] == "crossbow"
-        # The clock offset is estimated from motion onset: within 50 ms of the simulated 2.5 s.
+        # The clock offset is estimated from motion onset: within 0.1 s of the simulated 2.5 s
+        # (the road's grade and the drawn 1° IMU mounting put part of g in the forward
+        # accelerometer the estimate correlates with d(speed)/dt; issue #16).
         assert qa["clock_offset"]["estimated"] is True
-        assert abs(qa["clock_offset"]["clock_offset_ns"] * 1e-9 - 2.5) < 0.05
+        assert abs(qa["clock_offset"]["clock_offset_ns"] * 1e-9 - 2.5) < 0.1
         assert qa["clock_offset"]["estimate_quality"] > 0.8
         # A clean capture: every packet kept, no resync; the only skipped bytes are the version
         # string and the 'C' acknowledgement the simulator writes before the first packet.
@@ -197,8 +203,10 @@ def test_crossbow_campaign_runs_like_mcap(tmp_path: Path):
                 "metrics"
             ]
         }
-        assert rows["basic"]["on_road_first_lap"] is True
+        # Basic need not stay on the road through lap 1 since issue #16 (see above); it stays on
+        # at least as long as No-roll.
         assert rows["noroll"]["on_road_first_lap"] is False
+        assert rows["basic"]["on_road_fraction"] >= rows["noroll"]["on_road_fraction"]
         assert "reference" not in rows  # a serial capture has no truth
     assert "Ingest QA" in (tmp_path / "reports" / "index.html").read_text()
 
