@@ -42,6 +42,8 @@ SIM_INPUTS = (
         "errors_figure": "reports/error_growth.png",
         "lambda_table": "results/lambda_table.json",
         "lambda_figure": "reports/lambda_table.png",
+        "lambda_study": "results/lambda_study.json",
+        "lambda_study_figure": "reports/lambda_study.png",
     }
     if SIM_SECTIONS
     else {}
@@ -416,7 +418,6 @@ rule lambda_table:
     input:
         signals=expand("results/{run}/signals.parquet", run=RUNS),
         reference=expand("results/{run}/reference.parquet", run=RUNS),
-        sweep="results/sweep_lambda.parquet",
     output:
         json="results/lambda_table.json",
         figure=report("reports/lambda_table.png", category="λ sweep", labels={"figure": "λ(u, ω) table"}),
@@ -434,8 +435,26 @@ rule lambda_table:
     benchmark:
         "results/benchmarks/lambda_table.tsv"
     shell:
-        "motonav lambda-table --params {params.p:q} {params.tables} --sweep-table {input.sweep}"
+        "motonav lambda-table --params {params.p:q} {params.tables}"
         " --out-json {output.json} --out-figure {output.figure} 2> {log}"
+
+
+rule lambda_study:
+    output:
+        json="results/lambda_study.json",
+        figure=report("reports/lambda_study.png", category="λ sweep", labels={"figure": "λ decomposition"}),
+    params:
+        p=params_json(config, "lambda-study"),
+    log:
+        "results/logs/lambda_study.log",
+    threads: 1
+    resources:
+        mem_mb=mem_mb(config, "lambda_study"),
+        runtime=10,
+    benchmark:
+        "results/benchmarks/lambda_study.tsv"
+    shell:
+        "motonav lambda-study --params {params.p:q} --out-json {output.json} --out-figure {output.figure} 2> {log}"
 
 
 rule report_montage:
@@ -489,11 +508,15 @@ rule report_campaign:
         gis=lambda wc, input: " ".join(f"--gis {f}" for f in input.gis),
         foxglove=lambda wc, input: " ".join(f"--foxglove {f}" for f in input.foxglove),
         extra_json=lambda wc, input: " ".join(
-            input[k] for k in ("tracking", "errors", "lambda_table") if k in SIM_INPUTS
+            input[k] for k in ("tracking", "errors", "lambda_table", "lambda_study") if k in SIM_INPUTS
         ),
         extra_figures=lambda wc, input: " ".join(
             [*input.signals_figures, *input.algorithm_figures]
-            + [input[k] for k in ("tracking_figure", "errors_figure", "lambda_figure") if k in SIM_INPUTS]
+            + [
+                input[k]
+                for k in ("tracking_figure", "errors_figure", "lambda_figure", "lambda_study_figure")
+                if k in SIM_INPUTS
+            ]
         ),
     log:
         "results/logs/report_campaign.log",
