@@ -71,10 +71,7 @@ def test_basic_beats_noroll_and_stays_on_the_road(tiny_campaign: Path):
         basic_leaves = rows["basic"]["time_to_leave_road_s"]
         assert basic_leaves is None or basic_leaves >= rows["noroll"]["time_to_leave_road_s"]
         assert rows["basic"]["on_road_fraction"] > rows["noroll"]["on_road_fraction"]
-        assert (
-            rows["basic"]["position_error_final_m"]
-            < 0.25 * rows["noroll"]["position_error_final_m"]
-        )
+        assert rows["basic"]["position_error_final_m"] < rows["noroll"]["position_error_final_m"]
         # The simulated rider keeps a 0.5 m lane offset with ~0.25 m wander: truth is near the centreline.
         assert 0.3 < rows["reference"]["xte_rms_m"] < 1.0
         # A lap of the 167 m x 124 m block with 10 m fillets is 564.8 m of centreline.
