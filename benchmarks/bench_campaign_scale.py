@@ -93,7 +93,8 @@ def snakemake(cwd: Path, *args: str) -> subprocess.CompletedProcess:
 
 
 def dry_run(cwd: Path, *args: str) -> tuple[dict[str, int], dict[str, int]]:
-    """Jobs per rule (``all`` excluded) and each rule's declared mem_mb (max over its jobs)."""
+    """Jobs per rule (``all`` excluded) and each rule's declared mem_mb (max over its jobs); the
+    number of group jobs (the SLURM profile's one per run) under the key ``"(group jobs)"``."""
     p = snakemake(cwd, "-n", "--configfile", "config.yaml", *args)
     if p.returncode:
         raise RuntimeError(f"dry run failed:\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}")
@@ -108,6 +109,9 @@ def dry_run(cwd: Path, *args: str) -> tuple[dict[str, int], dict[str, int]]:
         r = re.search(r"mem_mb=(\d+)", m.group(2))
         if r:
             mem[m.group(1)] = max(mem.get(m.group(1), 0), int(r.group(1)))
+    groups = len(re.findall(r"Group job \w+ \(jobs in", out))
+    if groups:
+        mem["(group jobs)"] = groups
     return jobs, mem
 
 
@@ -263,12 +267,21 @@ def slurm_dry_run(root: Path) -> None:
         jobs, mem = dry_run(cwd)
         how = "local -n"
     dt = time.perf_counter() - t
+    groups = mem.pop("(group jobs)", 0)
     per_run = {k: v for k, v in jobs.items() if v == DRY_RUN_RUNS}
     print(
         f"\n== dry run of a {DRY_RUN_RUNS}-run campaign ({how}, {dt:.0f} s to plan): "
         f"{sum(jobs.values())} jobs (+ the target rule all on the submit host); "
         f"{len(per_run)} per run x {DRY_RUN_RUNS} + {sum(jobs.values()) - len(per_run) * DRY_RUN_RUNS}"
     )
+    if groups:
+        grouped = sum(per_run.values())
+        print(
+            f"  SLURM submissions: {groups} group jobs (one per run: its {len(per_run)} rules in "
+            f"series) + {sum(jobs.values()) - grouped} campaign jobs = "
+            f"{groups + sum(jobs.values()) - grouped}, against {sum(jobs.values())} ungrouped "
+            f"({sum(jobs.values()) / (groups + sum(jobs.values()) - grouped):.1f}x fewer)"
+        )
     for rule, n in sorted(jobs.items(), key=lambda kv: (-kv[1], kv[0])):
         print(f"  {rule:18s} {n:5d}  mem_mb {mem.get(rule, 0)}")
 

@@ -216,10 +216,10 @@ SIM_EFFECTS = (
     "road",
     "lever_arm",
     "rider_lean",
+    "machine_draws",
 )
-#: Effects today's simulator does not model (no vibration, flat road, no IMU lever arm, rider and
-#: frame lean together): switching them off is accepted and changes nothing.
-NOOP_EFFECTS = ("vibration", "road", "lever_arm", "rider_lean")
+#: Effects the simulator does not model: none since pipeline.sim.effects (kept for callers).
+NOOP_EFFECTS: tuple[str, ...] = ()
 
 
 def sim_effects(sim: dict[str, Any]) -> dict[str, bool]:
@@ -247,10 +247,8 @@ def effect_overrides(sim: dict[str, Any]) -> dict[str, Any]:
         vehicle["sideslip_per_g_rad"] = 0.0
     if not on["braking_pitch"]:
         vehicle["pitch_per_accel_rad"] = 0.0
-    if not on["lean_dynamics"]:
-        vehicle["lean_dynamics"] = False
-    if not on["leaned_wheel_radius"]:
-        vehicle["leaned_wheel_radius"] = False
+    # lean_dynamics, leaned_wheel_radius, vibration, road, lever_arm, rider_lean: handled by the
+    # simulator itself (pipeline.sim.effects.Effects, passed to simulate_truth).
     return {"vehicle": vehicle, "ideal_sensors": not on["sensor_errors"]}
 
 
@@ -290,7 +288,7 @@ def imu_model(sim: dict[str, Any]):
     """The simulator's IMU300CC model with the ``simulation.imu`` overrides (SI inside)."""
     from dataclasses import replace
 
-    from pipeline.sim.sensors import IMU300CC
+    from pipeline.sim.imu_sensor import IMU300CC
 
     m = sim["imu"]
     if effect_overrides(sim)["ideal_sensors"]:
@@ -320,7 +318,7 @@ def imu_model(sim: dict[str, Any]):
 
 def speed_circuit_model(sim: dict[str, Any]):
     """The wheel-speed circuit with the ``simulation.speed_circuit`` settings."""
-    from pipeline.sim.sensors import SpeedCircuitModel
+    from pipeline.sim.wheel_sensor import SpeedCircuitModel
 
     c = sim["speed_circuit"]
     if effect_overrides(sim)["ideal_sensors"]:

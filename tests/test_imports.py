@@ -33,6 +33,7 @@ LAYERS = {
     "runs": 4,
     "paths": 4,
     "input_checks": 4,
+    "campaign_sim": 4,
     "report": 5,
     "stages": 6,
     "workflow": 7,

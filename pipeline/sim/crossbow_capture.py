@@ -17,7 +17,7 @@ timer (0.79 µs/tick) starts at a random value and stamps each sample
 Companion log (:mod:`pipeline.io.companion_log`, clock ``host``): host time =
 IMU time (decoder convention: 0 at the first packet) + ``clock_offset_ns``, so that
 ``estimate_clock_offset`` should return ``clock_offset_ns``. ``log_kind="speed"``: the output of
-:func:`pipeline.sim.sensors.wheel_speed_circuit`. ``log_kind="wheel_ticks"``: one row per rear-wheel
+:func:`pipeline.sim.wheel_sensor.wheel_speed_circuit`. ``log_kind="wheel_ticks"``: one row per rear-wheel
 pulse (the thesis's t_i, Appendix E), cumulative count 1, 2, …, stamped to ``host_resolution_ns``.
 
 Reproducible: every random draw comes from ``rng`` through two spawned child generators (IMU,
@@ -34,12 +34,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from pipeline.io.companion_log import write_companion_log
 from pipeline.io.crossbow import DEFAULT_TICK_S, encode_crossbow, timer_for_times
-from pipeline.sim.sensors import (
-    IMU300CC,
+from pipeline.sim.imu_sensor import IMU300CC, Imu300ccModel, simulate_imu
+from pipeline.sim.wheel_sensor import (
     SPEED_CIRCUIT_DEFAULT,
-    Imu300ccModel,
     SpeedCircuitModel,
-    simulate_imu,
     wheel_speed_circuit,
     wheel_tick_times,
 )

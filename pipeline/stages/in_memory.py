@@ -15,8 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.campaign import imu_model, speed_circuit_model
-from pipeline.sim.sensors import simulate_imu, wheel_speed_circuit, wheel_tick_times
 from pipeline.sim.vehicle import Truth
 
 
@@ -35,40 +33,27 @@ def simulate_tables(
     run: dict[str, Any], survey_cfg: dict[str, Any], sim: dict[str, Any], t0_ns: int = 0
 ) -> SimulatedRun:
     """Simulate ``run`` (a ``runs.<id>`` section with ``simulate``) with the ``simulation`` config."""
-    from pipeline.stages.simulate import TRUTH_RATE_HZ, simulate_run_truth
+    from pipeline.campaign_sim import simulate_run_in_memory
 
-    truth = simulate_run_truth(run, survey_cfg, sim, t0_ns)
-    seed = run["simulate"]["seed"]
-    # The same streams as the simulate stage, so a run here is the run the pipeline processes.
-    rng_imu = np.random.default_rng(np.random.SeedSequence([seed, 1]))
-    rng_speed = np.random.default_rng(np.random.SeedSequence([seed, 2]))
-    step = round(TRUTH_RATE_HZ / sim["imu_rate_hz"])
-    idx = np.arange(0, truth.t_ns.size, step)
-    t_s = (truth.t_ns - truth.t_ns[0]) * 1e-9
-    gyro, accel, _, _ = simulate_imu(
-        rng_imu, t_s[idx], truth.gyro[idx], truth.specific_force[idx], imu_model(sim)
-    )
-    circuit = speed_circuit_model(sim)
-    t_v, v = wheel_speed_circuit(rng_speed, t_s, truth.speed, truth.rolling_radius, circuit)
-    t_tick = wheel_tick_times(
-        t_s, truth.speed, truth.rolling_radius, circuit.increment_rad, resolution_s=1e-6
-    )
+    # The simulator's own in-memory run (the arrays the simulate stage encodes), so a run here
+    # is the run the pipeline processes: draws, road, vibration and anti-alias included.
+    r = simulate_run_in_memory(run, survey_cfg, sim, t0_ns)
+    truth, idx = r.truth, r.imu_idx
+    gyro, accel = r.imu["gyro"], r.imu["accel"]
+    increment = 2.0 * np.pi / sim["speed_circuit"]["pulses_per_rev"]
     tt = truth.take(idx)
     t_imu = tt.t_ns
     imu = {"t_ns": t_imu}
     imu.update({f"gyro_{a}": gyro[:, i] for i, a in enumerate("xyz")})
     imu.update({f"accel_{a}": accel[:, i] for i, a in enumerate("xyz")})
-    t_tick_ns = truth.t_ns[0] + np.round(t_tick * 1e9).astype(np.int64)
+    t_tick_ns = r.ticks_ns
     return SimulatedRun(
         imu=imu,
-        speed={
-            "t_ns": truth.t_ns[0] + np.round(t_v * 1e9).astype(np.int64),
-            "speed_mps": v,
-        },
+        speed={"t_ns": r.speed["t_ns"], "speed_mps": r.speed["speed"]},
         wheel_ticks={
             "t_ns": t_tick_ns,
             "count": np.arange(1, t_tick_ns.size + 1, dtype=np.int64),
-            "increment_rad": np.full(t_tick_ns.size, circuit.increment_rad),
+            "increment_rad": np.full(t_tick_ns.size, increment),
         },
         reference={
             "t_ns": t_imu,
@@ -94,7 +79,7 @@ def simulate_signals(
     """The conditioned ``signals`` columns of a simulated run, and its tables.
 
     ``speed_scale`` multiplies the speed circuit's output: a calibration error of its radius R₀
-    (v = R₀Φ·n/Δt, thesis eq. E.2), for which the simulator has no key yet.
+    (v = R₀Φ·n/Δt, thesis eq. E.2) on top of the run's own drawn one (simulation.draws).
     """
     from pipeline.stages.condition import condition_signals
 
