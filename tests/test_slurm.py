@@ -35,7 +35,7 @@ pytestmark = pytest.mark.e2e
 # Two short simulated runs, as in tests/test_workflow_e2e.py.
 TINY = tiny_config("tiny-slurm")
 
-SUBMITTED = re.compile(r"Job (\d+) has been submitted with SLURM jobid (\d+) \(log: (.+?)\)\.")
+SUBMITTED = re.compile(r"Job (\S+) has been submitted with SLURM jobid (\d+) \(log: (.+?)\)\.")
 RUN_ID = re.compile(r"SLURM run ID: (\S+)")
 
 
@@ -191,13 +191,14 @@ def test_every_job_ran_on_slurm(campaigns, capsys):
     for _snake_id, slurm_id, slurm_log in submitted:
         info = _scontrol(slurm_id)
         comment = info.get("Comment", "")
-        m = re.fullmatch(r"rule_(\w+?)(?:_wildcards_(.*))?", comment)
+        # a group job is commented rule_<group>_<its rules, shortened with ...>
+        m = re.fullmatch(r"rule_(run)_[\w.]+|rule_(\w+?)(?:_wildcards_(.*))?", comment)
         assert m, f"SLURM job {slurm_id}: unexpected comment {comment!r}"
         rows.append(
             {
                 "id": slurm_id,
-                "rule": m.group(1),
-                "wildcards": m.group(2) or "",
+                "rule": m.group(1) or m.group(2),
+                "wildcards": m.group(3) or "",
                 "state": info.get("JobState"),
                 "name": info.get("JobName"),
                 "run_time": info.get("RunTime"),
@@ -218,8 +219,21 @@ def test_every_job_ran_on_slurm(campaigns, capsys):
     assert all(r["state"] == "COMPLETED" for r in rows), rows
     assert {r["name"] for r in rows} == set(run_ids)  # the plugin names jobs by its run id
     expected = _job_stats(res_local.stdout + res_local.stderr)
-    ran = Counter(r["rule"] for r in rows)
+    # The profile groups each run's chain into one SLURM job ("run"): its rules are the ones its
+    # batch log shows the inner Snakemake running.
+    ran: Counter = Counter()
+    groups = [r for r in rows if r["rule"] == "run"]
+    for r in rows:
+        if r["rule"] == "run":
+            # the group's own Snakemake is told its jobs: --target-jobs rule:wildcards ...
+            targets = re.search(r"--target-jobs (.+?) --allowed-rules", r["log"].read_text())
+            assert targets, f"{r['log']}: no --target-jobs in the group job's log"
+            ran.update(tj.split(":")[0] for tj in targets.group(1).split())
+        else:
+            ran[r["rule"]] += 1
     assert ran == expected, f"jobs per rule on SLURM {dict(ran)} != local run {dict(expected)}"
+    assert len(groups) == len(TINY["runs"]), "one group job per run"
+    assert len(rows) < sum(expected.values()) / 2, "grouping should cut the SLURM jobs"
     assert all(ran[rule] >= 1 for rule in expected)
     # Status came from squeue (no slurmdbd here), not from a fallback to sacct.
     assert "Falling back to 'sacct'" not in log

@@ -7,7 +7,12 @@
 #
 # Per job the plugin calls `sbatch -t <runtime> --mem <mem_mb> --cpus-per-task <threads>
 # --ntasks 1 [-p <partition>] [-A <account>]`, with runtime, mem_mb and threads from each rule in
-# the Snakefile; one job per rule and run, one vectorised sweep job per run, one report job.
+# the Snakefile. The per-run rules form one group job per run (below): one submission runs a run's
+# chain from simulate/ingest to its reports in series, so a campaign of N runs is about N + 7
+# SLURM jobs, not 11 N + 7, and the per-job start-up (queueing, a Python and Snakemake start,
+# status polling) is paid once per run. Its mem_mb is the largest of the chain's rules, its
+# runtime their sum (Snakemake's group resources). Results are the same bytes: the same commands
+# run (tests/test_slurm.py compares a grouped SLURM run with a local one).
 executor: slurm
 jobs: 50 # SLURM jobs queued or running at once
 latency-wait: 60 # seconds to wait for outputs to show up on the shared file system
@@ -31,3 +36,25 @@ slurm-status-command: squeue
 # Seconds before the first status check, and the base interval between checks (the plugin's
 # default is 40). The jobs of this workflow take seconds, so every DAG level waits about this long.
 slurm-init-seconds-before-status-checks: 20
+
+# One group job per run (group "run", one connected component each): the campaign-level rules
+# (sweep_campaign, lambda_table, the montage and the campaign report) stay single jobs.
+groups:
+  simulate: run
+  simulate_crossbow: run
+  ingest: run
+  condition: run
+  navigate: run
+  score: run
+  export_gis: run
+  export_foxglove: run
+  sweep_run: run
+  report_run: run
+  report_signals: run
+  report_algorithms: run
+group-components:
+  run: 1
+# A group job's layers that could run side by side are stacked in series within one core
+# (Snakemake's group resources honour --cores): each group asks SLURM for 1 CPU and the largest
+# mem_mb of its rules, not the sum of five parallel reports.
+cores: 1
