@@ -7,8 +7,8 @@ import copy
 import numpy as np
 import pytest
 
-from pipeline.frames import G
 from pipeline.campaign_sim import draw_run, simulate_run_in_memory
+from pipeline.frames import G
 from pipeline.sim.effects import Effects
 from pipeline.sim.road import RoadProfile, block_road
 from pipeline.sim.route import RoutePath

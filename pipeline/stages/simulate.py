@@ -21,16 +21,16 @@ import numpy as np
 
 from pipeline import __version__
 from pipeline.campaign import imu_model, speed_circuit_model
-from pipeline.frames import FLU_TO_FRD, euler_ned_to_quat_enu_flu
-from pipeline.io.mcap import Channel, write_ros2_mcap
-from pipeline.io.ros2 import cdr
-from pipeline.progress import Progress
 from pipeline.campaign_sim import (
     TRUTH_RATE_HZ,
     draw_run,
     simulate_run_in_memory,
     simulate_run_truth,
 )
+from pipeline.frames import FLU_TO_FRD, euler_ned_to_quat_enu_flu
+from pipeline.io.mcap import Channel, write_ros2_mcap
+from pipeline.io.ros2 import cdr
+from pipeline.progress import Progress
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 
 __all__ = ["TRUTH_RATE_HZ", "simulate_crossbow", "simulate_run", "simulate_run_truth"]
