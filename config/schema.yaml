@@ -515,7 +515,7 @@ properties:
         properties:
           preview_s: {type: number, minimum: 0, default: 0.5}
           lean_natural_freq_rad_s: {type: number, exclusiveMinimum: 0, default: 3.5}
-          lean_damping_ratio: {type: number, exclusiveMinimum: 0, default: 0.8}
+          lean_damping_ratio: {type: number, exclusiveMinimum: 0, default: 1.0, description: "critically damped: no lean overshoot past upright at a corner exit"}
           path_natural_freq_rad_s: {type: number, exclusiveMinimum: 0, default: 0.8}
           path_damping_ratio: {type: number, exclusiveMinimum: 0, default: 0.9}
           steer_lag_s: {type: number, exclusiveMinimum: 0, default: 0.05}

@@ -276,7 +276,9 @@ def test_switches(cfg) -> None:
     route = RoutePath(s, s.copy(), np.zeros_like(s), psi, k)
     vp, rider = VehicleParams(), RiderParams(cruise_speed_mps=7.0, rest_start_s=1.0)
     base = simulate_truth(route, vp, rider, effects=Effects(rider_lean=False))
-    assert np.ptp(base.rolling_radius) > 0.004
+    # the rear wheel rolls on r1 + r2 cos φ: at least the steady lean of the 20 m arc's shrink
+    phi0 = np.arctan(7.0**2 / 20.0 / G)
+    assert np.ptp(base.rolling_radius) > 0.9 * vp.crown_radius_rear_m * (1 - np.cos(phi0))
     flat = simulate_truth(route, vp, rider, effects=Effects(leaned_wheel_radius=False))
     assert np.ptp(flat.rolling_radius) == 0.0
     noslip = simulate_truth(route, vp, rider, effects=Effects(sideslip=False, rider_lean=False))

@@ -103,7 +103,7 @@ def test_lean_dynamics_off_is_the_steady_lean() -> None:
     rms = np.sqrt(np.mean((tr.phi[inner] - steady[inner]) ** 2))
     lagged = _truth()
     rms_lag = np.sqrt(np.mean((lagged.phi[inner] - steady[inner]) ** 2))
-    assert rms < np.deg2rad(0.3) < np.deg2rad(1.5) < rms_lag
+    assert rms < np.deg2rad(0.3) and rms_lag > 3 * np.deg2rad(0.3)
 
 
 def test_leaned_wheel_radius_off_rolls_on_the_upright_radius() -> None:

@@ -135,10 +135,13 @@ class RiderParams:
     stops_m: tuple[float, ...] = ()  # distances along the route where the rider stops
     stop_s: float = 5.0  # how long each stop lasts
     # Path-following loop (see the module docstring). PRIORS chosen for a calm street rider:
-    # lean loop ≈ 0.5 Hz, path loop ≈ 0.13 Hz, preview ≈ the lean loop's lag 2ζ/ω_n.
+    # lean loop ≈ 0.5 Hz, path loop ≈ 0.13 Hz, preview ≈ the lean loop's lag 2ζ/ω_n. The lean
+    # loop is critically damped: with ζ = 0.8 the machine overshot upright by 5-13° at every
+    # corner exit (leaning the other way), which a street rider does not do; how λ* follows
+    # these gains is in the λ study's sensitivity table.
     preview_s: float = 0.5
     lean_natural_freq_rad_s: float = 3.5
-    lean_damping_ratio: float = 0.8
+    lean_damping_ratio: float = 1.0
     path_natural_freq_rad_s: float = 0.8
     path_damping_ratio: float = 0.9
     steer_lag_s: float = 0.05

@@ -33,14 +33,19 @@ from pipeline.stages.registry import Arg, Param, Stage
 #: The effects measured (those :data:`pipeline.campaign.NOOP_EFFECTS` does not list).
 MODELLED_EFFECTS = tuple(e for e in SIM_EFFECTS if e not in NOOP_EFFECTS)
 
-#: (label, config key or "speed_scale", relative change) of the sensitivity table. Geometry and
-#: tyre priors at ±10 %; the speed circuit's calibration at ±1 % (the 1–2 % σ of issue #16).
+#: (label, ``simulation`` key (``section.key`` for a nested one) or "speed_scale", relative
+#: change) of the sensitivity table. Geometry and tyre priors at ±10 %, the rider's gains at
+#: ±20 %; the speed circuit's calibration at ±1 % (the 1–2 % σ of issue #16).
 SENSITIVITY = (
     ("centre-of-mass height h", "com_height_m", 0.10),
     ("front crown radius", "crown_radius_front_m", 0.10),
     ("rear crown radius", "crown_radius_rear_m", 0.10),
     ("sideslip per g", "sideslip_per_g_rad", 0.10),
-    ("rider lean lag ωn", "roll_natural_freq_rad_s", 0.10),
+    # The rider's gains are assumptions (pipeline.sim.vehicle.RiderParams): how far the lean
+    # leads the turn, and so λ*, follows them.
+    ("rider preview time", "rider.preview_s", 0.20),
+    ("rider lean-loop bandwidth", "rider.lean_natural_freq_rad_s", 0.20),
+    ("rider lean-loop damping", "rider.lean_damping_ratio", 0.20),
     ("speed calibration", "speed_scale", 0.01),
 )
 
@@ -160,6 +165,11 @@ def sensitivity(c: Campaign, base: float) -> list[dict[str, Any]]:
             if key == "speed_scale":
                 r = c.lambda_star(speed_scale=1.0 + sign * rel)
                 row[f"value_{name}"] = 1.0 + sign * rel
+            elif "." in key:
+                sec, sub = key.split(".")
+                v = c.sim[sec][sub] * (1.0 + sign * rel)
+                r = c.lambda_star({**c.sim, sec: {**c.sim[sec], sub: v}})
+                row[f"value_{name}"] = v
             else:
                 v = c.sim[key] * (1.0 + sign * rel)
                 r = c.lambda_star({**c.sim, key: v})
