@@ -72,3 +72,22 @@ def test_file_hashes_match_one_shot_hashes(tmp_path: Path) -> None:
     assert source_hash_file(empty) == (
         "af1349b9f5f9a1a6a0404dea36dcc9499bcb25c9adc112b7cc9a93cae41f3262"
     )
+
+
+def test_sweep_table_has_one_schema(tmp_path) -> None:
+    """The λ-sweep table is written and read through io.tables.SWEEP_SCHEMA (#18)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from pipeline.io.tables import SWEEP_SCHEMA, TableError, read_sweep_table, write_sweep_table
+
+    row = {f.name: [1.0] if pa.types.is_floating(f.type) else None for f in SWEEP_SCHEMA}
+    row.update(run=["r"], direction=["cw"], algorithm=["basic"], roll_model=["pendulum"])
+    row["on_road_first_lap"] = [True]
+    write_sweep_table(row, tmp_path / "s.parquet", {"stage": "sweep"})
+    t = read_sweep_table(tmp_path / "s.parquet")
+    assert t.schema.names == SWEEP_SCHEMA.names and t.column("lambda").to_pylist() == [1.0]
+    bad = pa.table({"run": ["r"], "lambda": [1.0]})
+    pq.write_table(bad, tmp_path / "bad.parquet")
+    with pytest.raises(TableError, match="not a sweep table"):
+        read_sweep_table(tmp_path / "bad.parquet")

@@ -204,3 +204,54 @@ def read_table(path: str | Path, name: str) -> tuple[dict[str, np.ndarray], dict
     if table.schema.names != SCHEMAS[name].names:
         raise TableError(f"{path}: columns {table.schema.names} differ from the {name!r} schema")
     return {c: table.column(c).to_numpy() for c in table.schema.names}, meta
+
+
+# --------------------------------------------------------------------------------------------
+# The λ-sweep table (one row per path variant and λ; per run and for the campaign)
+# --------------------------------------------------------------------------------------------
+#: Columns of ``sweep_lambda.parquet``, in order. No field metadata: the table is a tidy list of
+#: scores (units in the names), written as the sweep always wrote it, so outputs stay identical.
+SWEEP_SCHEMA = pa.schema(
+    [
+        ("run", pa.string()),
+        ("direction", pa.string()),
+        ("algorithm", pa.string()),
+        ("roll_model", pa.string()),
+        ("lambda", pa.float64()),
+        ("cutoff_hz", pa.float64()),
+        ("crossover_hz", pa.float64()),
+        ("duration_s", pa.float64()),
+        ("xte_rms_m", pa.float64()),
+        ("xte_p95_m", pa.float64()),
+        ("xte_max_m", pa.float64()),
+        ("on_road_fraction", pa.float64()),
+        ("time_to_leave_road_s", pa.float64()),
+        ("distance_to_leave_road_m", pa.float64()),
+        ("on_road_first_lap", pa.bool_()),
+        ("position_error_mean_m", pa.float64()),
+        ("position_error_rms_m", pa.float64()),
+        ("position_error_final_m", pa.float64()),
+    ]
+)
+
+
+def write_sweep_table(table: pa.Table | dict[str, list], path: str | Path, meta: dict) -> None:
+    """Write a sweep table (columns of :data:`SWEEP_SCHEMA`) with ``meta`` as its ``motonav``
+    file metadata (zstd, as every sweep table)."""
+    if isinstance(table, dict):
+        table = pa.table(table, schema=SWEEP_SCHEMA)
+    elif table.schema.remove_metadata() != SWEEP_SCHEMA:
+        raise TableError(f"{path}: sweep table columns {table.schema.names} are not the sweep's")
+    table = table.replace_schema_metadata({"motonav": json.dumps(meta, sort_keys=True)})
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(table, path, compression="zstd")
+
+
+def read_sweep_table(path: str | Path) -> pa.Table:
+    """A sweep table, checked against :data:`SWEEP_SCHEMA` (its file metadata kept)."""
+    table = pq.read_table(path)
+    if table.schema.remove_metadata() != SWEEP_SCHEMA:
+        raise TableError(
+            f"{path}: not a sweep table (columns {table.schema.names})", file=str(path)
+        )
+    return table

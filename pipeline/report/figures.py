@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -12,11 +11,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from pipeline.campaign import survey_from_config
 from pipeline.core.geometry import RoundedRectangle
-from pipeline.io.tables import read_table
+from pipeline.io.tables import read_sweep_table, read_table, write_sweep_table
 
 #: PNG metadata without the matplotlib version or a date, so figures are byte-reproducible.
 PNG_META = {"Software": None}
@@ -190,16 +188,14 @@ def sweep_table_and_figure(
     sweeps: list[str], out_table: str, out_figure: str, params: dict[str, Any]
 ) -> None:
     """Concatenate per-run sweep tables into one tidy table and plot metrics against λ."""
-    tables = [pq.read_table(s) for s in sweeps]
+    tables = [read_sweep_table(s) for s in sweeps]
     table = pa.concat_tables([t.replace_schema_metadata(None) for t in tables])
     meta = {
         "table": "sweep",
         "tyre_lambda": params.get("tyre_lambda"),
         "configured_lambda": params["navigate"]["lambda"],
     }
-    table = table.replace_schema_metadata({"motonav": json.dumps(meta, sort_keys=True)})
-    Path(out_table).parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(table, out_table, compression="zstd")
+    write_sweep_table(table, out_table, meta)
     d = table.to_pydict()
     runs = list(dict.fromkeys(d["run"]))
     panels = [

@@ -10,9 +10,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow.parquet as pq
 
 from pipeline import __version__
+from pipeline.io.tables import read_sweep_table
 
 METRIC_COLUMNS = [
     ("run", "run", None),
@@ -307,7 +307,7 @@ def campaign_report(
     by_name: dict[str, list[str]] = {}
     for fpath in extra_figures:
         by_name.setdefault(Path(fpath).name, []).append(fpath)
-    sweep = pq.read_table(sweep_table).to_pydict()
+    sweep = read_sweep_table(sweep_table).to_pydict()
     grid = [
         i
         for i, (a, m) in enumerate(zip(sweep["algorithm"], sweep["roll_model"], strict=True))

@@ -8,19 +8,16 @@ cutoff and every metric.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from pipeline.campaign import lambda_grid, survey_from_config
 from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
 from pipeline.core.roll import FUSED_ROLL_MODELS
 from pipeline.core.sweep import METRIC_KEYS, sweep_lambda
-from pipeline.io.tables import read_table
+from pipeline.io.tables import SWEEP_SCHEMA, read_table, write_sweep_table
 from pipeline.progress import Progress
 from pipeline.stages.condition import condition_signals
 from pipeline.stages.navigate import from_start, initial_pose, navigate_variant, variants
@@ -96,21 +93,7 @@ def sweep_run(
         for v in variants({**navigate, "algorithms": sweep["algorithms"] or navigate["algorithms"]})
         if v != "basic"
     ]
-    cols: dict[str, list] = {
-        k: []
-        for k in (
-            "run",
-            "direction",
-            "algorithm",
-            "roll_model",
-            "lambda",
-            "cutoff_hz",
-            "crossover_hz",
-            "duration_s",
-            *METRICS,
-            *REFERENCE_METRICS,
-        )
-    }
+    cols: dict[str, list] = {k: [] for k in SWEEP_SCHEMA.names}
 
     def add(
         algo: str,
@@ -226,7 +209,6 @@ def sweep_run(
             add(algo, model, lam, cutoff, duration, sc, nav.info.get("crossover_hz", float("nan")))
         progress.update()
     progress.done()
-    table = pa.table(cols)
     meta = {
         "table": "sweep",
         # Under the se2 policy the sweep still starts every path at the surveyed pose, unaligned.
@@ -235,9 +217,7 @@ def sweep_run(
         else navigate["initial_pose"],
         "lambda_grid": sweep["lambda"],
     }
-    table = table.replace_schema_metadata({"motonav": json.dumps(meta, sort_keys=True)})
-    Path(out_path).parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(table, out_path, compression="zstd")
+    write_sweep_table(cols, out_path, meta)
 
 
 STAGES = (
