@@ -1,7 +1,7 @@
 """Benchmark: ingest of a zstd-chunked ROS 2 MCAP of noisy sensor_msgs/Imu, ours vs peers.
 
 Why: ingest speed decides whether a campaign reprocesses in seconds or in tens of minutes
-(reference doc §1.2: ≈37 k msg/s with ``mcap_ros2``). All are timed in the same run on the
+(mcap-ros2-support's own benchmark: ≈37 k msg/s with ``mcap_ros2``). All are timed in the same run on the
 same file/payloads so the ratios are meaningful on any machine:
 
 * ours, → canonical Parquet — what the ingest stage does for the IMU topic

@@ -273,7 +273,7 @@ def tyre_lambda(sim: dict[str, Any], lateral_accel_g: float = 0.3) -> float:
 
     With a knife-edge tyre sin φ = uω/g holds exactly; with crown radius t the machine leans to
     φ = φ₀ + asin(t sin φ₀/(h − t)) and the gyro reads ω = ψ̇ cos φ, so eq. 2 needs
-    λ = g sin φ / (u ω) = sin φ / (tan φ₀ cos φ) = tan φ / tan φ₀ (reference doc §3).
+    λ = g sin φ / (u ω) = sin φ / (tan φ₀ cos φ) = tan φ / tan φ₀ (Cossalter, Motorcycle Dynamics, steady turning with toroidal tyres).
     """
     from pipeline.sim.vehicle import roll_steady_toroidal
 

@@ -39,7 +39,7 @@ TINY = {
     },
     "sweep": {"lambda": {"start": 0.9, "stop": 1.3, "step": 0.1}},
 }
-# The flags this machine needs (root, no GPU, closed network): /work/.library/env/machines/python.md
+# The flags a CI container needs (root, no GPU, closed network)
 CHROMIUM_FLAGS = [
     "--headless",
     "--no-sandbox",

@@ -246,7 +246,7 @@ def roll_toroidal(
 ) -> tuple[NDArray, int]:
     """Roll of a machine with toroidal tyres, no λ: the inverse of ``roll_steady_toroidal``.
 
-    The machine leans φ = φ₀ + asin(k sin φ₀), k = t/(h − t), tan φ₀ = uψ̇/g (reference doc §3:
+    The machine leans φ = φ₀ + asin(k sin φ₀), k = t/(h − t), tan φ₀ = uψ̇/g (Cossalter, Motorcycle Dynamics, steady turning with toroidal tyres:
     centre-of-mass height h, crown radius t; :func:`pipeline.sim.vehicle.roll_steady_toroidal`),
     and the gyro reads ω = ψ̇ cos φ. Eliminating ψ̇: tan φ₀ = uω/(g cos φ), so with
     φ(φ₀) = φ₀ + asin(k sin φ₀) the unknown φ₀ solves

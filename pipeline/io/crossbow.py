@@ -1,7 +1,8 @@
 """Decoder (and test encoder) for raw serial captures of a Crossbow IMU300CC-100.
 
-Protocol: the legacy Crossbow "0xFF" protocol, scaled-sensor (``c``) or voltage (``r``) mode, as
-summarised in ``/work/shared/reference/crossbow-imu300cc.md`` §2–§4a/4b. One packet is 18 bytes::
+Protocol: the legacy Crossbow "0xFF" protocol, scaled-sensor (``c``) or voltage (``r``) mode,
+as documented in Crossbow's IMU300CC and AHRS400 user's manuals (packet formats of the ``c`` and
+``r`` commands). One packet is 18 bytes::
 
     0      header 0xFF
     1..12  gyro x, y, z; accel x, y, z  -- big-endian int16 (scaled) / uint16 (voltage)
@@ -119,7 +120,7 @@ TIMER_MOD = 65536
 DEFAULT_TICK_S = 0.79e-6
 _CHUNK = 1 << 16  # bytes per chunk in the checksum pass; ~64 KiB keeps all temporaries in L2
 _LINK_TOL = 0.25  # a chain link supports a candidate if its timer step is within ±25 % of median
-_VALID_DIVISORS = (32768, 32767)  # sources disagree (reference doc §3); nothing else is plausible
+_VALID_DIVISORS = (32768, 32767)  # the manuals and decoders disagree; nothing else is plausible
 
 
 class CrossbowError(LogError):

@@ -1,4 +1,4 @@
-"""Overlapping Allan deviation and IEEE Std 952 read-outs (reference doc §5).
+"""Overlapping Allan deviation and IEEE Std 952 read-outs (IEEE Std 952-1997).
 
 For a rate signal x sampled at f_s (gyro rad/s, or accelerometer m/s²), with θ_k = Σ x/f_s the
 integrated signal, the overlapping Allan variance at τ = mΔt is

@@ -101,7 +101,7 @@ energies and the external power so the tests can check E − ∫P_ext dt for I_e
 
 Parameters (:func:`gsxr_params`): Sharp–Evangelou–Limebeer (2004) Suzuki GSX-R1000 masses,
 centres of mass, inertias and axle positions as transcribed in ``BPMinaker/EoM_samples``
-``models/input_ex_GSXR.jl`` (reference doc §2c), lumped here into one rigid body with the steering
+``models/input_ex_GSXR.jl`` (Sharp, Evangelou & Limebeer 2004), lumped here into one rigid body with the steering
 locked straight; crown radii 0.06 m front / 0.09 m rear (Cossalter & Lot 2002, §2c). The GSX-R
 tyres are Magic-Formula fits with no linear coefficients in the reference, so the linear
 cornering and camber stiffnesses are Sharp (1971)'s standard-machine values *normalised by
@@ -173,7 +173,7 @@ class CDLFParams:
         return replace(self, **changes)
 
 
-# Sharp (1971) standard machine, Appendix 3 (reference doc §2a), per-load tyre coefficients.
+# Sharp (1971) standard machine, Appendix 3, per-load tyre coefficients.
 _SHARP71_LOAD_F_LB = 226.0
 _SHARP71_LOAD_R_LB = 17.0 * 14.5939 * G / 4.44822 - 226.0  # total weight (17 slug) − front
 SHARP71_CORNERING_PER_LOAD = (2512.0 / _SHARP71_LOAD_F_LB, 3559.0 / _SHARP71_LOAD_R_LB)

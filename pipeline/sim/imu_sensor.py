@@ -25,7 +25,7 @@ with ΔT = T(t) − T_ref. Discretisation at Δt = 1/f_s:
   sampling of a Wiener process; Allan deviation K·√(τ/3));
 * Gauss–Markov, steady-state σ and correlation time τ_c: b_k = e^{−Δt/τ_c} b_{k−1} +
   σ√(1 − e^{−2Δt/τ_c}) w_k, started in steady state, so var b_k = σ² at *any* sample rate
-  (not the Euler form criticised in reference doc §5).
+  (not the Euler form).
 
 **Bias instability vs IEEE Std 952.** A first-order Gauss–Markov bias has no flat Allan floor; its
 Allan deviation peaks at ≈ 0.6183·σ at τ ≈ 1.89·τ_c (the zero-slope point). Read as an IEEE
@@ -41,7 +41,7 @@ T(t) = T_amb + ΔT_rise·(1 − e^{−(t − t₀ + t_on)/τ_w}); it drives both
 scale (k_T, 1/°C) coefficients, relative to the calibration temperature ``reference_temp_c``.
 
 Defaults (``GYRO_IMU300CC``, ``ACCEL_IMU300CC``, ``IMU300CC``): ranges, saturation and LSB come from
-the Crossbow protocol documents (reference doc crossbow §3: int16 over 1.5× the rated ±100 °/s
+the Crossbow protocol documents (Crossbow IMU300CC user's manual, scaled-sensor mode: int16 over 1.5× the rated ±100 °/s
 and ±2 g, LSB = 1.5·range/2¹⁵). **No IMU300CC datasheet noise/bias figure was found** (crossbow
 §5): every error magnitude is a documented *prior*, see the table in each constant's comment and
 the report that introduced this module.
@@ -142,7 +142,7 @@ class ImuErrorModel:
 #: ≳ 0.5 % is implausible, and it takes the simulated Basic Algorithm off the road);
 #: cross-axis 1 mrad; 0.002 °/s/°C bias and 100 ppm/°C scale
 #: temperature coefficients; g-sensitivity 0.2/3 °/s/g per element (martinling/imusim ADXRS300,
-#: 0.2 °/s/g at 3σ; reference doc §5).
+#: 0.2 °/s/g at 3σ).
 GYRO_IMU300CC = ImuErrorModel(
     turn_on_bias_sigma=0.5 * _DPS,
     bias_instability_sigma=0.005 * _DPS,

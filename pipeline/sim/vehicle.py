@@ -7,7 +7,7 @@ k about G, on toroidal tyres of crown radius t (mean of both), so the cross-sect
 the crown sits a height t above the contact point P, directly above it, and G is l = h − t from C
 along the lean (Cossalter, *Motorcycle Dynamics* 2nd ed. 2006, §4 steady turning with real
 tyres; Kessler 2004 Appendix A, eq. A.17 puts the traction force r_t sin φ from the knife-edge
-point; reference doc §3). With P moving on the road with lateral acceleration a (horizontal,
+point; Cossalter, Motorcycle Dynamics, steady turning with toroidal tyres). With P moving on the road with lateral acceleration a (horizontal,
 the path's u²κ) and the ground force acting at P, the moment balance about P (d'Alembert,
 G at (l sin φ, t + l cos φ) from P in the road's lateral/normal plane) is
 
@@ -83,7 +83,7 @@ from pipeline.sim.route import RoutePath
 @dataclass(frozen=True)
 class VehicleParams:
     """Machine and rider parameters (SI). Defaults: Sharp–Evangelou–Limebeer GSX-R1000 tyres
-    (crown radii 0.06 m front, 0.09 m rear, Cossalter & Lot 2002 via reference doc §2c), a
+    (crown radii 0.06 m front, 0.09 m rear, Cossalter & Lot 2002 via Sharp, Evangelou & Limebeer 2004), a
     combined centre-of-mass height of 0.55 m, and the GSX-R1000 lumped roll radius of gyration
     (√(J₁/m) = 0.35 m) and spin inertia per mass (I_e/m = 0.0154 m) of :func:`cdlf.gsxr_params`."""
 
@@ -100,7 +100,7 @@ class VehicleParams:
     pitch_natural_freq_rad_s: float = 9.0
     pitch_damping_ratio: float = 0.5
     # Sideslip: the rear tyre runs at a slip angle ≈ a_y / (g · C), C ≈ 11 /rad being the
-    # load-normalised cornering stiffness (Sharp 1971, reference doc §2a); the nose points into
+    # load-normalised cornering stiffness (Sharp 1971); the nose points into
     # the turn by that angle while the velocity follows the path.
     sideslip_per_g_rad: float = 0.09
     # IMU position from the centre of mass, body FRD [m] (PRIOR: under the tank, ahead of and
