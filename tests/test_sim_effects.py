@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,9 +20,8 @@ from pipeline.sim.vibration import VibrationParams, anti_alias, engine_rpm, imu_
 @pytest.fixture(scope="module")
 def cfg():
     from pipeline.config import load_config
-    from tests.conftest import ROOT
 
-    return load_config(ROOT / "config" / "config.yaml")
+    return load_config(Path(__file__).resolve().parents[1] / "config" / "config.yaml")
 
 
 def _short(cfg, run_id="cw1", laps=0.35, **effects):
