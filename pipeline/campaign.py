@@ -5,6 +5,7 @@ Pure functions of plain dicts (the config after schema validation has filled its
 
 from __future__ import annotations
 
+from dataclasses import asdict, fields
 from typing import Any
 
 import numpy as np
@@ -12,6 +13,7 @@ import numpy as np
 from pipeline.core.geometry import RoundedRectangle
 from pipeline.core.navigate import Pose2D
 from pipeline.frames import G, wrap_angle
+from pipeline.sim.effects import Effects
 
 
 class SurveyedPolyline:
@@ -204,31 +206,15 @@ def lambda_grid(spec: dict[str, float]) -> np.ndarray:
     return np.round(spec["start"] + spec["step"] * np.arange(n), 9)
 
 
-#: The simulator's effects that ``simulation.effects`` switches (all on by default). Each one off
-#: is what the λ decomposition measures (issue #16 item 4).
-SIM_EFFECTS = (
-    "lean_dynamics",
-    "sideslip",
-    "leaned_wheel_radius",
-    "braking_pitch",
-    "sensor_errors",
-    "vibration",
-    "road",
-    "lever_arm",
-    "rider_lean",
-    "machine_draws",
-)
-#: Effects the simulator does not model: none since pipeline.sim.effects (kept for callers).
-NOOP_EFFECTS: tuple[str, ...] = ()
+#: The simulator's effects that ``simulation.effects`` switches (all on by default): the fields of
+#: :class:`pipeline.sim.effects.Effects`. Each one off is what the λ decomposition measures
+#: (issue #16 item 4).
+SIM_EFFECTS = tuple(f.name for f in fields(Effects))
 
 
 def sim_effects(sim: dict[str, Any]) -> dict[str, bool]:
-    """``simulation.effects`` with every missing switch on."""
-    given = sim.get("effects") or {}
-    unknown = set(given) - set(SIM_EFFECTS)
-    if unknown:
-        raise ValueError(f"simulation.effects: unknown {sorted(unknown)}; known {SIM_EFFECTS}")
-    return {e: bool(given.get(e, True)) for e in SIM_EFFECTS}
+    """``simulation.effects`` with every missing switch on (unknown switches refused)."""
+    return asdict(Effects.from_config(sim.get("effects")))
 
 
 def effect_overrides(sim: dict[str, Any]) -> dict[str, Any]:
@@ -239,7 +225,8 @@ def effect_overrides(sim: dict[str, Any]) -> dict[str, Any]:
     without rider lag; leaned wheel radius off → the rear wheel rolls on its upright radius).
     ``ideal_sensors``: sensor errors off → a noiseless, aligned IMU and a speed circuit without
     calibration error, jitter, timer quantisation or residual at rest (its pulse counting stays:
-    that is the measurement itself). The effects in :data:`NOOP_EFFECTS` map to nothing.
+    that is the measurement itself). The other effects are the simulator's own
+    (:class:`pipeline.sim.effects.Effects`, passed to ``simulate_truth``).
     """
     on = sim_effects(sim)
     vehicle: dict[str, Any] = {}
@@ -247,8 +234,6 @@ def effect_overrides(sim: dict[str, Any]) -> dict[str, Any]:
         vehicle["sideslip_per_g_rad"] = 0.0
     if not on["braking_pitch"]:
         vehicle["pitch_per_accel_rad"] = 0.0
-    # lean_dynamics, leaned_wheel_radius, vibration, road, lever_arm, rider_lean: handled by the
-    # simulator itself (pipeline.sim.effects.Effects, passed to simulate_truth).
     return {"vehicle": vehicle, "ideal_sensors": not on["sensor_errors"]}
 
 

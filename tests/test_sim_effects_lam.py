@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from pipeline.campaign import (
-    NOOP_EFFECTS,
     SIM_EFFECTS,
     effect_overrides,
     imu_model,
@@ -72,13 +71,6 @@ def test_all_on_by_default_and_unknown_refused() -> None:
     assert effect_overrides(SIM) == {"vehicle": {}, "ideal_sensors": False}
     with pytest.raises(ValueError, match="unknown"):
         sim_effects({"effects": {"sidesleep": False}})
-
-
-def test_not_yet_modelled_effects_change_nothing() -> None:
-    off = {**SIM, "effects": dict.fromkeys(NOOP_EFFECTS, False)}
-    assert vehicle_params(off) == vehicle_params(SIM)
-    assert imu_model(off) == imu_model(SIM)
-    assert speed_circuit_model(off) == speed_circuit_model(SIM)
 
 
 def test_sideslip_off_body_yaw_is_the_path_heading() -> None:

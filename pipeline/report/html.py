@@ -115,8 +115,7 @@ def lambda_study_section(ls: dict[str, Any]) -> list[str]:
         f"grid {lo_:g}–{hi_:g} step {ls['lambda_grid'][2]:g}). The steady-turn tyre λ "
         f"(tan φ / tan φ₀ at 0.3 g) is {tl:.3f}; with every modelled effect off λ* is "
         f"{rows[-1]['lambda_star']:.3f}. Each Δλ* is measured with the other effects on, so "
-        "they need not add up. Not modelled yet (no-ops): "
-        f"{html.escape(', '.join(ls['not_modelled_effects']))}.</p>"
+        "they need not add up.</p>"
     )
     h += _table(
         ["effect switched off", "λ*", "Δλ* vs all on", "mean XTE RMS at λ* [m]"],

@@ -24,14 +24,14 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.campaign import NOOP_EFFECTS, SIM_EFFECTS, start_pose, survey_from_config, tyre_lambda
+from pipeline.campaign import SIM_EFFECTS, start_pose, survey_from_config, tyre_lambda
 from pipeline.core.metrics import distance_travelled, first_lap_index
 from pipeline.core.sweep import sweep_lambda
 from pipeline.stages.in_memory import simulate_signals
 from pipeline.stages.registry import Arg, Param, Stage
 
-#: The effects measured (those :data:`pipeline.campaign.NOOP_EFFECTS` does not list).
-MODELLED_EFFECTS = tuple(e for e in SIM_EFFECTS if e not in NOOP_EFFECTS)
+#: The effects measured: every switch of ``simulation.effects``.
+MODELLED_EFFECTS = SIM_EFFECTS
 
 #: (label, ``simulation`` key (``section.key`` for a nested one) or "speed_scale", relative
 #: change) of the sensitivity table. Geometry and tyre priors at ±10 %, the rider's gains at
@@ -254,7 +254,6 @@ def lambda_study(p: dict[str, Any], out_json: str, out_figure: str) -> None:
         "lambda_grid": [float(c.lambdas[0]), float(c.lambdas[-1]), c.study["lambda_step"]],
         "runs": list(c.runs),
         "modelled_effects": list(MODELLED_EFFECTS),
-        "not_modelled_effects": list(NOOP_EFFECTS),
     }
     if len(c.runs) == 0 or survey_from_config(c.survey_cfg) is None:
         out["note"] = "no simulated block run with a survey: no λ study"
