@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy import signal
+from scipy.integrate import solve_bvp
 
 from pipeline.frames import G
 from pipeline.sim import cdlf
@@ -20,6 +21,7 @@ from pipeline.sim.route import RoutePath
 from pipeline.sim.vehicle import (
     RiderParams,
     VehicleParams,
+    lean_accel,
     roll_steady_balance,
     roll_steady_toroidal,
     simulate_truth,
@@ -198,3 +200,162 @@ def test_simulated_steady_arc_settles_on_the_balance() -> None:
     assert np.abs(tr.lean[arc] - eq).max() < np.deg2rad(0.2)
     # and the path's lateral acceleration is the route's, u²/R, to 2 %
     np.testing.assert_allclose(a[arc], 8.0**2 / 25.0, rtol=0.02)
+
+
+# --------------------------------------------------------------------------------------------
+# Against CDLF through the weave of thesis Fig. 5 (§4.1): a sinusoidal roll of ±25° at 9 m/s
+# with a 5 s period, the CDLF model of Appendix A (pipeline/sim/cdlf.py) steered by its roll
+# controller. A common crown radius (A.22/A.23's r_t) so both models share one t.
+# --------------------------------------------------------------------------------------------
+
+WEAVE_T = 0.075
+WEAVE_PERIOD = 5.0
+WEAVE_DT = 0.005  # RK4; the fastest CDLF mode (tyre relaxation σ/u ≈ 0.03 s) is well resolved
+
+
+@pytest.fixture(scope="module")
+def weave():
+    """CDLF's weave (4 s ramp-in, then 3 periods) and its trajectory seen as a *path*: the
+    lateral accelerations of its ground points, from their positions alone (second differences).
+
+    CDLF's kinematics are the knife-edge's (x = P_r + b b₁ − h b₃, eq. A.11) with the tyre forces
+    at T_i = P_i + r_t sin φ a₂ (A.17), so its real contact point below the mass centre is
+    q_G = P_r + b a₁ + r_t sin φ a₂: that is the point P of vehicle.py's eq. (1). q_R = P_r +
+    r_t sin φ a₂ is the rear tyre's contact point, whose path the campaign simulator drives.
+    """
+    par = cdlf.gsxr_params(r_rt=WEAVE_T, r_ft=WEAVE_T)
+    sim = cdlf.simulate_cdlf(
+        par, cdlf.weave_controller(par, period=WEAVE_PERIOD), 20.0, WEAVE_DT, {"u": 9.0}
+    )
+    psi, phi = sim["psi"], sim["phi"]
+    a1 = np.column_stack([np.cos(psi), np.sin(psi)])
+    a2 = np.column_stack([-np.sin(psi), np.cos(psi)])
+    p_r = np.column_stack([sim["x"], sim["y"]])
+    q_r = p_r + WEAVE_T * np.sin(phi)[:, None] * a2
+    q_g = q_r + par.b * a1
+
+    def lateral(q):
+        acc = np.gradient(np.gradient(q, WEAVE_DT, axis=0), WEAVE_DT, axis=0)
+        return np.einsum("ni,ni->n", acc, a2)
+
+    return {"par": par, "sim": sim, "a_g": lateral(q_g), "a_r": lateral(q_r)}
+
+
+def _fundamental(t, x, w):
+    """Amplitude and phase of x at ω = w (least squares on sin, cos and a constant; over whole
+    periods, orthogonal to the harmonics)."""
+    basis = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
+    cs = np.linalg.lstsq(basis, x, rcond=None)[0]
+    return float(np.hypot(cs[0], cs[1])), float(np.arctan2(cs[1], cs[0]))
+
+
+def _weave_lean_terms(par):
+    h, t = par.h, WEAVE_T
+    return h, t, h - t, par.J1 / par.m, par.I_e / par.m, (par.J3 - par.J2) / par.m
+
+
+def test_lean_eom_residual_on_the_cdlf_weave(weave) -> None:
+    """Eq. (1) of vehicle.py evaluated on CDLF's (u, ψ̇, φ, φ̇, φ̈) and its contact point's
+    lateral acceleration leaves a residual of < 3 % of the gravity term g l sin φ, and that
+    residual is exactly what the two models' differences predict.
+
+    Rewriting CDLF's roll balance (Ḣ₁ of A.19 = M₁ of A.18, F_f + F_r and N_f + N_r from the a₂
+    and a₃ balances of A.12) in the lateral acceleration a of its real contact point q_G gives
+
+        (k² + h l) φ̈ = g l s − h c (a − l ψ̇² s) − e u ψ̇ c − d ψ̇² s c − j₄ c ψ̈,  j₄ = J₄/m,
+
+    against eq. (1)'s (k² + l(l + t c)) φ̈ = g l s − (t + l c)(a − l ψ̇² s) − e a c − d ψ̇² s c
+    + t l φ̇² s. So (1)'s residual on CDLF is
+
+        R = − l t (1 − c) φ̈ + t (1 − c)(a − l ψ̇² s) − e c (u ψ̇ − a) − j₄ c ψ̈ − t l φ̇² s:
+
+    CDLF keeps the knife-edge mass-centre height h cos φ where the torus has t + l cos φ
+    (t(1 − cos φ) ≈ 8 mm at 27°, the largest term: t(1 − cos φ)/(l cos φ) ≈ 2 % of the gravity
+    moment), its gyroscopic couple uses uψ̇ rather than the path's a (they differ by bψ̈, ≤ 0.4 %),
+    and (1) has no product of inertia J₄ (GSX-R1000 J₄/m ≈ −0.004 m², ≤ 0.2 %) — 3 % bounds
+    their sum. A sign or factor error in (1) would leave a residual of the order of its terms.
+    """
+    par, sim = weave["par"], weave["sim"]
+    h, t, l_, k2, e, d = _weave_lean_terms(par)
+    tt, phi, phid, u, psid = sim["t"], sim["phi"], sim["phi_dot"], sim["u"], sim["psi_dot"]
+    phdd = np.gradient(phid, WEAVE_DT)
+    psdd = np.gradient(psid, WEAVE_DT)
+    a = weave["a_g"]
+    s, c = np.sin(phi), np.cos(phi)
+    steady = (tt > 6.0) & (tt < 19.5)  # ramped in; off the finite-difference ends
+    inertia = k2 + l_ * (l_ + t * c)
+    res = inertia * (phdd - lean_accel(phi, phid, a, 0.0, h, t, np.sqrt(k2), e, psi_dot=psid, d=d))
+    scale = np.abs(G * l_ * s)[steady].max()
+    assert np.rad2deg(np.abs(phi[steady]).max()) > 24.0  # the weave does lean to ±25°
+    assert np.abs(res[steady]).max() < 0.03 * scale
+    predicted = (
+        -l_ * t * (1 - c) * phdd
+        + t * (1 - c) * (a - l_ * psid**2 * s)
+        - e * c * (u * psid - a)
+        - par.J4 / par.m * c * psdd
+        - t * l_ * phid**2 * s
+    )
+    # What is left is the finite differences' error, O((ω dt)²/12) ≈ 2e-4 for the harmonics up
+    # to ~10 rad/s that the weave's roll controller excites.
+    assert np.abs((res - predicted)[steady]).max() < 1e-3 * scale
+    # The rear tyre's contact point is not the point below the mass centre: its acceleration
+    # lacks bψ̈ (b ω/u ≈ 9 % of a at the weave), which (1) does not absorb.
+    res_rear = inertia * (
+        phdd - lean_accel(phi, phid, weave["a_r"], 0.0, h, t, np.sqrt(k2), e, psi_dot=psid, d=d)
+    )
+    assert np.abs(res_rear[steady]).max() > 0.05 * scale
+
+
+def test_lean_eom_predicts_cdlf_weave_roll(weave) -> None:
+    """The roll eq. (1) gives for CDLF's path: amplitude within 3 % and phase within 0.5° of
+    CDLF's at the weave frequency; the steady lean is 1 + Lω²/(g l) ≈ 13 % too large.
+
+    Eq. (1) is an inverted pendulum (unstable, time constant √(L/(g l)) ≈ 0.29 s), so it is not
+    integrated forward from an initial state: its bounded response to CDLF's lateral
+    acceleration is the two-point boundary-value solution pinned to CDLF's roll at the ends of
+    a 15 s window (an error at either end dies out as e^(−|Δt|/0.29 s): < 1e-4 three seconds in).
+    Tolerances from the neglected terms of the residual test, R ≤ 3 % of the gravity term, and
+    the stiffness g l + Lω² > g l they act against: the in-phase part (knife-edge height, ≈ 2 %)
+    moves the amplitude by < 3 %; the quadrature part (J₄ψ̈ and e bψ̈ are ψ̈-like, 90° ahead of
+    the roll, ≤ 0.5 % of the gravity term) turns the phase by < 0.005 rad ≈ 0.3°, so 0.5°.
+    """
+    par, sim = weave["par"], weave["sim"]
+    h, t, l_, k2, e, d = _weave_lean_terms(par)
+    tt, phi, u = sim["t"], sim["phi"], sim["u"]
+    w = 2 * np.pi / WEAVE_PERIOD
+    fit = (tt >= 8.0) & (tt <= 18.0)  # two whole periods, ≥ 3 s from the pinned ends
+    ref_amp, ref_ph = _fundamental(tt[fit], phi[fit], w)
+    ta, tb = 5.0, 19.95
+
+    def solve(a_path):
+        def rhs(ti, y):
+            ai, ui = np.interp(ti, tt, a_path), np.interp(ti, tt, u)
+            return np.vstack(
+                [y[1], lean_accel(y[0], y[1], ai, 0.0, h, t, np.sqrt(k2), e, psi_dot=ai / ui, d=d)]
+            )
+
+        def bc(ya, yb):
+            return np.array([ya[0] - np.interp(ta, tt, phi), yb[0] - np.interp(tb, tt, phi)])
+
+        mesh = np.linspace(ta, tb, 600)
+        guess = np.zeros((2, mesh.size))  # upright: the solution owes nothing to CDLF's roll
+        sol = solve_bvp(rhs, bc, mesh, guess, tol=1e-6, max_nodes=20000)
+        assert sol.status == 0, sol.message
+        return _fundamental(tt[fit], sol.sol(tt[fit])[0], w)
+
+    amp, ph = solve(weave["a_g"])
+    assert abs(amp / ref_amp - 1.0) < 0.03, amp / ref_amp
+    assert abs(ph - ref_ph) < np.deg2rad(0.5), np.rad2deg(ph - ref_ph)
+    # Without the dynamics the roll would be the steady lean of the same acceleration, too large
+    # by the pendulum's 1 + Lω²/(g l) at ω (L = k² + l h): the weave does test the dynamics.
+    steady_amp, _ = _fundamental(
+        tt[fit], roll_steady_balance(weave["a_g"], h, t, e, speed=u, d=d)[fit], w
+    )
+    gain = 1.0 + (k2 + l_ * h) * w**2 / (G * l_)
+    assert abs(steady_amp / ref_amp / gain - 1.0) < 0.03
+    assert steady_amp / ref_amp > 1.08
+    # Driven by the rear tyre's path instead (what simulate_truth does: u²κ of the rear contact
+    # point's path), the roll lags CDLF's by the bψ̈ the rear path lacks, atan(b ω/u) ≈ 5.3°.
+    _, ph_rear = solve(weave["a_r"])
+    lag = ref_ph - ph_rear
+    assert abs(lag - np.arctan(par.b * w / 9.0)) < np.deg2rad(1.0), np.rad2deg(lag)
