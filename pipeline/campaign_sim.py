@@ -49,7 +49,15 @@ from pipeline.sim.wheel_sensor import wheel_speed_circuit, wheel_tick_times
 
 TRUTH_RATE_HZ = 1000.0
 
-__all__ = ["TRUTH_RATE_HZ", "SimRun", "draw_run", "simulate_run_in_memory", "simulate_run_truth"]
+__all__ = [
+    "TRUTH_RATE_HZ",
+    "SimRun",
+    "draw_run",
+    "imu_indices",
+    "imu_sampler_input",
+    "simulate_run_in_memory",
+    "simulate_run_truth",
+]
 
 
 @dataclass
@@ -193,6 +201,42 @@ def vibration_params(sim: dict[str, Any], drawn: dict[str, float]) -> VibrationP
     return VibrationParams(wheel_radius_m=drawn["wheel_radius_rear_m"], **v)
 
 
+def imu_indices(truth: Truth, sim_cfg: dict[str, Any]) -> NDArray[np.int64]:
+    """The truth samples at which the IMU samples: every ``TRUTH_RATE_HZ / imu_rate_hz``-th."""
+    ratio = TRUTH_RATE_HZ / sim_cfg["imu_rate_hz"]
+    step = round(ratio)
+    if abs(ratio - step) > 1e-9:
+        raise ValueError(f"simulation.imu_rate_hz must divide {TRUTH_RATE_HZ:g} Hz")
+    return np.arange(0, truth.t_ns.size, step)
+
+
+def imu_sampler_input(
+    truth: Truth,
+    sim_cfg: dict[str, Any],
+    drawn: dict[str, float],
+    seed: int,
+    imu_idx: NDArray[np.int64],
+) -> tuple[NDArray, NDArray]:
+    """What the IMU's sampler sees at the truth samples ``imu_idx``: (body rate, specific force),
+    each (n, 3) FRD, the IMU's anti-alias filter over the rigid-body truth plus, with
+    ``effects.vibration``, the engine and road vibration (:func:`pipeline.sim.vibration.imu_input`)
+    of stream ``[seed, 6]`` at the drawn wheel radius. Shared by the MCAP and the Crossbow paths,
+    so both IMUs see the same conditioned input for the same run.
+    """
+    fx = _effects(sim_cfg)
+    rng_vib = np.random.default_rng(np.random.SeedSequence([seed, 6]))
+    t_s = (truth.t_ns - truth.t_ns[0]) * 1e-9
+    return imu_input(
+        t_s,
+        truth.gyro,
+        truth.specific_force,
+        truth.speed,
+        imu_idx,
+        vibration_params(sim_cfg, drawn),
+        rng_vib if fx.vibration else None,
+    )
+
+
 def simulate_run_in_memory(
     run_cfg: dict[str, Any],
     survey_cfg: dict[str, Any],
@@ -206,21 +250,9 @@ def simulate_run_in_memory(
     seed = run_cfg["simulate"]["seed"]
     rng_imu = np.random.default_rng(np.random.SeedSequence([seed, 1]))
     rng_speed = np.random.default_rng(np.random.SeedSequence([seed, 2]))
-    rng_vib = np.random.default_rng(np.random.SeedSequence([seed, 6]))
-    step = round(TRUTH_RATE_HZ / sim_cfg["imu_rate_hz"])
-    idx = np.arange(0, truth.t_ns.size, step)
+    idx = imu_indices(truth, sim_cfg)
     t_s = (truth.t_ns - truth.t_ns[0]) * 1e-9
-    # What the IMU's sampler sees: anti-alias filter over truth (+ vibration).
-    vp = vibration_params(sim_cfg, drawn)
-    w_in, f_in = imu_input(
-        t_s,
-        truth.gyro,
-        truth.specific_force,
-        truth.speed,
-        idx,
-        vp,
-        rng_vib if fx.vibration else None,
-    )
+    w_in, f_in = imu_sampler_input(truth, sim_cfg, drawn, seed, idx)
     model = imu_model(sim_cfg)
     errors = draw_imu_errors(rng_imu, model)  # the unit: drawn first, whatever the switches
     if not fx.sensor_errors:

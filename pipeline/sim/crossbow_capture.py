@@ -83,13 +83,17 @@ def write_crossbow_run(
     version: str | None = DEFAULT_VERSION,
     tick_s: float = DEFAULT_TICK_S,
     host_resolution_ns: int = 1000,
+    imu_input: tuple[ArrayLike, ArrayLike] | None = None,
 ) -> CrossbowRun:
     """Simulate the IMU and the speed sensor from truth arrays and write both files.
 
     ``t_s`` (n,) are truth times (s, any uniform rate ≥ the IMU rate, e.g. 1 kHz), ``gyro_frd`` and
     ``f_frd`` (n, 3) body rates and specific force (FRD), ``speed`` the rear contact-point speed
     and ``rolling_radius`` ρ = r₁ + r₂ cos φ (eq. E.1), as in :class:`pipeline.sim.vehicle.Truth`.
-    IMU samples are taken every 1/``imu_rate_hz`` from ``t_s[0]`` (truth linearly interpolated).
+    IMU samples are taken every 1/``imu_rate_hz`` from ``t_s[0]``. ``imu_input`` is what the
+    IMU's sampler sees at those times, (body rate, specific force) each (n_imu, 3) FRD, e.g. the
+    anti-aliased truth plus vibration of :func:`pipeline.campaign_sim.imu_sampler_input`; None:
+    the truth linearly interpolated (no anti-alias filter, no vibration).
     """
     if log_kind not in ("speed", "wheel_ticks"):
         raise ValueError(f"log_kind must be 'speed' or 'wheel_ticks', not {log_kind!r}")
@@ -102,8 +106,13 @@ def write_crossbow_run(
 
     n_imu = int(np.floor((t[-1] - t[0]) * imu_rate_hz + 1e-9)) + 1
     t_imu = t[0] + np.arange(n_imu) / imu_rate_hz
-    g_i = np.column_stack([np.interp(t_imu, t, g[:, k]) for k in range(3)])
-    f_i = np.column_stack([np.interp(t_imu, t, f[:, k]) for k in range(3)])
+    if imu_input is None:
+        g_i = np.column_stack([np.interp(t_imu, t, g[:, k]) for k in range(3)])
+        f_i = np.column_stack([np.interp(t_imu, t, f[:, k]) for k in range(3)])
+    else:
+        g_i, f_i = (np.asarray(x, dtype=np.float64) for x in imu_input)
+        if g_i.shape != (n_imu, 3) or f_i.shape != (n_imu, 3):
+            raise ValueError(f"imu_input must be two ({n_imu}, 3) arrays at the IMU times")
     gyro, accel, temp, counts = simulate_imu(rng_imu, t_imu, g_i, f_i, model)
     timer_start = int(rng_imu.integers(0, 65536))
     timer = timer_for_times(t_imu - t_imu[0], tick_s, start=timer_start)

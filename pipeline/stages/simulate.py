@@ -24,6 +24,8 @@ from pipeline.campaign import imu_model, speed_circuit_model
 from pipeline.campaign_sim import (
     TRUTH_RATE_HZ,
     draw_run,
+    imu_indices,
+    imu_sampler_input,
     simulate_run_in_memory,
     simulate_run_truth,
 )
@@ -31,6 +33,7 @@ from pipeline.frames import FLU_TO_FRD, euler_ned_to_quat_enu_flu
 from pipeline.io.mcap import Channel, write_ros2_mcap
 from pipeline.io.ros2 import cdr
 from pipeline.progress import Progress
+from pipeline.sim.effects import Effects
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 
 __all__ = ["TRUTH_RATE_HZ", "simulate_crossbow", "simulate_run", "simulate_run_truth"]
@@ -157,10 +160,15 @@ def simulate_crossbow(
     from pipeline.sim.crossbow_capture import write_crossbow_run
 
     spec = run["simulate"]
-    # The drawn machine and road as in simulate_run; the Crossbow path has no vibration or
-    # anti-alias stage (its IMU model is applied to the rigid-body truth directly).
+    # The drawn machine and road as in simulate_run, and the same IMU input conditioning (the
+    # IMU's anti-alias filter over truth plus vibration, per ``simulation.effects``); only the
+    # IMU's own error draw comes from the Crossbow stream [seed, 3].
     drawn = draw_run(run, sim)
     truth = simulate_run_truth(run, survey_cfg, sim, t0_ns, drawn)
+    imu_in = imu_sampler_input(truth, sim, drawn, spec["seed"], imu_indices(truth, sim))
+    model = imu_model(sim)
+    if not Effects.from_config(sim.get("effects")).sensor_errors:
+        model = model.noiseless()
     rng = np.random.default_rng(np.random.SeedSequence([spec["seed"], 3]))
     t_s = (truth.t_ns - truth.t_ns[0]) * 1e-9
     Path(out_capture).parent.mkdir(parents=True, exist_ok=True)
@@ -173,7 +181,7 @@ def simulate_crossbow(
         truth.speed,
         truth.rolling_radius,
         rng,
-        imu_model(sim),
+        model,
         clock_offset_ns=round(spec["clock_offset_s"] * 1e9),
         log_kind=spec["companion"],
         imu_rate_hz=sim["imu_rate_hz"],
@@ -182,6 +190,7 @@ def simulate_crossbow(
             calibrated_radius_m=drawn["wheel_radius_rear_m"]
             * (1 + drawn["speed_calibration_error"]),
         ),
+        imu_input=imu_in,
     )
 
 
