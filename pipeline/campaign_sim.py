@@ -149,9 +149,7 @@ def simulate_run_truth(
     road_spec = sim.get("road") or {}
     if fx.road and route.side is not None:
         rng_road = np.random.default_rng(np.random.SeedSequence([spec["seed"], 5]))
-        road = block_road(
-            route, run["direction"], survey.length_m, survey.width_m, road_spec, rng_road
-        )
+        road = block_road(route, run["direction"], survey, road_spec, rng_road)
     rider = RiderParams(
         cruise_speed_mps=spec["cruise_speed_mps"],
         # A run may corner harder than the campaign's rider (a second speed range in the turns).

@@ -240,7 +240,7 @@ def test_block_road_closes_and_applies_grade(cfg) -> None:
         transition_m=4.0,
     )
     spec = {"grade_pct": [2.0, 0.0, -1.0, 0.0], "camber_pct": [2.0, 0, 0, 2.0]}
-    road = block_road(route, "ccw", survey.length_m, survey.width_m, spec, np.random.default_rng(0))
+    road = block_road(route, "ccw", survey, spec, np.random.default_rng(0))
     lap = route.s[-1] / 2
     i = np.searchsorted(route.s, lap)
     assert abs(road.elevation[i] - road.elevation[0]) < 0.05  # closes within 5 cm over a lap

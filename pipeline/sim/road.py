@@ -8,9 +8,13 @@
   across the corners over ``blend_m``. Grades that do not close around the block (L(g₀ + g₂) +
   W(g₁ + g₃) ≠ 0) are shifted by a common amount so the elevation closes.
 * **Roughness**: an ISO 8608 displacement PSD G_d(n) = G_d(n₀)(n/n₀)^−2, n₀ = 0.1 cycle/m
-  (class A: G_d(n₀) = 16·10⁻⁶ m³, class B 64·10⁻⁶), realised as a random-phase sum on the
-  route's arc length for 0.01 ≤ n ≤ 10 cycle/m (ISO 8608:2016; the same form as Sharp's road
-  preview studies).
+  (class A: G_d(n₀) = 16·10⁻⁶ m³, class B 64·10⁻⁶), realised as a random-phase sum for
+  0.01 ≤ n < 10 cycle/m (ISO 8608:2016; the same form as Sharp's road preview studies). It
+  belongs to the road, not to the ride: the profile is a function of the position σ along the
+  block's centreline, periodic over its perimeter P (harmonics n_k = k/P only), and a route
+  sample sees z(σ) at its foot point on the centreline, so every lap (and either direction)
+  rides over the same bumps. One profile across the road's width (both wheel tracks and lanes
+  alike): the simplification of a single-track road input.
 * **Suspension modes** (PRIORS, a sports motorcycle): heave f_h = 1.5 Hz and pitch f_p = 2.0 Hz,
   ζ = 0.35, each a base-excited mode with transmissibility (2ζωs + ω²)/(s² + 2ζωs + ω²), heave
   driven by the mean of the wheels' road inputs, pitch by their difference over the wheelbase
@@ -26,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
 
+from pipeline.core.geometry import RoundedRectangle
 from pipeline.sim.route import RoutePath
 
 
@@ -64,42 +69,77 @@ def flat_road(route: RoutePath) -> RoadProfile:
     return RoadProfile(route.s, z, z, z, z)
 
 
-def iso8608_profile(
-    s: NDArray, rng: np.random.Generator, gd_n0_m3: float, n_min: float = 0.01, n_max: float = 10.0
-) -> NDArray:
-    """A random road profile with displacement PSD G_d(n) = G_d(n₀)(n/n₀)^−2 (ISO 8608).
+ISO8608_N0 = 0.1  # reference spatial frequency n₀ [cycle/m] (ISO 8608)
 
-    Random-phase harmonic sum (by inverse FFT) on a uniform grid: z = Σ √(2 G_d(n_k) Δn) cos(2π n_k s + θ_k);
-    var z = ∫ G_d dn over [n_min, n_max]. Draws: one uniform phase per harmonic.
+
+@dataclass(frozen=True)
+class PeriodicProfile:
+    """A road profile z(σ) periodic over ``period_m``, sampled at ``z.size`` points per period."""
+
+    period_m: float
+    z: NDArray
+
+    def __call__(self, sigma: NDArray) -> NDArray:
+        """z at positions ``sigma`` [m] (any real values; linear interpolation, wrapped)."""
+        grid = np.arange(self.z.size) * (self.period_m / self.z.size)
+        return np.interp(np.mod(sigma, self.period_m), grid, self.z, period=self.period_m)
+
+
+def iso8608_periodic_profile(
+    period_m: float,
+    rng: np.random.Generator,
+    gd_n0_m3: float,
+    n_min: float = 0.01,
+    n_max: float = 10.0,
+    oversample: int = 4,
+) -> PeriodicProfile:
+    """A random road profile with displacement PSD G_d(n) = G_d(n₀)(n/n₀)^−2 (ISO 8608), periodic
+    over ``period_m``: z(σ) = Σ_k √(2 G_d(n_k) Δn) cos(2π n_k σ + θ_k), n_k = k/P, Δn = 1/P, for
+    n_min ≤ n_k < n_max, so var z = Σ G_d(n_k) Δn ≈ ∫ G_d dn. Draws: one uniform phase θ_k per
+    harmonic kept, lowest first. Sampled (inverse FFT) ``oversample`` times finer than the
+    Nyquist rate of n_max, so the linear interpolation of :class:`PeriodicProfile` keeps the PSD
+    to a few per cent below n_max/2 (its attenuation is ≈ sinc⁴(n Δσ)).
     """
-    if gd_n0_m3 <= 0 or s.size < 2:
-        return np.zeros_like(s)
-    ds = 0.5 / n_max  # Nyquist at n_max
-    nfft = 1 << int(np.ceil(np.log2(max(float(s[-1] - s[0]), 1.0 / n_min) / ds + 2)))
-    dn = 1.0 / (nfft * ds)
+    if period_m <= 0:
+        raise ValueError("iso8608_periodic_profile: period_m must be positive")
+    nfft = 1 << int(np.ceil(np.log2(2 * oversample * n_max * period_m)))
+    if gd_n0_m3 <= 0:
+        return PeriodicProfile(float(period_m), np.zeros(nfft))
+    dn = 1.0 / period_m
     k = np.arange(1, nfft // 2)
     n = k * dn
-    keep = (n >= n_min) & (n < n_max)
-    amp = np.sqrt(2 * gd_n0_m3 * (n / 0.1) ** -2 * dn) * keep
+    k = k[(n >= n_min) & (n < n_max)]
+    n = k * dn
+    amp = np.sqrt(2 * gd_n0_m3 * (n / ISO8608_N0) ** -2 * dn)
     ph = rng.uniform(0, 2 * np.pi, k.size)
     spec = np.zeros(nfft // 2 + 1, dtype=complex)
-    spec[k] = amp * np.exp(1j * ph) * nfft / 2  # irfft: x_j = Σ amp cos(2π n_k s_j + θ_k)
-    z = np.fft.irfft(spec, nfft)
-    grid = np.arange(nfft) * ds
-    return np.interp(s - s[0], grid, z)
+    spec[k] = amp * np.exp(1j * ph) * nfft / 2  # irfft: z_j = Σ amp cos(2π n_k σ_j + θ_k)
+    return PeriodicProfile(float(period_m), np.fft.irfft(spec, nfft))
+
+
+def centreline_position(route: RoutePath, survey: RoundedRectangle) -> tuple[NDArray, float]:
+    """(σ, P): each route sample's foot point on the block's centreline, as the distance along
+    it clockwise from the survey's first corner [m], and the centreline's length P."""
+    line = survey.centreline("cw")
+    _, along = line.cross_track_error(route.x, route.y)
+    return along, line.length_m()
 
 
 def block_road(
     route: RoutePath,
     direction: str,
-    length_m: float,
-    width_m: float,
+    survey: RoundedRectangle,
     spec: dict[str, Any],
     rng: np.random.Generator,
 ) -> RoadProfile:
-    """Grade, camber and roughness of the block along a block route (``route.side`` needed)."""
+    """Grade, camber and roughness of the block along a block route (``route.side`` needed).
+
+    The roughness is the block's one periodic profile (:func:`iso8608_periodic_profile` over
+    the centreline's length, drawn from ``rng``) at each sample's :func:`centreline_position`.
+    """
     if route.side is None:
         raise ValueError("block_road needs a block route (RoutePath.side)")
+    length_m, width_m = survey.length_m, survey.width_m
     g = np.asarray(spec.get("grade_pct", [0, 0, 0, 0]), dtype=np.float64) / 100.0
     c = np.asarray(spec.get("camber_pct", [0, 0, 0, 0]), dtype=np.float64) / 100.0
     # Close the elevation: L(g0 + g2) + W(g1 + g3) = 0 after a common shift.
@@ -117,7 +157,9 @@ def block_road(
     elev = np.concatenate(
         [[0.0], np.cumsum(np.tan(0.5 * (grade_s[1:] + grade_s[:-1])) * np.diff(route.s))]
     )
-    rough = iso8608_profile(route.s, rng, float(spec.get("roughness_gd_n0_m3", 16e-6)))
+    sigma, perimeter = centreline_position(route, survey)
+    profile = iso8608_periodic_profile(perimeter, rng, float(spec.get("roughness_gd_n0_m3", 16e-6)))
+    rough = profile(sigma)
     return RoadProfile(
         route.s,
         grade_s,
