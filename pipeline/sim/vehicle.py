@@ -7,54 +7,80 @@ k about G, on toroidal tyres of crown radius t (mean of both), so the cross-sect
 the crown sits a height t above the contact point P, directly above it, and G is l = h − t from C
 along the lean (Cossalter, *Motorcycle Dynamics* 2nd ed. 2006, §4 steady turning with real
 tyres; Kessler 2004 Appendix A, eq. A.17 puts the traction force r_t sin φ from the knife-edge
-point; Cossalter, Motorcycle Dynamics, steady turning with toroidal tyres). With P moving on the road with lateral acceleration a (horizontal,
-the path's u²κ) and the ground force acting at P, the moment balance about P (d'Alembert,
-G at (l sin φ, t + l cos φ) from P in the road's lateral/normal plane) is
+point). With P moving on the road with lateral acceleration a (horizontal) and the ground
+force acting at P, the moment balance about P (d'Alembert, G at (l sin φ, t + l cos φ) from P in
+the road's lateral/normal plane) is
 
-    [k² + l(l + t cos φ)] φ̈ = N l sin φ − (t + l cos φ) A − e a cos φ − d ψ̇² sin φ cos φ
+    [k² + l(l + t cos φ)] φ̈ = N l sin φ − (t + l cos φ) A − e u ψ̇ cos φ − d ψ̇² sin φ cos φ
                               + t l φ̇² sin φ,                                         (1)
 
 with e = I_e/m the wheels' spin inertia I_e = Σ I_wi/R_i per unit mass (the gyroscopic roll
-couple I_e u ψ̇ cos φ = I_e a cos φ of CDLF eq. A.19, Ḣ₁; Cossalter §4), d = (J₃ − J₂)/m the
-yaw-pitch inertia difference (A.19's (J₃ − J₂)ψ̇² sin φ cos φ), ψ̇ = a/u, and, on a road with
-camber c (right side low, φ measured from the road normal there, φ_abs = φ + c)
+couple I_e u ψ̇ cos φ of CDLF eq. A.19, Ḣ₁; Cossalter §4), d = (J₃ − J₂)/m the yaw-pitch
+inertia difference (A.19's (J₃ − J₂)ψ̇² sin φ cos φ), ψ̇ = uκ the yaw rate of the rear contact
+point's path (the simulated x, y: speed u, curvature κ), and, on a road with camber c (right
+side low, φ measured from the road normal there, φ_abs = φ + c)
 
     N = g cos c + a_G sin c,   A = a_G cos c − g sin c  (the effective gravity in the road plane),
     a_G = a − ψ̇² (t sin c + l sin φ_abs)               (G runs on a smaller circle than P: the
                                                         a₂ balance F = mψ̇(u − hψ̇ sin φ) of A.12).
+
+P is below the mass centre, and the mass centre is b ahead of the rear contact point R along
+the heading a₁ (A.11's x = P_r + b b₁ − h b₃): P = R + b a₁(ψ), and d²(b a₁)/dt² = bψ̈ a₂ − bψ̇² a₁,
+so P's lateral acceleration is the rear path's plus the lever term,
+
+    a = u²κ + bψ̈,   ψ̈ = d(uκ)/dt = u κ̇ + u̇ κ.                                     (2)
+
+At the thesis Fig. 5 weave (ω = 1.26 rad/s, 9 m/s) bψ̈ leads u²κ by 90° and is bω/u ≈ 9 % of
+it: without it the roll lags CDLF's by atan(bω/u) ≈ 5°, with it it is in phase
+(tests/test_lean_dynamics.py). In a steady turn ψ̈ = 0 and a = u²κ = uψ̇ (the balance of
+:func:`roll_steady_balance`, the rider's equilibrium). ψ̈ is not a finite difference of the
+route: κ is the steer lag's state, κ̇ = (κ_cmd − κ)/τ_s its own rate, u̇ the schedule's, and the
+simulator takes their increment over each step, (u_{i+1}κ_{i+1} − u_iκ_i)/dt, exactly the step
+of the yaw rate it integrates into the path (so a path-only check reproduces it).
 
 On a flat road with k = e = 0 and small angles this is (h − t)·h φ̈ ≈ g(h − t)φ − h a, the
 inverted pendulum (h − t)φ̈ ≈ g(φ − φ_ss) of the issue; its equilibrium is the toroidal steady
 lean tan φ₀ = a/g = l sin φ/(t + l cos φ), i.e. φ = φ₀ + asin(t sin φ₀/(h − t))
 (:func:`roll_steady_toroidal`), and with e > 0 the steady roll of CDLF's B₁ = 0
 (:func:`pipeline.sim.cdlf.steady_turn`, to the h cos φ vs t + l cos φ height: tested to 0.15°).
-The road frame's own roll rate (ċ) and the product of inertia J₄ (ψ̈ coupling) are neglected;
-the rider's controller uses the equilibrium without the ψ̇² terms (its feedback absorbs them).
+The road frame's own roll rate (ċ), the product of inertia J₄ (ψ̈ coupling) and the sideslip's
+share of P's motion (b β̈, the body yaw's β below) are neglected; the rider's controller uses
+the equilibrium without the ψ̇² terms (its feedback absorbs them).
 
 Rider (path following with preview)
 -----------------------------------
 The rider's control is the path curvature κ (steer), reached through a steer lag τ_s
 (κ̇ = (κ_cmd − κ)/τ_s). Outer loop, after the preview rider models of Sharp (2007, "Motorcycle
 steering control by road preview", J. Dyn. Sys. Meas. Control 129) reduced to one preview point:
-the wanted lateral acceleration is the route's u²κ_r at the preview distance u·T_p, corrected
-by lateral and heading error (e_y, e_ψ, Frenet coordinates about the route),
+the wanted lateral acceleration of P is the route's u²κ_r at the preview distance u·T_p ahead
+of P, corrected by P's lateral error and its rate (e_y, e_ψ of the rear contact point, Frenet
+coordinates about the route; P's error is e_y + b sin e_ψ),
 
-    a_d = u² κ_r(s + u T_p) − k_y e_y − k_v u sin e_ψ.
+    a_d = u² κ_r(s + b + u T_p) − k_y (e_y + b sin e_ψ) − k_v (u sin e_ψ + b cos e_ψ ė_ψ).
 
 Inner loop, the lean: the steady lean φ_d that a_d needs (inverse of (1)'s equilibrium), then
+the drive of (1) the rider wants,
 
     A_cmd = A_eq(φ) + c₁(φ − φ_d) + c₂ φ̇,   A_eq(φ) = N l sin φ/(t + (l + e) cos φ),
 
-c₁, c₂ placing the linearised lean loop at ω_n, ζ (c₁ = Lω_n²/H, c₂ = 2ζω_n L/H). To lean into
-a right turn (φ_d > φ) this commands A < A_eq: the path first curves *left* — counter-steering —
-the machine falls right and the turn follows. So the lean lead comes out of (1) and the rider,
-not out of a filter on a steady lean. The path is the integral of the vehicle's own κ: it
-deviates slightly from the route and the rider tracks it (the Frenet integration below). Below
-``feet_down_speed_mps`` the rider holds the machine upright (feet down) and steers kinematically.
+c₁, c₂ placing the linearised lean loop at ω_n, ζ (c₁ = Lω_n²/H, c₂ = 2ζω_n L/H). The rider
+steers the rear path's u²κ towards x, the first-order lag of A_cmd (horizontal) over b/u, ẋ =
+(u/b)(A_cmd − x): then P's a = x + (b/u)ẋ of (2) is A_cmd (to the steer lag), so the loop stays
+where c₁, c₂ put it. Steering on A_cmd directly, the lever term's (b/u)Ȧ_cmd would add
+(t + l)(b/u)c₂ to the loop's inertia and lag the rear path behind P by b/u in the path loop, whose
+linearised poles then fall to ζ ≈ 0.25 at 8 m/s and go unstable near 1 m/s; tracking P and the
+lag x restore the b = 0 loop (ζ ≈ 0.4 down to 1 m/s). In a steady turn x = A_cmd = u²κ. To lean
+into a right turn (φ_d > φ) this commands A < A_eq: the path first curves *left* —
+counter-steering — the machine falls right and the turn follows. So the lean lead comes out of
+(1) and the rider, not out of a filter on a steady lean. The path is the integral of the
+vehicle's own κ: it deviates slightly from the route and the rider tracks it (the Frenet
+integration below). Below ``feet_down_speed_mps`` the rider holds the machine upright (feet
+down) and steers kinematically, towards a_d through the same lag x (its rate floored at that
+speed), so the steering command and P's a + bψ̈ have no step where the feet go down or up.
 
-With ``effects.lean_dynamics`` off the rider commands κ without preview, κ_cmd = a_d/u², and
-the roll is the steady toroidal lean of the path's a (:func:`roll_steady_balance` without the
-ψ̇² terms; no dynamics, no lead).
+With ``effects.lean_dynamics`` off the rider commands κ without preview, κ_cmd = a_d/u² (on
+the rear contact point's errors: no P, no lever term), and the roll is the steady toroidal
+lean of the path's a (:func:`roll_steady_balance` without the ψ̇² terms; no dynamics, no lead).
 
 Everything else
 ---------------
@@ -62,7 +88,8 @@ Sideslip (rear slip ≈ a_y/(g C), Sharp 1971), braking pitch, crown-radius pitc
 camber, the suspension's road-excited heave and pitch modes (:mod:`pipeline.sim.road`), the
 rider's lean relative to the frame (frame roll φ_f = φ − μ Δ, Δ the rider's lean relative to
 the frame and μ the share of the lean moment his upper body carries), and the IMU's lever arm:
-the specific force is d²p_IMU/dt² − g at the IMU's own position p_IMU = p_G + R_nb r (so it
+the specific force is d²p_IMU/dt² − g at the IMU's own position p_IMU = p_G + R_nb r, p_G = R +
+b a₁ + (t sin c + l sin φ) a₂ + (t cos c + l cos φ) up, the G of (1) and (2) (so it
 carries α × r + ω × (ω × r) exactly), resolved in body axes.
 """
 
@@ -92,6 +119,9 @@ class VehicleParams:
     crown_radius_rear_m: float = 0.09
     wheel_radius_rear_m: float = 0.32
     wheelbase_m: float = 1.41
+    # b: the mass centre's distance ahead of the rear contact point, so the contact point P of
+    # (1) below it (GSX-R1000 machine and rider lumped, :func:`cdlf.gsxr_params`: 0.661 m).
+    com_ahead_of_rear_m: float = 0.66
     roll_gyration_m: float = 0.35
     spin_inertia_per_mass_m: float = 0.0154
     yaw_pitch_inertia_diff_per_mass_m2: float = -0.0993  # (J₃ − J₂)/m of the lumped GSX-R1000
@@ -240,11 +270,17 @@ def lean_accel(
     g: float = G,
     psi_dot: NDArray | float = 0.0,
     d: float = 0.0,
+    gyro_accel: NDArray | float | None = None,
 ) -> NDArray:
-    """φ̈ from the lean equation of motion (1), φ_r the lean from the road normal."""
+    """φ̈ from the lean equation of motion (1), φ_r the lean from the road normal.
+
+    ``lat_accel`` is a, the lateral acceleration of the contact point P below the mass centre
+    (a = a_R + bψ̈ for a rear contact path of acceleration a_R = uψ̇); ``gyro_accel`` is uψ̇ of
+    the gyroscopic couple (None: a, as in a steady turn where ψ̈ = 0)."""
     l_ = h - t
     c = np.asarray(camber, dtype=np.float64)
     a = np.asarray(lat_accel, dtype=np.float64)
+    a_gyro = a if gyro_accel is None else np.asarray(gyro_accel, dtype=np.float64)
     w2 = np.asarray(psi_dot, dtype=np.float64) ** 2
     s, co = np.sin(phi_r), np.cos(phi_r)
     a_g = a - w2 * (t * np.sin(c) + l_ * np.sin(phi_r + c))
@@ -254,7 +290,7 @@ def lean_accel(
     rhs = (
         n_ * l_ * s
         - (t + l_ * co) * a_
-        - e * a * co
+        - e * a_gyro * co
         - d * w2 * s * co
         + t * l_ * np.asarray(phi_dot) ** 2 * s
     )
@@ -341,6 +377,7 @@ def _ride(
     h, tc = vehicle.com_height_m, vehicle.crown_radius_m
     l_, k2, e = h - tc, vehicle.roll_gyration_m**2, vehicle.spin_inertia_per_mass_m
     dj = vehicle.yaw_pitch_inertia_diff_per_mass_m2
+    b_cg = vehicle.com_ahead_of_rear_m
     big_l, big_h = k2 + l_ * (l_ + tc), tc + l_ + e
     wn, zt = rider.lean_natural_freq_rad_s, rider.lean_damping_ratio
     c1, c2 = big_l * wn * wn / big_h, 2 * zt * wn * big_l / big_h
@@ -374,22 +411,58 @@ def _ride(
     s, ey, ep = 0.0, 0.0, float(rider.heading_error_rad)
     phi, phid, kap = steady_r(0.0, lookup(cam_g, 0.0)) + lookup(cam_g, 0.0), 0.0, 0.0
     spd = speed.tolist()
+    x_cmd = 0.0  # the rider's lateral-acceleration command to the steering, horizontal
     for i in range(n):
         u = spd[i]
+        u_next = spd[i + 1] if i + 1 < n else u
         kr = lookup(kap_g, s)
         c = lookup(cam_g, s)
         out_s[i], out_ey[i], out_ep[i], out_kap[i] = s, ey, ep, kap
-        a = u * u * kap  # the path's lateral acceleration this step
-        a_d = u * u * lookup(kap_g, s + u * tp) - ky * ey - kv * u * sin(ep)
+        a = u * u * kap  # the rear contact path's lateral acceleration this step, uψ̇
+        sd = u * cos(ep) / (1.0 - kr * ey)
+        if dynamic:  # the errors of P, b ahead: e_y + b sin e_ψ and its rate
+            ey_p = ey + b_cg * sin(ep)
+            ey_p_dot = u * sin(ep) + b_cg * cos(ep) * (u * kap - kr * sd)
+            a_d = u * u * lookup(kap_g, s + b_cg + u * tp) - ky * ey_p - kv * ey_p_dot
+        else:
+            a_d = u * u * lookup(kap_g, s) - ky * ey - kv * u * sin(ep)
+        phr = phi - c
+        lean_eom = dynamic and u >= v_feet
+        if lean_eom:
+            # Inner loop: lean towards the steady lean a_d needs (counter-steering): the drive
+            # of (1) wanted, P's lateral acceleration.
+            sp, cp = sin(phr), cos(phr)
+            phr_d = steady_r(a_d, c)
+            nd = g * cos(c) + a_d * sin(c)
+            a_eq = nd * l_ * sp / (tc + (l_ + e) * cp)
+            target = (a_eq + c1 * (phr - phr_d) + c2 * phid + g * sin(c)) / cos(c)
+        else:  # kinematic steering (lean_dynamics off, or feet down)
+            target = a_d
+        if dynamic and b_cg > 0.0:
+            # The steering gets x_cmd, the target's first-order lag over b/u, so that
+            # x + (b/u)ẋ (P's a + bψ̈ for a rear path following x) is the target; feet down
+            # too (rate floored at the feet-down speed), so the command is continuous when the
+            # feet go down or up and the lever term has no step there.
+            k_cmd = x_cmd / max(u * u, 0.25)
+            x_cmd += (dt * max(u, v_feet) / b_cg) * (target - x_cmd)
+        else:
+            k_cmd = target / max(u * u, 0.25)
+        k_cmd = min(max(k_cmd, -kmax), kmax)
+        kap_next = kap + dt * (k_cmd - kap) / tau_s
         if dynamic:
             out_phi[i] = phi
-            phr = phi - c
-            if u >= v_feet:
-                w2 = (a / u) ** 2  # ψ̇²
-                a_g = a - w2 * (tc * sin(c) + l_ * sin(phi))
+            if lean_eom:
+                # P, below the mass centre, is b ahead of the rear contact: its lateral
+                # acceleration is a + bψ̈ (see the module docstring). ψ̈ = d(uκ)/dt over this
+                # step, u κ̇ + u̇ κ with κ̇ = (κ_cmd − κ)/τ_s the steer lag's own rate (bounded by
+                # 2κ_max/τ_s) and u̇ the schedule's: exactly the increment of the integrated yaw
+                # rate uκ, no differencing of the route's curvature.
+                psdd = (u_next * kap_next - u * kap) / dt
+                a_p = a + b_cg * psdd
+                w2 = (u * kap) ** 2  # ψ̇²
+                a_g = a_p - w2 * (tc * sin(c) + l_ * sin(phi))
                 nn = g * cos(c) + a_g * sin(c)
                 aa = a_g * cos(c) - g * sin(c)
-                sp, cp = sin(phr), cos(phr)
                 phdd = (
                     nn * l_ * sp
                     - (tc + l_ * cp) * aa
@@ -397,22 +470,11 @@ def _ride(
                     - dj * w2 * sp * cp
                     + tc * l_ * phid * phid * sp
                 ) / (k2 + l_ * (l_ + tc * cp))
-                # Inner loop: lean towards the steady lean a_d needs (counter-steering).
-                phr_d = steady_r(a_d, c)
-                nd = g * cos(c) + a_d * sin(c)
-                a_eq = nd * l_ * sp / (tc + (l_ + e) * cp)
-                a_cmd_r = a_eq + c1 * (phr - phr_d) + c2 * phid
-                k_cmd = (a_cmd_r + g * sin(c)) / cos(c) / (u * u)
-            else:  # feet down: held at the balance lean of a = 0, steered kinematically
+            else:  # feet down: held at the balance lean of a = 0
                 phdd = -16.0 * (phr - steady_r(0.0, c)) - 8.0 * phid
-                k_cmd = a_d / max(u * u, 0.25)
             phid += dt * phdd
             phi += dt * phid
-        else:
-            k_cmd = a_d / max(u * u, 0.25)
-        k_cmd = min(max(k_cmd, -kmax), kmax)
-        kap += dt * (k_cmd - kap) / tau_s
-        sd = u * cos(ep) / (1.0 - kr * ey)
+        kap = kap_next
         ey += dt * u * sin(ep)
         ep += dt * (u * out_kap[i] - kr * sd)
         s += dt * sd
@@ -510,14 +572,23 @@ def simulate_truth(
     w2 = psi_dot * np.sin(phi) + theta_dot
     w3 = psi_dot * np.cos(phi) * np.cos(theta) + phi_dot * np.sin(theta)
     gyro = np.column_stack([w1, w2, w3])
-    # Positions in NED: contact point P, centre of mass G (t along the road normal to the crown
-    # centre, l along the lean; heave of the sprung mass), the IMU at R_nb r from G.
+    # Positions in NED: the rear contact point (x, y, z), the contact point P below the mass
+    # centre b ahead of it along the path's heading (the P of (1), so G's acceleration here is
+    # the one the lean balance uses: a + bψ̈ laterally, −bψ̇² along), centre of mass G (t along
+    # the road normal to the crown centre, l along the lean; heave of the sprung mass), the IMU
+    # at R_nb r from G.
     z = -elev
+    fwd_n = np.column_stack([np.cos(psi_path), np.sin(psi_path), np.zeros_like(s)])
     lat_n = np.column_stack([-np.sin(psi_path), np.cos(psi_path), np.zeros_like(s)])
     up = np.array([0.0, 0.0, -1.0])
     off_lat = tc * np.sin(camber) + (h - tc) * np.sin(lean)
     off_up = tc * np.cos(camber) + (h - tc) * np.cos(lean) + heave
-    p_g = np.column_stack([x, y, z]) + off_lat[:, None] * lat_n + off_up[:, None] * up
+    p_g = (
+        np.column_stack([x, y, z])
+        + vehicle.com_ahead_of_rear_m * fwd_n
+        + off_lat[:, None] * lat_n
+        + off_up[:, None] * up
+    )
     r_nb = rot_nb(psi_body, phi, theta)
     p_imu = p_g
     if vehicle.imu_on_contact_path:
