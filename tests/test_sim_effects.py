@@ -10,6 +10,7 @@ import pytest
 
 from pipeline.campaign_sim import draw_run, simulate_run_in_memory
 from pipeline.frames import G
+from pipeline.sim import vibration as vibration_mod
 from pipeline.sim.effects import Effects
 from pipeline.sim.road import RoadProfile, block_road
 from pipeline.sim.route import RoutePath
@@ -173,6 +174,40 @@ def test_anti_alias_then_sampling_aliases_as_the_filter_says() -> None:
         np.column_stack([np.sin(2 * np.pi * 4 * ts), np.cos(2 * np.pi * 4 * ts)]), raw, rcond=None
     )[0]
     assert np.hypot(*fit_raw) == pytest.approx(1.0, rel=0.01)
+
+
+def test_vibration_in_blocks_equals_one_block() -> None:
+    """imu_input generates and filters the 4 kHz vibration block by block (bounded memory on long
+    logs); over a run of several blocks it must equal the whole signal generated at once,
+    filtered by anti_alias, and sampled at the IMU indices."""
+    fs, up = 1000.0, 4
+    n = 2 * vibration_mod.BLOCK // up + 777  # > 2 blocks at the internal rate, a ragged end
+    t = np.arange(n) / fs
+    speed = np.clip(t - 5.0, 0.0, 12.0)  # rest, then accelerating through the gears
+    zeros = np.zeros((n, 3))
+    idx = np.arange(0, n, 10)
+    p = VibrationParams()
+    g, a = imu_input(t, zeros, zeros, speed, idx, p, np.random.default_rng(7))
+    t_hi = np.arange((n - 1) * up + 1) / (fs * up)
+    vg, va = vibration_mod.vibration(t_hi, np.interp(t_hi, t, speed), p, np.random.default_rng(7))
+    # To rounding: the firing phase (~1e4 rad here) is summed per block with a carry; either
+    # sum drifts from the exact phase by up to n·ulp (~1e-8 rad over 1e5 terms), amplitudes are
+    # ~1 m/s². A state lost at a block edge (phase or filter restarted) shows as ~0.1-1.
+    np.testing.assert_allclose(g, anti_alias(vg, fs * up, p)[idx * up], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(a, anti_alias(va, fs * up, p)[idx * up], rtol=0, atol=1e-6)
+
+
+def test_road_noise_has_the_configured_rms_at_10_mps() -> None:
+    """The road part is scaled by its band-pass filter's stationary rms (its impulse response's
+    2-norm), so at 10 m/s each axis has the configured rms (no engine: amplitudes zero)."""
+    p = VibrationParams(engine_accel_mps2=(0.0, 0.0, 0.0), engine_gyro_rad_s=(0.0, 0.0, 0.0))
+    fs = 4000.0
+    t = np.arange(int(60 * fs)) / fs
+    vg, va = vibration_mod.vibration(t, np.full(t.size, 10.0), p, np.random.default_rng(3))
+    rms = np.sqrt(np.mean(np.column_stack([vg, va])[int(fs) :] ** 2, axis=0))
+    want = np.concatenate([p.road_gyro_rms_rad_s, p.road_accel_rms_mps2])
+    # 59 s of an 8-80 Hz band: ~6500 independent samples, so the rms is within a few %.
+    np.testing.assert_allclose(rms, want, rtol=0.05)
 
 
 def test_vibration_reaches_the_imu_only_when_on(cfg) -> None:

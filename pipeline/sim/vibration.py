@@ -62,29 +62,66 @@ def engine_rpm(speed: NDArray, p: VibrationParams) -> NDArray:
     return rpm
 
 
+#: High-rate samples generated, filtered and sampled at a time (memory per block ~10 MB).
+BLOCK = 1 << 16
+
+
+def _road_noise_rms(sos: NDArray, fs: float) -> float:
+    """Stationary rms of ``sos`` driven by unit white noise: the 2-norm of its impulse response
+    (long enough for the 8 Hz band edge to decay below 1e-12 of its peak)."""
+    n = int(min(60.0, 200.0 / 8.0) * fs)
+    imp = np.zeros(n)
+    imp[0] = 1.0
+    return float(np.sqrt(np.sum(signal.sosfilt(sos, imp) ** 2)))
+
+
+class VibrationStream:
+    """Engine and road vibration (gyro, accel, (n, 3) FRD each), generated a block at a time.
+
+    Draws, in order: engine phases (4 orders × 6 channels), then road noise (m × 6 per block,
+    the same stream as n × 6 at once). The road noise is scaled by its filter's stationary rms,
+    so a block's values do not depend on the rest of the run; the firing phase and the filter
+    states carry over from block to block.
+    """
+
+    def __init__(self, fs: float, p: VibrationParams, rng: np.random.Generator) -> None:
+        self.fs, self.p, self.rng = fs, p, rng
+        self.amp6 = np.concatenate([p.engine_gyro_rad_s, p.engine_accel_mps2])
+        self.rms6 = np.concatenate([p.road_gyro_rms_rad_s, p.road_accel_rms_mps2])
+        self.ph0 = rng.uniform(0, 2 * np.pi, (len(ENGINE_ORDERS), 6))
+        self.sos = signal.butter(2, p.road_band_hz, btype="bandpass", fs=fs, output="sos")
+        self.zi = np.zeros((self.sos.shape[0], 2, 6))
+        self.norm = max(_road_noise_rms(self.sos, fs), 1e-12)
+        self.cycles = 0.0  # firing cycles so far (the phase / 2π)
+
+    def block(self, speed: NDArray) -> NDArray:
+        """(m, 6) vibration (gyro then accel) at the next m samples, given the speed there."""
+        fs, p = self.fs, self.p
+        rpm = engine_rpm(speed, p)
+        f_fire = 2.0 * rpm / 60.0
+        cyc = self.cycles + np.cumsum(f_fire) / fs
+        self.cycles = float(cyc[-1])
+        phase = 2 * np.pi * cyc  # instantaneous phase of the firing frequency
+        amp = (rpm / 3000.0) ** 2
+        out = np.zeros((speed.size, 6))
+        for j, (order, rel) in enumerate(ENGINE_ORDERS):
+            ok = order * f_fire < 0.45 * fs
+            out += (
+                (ok * amp * rel)[:, None] * self.amp6 * np.sin(order * phase[:, None] + self.ph0[j])
+            )
+        w, self.zi = signal.sosfilt(
+            self.sos, self.rng.standard_normal((speed.size, 6)), axis=0, zi=self.zi
+        )
+        out += w * (self.rms6 / self.norm) * (np.maximum(speed, 0.0) / 10.0)[:, None]
+        return out
+
+
 def vibration(
     t_s: NDArray, speed: NDArray, p: VibrationParams, rng: np.random.Generator
 ) -> tuple[NDArray, NDArray]:
-    """(gyro, accel) vibration, each (n, 3) FRD, at the uniformly spaced times ``t_s``.
-
-    Draws, in order: engine phases (4 orders × 6 channels), road noise (n × 6).
-    """
-    fs = 1.0 / float(t_s[1] - t_s[0])
-    rpm = engine_rpm(speed, p)
-    f_fire = 2.0 * rpm / 60.0
-    phase = 2 * np.pi * np.cumsum(f_fire) / fs  # instantaneous phase of the firing frequency
-    amp = (rpm / 3000.0) ** 2
-    amp6 = np.concatenate([p.engine_gyro_rad_s, p.engine_accel_mps2])
-    ph0 = rng.uniform(0, 2 * np.pi, (len(ENGINE_ORDERS), 6))
-    out = np.zeros((t_s.size, 6))
-    for j, (order, rel) in enumerate(ENGINE_ORDERS):
-        ok = order * f_fire < 0.45 * fs
-        out += (ok * amp * rel)[:, None] * amp6 * np.sin(order * phase[:, None] + ph0[j])
-    sos = signal.butter(2, p.road_band_hz, btype="bandpass", fs=fs, output="sos")
-    w = signal.sosfilt(sos, rng.standard_normal((t_s.size, 6)), axis=0)
-    w /= max(float(np.std(w)), 1e-12)
-    rms6 = np.concatenate([p.road_gyro_rms_rad_s, p.road_accel_rms_mps2])
-    out += w * rms6 * (np.maximum(speed, 0.0) / 10.0)[:, None]
+    """(gyro, accel) vibration, each (n, 3) FRD, at the uniformly spaced times ``t_s``
+    (:class:`VibrationStream` in one block)."""
+    out = VibrationStream(1.0 / float(t_s[1] - t_s[0]), p, rng).block(np.asarray(speed, float))
     return out[:, :3], out[:, 3:]
 
 
@@ -116,10 +153,22 @@ def imu_input(
     if rng is None:
         return g, a
     up = max(1, round(p.internal_rate_hz / fs))
-    t_hi = t_truth_s[0] + np.arange((t_truth_s.size - 1) * up + 1) / (fs * up)
-    v_hi = np.interp(t_hi, t_truth_s, speed)
-    vg, va = vibration(t_hi, v_hi, p, rng)
     fs_hi = fs * up
-    vg = anti_alias(vg, fs_hi, p)[imu_idx * up]
-    va = anti_alias(va, fs_hi, p)[imu_idx * up]
-    return g + vg, a + va
+    # Generated, filtered and sampled block by block (the filter states carried over), so the
+    # high-rate signal is never held whole: at 1 kHz truth it would be 4 × 6 columns per sample.
+    gen = VibrationStream(fs_hi, p, rng)
+    sos = signal.butter(p.anti_alias_order, p.anti_alias_hz, fs=fs_hi, output="sos")
+    zi = None
+    n_hi = (t_truth_s.size - 1) * up + 1
+    hi_idx = np.asarray(imu_idx, np.int64) * up
+    vib = np.empty((hi_idx.size, 6))
+    for b0 in range(0, n_hi, BLOCK):
+        b1 = min(n_hi, b0 + BLOCK)
+        t_hi = t_truth_s[0] + np.arange(b0, b1) / fs_hi
+        v = gen.block(np.interp(t_hi, t_truth_s, speed))
+        if zi is None:  # as anti_alias: the filter starts settled on the first value
+            zi = signal.sosfilt_zi(sos)[:, :, None] * v[0]
+        v, zi = signal.sosfilt(sos, v, axis=0, zi=zi)
+        lo, hi = np.searchsorted(hi_idx, [b0, b1])
+        vib[lo:hi] = v[hi_idx[lo:hi] - b0]
+    return g + vib[:, :3], a + vib[:, 3:]

@@ -28,8 +28,7 @@ from pipeline.campaign_sim import (
     simulate_run_truth,
 )
 from pipeline.frames import FLU_TO_FRD, euler_ned_to_quat_enu_flu
-from pipeline.io.mcap import Channel, write_ros2_mcap
-from pipeline.io.ros2 import cdr
+from pipeline.io.mcap import CdrColumns, Channel, write_ros2_mcap
 from pipeline.progress import Progress
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 
@@ -59,49 +58,68 @@ def simulate_run(
     t_imu = sim_run.imu["t_ns"]
     gyro_frd, accel_frd = sim_run.imu["gyro"], sim_run.imu["accel"]
     n = idx.size
-    quat_zero = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
-    orient_cov = np.zeros((n, 9))
-    orient_cov[:, 0] = -1.0  # REP-145: orientation not provided
+    orient_cov = np.zeros(9)
+    orient_cov[0] = -1.0  # REP-145: orientation not provided
     # The IMU's own axes are the body FRD axes up to its mounting misalignment (not corrected by
     # the pipeline, as on a real bike); the message carries them as FLU, a 180° turn about x.
-    imu_rows = cdr.encode(
+    # Messages are encoded a block at a time by the writer (CdrColumns): memory stays a few
+    # columns per sample, whatever the log's length.
+    imu_rows = CdrColumns(
         "sensor_msgs/msg/Imu",
+        n,
+        {
+            "stamp_ns": t_imu,
+            "orientation": np.array([0.0, 0.0, 0.0, 1.0]),
+            "orientation_covariance": orient_cov,
+            "angular_velocity": lambda i: gyro_frd[i] @ FLU_TO_FRD.T,
+            "linear_acceleration": lambda i: accel_frd[i] @ FLU_TO_FRD.T,
+        },
         frame_id="imu_link",
-        stamp_ns=t_imu,
-        orientation=quat_zero,
-        orientation_covariance=orient_cov,
-        angular_velocity=gyro_frd @ FLU_TO_FRD.T,
-        linear_acceleration=accel_frd @ FLU_TO_FRD.T,
     )
     t_speed, v_meas = sim_run.speed["t_ns"], sim_run.speed["speed"]
-    ns = t_speed.size
-    speed_rows = cdr.encode(
+    speed_rows = CdrColumns(
         "geometry_msgs/msg/TwistStamped",
+        t_speed.size,
+        {
+            "stamp_ns": t_speed,
+            "linear": lambda i: np.column_stack([v_meas[i], np.zeros((i.size, 2))]),
+            "angular": np.zeros(3),
+        },
         frame_id="base_link",
-        stamp_ns=t_speed,
-        linear=np.column_stack([v_meas, np.zeros(ns), np.zeros(ns)]),
-        angular=np.zeros((ns, 3)),
     )
     # Rear-wheel ticks: the same tone ring as the speed circuit, time-stamped to 1 µs.
     t_tick_ns = sim_run.ticks_ns
     increment = 2.0 * np.pi / sim["speed_circuit"]["pulses_per_rev"]
-    tick_rows = cdr.encode(
+    tick_rows = CdrColumns(
         "motonav_msgs/msg/WheelTicks",
+        t_tick_ns.size,
+        {
+            "stamp_ns": t_tick_ns,
+            "count": lambda i: (i + 1).astype(np.uint32),
+            "increment_rad": np.float64(increment),
+        },
         frame_id="rear_wheel",
-        stamp_ns=t_tick_ns,
-        count=np.arange(1, t_tick_ns.size + 1, dtype=np.uint32),
-        increment_rad=np.full(t_tick_ns.size, increment),
     )
-    tt = truth.take(idx)
-    odom_rows = cdr.encode(
+
+    # The truth at the IMU samples, row by row as the writer asks (never copied whole).
+    def at(field):
+        return lambda i: getattr(truth, field)[idx[i]]
+
+    odom_rows = CdrColumns(
         "nav_msgs/msg/Odometry",
+        n,
+        {
+            "stamp_ns": t_imu,
+            # ENU: east, north, up
+            "position": lambda i: np.column_stack([at("y")(i), at("x")(i), -at("z")(i)]),
+            "orientation": lambda i: euler_ned_to_quat_enu_flu(
+                at("psi")(i), at("phi")(i), at("theta")(i)
+            ),
+            "linear": lambda i: np.column_stack([at("speed")(i), np.zeros((i.size, 2))]),
+            "angular": lambda i: at("gyro")(i) @ FLU_TO_FRD.T,
+        },
         frame_id="map",
         child_frame_id="base_link",
-        stamp_ns=t_imu,
-        position=np.column_stack([tt.y, tt.x, -tt.z]),  # ENU: east, north, up
-        orientation=euler_ned_to_quat_enu_flu(tt.psi, tt.phi, tt.theta),
-        linear=np.column_stack([tt.speed, np.zeros(n), np.zeros(n)]),
-        angular=tt.gyro @ FLU_TO_FRD.T,
     )
     progress.update()
     channels = [

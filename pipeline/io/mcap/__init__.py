@@ -37,9 +37,10 @@ from pipeline.io.mcap.reader import (
     summary_topics,
 )
 from pipeline.io.mcap.types import McapIngestError, ReadStats, TopicData
-from pipeline.io.mcap.writer import Channel, write_ros2_mcap
+from pipeline.io.mcap.writer import CdrColumns, Channel, write_ros2_mcap
 
 __all__ = [
+    "CdrColumns",
     "Channel",
     "McapIngestError",
     "ReadStats",
