@@ -24,6 +24,12 @@ config/profiles/slurm``; it needs no cluster): the job count, and jobs per rule.
     PYTHONPATH=. python benchmarks/bench_campaign_scale.py               # sizes 6, 24; 2.5, 10 min
     python benchmarks/bench_campaign_scale.py --runs 96 --minutes 40     # add a size and a length
     python benchmarks/bench_campaign_scale.py --sizes 2 --durations 2.5 20   # replace them
+
+The long-log check of issue #19 (one run of an hour at 1 kHz, every per-run rule; the peak RSS
+table then has a column against the 2 GB budget)::
+
+    python benchmarks/bench_campaign_scale.py --sizes 1 --durations 60 --imu-rate-hz 1000 \\
+        --per-run-only --no-dry-run
 """
 
 from __future__ import annotations
@@ -48,6 +54,9 @@ REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SIZES = [6, 24]
 DEFAULT_MINUTES = [2.5, 10.0]
 DRY_RUN_RUNS = 200
+#: Issue #19: every job of a 1-hour 1 kHz run within 2 GB (peak RSS; 1 GB = 1000 MB here, as
+#: Snakemake's benchmark files report MB).
+LONG_LOG_BUDGET_MB = 2000.0
 #: Centreline perimeter of the default block (167 m × 124 m, 10 m corners) and the factor for
 #: the time lost braking into and accelerating out of corners, fitted to the default runs.
 PERIMETER_M = 2 * (167.0 + 124.0) - (8 - 2 * math.pi) * 10.0
@@ -59,9 +68,12 @@ def laps_for(minutes: float, speed: float, rest_s: float = 30.0) -> float:
     return round(max(0.2, (minutes * 60.0 - rest_s) * speed / (CORNER_FACTOR * PERIMETER_M)), 2)
 
 
-def campaign_config(n_runs: int, minutes: float) -> dict:
-    """config/config.yaml with ``n_runs`` simulated runs of about ``minutes`` each."""
+def campaign_config(n_runs: int, minutes: float, imu_rate_hz: float | None = None) -> dict:
+    """config/config.yaml with ``n_runs`` simulated runs of about ``minutes`` each (at
+    ``imu_rate_hz``, default the config's)."""
     cfg = yaml.safe_load((REPO / "config" / "config.yaml").read_text())
+    if imu_rate_hz is not None:
+        cfg["simulation"]["imu_rate_hz"] = float(imu_rate_hz)
     base = list(cfg["runs"].values())
     runs = {}
     for i in range(n_runs):
@@ -153,13 +165,27 @@ def startup_s(cmd: list[str], repeat: int = 5) -> float:
     return float(np.median(ts))
 
 
-def run_campaign(root: Path, name: str, cfg: dict) -> dict:
+#: The per-run rules (and everything they need) of ``--per-run-only``: the campaign-level
+#: studies of the simulator (λ study, model tracking, error analysis, λ table) are left out.
+PER_RUN_RULES = (
+    "score",
+    "export_gis",
+    "export_foxglove",
+    "sweep_run",
+    "report_run",
+    "report_signals",
+    "report_algorithms",
+)
+
+
+def run_campaign(root: Path, name: str, cfg: dict, per_run_only: bool = False) -> dict:
     cwd = root / name
     cwd.mkdir(parents=True)
     (cwd / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-    jobs, mem = dry_run(cwd)
+    until = ("--until", *PER_RUN_RULES) if per_run_only else ()
+    jobs, mem = dry_run(cwd, *until)
     t = time.perf_counter()
-    p = snakemake(cwd, "--cores", "2", "--configfile", "config.yaml")
+    p = snakemake(cwd, "--cores", "2", "--configfile", "config.yaml", *until)
     wall = time.perf_counter() - t
     if p.returncode:
         raise RuntimeError(f"{name}: snakemake failed:\n{p.stderr[-4000:]}")
@@ -203,7 +229,7 @@ def report(res: dict, peer: dict, empty_s: float) -> None:
     )
     print(
         f"{'rule':18s} {'jobs':>4s} {'mean s':>7s} {'max s':>7s} {'peak RSS MB':>11s} "
-        f"{'mem_mb':>7s} {'peak RSS / declared mem_mb':>27s}"
+        f"{'mem_mb':>7s} {'peak RSS / declared mem_mb':>27s} {'peak RSS / 2 GB':>16s}"
     )
     for rule in sorted(b, key=lambda r: -max(x["max_rss"] for x in b[r])):
         rows = b[rule]
@@ -212,7 +238,8 @@ def report(res: dict, peer: dict, empty_s: float) -> None:
         ratio = f"{rss / declared:.2f}" if declared else "-"
         print(
             f"{rule:18s} {len(rows):4d} {np.mean([x['s'] for x in rows]):7.2f} "
-            f"{max(x['s'] for x in rows):7.2f} {rss:11.0f} {declared or 0:7d} {ratio:>27s}"
+            f"{max(x['s'] for x in rows):7.2f} {rss:11.0f} {declared or 0:7d} {ratio:>27s} "
+            f"{rss / LONG_LOG_BUDGET_MB:16.2f}"
         )
 
 
@@ -303,6 +330,14 @@ def main() -> None:
     ap.add_argument("--grid", action="store_true", help="every size x every length")
     ap.add_argument("--no-dry-run", action="store_true", help="skip the 200-run dry run")
     ap.add_argument("--keep", type=Path, help="run in this folder (kept) instead of a temp one")
+    ap.add_argument(
+        "--imu-rate-hz", type=float, help="IMU rate of the scaled campaigns (default: the config's)"
+    )
+    ap.add_argument(
+        "--per-run-only",
+        action="store_true",
+        help="scaled campaigns run only the per-run rules (" + ", ".join(PER_RUN_RULES) + ")",
+    )
     args = ap.parse_args()
     sizes = sorted(set(args.sizes + args.runs))
     minutes = sorted(set(args.durations + args.minutes))
@@ -327,7 +362,12 @@ def main() -> None:
         report(peer, peer, stage)
         results = [peer]
         for n, m in cells:
-            res = run_campaign(root, f"n{n}_m{m:g}", campaign_config(n, m))
+            res = run_campaign(
+                root,
+                f"n{n}_m{m:g}",
+                campaign_config(n, m, args.imu_rate_hz),
+                per_run_only=args.per_run_only,
+            )
             report(res, peer, stage)
             results.append(res)
         if len(results) >= 3:

@@ -144,6 +144,78 @@ def test_writer_ties_keep_channel_order(tmp_path: Path) -> None:
     assert order == [("/b", 0), ("/b", 1), ("/a", 0), ("/a", 1), ("/b", 2), ("/a", 2)]
 
 
+def test_writer_blocks_give_the_global_stable_log_time_order(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The writer merges a block at a time; with blocks of 3 messages per channel the messages
+    must still come out in the order of one stable sort of every log time (ties: channel
+    order, then message order), including a channel whose times are not sorted and runs of
+    equal times longer than a block, and the file must equal the one written in one block.
+    Payloads given as rows, as bytes and as CdrColumns (encoded per block) must agree."""
+    from pipeline.io.mcap import CdrColumns
+    from pipeline.io.mcap import writer as writer_mod
+
+    rng = np.random.default_rng(4)
+    times = [
+        np.sort(rng.integers(0, 40, 57)),  # sorted, many ties
+        rng.integers(0, 40, 31),  # unsorted
+        np.full(9, 17),  # one time stamp, longer than a block
+    ]
+    data = [rng.normal(size=t.size) for t in times]
+
+    def channels(kind: str) -> list[Channel]:
+        out = []
+        for c, (t, d) in enumerate(zip(times, data, strict=True)):
+            rows = cdr.encode("std_msgs/msg/Float64", data=d)
+            payload = {
+                "rows": rows,
+                "bytes": cdr.rows_to_payloads(rows),
+                "columns": CdrColumns("std_msgs/msg/Float64", d.size, {"data": d}),
+            }[kind]
+            out.append(Channel(f"/c{c}", "std_msgs/msg/Float64", payload, t))
+        return out
+
+    whole = tmp_path / "whole.mcap"
+    write_ros2_mcap(whole, channels("rows"))
+    monkeypatch.setattr(writer_mod, "_WRITE_BLOCK", 3)
+    for kind in ("rows", "bytes", "columns"):
+        p = tmp_path / f"{kind}.mcap"
+        write_ros2_mcap(p, channels(kind))
+        assert p.read_bytes() == whole.read_bytes(), kind
+    all_t = np.concatenate(times)
+    which = np.concatenate([np.full(t.size, c) for c, t in enumerate(times)])
+    index = np.concatenate([np.arange(t.size) for t in times])
+    order = np.argsort(all_t, kind="stable")
+    want = [(f"/c{which[k]}", int(index[k])) for k in order]
+    with open(whole, "rb") as fh:
+        got = [
+            (c.topic, m.sequence) for _, c, m in make_reader(fh).iter_messages(log_time_order=False)
+        ]
+    assert got == want
+
+
+def test_cdr_columns_tell_a_constant_row_from_one_value_per_message() -> None:
+    """A column shaped like one row is a constant even when n equals the row's length."""
+    from pipeline.io.mcap import CdrColumns
+
+    cov = np.arange(9.0)
+    cols = CdrColumns("sensor_msgs/msg/Imu", 9, {"orientation_covariance": cov})
+    rows = cols.rows(np.arange(9))
+    got = cdr.decode_rows("sensor_msgs/msg/Imu", rows)["orientation_covariance"]
+    np.testing.assert_array_equal(got, np.tile(cov, (9, 1)))
+    per = CdrColumns(
+        "sensor_msgs/msg/Imu", 2, {"orientation_covariance": np.ones(9)[None] * [[1], [2]]}
+    )
+    np.testing.assert_array_equal(
+        cdr.decode_rows("sensor_msgs/msg/Imu", per.rows(np.array([1])))["orientation_covariance"],
+        np.full((1, 9), 2.0),
+    )
+    with pytest.raises(ValueError, match="neither one row"):
+        CdrColumns("sensor_msgs/msg/Imu", 2, {"orientation_covariance": np.ones(4)}).rows(
+            np.arange(2)
+        )
+
+
 # ----------------------------------------------------------------------------- reading
 @pytest.mark.parametrize("variant", list(VARIANTS))
 def test_read_variants(tmp_path: Path, variant: str) -> None:

@@ -325,6 +325,10 @@ def gm_equivalent_bias_instability(sigma: float) -> float:
     return 0.6183 * sigma / 0.664
 
 
+#: Samples per block where a per-sample (3, 3) matrix is needed.
+_BLOCK = 1 << 16
+
+
 def apply_triad(
     rng: np.random.Generator,
     truth: NDArray,
@@ -348,16 +352,25 @@ def apply_triad(
     if n == 0 or bool(np.all(dtc == dtc[0])):
         y = x @ errors.sensitivity(float(dtc[0]) if n else 0.0).T
     else:
-        y = np.einsum("nij,nj->ni", errors.sensitivity(dtc), x)
-    y = y + errors.bias + errors.temp_bias * dtc[:, None]
-    gm = gauss_markov(rng, n, dt, model.bias_instability_sigma, model.bias_instability_tau_s, (3,))
-    rw = random_walk(rng, n, dt, model.random_walk, (3,))
-    white = rng.standard_normal((n, 3)) * (model.noise_density * np.sqrt(fs_hz))
-    y = y + gm + rw + white
+        # Per-sample sensitivity (temperature varies): (n, 3, 3) matrices a block at a time, so
+        # a long log never holds them all.
+        y = np.empty((n, 3))
+        for a in range(0, n, _BLOCK):
+            b = min(n, a + _BLOCK)
+            y[a:b] = np.einsum("nij,nj->ni", errors.sensitivity(dtc[a:b]), x[a:b])
+    # Terms added in place, one (n, 3) temporary at a time (the same sums, in the same order).
+    y += errors.bias
+    y += errors.temp_bias * dtc[:, None]
+    y += gauss_markov(rng, n, dt, model.bias_instability_sigma, model.bias_instability_tau_s, (3,))
+    y += random_walk(rng, n, dt, model.random_walk, (3,))
+    white = rng.standard_normal((n, 3))
+    white *= model.noise_density * np.sqrt(fs_hz)
+    y += white
+    del white
     if specific_force is not None:
-        y = y + np.asarray(specific_force, dtype=np.float64) @ errors.g_sens.T
+        y += np.asarray(specific_force, dtype=np.float64) @ errors.g_sens.T
     if model.saturate:
-        y = np.clip(y, -model.full_scale, model.full_scale)
+        np.clip(y, -model.full_scale, model.full_scale, out=y)
     counts = np.clip(np.rint(y / model.lsb), _INT16_MIN, _INT16_MAX).astype(np.int16)
     out = counts * model.lsb if model.quantise else y
     return out, y, counts

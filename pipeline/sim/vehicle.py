@@ -484,6 +484,15 @@ def _ride(
     return res
 
 
+#: Samples per block of simulate_truth's body-frame kinematics.
+_BLOCK = 1 << 16
+
+
+def _blocks(n: int):
+    """Slices of ``_BLOCK`` samples covering range(n)."""
+    return (slice(a, min(n, a + _BLOCK)) for a in range(0, n, _BLOCK))
+
+
 def simulate_truth(
     route: RoutePath,
     vehicle: VehicleParams,
@@ -566,38 +575,48 @@ def simulate_truth(
     else:
         beta = np.zeros_like(lat)
     psi_body = psi_path + beta
+    del beta, a_long
     psi_dot = np.gradient(np.unwrap(psi_body), 1.0 / fs_hz)
+    n = psi_body.size
     # Body rates from the Euler rates (eq. D.6).
-    w1 = -psi_dot * np.cos(phi) * np.sin(theta) + phi_dot * np.cos(theta)
-    w2 = psi_dot * np.sin(phi) + theta_dot
-    w3 = psi_dot * np.cos(phi) * np.cos(theta) + phi_dot * np.sin(theta)
-    gyro = np.column_stack([w1, w2, w3])
+    gyro = np.empty((n, 3))
+    gyro[:, 0] = -psi_dot * np.cos(phi) * np.sin(theta) + phi_dot * np.cos(theta)
+    gyro[:, 1] = psi_dot * np.sin(phi) + theta_dot
+    gyro[:, 2] = psi_dot * np.cos(phi) * np.cos(theta) + phi_dot * np.sin(theta)
+    del psi_dot, phi_dot, theta_dot
     # Positions in NED: the rear contact point (x, y, z), the contact point P below the mass
     # centre b ahead of it along the path's heading (the P of (1), so G's acceleration here is
     # the one the lean balance uses: a + bψ̈ laterally, −bψ̇² along), centre of mass G (t along
     # the road normal to the crown centre, l along the lean; heave of the sprung mass), the IMU
-    # at R_nb r from G.
+    # at R_nb r from G. Built a block of samples at a time, as is the specific force below:
+    # R_nb and its temporaries (~6 × 72 B a sample) are never held for the whole run, which is
+    # what bounds the simulator's memory on long runs.
     z = -elev
-    fwd_n = np.column_stack([np.cos(psi_path), np.sin(psi_path), np.zeros_like(s)])
-    lat_n = np.column_stack([-np.sin(psi_path), np.cos(psi_path), np.zeros_like(s)])
-    up = np.array([0.0, 0.0, -1.0])
+    del elev
     off_lat = tc * np.sin(camber) + (h - tc) * np.sin(lean)
     off_up = tc * np.cos(camber) + (h - tc) * np.cos(lean) + heave
-    p_g = (
-        np.column_stack([x, y, z])
-        + vehicle.com_ahead_of_rear_m * fwd_n
-        + off_lat[:, None] * lat_n
-        + off_up[:, None] * up
-    )
-    r_nb = rot_nb(psi_body, phi, theta)
-    p_imu = p_g
-    if vehicle.imu_on_contact_path:
-        p_imu = np.column_stack([x, y, z])
-    elif fx.lever_arm:
-        p_imu = p_g + np.einsum("nij,j->ni", r_nb, np.asarray(vehicle.imu_lever_arm_m))
-    acc = np.gradient(np.gradient(p_imu, dt, axis=0), dt, axis=0)
-    f_n = acc - np.array([0.0, 0.0, G])
-    f_b = np.einsum("nji,nj->ni", r_nb, f_n)  # R_nbᵀ f
+    del heave
+    arm = np.asarray(vehicle.imu_lever_arm_m, dtype=float)
+    lever = fx.lever_arm and not vehicle.imu_on_contact_path
+    b_com = vehicle.com_ahead_of_rear_m
+    p_imu = np.empty((n, 3))  # becomes the specific force in NED, then in body axes
+    for sl in _blocks(n):
+        if vehicle.imu_on_contact_path:
+            p_imu[sl] = np.column_stack([x[sl], y[sl], z[sl]])
+            continue
+        cps, sps = np.cos(psi_path[sl]), np.sin(psi_path[sl])
+        p_imu[sl, 0] = x[sl] + b_com * cps - off_lat[sl] * sps
+        p_imu[sl, 1] = y[sl] + b_com * sps + off_lat[sl] * cps
+        p_imu[sl, 2] = z[sl] - off_up[sl]
+        if lever:
+            p_imu[sl] += rot_nb(psi_body[sl], phi[sl], theta[sl]) @ arm
+    del off_lat, off_up
+    for k in range(3):  # f = p̈ − g (NED, g down), one axis at a time
+        p_imu[:, k] = np.gradient(np.gradient(p_imu[:, k], dt), dt)
+    p_imu[:, 2] -= G
+    f_b = p_imu
+    for sl in _blocks(n):
+        f_b[sl] = np.einsum("nji,nj->ni", rot_nb(psi_body[sl], phi[sl], theta[sl]), p_imu[sl])
     if fx.leaned_wheel_radius:
         r_roll = (
             vehicle.wheel_radius_rear_m

@@ -97,7 +97,7 @@ def _check_payloads(ch: Channel) -> None:
 
 #: Messages per channel in one block of :func:`write_ros2_mcap` (encoded, written, released;
 #: also the ``progress`` step).
-_WRITE_BLOCK = 1 << 16
+_WRITE_BLOCK = 1 << 13
 
 
 def write_ros2_mcap(
@@ -119,6 +119,10 @@ def write_ros2_mcap(
     ``use_statistics``, ``repeat_channels``, ``repeat_schemas``, ``enable_crcs``, ...) so tests can
     produce the index-less and unchunked variants that real recorders emit. ``progress(done,
     total)`` is called after every block of messages written (:mod:`pipeline.progress`).
+
+    Memory: messages are merged, encoded (:class:`CdrColumns`) and written a block at a time
+    (:func:`_merged_blocks`), so beyond the callers' columns the writer holds one block of
+    payloads per channel and each channel's log times.
     """
     from mcap.writer import CompressionType, Writer
     from mcap.writer import __version__ as mcap_version
