@@ -31,6 +31,7 @@ Random streams: ``[seed, 0]`` route wander, ``[seed, 1]`` IMU, ``[seed, 2]`` spe
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -139,8 +140,10 @@ def simulate_run_truth(
     sim: dict[str, Any],
     t0_ns: int,
     drawn: dict[str, float] | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> Truth:
-    """Vehicle truth at 1 kHz for one configured run (the drawn machine, the road, the rider)."""
+    """Vehicle truth at 1 kHz for one configured run (the drawn machine, the road, the rider);
+    ``progress(fraction)`` along the rider's loop."""
     fx = _effects(sim)
     drawn = drawn if drawn is not None else draw_run(run, sim)
     spec = run["simulate"]
@@ -162,7 +165,9 @@ def simulate_run_truth(
         **(sim.get("rider") or {}),
     )
     vp = vehicle_params_drawn(sim, drawn)
-    return simulate_truth(route, vp, rider, fs_hz=TRUTH_RATE_HZ, t0_ns=t0_ns, effects=fx, road=road)
+    return simulate_truth(
+        route, vp, rider, fs_hz=TRUTH_RATE_HZ, t0_ns=t0_ns, effects=fx, road=road, progress=progress
+    )
 
 
 def vehicle_params_drawn(sim: dict[str, Any], drawn: dict[str, float]) -> VehicleParams:
@@ -240,11 +245,13 @@ def simulate_run_in_memory(
     survey_cfg: dict[str, Any],
     sim_cfg: dict[str, Any],
     t0_ns: int = 0,
+    progress: Callable[[float], None] | None = None,
 ) -> SimRun:
-    """Simulate one run without writing anything (see the module docstring)."""
+    """Simulate one run without writing anything (see the module docstring); ``progress``
+    (fraction) along the vehicle truth, most of the time a run takes."""
     fx = _effects(sim_cfg)
     drawn = draw_run(run_cfg, sim_cfg)
-    truth = simulate_run_truth(run_cfg, survey_cfg, sim_cfg, t0_ns, drawn)
+    truth = simulate_run_truth(run_cfg, survey_cfg, sim_cfg, t0_ns, drawn, progress)
     seed = run_cfg["simulate"]["seed"]
     rng_imu = np.random.default_rng(np.random.SeedSequence([seed, 1]))
     rng_speed = np.random.default_rng(np.random.SeedSequence([seed, 2]))

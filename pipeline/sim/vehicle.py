@@ -96,6 +96,7 @@ carries α × r + ω × (ω × r) exactly), resolved in body axes.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -364,8 +365,10 @@ def _ride(
     vehicle: VehicleParams,
     rider: RiderParams,
     dynamic: bool,
+    progress: Callable[[float], None] | None = None,
 ) -> dict[str, NDArray]:
-    """Integrate the rider + lean EOM + Frenet path (semi-implicit Euler at the truth rate)."""
+    """Integrate the rider + lean EOM + Frenet path (semi-implicit Euler at the truth rate);
+    ``progress(fraction done)`` every 2¹⁶ steps (the loop is most of a long run's cost)."""
     n = t.size
     dt = float(t[1] - t[0]) if n > 1 else 1e-3
     # The route on a uniform arc-length grid (index arithmetic instead of np.interp per step).
@@ -413,6 +416,8 @@ def _ride(
     spd = speed.tolist()
     x_cmd = 0.0  # the rider's lateral-acceleration command to the steering, horizontal
     for i in range(n):
+        if progress is not None and not i & 0xFFFF:
+            progress(i / n)
         u = spd[i]
         u_next = spd[i + 1] if i + 1 < n else u
         kr = lookup(kap_g, s)
@@ -502,18 +507,20 @@ def simulate_truth(
     t0_ns: int = 0,
     effects: Effects | None = None,
     road=None,
+    progress: Callable[[float], None] | None = None,
 ) -> Truth:
     """Drive the route: the rider's speed schedule, the lean EOM and path loop, then attitude,
     body rates and specific force at the IMU, all at ``fs_hz``.
 
     ``road`` is a :class:`pipeline.sim.road.RoadProfile` on ``route.s`` (None: flat and smooth).
+    ``progress(fraction)`` is called along the rider's loop (for a job's progress line).
     """
     fx = effects or Effects()
     t, _s_sched, speed = _schedule(route, rider, fs_hz)
     zeros_s = np.zeros_like(route.s)
     use_road = road is not None and fx.road
     camber_s = road.camber if use_road else zeros_s
-    ride = _ride(t, speed, route, camber_s, vehicle, rider, fx.lean_dynamics)
+    ride = _ride(t, speed, route, camber_s, vehicle, rider, fx.lean_dynamics, progress)
     s = ride["s"]
     # The path is the integral of the vehicle's own curvature (explicit Euler, as the loop's
     # Frenet states): ψ̇ = uκ, (ẋ, ẏ) = u(cos ψ, sin ψ). The Frenet states only steer the rider.

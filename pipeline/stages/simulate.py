@@ -54,7 +54,9 @@ def simulate_run(
         raise ValueError(f"runs.{run_id}.start.along_m is needed to place a simulated run")
     # Steps: truth, IMU, speed and ticks, messages encoded, then the MCAP written (1 step).
     progress = Progress(f"simulate {run_id}", 5)
-    sim_run = simulate_run_in_memory(run, survey_cfg, sim, t0_ns)
+    sim_run = simulate_run_in_memory(
+        run, survey_cfg, sim, t0_ns, progress=lambda f: progress.update(k=2 * f)
+    )
     truth, idx = sim_run.truth, sim_run.imu_idx
     progress.update(k=2)
     seed = run["simulate"]["seed"]
