@@ -59,13 +59,15 @@ def _load_old(tmp: Path):
     """``sweep`` and ``geometry`` of BASELINE as modules ``_old_sweep`` / ``_old_geometry``
     (written to files so that numba can cache their kernels)."""
     mods = []
-    for name in ("sweep", "geometry"):
+    for name in ("geometry", "sweep"):
         src = subprocess.run(
             ["git", "-C", str(ROOT), "show", f"{BASELINE}:pipeline/core/{name}.py"],
             check=True,
             capture_output=True,
             text=True,
         ).stdout
+        # The old sweep imports helpers of its own geometry (since renamed in the package).
+        src = src.replace("from pipeline.core.geometry import", "from _old_geometry import")
         path = tmp / f"_old_{name}.py"
         path.write_text(src)
         spec = importlib.util.spec_from_file_location(f"_old_{name}", path)
@@ -73,7 +75,7 @@ def _load_old(tmp: Path):
         sys.modules[spec.name] = mod  # dataclasses look their module up there
         spec.loader.exec_module(mod)
         mods.append(mod)
-    return mods
+    return mods[::-1]
 
 
 def main() -> None:
