@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from pipeline.core.geometry import RoundedRectangle
 from pipeline.core.navigate import Pose2D
-from pipeline.core.segment_grid import build_grid, nearest_batch, polyline_index
+from pipeline.core.segment_grid import _REL, build_grid, nearest_batch, polyline_index
 from pipeline.frames import G
 
 # Histogram keys: the top 16 bits of |XTE| as float32 (sign 0, 8 exponent bits, 7 mantissa
@@ -45,6 +45,11 @@ from pipeline.frames import G
 _KEY_LO = (127 - 20) << 7  # 2^-20 m
 _KEY_HI = (127 + 17) << 7  # 2^17 m
 N_BINS = _KEY_HI - _KEY_LO
+#: Memory for the |XTE| of one λ block over the whole run (8 bytes per sample and λ), the
+#: one-pass 95th percentile's buffer: 256 MB hold 8 λ of a 1-hour run at 1 kHz (3.6 M samples),
+#: well inside a sweep job's 2 GB; longer runs fall back to two passes.
+KEEP_BYTES = 256 << 20
+MIN_KEEP_BLOCK = 8  # fewer λ per block than this: two passes of full blocks instead
 CHUNK = 2048  # samples per inner block: |XTE| of CHUNK × λ-block stays in L2 between the passes
 METRIC_KEYS = (
     "xte_rms_m",
@@ -136,63 +141,168 @@ def polyline_grid(
     return build_grid(a, b, margin_m=margin_m, max_cells=max_cells)
 
 
+@numba.njit(inline="always")
+def _d2(px, py, s0, s1, s2, s3, s4):
+    """seg_d2 of segment row (s0 … s4): the same operations, so the same rounding."""
+    ex = px - s0
+    ey = py - s1
+    t = min(max((ex * s2 + ey * s3) * s4, 0.0), 1.0)
+    fx = ex - t * s2
+    fy = ey - t * s3
+    return fx * fx + fy * fy
+
+
+@numba.njit(cache=True, nogil=True)
+def _far(c, geo, seg, start, cand):
+    """A lower bound of the distance from any point of cell c to every segment *not* in its
+    list: √(min over the list of the segment's largest distance to the cell's corners).
+
+    The build (:func:`pipeline.core.segment_grid._build`) drops a segment from a cell only if
+    its distance to the (slightly enlarged) cell exceeds that minimum over the whole subset it
+    pruned (the segment that attains it is kept, since its lower bound is below its upper bound;
+    the coarse cell's minimum is no smaller than the fine cell's), so every dropped segment is
+    farther than this from every point of the cell."""
+    cell = geo[2]
+    ny = int(geo[4])
+    x0 = geo[0] + (c // ny) * cell
+    y0 = geo[1] + (c % ny) * cell
+    x1 = x0 + cell
+    y1 = y0 + cell
+    ub = np.inf
+    for m in range(start[c], start[c + 1]):
+        q = cand[m]
+        s0, s1, s2, s3, s4 = seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], seg[q, 4]
+        u = max(
+            _d2(x0, y0, s0, s1, s2, s3, s4), _d2(x0, y1, s0, s1, s2, s3, s4),
+            _d2(x1, y0, s0, s1, s2, s3, s4), _d2(x1, y1, s0, s1, s2, s3, s4),
+        )  # fmt: skip
+        ub = min(ub, u)
+    return math.sqrt(ub)
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _advance_polyline(
     st, n_off, first, lam2, c2, w, quarter_dt, step, cos2_min, geo, seg, start, cand, cand_d,
-    thr, budget, i0, i1, xs,
+    far, near, cert, thr, budget, i0, i1, xs,
 ):  # fmt: skip
     """As :func:`_advance`, with |XTE| the distance to a polyline (``geo`` = grid of
     :func:`polyline_grid` and the road half width; positions x north, y east, ψ from north).
 
-    Per sample, the steps of all λ first (a branch-free loop that runs in SIMD lanes), then the
-    distances of all of them in one call (see :func:`nearest_batch` for why not one per λ).
+    Per sample, the steps of all λ first (a branch-free loop that runs in SIMD lanes), then
+    their distances. A distance is the minimum over the segments of seg_d2 (as computed by
+    :func:`pipeline.core.segment_grid.nearest_batch`), found without a search while a
+    certificate holds: the distance to a polyline's segment is 1-Lipschitz in the point, so if
+    at some sample the nearest segment ``near[j]`` is at D and every other one at least L away,
+    it stays the nearest while D + T < L − T, T the distance travelled since (a step moves the
+    point by at most |step|). ``cert[j]`` holds what is left of L − D − 2T (less margins far
+    above the rounding of the distances, so no other segment's computed distance can be the
+    smaller one), and the distance is then that one segment's. When it runs out (or at a NaN),
+    the grid search of nearest_batch, which also returns L: the second smallest distance
+    measured, bounded by the early-exit bound of the candidates it skips and by :func:`_far` for
+    the segments outside the cell's list (filled in ``far`` on a cell's first visit); outside
+    the grid every segment is measured.
 
     With ``thr`` empty every |XTE| is exact (the first pass). Otherwise (the second pass, which
     needs only the values in bin ``target[j]``, whose lower edge is ``thr[j]``) |XTE| is 1-Lipschitz
-    in the position and a step moves the position by at most |step|: after an exact value D at
-    some sample, |XTE| stays below the edge while the distance travelled since is below
-    thr − D, and 0 (a value below the bin too) is written without any search; ``budget[j]``
-    holds what is left of it. The statistics of that pass are then not the path's, and the
-    caller discards them.
+    in the position likewise: after an exact value D at some sample, |XTE| stays below the edge
+    while the distance travelled since is below thr − D, and 0 (a value below the bin too) is
+    written without any distance; ``budget[j]`` holds what is left of it. The statistics of that
+    pass are then not the path's, and the caller discards them.
     """
     r_prev, za, zb, pa, pb, ss, pk = st[0], st[1], st[2], st[3], st[4], st[5], st[6]
-    hw = geo[5]
+    gx, gy, inv_cell, nx, ny, hw = geo[0], geo[1], 1.0 / geo[2], geo[3], geo[4], geo[5]
+    ny_i = int(ny)
+    # Pruning slack as in nearest_batch: half the cell's diagonal, enlarged by the bounds' slack.
+    rho = geo[2] * (0.5 * math.sqrt(2.0)) * (1.0 + _REL) + _REL
+    tie = 1.0 + 4.0 * _REL
+    n_seg = seg.shape[0]
     k = lam2.shape[0]
     bounded = thr.shape[0] > 0
-    d2 = np.empty(k)
-    q = np.empty(k, np.int64)
-    todo = np.empty(k, np.int64)
-    tx = np.empty(k)
-    ty = np.empty(k)
     for i in range(i0, i1):
         qd, s, ci, wi = quarter_dt[i - 1], step[i - 1], c2[i], w[i]
         row = xs[i - i0]
+        ds = abs(s) * (1.0 + 1e-9)
+        # The steps, written out: _basic_step inlined here keeps this loop out of SIMD lanes.
         for j in range(k):
-            _basic_step(j, lam2, ci, wi, qd, s, cos2_min, r_prev, za, zb, pa, pb)
-        if bounded:
-            m = 0
-            ds = abs(s) * (1.0 + 1e-9)
-            for j in range(k):
+            r = wi / math.sqrt(max(1.0 - lam2[j] * ci, cos2_min))
+            h = (r + r_prev[j]) * qd
+            r_prev[j] = r
+            h2 = h * h
+            ch = 1.0 - h2 * (0.5 - h2 * (1.0 / 24.0 - h2 * (1.0 / 720.0 - h2 / 40320.0)))
+            sinc = 1.0 - h2 * (1.0 / 6.0 - h2 * (1.0 / 120.0 - h2 * (1.0 / 5040.0 - h2 / 362880.0)))
+            sh = h * sinc
+            ma = za[j] * ch - zb[j] * sh
+            mb = za[j] * sh + zb[j] * ch
+            za[j] = ma * ch - mb * sh
+            zb[j] = ma * sh + mb * ch
+            d = s * sinc
+            pa[j] += d * ma
+            pb[j] += d * mb
+        for j in range(k):
+            xa = pa[j]
+            xb = pb[j]
+            cert[j] -= 2.0 * ds
+            if bounded:
                 budget[j] -= ds
                 if budget[j] > 0.0:
                     row[j] = 0.0
+                    continue
+            q = near[j]
+            best = _d2(xa, xb, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], seg[q, 4])
+            if not (cert[j] > 0.0 and best <= np.inf):
+                best = np.inf
+                sec = np.inf  # the second smallest distance², or a lower bound of it
+                bq = n_seg
+                # The cell by a product with 1/cell, not a division: a point within rounding
+                # of a border may land in the neighbour cell, whose list holds every segment
+                # nearest to a point of that cell enlarged by 1e-9 of its size (_build).
+                fx = (xa - gx) * inv_cell
+                fy = (xb - gy) * inv_cell
+                if fx >= 0.0 and fy >= 0.0 and fx < nx and fy < ny:
+                    c = int(fx) * ny_i + int(fy)
+                    f = far[c]
+                    if not f >= 0.0:
+                        f = _far(c, geo, seg, start, cand)
+                        far[c] = f
+                    sec = f * f
+                    for m in range(start[c], start[c + 1]):
+                        bound = cand_d[m] - rho
+                        if bound > 0.0 and bound * bound > max(sec, best) * tie:
+                            break  # this and every later candidate are farther than both
+                        q = cand[m]
+                        d2 = _d2(xa, xb, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], seg[q, 4])
+                        if d2 < best:
+                            sec = min(sec, best)
+                            best = d2
+                            bq = q
+                        else:
+                            sec = min(sec, d2)
                 else:
-                    todo[m] = j
-                    tx[m] = pa[j]
-                    ty[m] = pb[j]
-                    m += 1
-            if m > 0:
-                nearest_batch(tx[:m], ty[:m], seg, geo, start, cand, cand_d, d2, q)
-            for r in range(m):
-                j = todo[r]
-                x = math.sqrt(d2[r])
-                row[j] = x
+                    for q in range(n_seg):
+                        d2 = _d2(xa, xb, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], seg[q, 4])
+                        if d2 < best:
+                            sec = best
+                            best = d2
+                            bq = q
+                        else:
+                            sec = min(sec, d2)
+                if bq < n_seg:
+                    near[j] = bq
+                    lo = math.sqrt(sec) * (1.0 - 1e-9) - 1e-9
+                    cert[j] = lo - math.sqrt(best) * (1.0 + 1e-9) - 1e-9
+                else:  # a NaN point: no segment compares nearer; search again next time
+                    cert[j] = -1.0
+            x = math.sqrt(best)
+            row[j] = x
+            if bounded:
                 # Below the edge by a margin that float32 rounding cannot cross.
                 budget[j] = thr[j] * (1.0 - 1e-6) - x
-        else:
-            nearest_batch(pa, pb, seg, geo, start, cand, cand_d, d2, q)
-            for j in range(k):
-                _score(i, j, math.sqrt(d2[j]), row, ss, pk, n_off, first, hw)
+            else:
+                ss[j] += x * x
+                pk[j] = max(pk[j], x)
+                off = x > hw
+                n_off[j] += off
+                first[j] = min(first[j], i if off else first[j])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -210,19 +320,44 @@ def _bin_keys(xs, keys32):
 
 
 @numba.njit(cache=True, nogil=True)
+def _collect_bin(xs, keys, target, fill, cand):
+    """Append the values of each column j of ``xs`` whose key (``keys``) is ``target[j]`` to
+    ``cand`` at ``fill[j]`` (advanced)."""
+    for i in range(xs.shape[0]):
+        for j in range(xs.shape[1]):
+            if keys[i, j] == target[j]:
+                cand[fill[j]] = xs[i, j]
+                fill[j] += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _collect_kept(kept, target, cand_off, cand):
+    """The one-pass selection: the values of bin ``target[j]`` of each λ's kept |XTE| (column j
+    of ``kept``), into ``cand`` (λ j's from ``cand_off[j]``)."""
+    fill = cand_off[:-1].copy()
+    keys = np.empty((CHUNK, kept.shape[1]), np.int64)
+    for i0 in range(0, kept.shape[0], CHUNK):
+        m = min(kept.shape[0], i0 + CHUNK) - i0
+        _bin_keys(kept[i0 : i0 + m], keys[:m])
+        _collect_bin(kept[i0 : i0 + m], keys[:m], target, fill, cand)
+
+
+@numba.njit(cache=True, nogil=True)
 def _sweep_pass(
     lam2, c2, w, quarter_dt, step, cos2_min, z0, psi0, x0, hw, geo, seg, start, cand_seg,
-    cand_d, hist, target, thr, cand_off, cand, st, n_off, first,
+    cand_d, hist, target, thr, cand_off, cand, st, n_off, first, kept,
 ):  # fmt: skip
     """One pass over the run for a block of λ: statistics, and the histogram (``target`` < 0)
     or the candidate values of the bin ``target[j]`` of each λ (written to ``cand``).
 
     The geometry is the rounded block when ``seg`` is empty, else the polyline ``seg`` with its
-    grid (``geo``, ``start``, ``cand_seg``)."""
+    grid (``geo``, ``start``, ``cand_seg``). With ``kept`` of one row per sample (else empty),
+    every |XTE| is written there (row i, column j), for :func:`_collect_kept`."""
     n = c2.shape[0]
     k = lam2.shape[0]
     collect = target[0] >= 0
     block = seg.shape[0] == 0
+    keep = kept.shape[0] == n
     for j in range(k):
         st[0, j] = w[0] / math.sqrt(max(1.0 - lam2[j] * c2[0], cos2_min))
         st[1, j] = math.cos(psi0)
@@ -235,10 +370,15 @@ def _sweep_pass(
         first[j] = 0 if x0 > hw else n
     fill = cand_off[:-1].copy()
     budget = np.zeros(k)  # polyline, second pass: see _advance_polyline
-    xs = np.empty((CHUNK, k))
+    near = np.zeros(k, np.int64)  # polyline: certified nearest segment, see _advance_polyline
+    cert = np.full(k, -1.0)
+    far = np.full(max(start.shape[0] - 1, 0), np.nan)
+    chunk = np.empty((CHUNK, k))
     keys = np.empty((CHUNK, k), np.int64)
     for i0 in range(0, n, CHUNK):
         i1 = min(n, i0 + CHUNK)
+        m = i1 - i0
+        xs = kept[i0:i1] if keep else chunk[:m]
         lo = max(i0, 1)  # sample 0 is the start pose itself
         xs[0, :] = x0
         out = xs[lo - i0 :]
@@ -247,16 +387,11 @@ def _sweep_pass(
         else:
             _advance_polyline(
                 st, n_off, first, lam2, c2, w, quarter_dt, step, cos2_min, geo, seg, start,
-                cand_seg, cand_d, thr, budget, lo, i1, out,
+                cand_seg, cand_d, far, near, cert, thr, budget, lo, i1, out,
             )  # fmt: skip
-        m = i1 - i0
-        _bin_keys(xs[:m], keys[:m])
+        _bin_keys(xs, keys[:m])
         if collect:
-            for i in range(m):
-                for j in range(k):
-                    if keys[i, j] == target[j]:
-                        cand[fill[j]] = xs[i, j]
-                        fill[j] += 1
+            _collect_bin(xs, keys[:m], target, fill, cand)
         else:
             for i in range(m):
                 for j in range(k):
@@ -276,6 +411,7 @@ def sweep_lambda(
     *,
     max_roll: float | None,
     lambda_block: int = 32,
+    keep_bytes: int = KEEP_BYTES,
 ) -> dict[str, NDArray]:
     """Scores of the Basic Algorithm for each λ in ``lambdas`` (the keys of ``xte_scores``).
 
@@ -284,7 +420,10 @@ def sweep_lambda(
     segments through :func:`polyline_grid`). ``max_roll`` None raises like
     :func:`pipeline.core.roll.roll_pendulum` when λuω/g reaches 1; otherwise sin φ is clipped at
     ±sin(max_roll). ``lambda_block`` λ values are advanced together (32 fill the SIMD lanes
-    well; memory is about 0.4 MB per λ of a block).
+    well). The |XTE| of a block are kept for the 95th percentile (one pass) when they fit in
+    ``keep_bytes`` (8 bytes per sample and λ; the block shrinks to fit, down to
+    ``MIN_KEEP_BLOCK`` λ), else the paths are computed twice (two passes, about 0.4 MB per λ
+    of a block whatever the run's length).
     """
     from pipeline.core.geometry import direction_sign
     from pipeline.core.roll import RollDomainError
@@ -341,9 +480,14 @@ def sweep_lambda(
     out["on_road_first_lap"] = np.zeros(k_all, bool)
     consts = (cos2_min, z0, psi0, x0, hw, geo, seg, start, cand_seg, cand_d)
     block = isinstance(survey, RoundedRectangle)
-    for b in range(0, k_all, lambda_block):
-        lam2 = np.ascontiguousarray(lambdas[b : b + lambda_block] ** 2)
+    fit = min(lambda_block, k_all, keep_bytes // (8 * n))
+    one_pass = fit >= min(MIN_KEEP_BLOCK, k_all)
+    blk = fit if one_pass else lambda_block
+    flat = np.empty(n * blk if one_pass else 0)
+    for b in range(0, k_all, blk):
+        lam2 = np.ascontiguousarray(lambdas[b : b + blk] ** 2)
         k = lam2.size
+        kept = flat[: n * k].reshape(n if one_pass else 0, k)
         st = np.zeros((7, k))
         n_off = np.zeros(k, np.int64)
         first = np.zeros(k, np.int64)
@@ -353,8 +497,9 @@ def sweep_lambda(
         args = (lam2, c2, w, quarter_dt, step, *consts)
         no_thr = np.zeros(0)
         _sweep_pass(
-            *args, hist, no_target, no_thr, np.zeros(k + 1, np.int64), empty, st, n_off, first
-        )
+            *args, hist, no_target, no_thr, np.zeros(k + 1, np.int64), empty, st, n_off, first,
+            kept,
+        )  # fmt: skip
         # The bin holding the k95-th value, and how many values lie below it.
         cum = np.cumsum(hist, axis=1)
         target = np.argmax(cum > k95, axis=1).astype(np.int64)
@@ -366,8 +511,11 @@ def sweep_lambda(
         # keys are its top bits); the edge bin 0 also holds everything smaller, so no edge.
         edge = ((target + _KEY_LO) << 16).astype(np.uint32).view(np.float32)
         thr = np.where(target > 0, edge, 0.0).astype(np.float64) if not block else no_thr
-        st2, n_off2, first2 = np.zeros((7, k)), np.zeros(k, np.int64), np.zeros(k, np.int64)
-        _sweep_pass(*args, hist, target, thr, cand_off, cand, st2, n_off2, first2)
+        if one_pass:
+            _collect_kept(kept, target, cand_off, cand)
+        else:
+            st2, n_off2, first2 = np.zeros((7, k)), np.zeros(k, np.int64), np.zeros(k, np.int64)
+            _sweep_pass(*args, hist, target, thr, cand_off, cand, st2, n_off2, first2, kept)
         sl = slice(b, b + k)
         for j in range(k):
             cj = cand[cand_off[j] : cand_off[j + 1]]
