@@ -7,7 +7,7 @@ from pipeline.core.geometry import RoundedRectangle
 from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
 from pipeline.core.navigate import Pose2D, navigate_basic
 from pipeline.core.roll import RollDomainError
-from pipeline.core.sweep import sweep_lambda
+from pipeline.core.sweep import METRIC_KEYS, sweep_lambda
 from pipeline.sim.route import block_route
 from pipeline.sim.vehicle import RiderParams, VehicleParams, simulate_truth
 
@@ -181,3 +181,69 @@ def test_polyline_distance_is_exact_inside_and_outside_the_grid():
     got = np.array([polyline_distance(x, y, seg, grid, start, cand, cand_d) for x, y in q])
     np.testing.assert_allclose(got, brute, rtol=1e-12, atol=1e-12)
     assert (cand.size / (start.size - 1)) < len(pts) / 4  # the grid does prune
+
+
+def _brute_distance(x, y, line):
+    """Distance from each point to the nearest segment of ``line``, every segment measured."""
+    a, b = line.segments()
+    d = b - a
+    e = np.stack([x, y], axis=1)[:, None, :] - a[None]
+    tt = np.clip(np.einsum("nkj,kj->nk", e, d) / np.einsum("kj,kj->k", d, d), 0, 1)
+    return np.linalg.norm(e - tt[..., None] * d, axis=2).min(axis=1)
+
+
+def test_sweep_on_a_polyline_leaving_its_grid_equals_brute_force():
+    """Paths that run far beyond the grid (every segment measured there) and back across it,
+    past a fan of short segments nearly equidistant from its centre (where the nearest segment
+    changes at almost every sample): scores equal xte_scores of the brute-force distance of each
+    single-λ path. Rounding-level agreement, so no nearest segment is missed anywhere."""
+    from pipeline.core.geometry import Polyline
+
+    ang = np.deg2rad(np.arange(0, 181, 2.0))
+    fan = np.column_stack([20 + 15 * np.sin(ang), 15 * np.cos(ang)])  # a half circle, 2° arcs
+    pts = np.vstack([[[-30.0, 15.0], [0.0, 15.0]], fan, [[0.0, -15.0], [-30.0, -15.0]]])
+    line = Polyline(pts)
+    survey = _LineSurvey(line, 3.0)
+    n = 6000
+    t = (np.arange(n) * 2e7).astype(np.int64)  # 50 Hz, 120 s
+    rng = np.random.default_rng(11)
+    u = np.full(n, 12.0)
+    w = 0.05 + 0.02 * np.sin(np.arange(n) * 1e-3) + 1e-3 * rng.standard_normal(n)
+    pose0 = Pose2D(-25.0, 14.0, 0.0)
+    lambdas = np.array([0.5, 0.9, 1.0, 1.3, 2.0])
+    dist = distance_travelled(t, u)
+    m = sweep_lambda(t, u, w, pose0, lambdas, survey, "cw", dist, 100, max_roll=1.2)
+    far_out = False
+    for i, lam in enumerate(lambdas):
+        nav = navigate_basic(t, u, w, pose0, lam=lam, max_roll=1.2)
+        xte = _brute_distance(nav.x, nav.y, line)
+        far_out |= xte.max() > 150.0  # beyond the grid's 100 m margin
+        ref = xte_scores(t, xte, dist, survey.half_width_m, 100)
+        _assert_scores_equal(m, i, ref, lam)
+    assert far_out
+
+
+@pytest.mark.parametrize("polyline", [False, True])
+def test_sweep_one_pass_equals_two_passes(polyline):
+    """The one-pass selection (|XTE| kept) and the two-pass histogram it falls back to when the
+    buffer does not fit (forced by a tiny ``keep_bytes``) give identical scores, and the one pass
+    also with a block shrunk to fit the buffer."""
+    block, t, u, w, pose0 = _block_run("cw", 1.1, RiderParams(), bias=0.003)
+    survey = _LineSurvey(block.centreline("cw"), block.half_width_m) if polyline else block
+    lambdas = np.linspace(0.7, 1.5, 11)
+    dist = distance_travelled(t, u)
+    n = t.size
+
+    def run(keep_bytes, lambda_block=8):
+        return sweep_lambda(
+            t, u, w, pose0, lambdas, survey, "cw", dist, None, max_roll=1.0,
+            lambda_block=lambda_block, keep_bytes=keep_bytes,
+        )  # fmt: skip
+
+    one = run(8 * n * 8)  # blocks of 8 and 3, kept
+    two = run(8 * n * 7)  # a block of 7 is under MIN_KEEP_BLOCK: two passes of 8 and 3
+    shrunk = run(8 * n * 9, lambda_block=32)  # 32 λ do not fit: one pass in blocks of 9 and 2
+    for key in METRIC_KEYS:
+        np.testing.assert_array_equal(one[key], two[key], err_msg=key)
+        np.testing.assert_array_equal(one[key], shrunk[key], err_msg=key)
+    assert np.unique(one["xte_p95_m"]).size == lambdas.size  # λ moves the percentile
