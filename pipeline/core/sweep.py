@@ -183,7 +183,7 @@ def _far(c, geo, seg, start, cand):
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _advance_polyline(
     st, n_off, first, lam2, c2, w, quarter_dt, step, cos2_min, geo, seg, start, cand, cand_d,
-    far, near, cert, thr, budget, i0, i1, xs,
+    far, cs, cert, thr, budget, i0, i1, xs,
 ):  # fmt: skip
     """As :func:`_advance`, with |XTE| the distance to a polyline (``geo`` = grid of
     :func:`polyline_grid` and the road half width; positions x north, y east, ψ from north).
@@ -218,11 +218,13 @@ def _advance_polyline(
     n_seg = seg.shape[0]
     k = lam2.shape[0]
     bounded = thr.shape[0] > 0
+    d2s = np.empty(k)
     for i in range(i0, i1):
         qd, s, ci, wi = quarter_dt[i - 1], step[i - 1], c2[i], w[i]
         row = xs[i - i0]
         ds = abs(s) * (1.0 + 1e-9)
-        # The steps, written out: _basic_step inlined here keeps this loop out of SIMD lanes.
+        # The steps of _basic_step, written out: calling it here (arrays passed) measured twice
+        # as slow, the loop then leaving SIMD lanes.
         for j in range(k):
             r = wi / math.sqrt(max(1.0 - lam2[j] * ci, cos2_min))
             h = (r + r_prev[j]) * qd
@@ -238,66 +240,74 @@ def _advance_polyline(
             d = s * sinc
             pa[j] += d * ma
             pb[j] += d * mb
+        # The certified segments' distances (branch-free, in SIMD lanes: their rows are held
+        # per λ in ``cs``), then the searches where a certificate ran out, then the scores.
         for j in range(k):
+            cert[j] -= 2.0 * ds
+            budget[j] -= ds
+            d2s[j] = _d2(pa[j], pb[j], cs[0, j], cs[1, j], cs[2, j], cs[3, j], cs[4, j])
+        for j in range(k):
+            if (bounded and budget[j] > 0.0) or (cert[j] > 0.0 and d2s[j] <= np.inf):
+                continue
             xa = pa[j]
             xb = pb[j]
-            cert[j] -= 2.0 * ds
-            if bounded:
-                budget[j] -= ds
+            best = np.inf
+            sec = np.inf  # the second smallest distance², or a lower bound of it
+            bq = n_seg
+            # The cell by a product with 1/cell, not a division: a point within rounding
+            # of a border may land in the neighbour cell, whose list holds every segment
+            # nearest to a point of that cell enlarged by 1e-9 of its size (_build).
+            fx = (xa - gx) * inv_cell
+            fy = (xb - gy) * inv_cell
+            if fx >= 0.0 and fy >= 0.0 and fx < nx and fy < ny:
+                c = int(fx) * ny_i + int(fy)
+                f = far[c]
+                if not f >= 0.0:
+                    f = _far(c, geo, seg, start, cand)
+                    far[c] = f
+                sec = f * f
+                for m in range(start[c], start[c + 1]):
+                    bound = cand_d[m] - rho
+                    if bound > 0.0 and bound * bound > max(sec, best) * tie:
+                        break  # this and every later candidate are farther than both
+                    q = cand[m]
+                    d2 = _d2(xa, xb, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], seg[q, 4])
+                    if d2 < best:
+                        sec = min(sec, best)
+                        best = d2
+                        bq = q
+                    else:
+                        sec = min(sec, d2)
+            else:
+                for q in range(n_seg):
+                    d2 = _d2(xa, xb, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], seg[q, 4])
+                    if d2 < best:
+                        sec = best
+                        best = d2
+                        bq = q
+                    else:
+                        sec = min(sec, d2)
+            d2s[j] = best
+            if bq < n_seg:
+                for r in range(5):
+                    cs[r, j] = seg[bq, r]
+                lo = math.sqrt(sec) * (1.0 - 1e-9) - 1e-9
+                cert[j] = lo - math.sqrt(best) * (1.0 + 1e-9) - 1e-9
+            else:  # a NaN point: no segment compares nearer; search again next time
+                cert[j] = -1.0
+        if bounded:
+            for j in range(k):
                 if budget[j] > 0.0:
                     row[j] = 0.0
-                    continue
-            q = near[j]
-            best = _d2(xa, xb, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], seg[q, 4])
-            if not (cert[j] > 0.0 and best <= np.inf):
-                best = np.inf
-                sec = np.inf  # the second smallest distance², or a lower bound of it
-                bq = n_seg
-                # The cell by a product with 1/cell, not a division: a point within rounding
-                # of a border may land in the neighbour cell, whose list holds every segment
-                # nearest to a point of that cell enlarged by 1e-9 of its size (_build).
-                fx = (xa - gx) * inv_cell
-                fy = (xb - gy) * inv_cell
-                if fx >= 0.0 and fy >= 0.0 and fx < nx and fy < ny:
-                    c = int(fx) * ny_i + int(fy)
-                    f = far[c]
-                    if not f >= 0.0:
-                        f = _far(c, geo, seg, start, cand)
-                        far[c] = f
-                    sec = f * f
-                    for m in range(start[c], start[c + 1]):
-                        bound = cand_d[m] - rho
-                        if bound > 0.0 and bound * bound > max(sec, best) * tie:
-                            break  # this and every later candidate are farther than both
-                        q = cand[m]
-                        d2 = _d2(xa, xb, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], seg[q, 4])
-                        if d2 < best:
-                            sec = min(sec, best)
-                            best = d2
-                            bq = q
-                        else:
-                            sec = min(sec, d2)
                 else:
-                    for q in range(n_seg):
-                        d2 = _d2(xa, xb, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], seg[q, 4])
-                        if d2 < best:
-                            sec = best
-                            best = d2
-                            bq = q
-                        else:
-                            sec = min(sec, d2)
-                if bq < n_seg:
-                    near[j] = bq
-                    lo = math.sqrt(sec) * (1.0 - 1e-9) - 1e-9
-                    cert[j] = lo - math.sqrt(best) * (1.0 + 1e-9) - 1e-9
-                else:  # a NaN point: no segment compares nearer; search again next time
-                    cert[j] = -1.0
-            x = math.sqrt(best)
-            row[j] = x
-            if bounded:
-                # Below the edge by a margin that float32 rounding cannot cross.
-                budget[j] = thr[j] * (1.0 - 1e-6) - x
-            else:
+                    x = math.sqrt(d2s[j])
+                    row[j] = x
+                    # Below the edge by a margin that float32 rounding cannot cross.
+                    budget[j] = thr[j] * (1.0 - 1e-6) - x
+        else:
+            for j in range(k):
+                x = math.sqrt(d2s[j])
+                row[j] = x
                 ss[j] += x * x
                 pk[j] = max(pk[j], x)
                 off = x > hw
@@ -370,7 +380,12 @@ def _sweep_pass(
         first[j] = 0 if x0 > hw else n
     fill = cand_off[:-1].copy()
     budget = np.zeros(k)  # polyline, second pass: see _advance_polyline
-    near = np.zeros(k, np.int64)  # polyline: certified nearest segment, see _advance_polyline
+    # Polyline: the certified nearest segment's row (seg's columns) and certificate, per λ (see
+    # _advance_polyline); segment 0 until the first search.
+    cs = np.empty((5, k))
+    for j in range(k):
+        for r in range(5):
+            cs[r, j] = seg[0, r] if seg.shape[0] else 0.0
     cert = np.full(k, -1.0)
     far = np.full(max(start.shape[0] - 1, 0), np.nan)
     chunk = np.empty((CHUNK, k))
@@ -387,7 +402,7 @@ def _sweep_pass(
         else:
             _advance_polyline(
                 st, n_off, first, lam2, c2, w, quarter_dt, step, cos2_min, geo, seg, start,
-                cand_seg, cand_d, far, near, cert, thr, budget, lo, i1, out,
+                cand_seg, cand_d, far, cs, cert, thr, budget, lo, i1, out,
             )  # fmt: skip
         _bin_keys(xs, keys[:m])
         if collect:
