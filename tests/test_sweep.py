@@ -224,10 +224,12 @@ def test_sweep_on_a_polyline_leaving_its_grid_equals_brute_force():
 
 
 @pytest.mark.parametrize("polyline", [False, True])
-def test_sweep_one_pass_equals_two_passes(polyline):
+def test_sweep_one_pass_equals_two_passes(polyline, monkeypatch):
     """The one-pass selection (|XTE| kept) and the two-pass histogram it falls back to when the
     buffer does not fit (forced by a tiny ``keep_bytes``) give identical scores, and the one pass
     also with a block shrunk to fit the buffer."""
+    import pipeline.core.sweep as sweep_module
+
     block, t, u, w, pose0 = _block_run("cw", 1.1, RiderParams(), bias=0.003)
     survey = _LineSurvey(block.centreline("cw"), block.half_width_m) if polyline else block
     lambdas = np.linspace(0.7, 1.5, 11)
@@ -241,8 +243,9 @@ def test_sweep_one_pass_equals_two_passes(polyline):
         )  # fmt: skip
 
     one = run(8 * n * 8)  # blocks of 8 and 3, kept
-    two = run(8 * n * 7)  # a block of 7 is under MIN_KEEP_BLOCK: two passes of 8 and 3
-    shrunk = run(8 * n * 9, lambda_block=32)  # 32 λ do not fit: one pass in blocks of 9 and 2
+    two = run(8 * n * 7)  # 7 λ fit, under the block asked for: two passes of 8 and 3
+    monkeypatch.setattr(sweep_module, "MIN_KEEP_BLOCK", 4)
+    shrunk = run(8 * n * 9, lambda_block=32)  # 11 λ do not fit: one pass in blocks of 9 and 2
     for key in METRIC_KEYS:
         np.testing.assert_array_equal(one[key], two[key], err_msg=key)
         np.testing.assert_array_equal(one[key], shrunk[key], err_msg=key)

@@ -20,7 +20,8 @@ d(centre, s) − (half diagonal) exceeds the best distance so far. On the 364-ve
 1 m cells a query measures 1.5-3 segments on average along the sweep's paths. Starting each
 query from the previous sample's nearest segment (temporal coherence) was measured too: it adds
 one evaluation per query and saves none (the first candidate is already that segment), so the
-queries are independent.
+queries are independent. What does pay along a path is skipping the query while the previous
+nearest segment is certified to stay the nearest (the λ sweep, :mod:`pipeline.core.sweep`).
 
 The nearest segment is the minimum of (computed squared distance, segment index) in
 lexicographic order: on an exact tie the lower index wins, wherever the search started. Outside
@@ -71,8 +72,9 @@ def nearest_batch(px, py, seg, grid, start, cand, cand_d, d2_out, q_out):
 
     One call handles a batch: a compiled function that takes arrays pays their reference
     counting per call (two atomic operations per array, about 100 ns for these nine; numba's
-    pruning cannot remove them across the candidate loop, even inlined), so the sweep calls it
-    once per sample for all λ of a block, not once per pair."""
+    pruning cannot remove them across the candidate loop, even inlined), so callers pass whole
+    arrays of points. The λ sweep's kernel writes the same search out in its loop instead, and
+    runs it only where its nearest-segment certificate runs out (:mod:`pipeline.core.sweep`)."""
     rho = grid[2] * (0.5 * math.sqrt(2.0)) * (1.0 + _REL) + _REL
     n_seg = seg.shape[0]
     for i in range(px.shape[0]):

@@ -14,15 +14,29 @@ innermost, so that it runs in SIMD lanes):
 * the position advanced by the arc step d·sinc(Δψ/2) along the mid-step heading, the same
   chord as ``integrate_position``;
 * |XTE| from the rounded block's closed-form distance (positions in the block's frame, from
-  its centre), or, for a surveyed polyline, the exact distance to its nearest segment, found
-  among the few candidates of a precomputed grid cell (:mod:`pipeline.core.segment_grid`).
+  its centre), or, for a surveyed polyline, the exact distance to its nearest segment. That
+  distance is 1-Lipschitz in the point, so once a search has found the nearest segment at D
+  with every other one at least L away, the same segment stays the nearest while D + T < L − T
+  (T the distance travelled since): per pair only that segment's distance is computed, in a
+  branch-free loop over the λ, and the search — among the candidates of a precomputed grid
+  cell (:mod:`pipeline.core.segment_grid`), which also bounds L — runs only when the
+  certificate runs out (about one pair in ten on the benchmark's paths, mostly in the 1° arcs
+  of the corners, where the next segment is nearly as near). Certifying a window of
+  neighbouring segments instead, to search less often in the corners, was measured slower:
+  each sample then measures the whole window.
 
 Agreement with the single-λ path is at rounding level (scores equal to ~1e-10 relative,
-tests/test_sweep.py), not an approximation. The 95th percentile (nearest rank) is selected
-exactly without storing the |XTE| series: a first pass histograms |XTE| by its float32
-exponent and top 7 mantissa bits, a second pass recomputes the paths and keeps only the values
-in the bin that holds the rank, and those few are partitioned. Memory is O(λ × bins),
-independent of the log's length.
+tests/test_sweep.py; the polyline's distances are the same minimum of the same computed
+squared distances as the grid search's), not an approximation. The 95th percentile (nearest
+rank) is selected exactly by a histogram of |XTE| by its float32 exponent and top 7 mantissa
+bits: the bin that holds the rank is found from the counts, and only the values in that bin are
+partitioned. When the |XTE| of a λ block over the whole run fit in ``KEEP_BYTES`` (256 MB, 8
+bytes per sample and λ; the block shrinks to fit, down to ``MIN_KEEP_BLOCK`` λ), they are kept
+and that bin's values are read back from them (one pass). Otherwise a second pass recomputes the
+paths and keeps only the values in the bin (for the polyline skipping the distances that stay,
+by the same Lipschitz argument, below the bin), so memory is O(λ × bins) however long the log
+(a 1-hour run at 1 kHz, 3.6 M samples, takes two passes; the sweep's peak RSS for it, 81 λ on a
+polyline, measured 0.5 GB).
 """
 
 from __future__ import annotations
@@ -46,10 +60,13 @@ _KEY_LO = (127 - 20) << 7  # 2^-20 m
 _KEY_HI = (127 + 17) << 7  # 2^17 m
 N_BINS = _KEY_HI - _KEY_LO
 #: Memory for the |XTE| of one λ block over the whole run (8 bytes per sample and λ), the
-#: one-pass 95th percentile's buffer: 256 MB hold 8 λ of a 1-hour run at 1 kHz (3.6 M samples),
-#: well inside a sweep job's 2 GB; longer runs fall back to two passes.
+#: one-pass 95th percentile's buffer; with MIN_KEEP_BLOCK it takes runs up to 2.1 M samples
+#: (35 min at 1 kHz) in one pass, and a sweep job stays far inside 2 GB. Longer runs take two.
 KEEP_BYTES = 256 << 20
-MIN_KEEP_BLOCK = 8  # fewer λ per block than this: two passes of full blocks instead
+#: Fewer λ per block than this (unless the grid or lambda_block has fewer): two passes of full
+#: blocks instead. Measured on a 1-hour 1 kHz polyline run: one pass in blocks of 9 λ took 25 %
+#: longer than two passes in blocks of 32; blocks of 16 as long.
+MIN_KEEP_BLOCK = 16
 CHUNK = 2048  # samples per inner block: |XTE| of CHUNK × λ-block stays in L2 between the passes
 METRIC_KEYS = (
     "xte_rms_m",
@@ -192,17 +209,18 @@ def _advance_polyline(
     their distances. A distance is the minimum over the segments of seg_d2 (as computed by
     :func:`pipeline.core.segment_grid.nearest_batch`), found without a search while a
     certificate holds: the distance to a polyline's segment is 1-Lipschitz in the point, so if
-    at some sample the nearest segment ``near[j]`` is at D and every other one at least L away,
-    it stays the nearest while D + T < L − T, T the distance travelled since (a step moves the
-    point by at most |step|). ``cert[j]`` holds what is left of L − D − 2T (less margins far
-    above the rounding of the distances, so no other segment's computed distance can be the
-    smaller one), and the distance is then that one segment's. When it runs out (or at a NaN),
-    the grid search of nearest_batch, which also returns L: the second smallest distance
-    measured, bounded by the early-exit bound of the candidates it skips and by :func:`_far` for
-    the segments outside the cell's list (filled in ``far`` on a cell's first visit); outside
-    the grid every segment is measured.
+    at some sample the nearest segment (its row of ``seg`` held in ``cs[:, j]``) is at D and
+    every other one at least L away, it stays the nearest while D + T < L − T, T the distance
+    travelled since (a step moves the point by at most |step|). ``cert[j]`` holds what is left
+    of L − D − 2T (less margins far above the rounding of the distances, so no other segment's
+    computed distance can be the smaller one), and the distance is then that one segment's,
+    computed for all λ in a branch-free loop. Where it runs out (or at a NaN), the grid search
+    of nearest_batch, which also gives L: the second smallest distance measured, bounded by the
+    early-exit bound of the candidates it skips and by :func:`_far` for the segments outside the
+    cell's list (filled in ``far`` on a cell's first visit); outside the grid every segment is
+    measured. Only distances are needed, so ties between segments need no rule here.
 
-    With ``thr`` empty every |XTE| is exact (the first pass). Otherwise (the second pass, which
+    With ``thr`` empty every |XTE| is exact (the first or only pass). Otherwise (the second pass, which
     needs only the values in bin ``target[j]``, whose lower edge is ``thr[j]``) |XTE| is 1-Lipschitz
     in the position likewise: after an exact value D at some sample, |XTE| stays below the edge
     while the distance travelled since is below thr − D, and 0 (a value below the bin too) is
@@ -437,8 +455,8 @@ def sweep_lambda(
     ±sin(max_roll). ``lambda_block`` λ values are advanced together (32 fill the SIMD lanes
     well). The |XTE| of a block are kept for the 95th percentile (one pass) when they fit in
     ``keep_bytes`` (8 bytes per sample and λ; the block shrinks to fit, down to
-    ``MIN_KEEP_BLOCK`` λ), else the paths are computed twice (two passes, about 0.4 MB per λ
-    of a block whatever the run's length).
+    ``MIN_KEEP_BLOCK`` λ or ``lambda_block`` if smaller), else the paths are computed twice (two
+    passes, about 0.4 MB per λ of a block whatever the run's length); the scores are the same.
     """
     from pipeline.core.geometry import direction_sign
     from pipeline.core.roll import RollDomainError
@@ -496,7 +514,7 @@ def sweep_lambda(
     consts = (cos2_min, z0, psi0, x0, hw, geo, seg, start, cand_seg, cand_d)
     block = isinstance(survey, RoundedRectangle)
     fit = min(lambda_block, k_all, keep_bytes // (8 * n))
-    one_pass = fit >= min(MIN_KEEP_BLOCK, k_all)
+    one_pass = fit >= min(MIN_KEEP_BLOCK, lambda_block, k_all)
     blk = fit if one_pass else lambda_block
     flat = np.empty(n * blk if one_pass else 0)
     for b in range(0, k_all, blk):
