@@ -20,7 +20,7 @@ innermost, so that it runs in SIMD lanes):
   (T the distance travelled since): per pair only that segment's distance is computed, in a
   branch-free loop over the λ, and the search — among the candidates of a precomputed grid
   cell (:mod:`pipeline.core.segment_grid`), which also bounds L — runs only when the
-  certificate runs out (about one pair in ten on the benchmark's paths, mostly in the 1° arcs
+  certificate runs out (one pair in 10 to 20 on the benchmark's paths, mostly in the 1° arcs
   of the corners, where the next segment is nearly as near). Certifying a window of
   neighbouring segments instead, to search less often in the corners, was measured slower:
   each sample then measures the whole window.
@@ -373,13 +373,14 @@ def _collect_kept(kept, target, cand_off, cand):
 @numba.njit(cache=True, nogil=True)
 def _sweep_pass(
     lam2, c2, w, quarter_dt, step, cos2_min, z0, psi0, x0, hw, geo, seg, start, cand_seg,
-    cand_d, hist, target, thr, cand_off, cand, st, n_off, first, kept,
+    cand_d, far, hist, target, thr, cand_off, cand, st, n_off, first, kept,
 ):  # fmt: skip
     """One pass over the run for a block of λ: statistics, and the histogram (``target`` < 0)
     or the candidate values of the bin ``target[j]`` of each λ (written to ``cand``).
 
     The geometry is the rounded block when ``seg`` is empty, else the polyline ``seg`` with its
-    grid (``geo``, ``start``, ``cand_seg``). With ``kept`` of one row per sample (else empty),
+    grid (``geo``, ``start``, ``cand_seg``, and ``far`` filled in by :func:`_advance_polyline`).
+    With ``kept`` of one row per sample (else empty),
     every |XTE| is written there (row i, column j), for :func:`_collect_kept`."""
     n = c2.shape[0]
     k = lam2.shape[0]
@@ -405,7 +406,6 @@ def _sweep_pass(
         for r in range(5):
             cs[r, j] = seg[0, r] if seg.shape[0] else 0.0
     cert = np.full(k, -1.0)
-    far = np.full(max(start.shape[0] - 1, 0), np.nan)
     chunk = np.empty((CHUNK, k))
     keys = np.empty((CHUNK, k), np.int64)
     for i0 in range(0, n, CHUNK):
@@ -511,7 +511,10 @@ def sweep_lambda(
     k95 = int(np.ceil(0.95 * n)) - 1  # nearest rank, as xte_scores
     out = {key: np.empty(k_all) for key in METRIC_KEYS}
     out["on_road_first_lap"] = np.zeros(k_all, bool)
-    consts = (cos2_min, z0, psi0, x0, hw, geo, seg, start, cand_seg, cand_d)
+    # Polyline: each visited cell's bound of the segments outside its list (_far), computed
+    # once per call on a cell's first visit and shared by every block and pass.
+    far = np.full(start.size - 1, np.nan)
+    consts = (cos2_min, z0, psi0, x0, hw, geo, seg, start, cand_seg, cand_d, far)
     block = isinstance(survey, RoundedRectangle)
     fit = min(lambda_block, k_all, keep_bytes // (8 * n))
     one_pass = fit >= min(MIN_KEEP_BLOCK, lambda_block, k_all)
