@@ -9,6 +9,9 @@ Prints, on a simulated 1 kHz run around the block (6 laps, 81 λ):
   ``pipeline/core/geometry.py`` as of commit ``BASELINE`` (grid lists by a centre-distance
   slack; KD-tree cross-track error), loaded from git history into this process, never into the
   package — and the ratio new / old, plus the largest difference of their scores;
+* for both geometries, the sweep as of commit ``PREVIOUS`` (a grid search for every pair, the
+  95th percentile from a second pass) likewise, with the ratio new / previous and the largest
+  difference of their scores;
 * the single-λ signed cross-track error :meth:`Polyline.cross_track_error` on one path in
   samples per second, new against old, the ratio to the 10 M samples/s target, and the largest
   differences of XTE and along-track distance; the grid's one-off build is timed apart (it is
@@ -20,7 +23,8 @@ time is one core's work). The first, compiling calls are timed apart.
 
     python benchmarks/bench_sweep.py [--laps 6] [--lambdas 81] [--repeat 3]
 
-Needs a git checkout holding ``BASELINE`` (the old code is read with ``git show``).
+Needs a git checkout holding ``BASELINE`` and ``PREVIOUS`` (the old code is read with
+``git show``).
 """
 
 from __future__ import annotations
@@ -53,6 +57,9 @@ TARGET_PAIRS = 50e6
 TARGET_XTE = 10e6
 #: The last commit before the candidate-grid rewrite (issue 19): the code measured as "old".
 BASELINE = "87da46eb6355"
+#: The sweep before its nearest-segment certificate and one-pass selection (issue 19, point 3),
+#: grid search per pair and two passes: measured as "previous", both geometries.
+PREVIOUS = "89b7d4f472ec"
 
 
 def _load_old(tmp: Path):
@@ -76,6 +83,24 @@ def _load_old(tmp: Path):
         spec.loader.exec_module(mod)
         mods.append(mod)
     return mods[::-1]
+
+
+def _load_previous(tmp: Path):
+    """``sweep`` of PREVIOUS as module ``_prev_sweep`` (its helpers, unchanged since, from the
+    package)."""
+    src = subprocess.run(
+        ["git", "-C", str(ROOT), "show", f"{PREVIOUS}:pipeline/core/sweep.py"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    path = tmp / "_prev_sweep.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location("_prev_sweep", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def main() -> None:
@@ -109,6 +134,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         old_sweep, old_geometry = _load_old(Path(tmp))
+        prev_sweep = _load_previous(Path(tmp))
         old_line = old_geometry.Polyline(line.points, closed=line.closed)
 
         # First calls: numba compiles the kernels (or loads its cache); the new grid is built.
@@ -122,6 +148,9 @@ def main() -> None:
         warm = {
             "block": first(lambda: sweep_lambda(*short, survey, "cw", dist[:n], None, max_roll=1)),
             "poly new": first(lambda: sweep_lambda(*short, poly, "cw", dist[:n], None, max_roll=1)),
+            "previous": first(
+                lambda: prev_sweep.sweep_lambda(*short, poly, "cw", dist[:n], None, max_roll=1)
+            ),
             "poly old": first(
                 lambda: old_sweep.sweep_lambda(*short, poly, "cw", dist[:n], None, max_roll=1)
             ),
@@ -136,6 +165,12 @@ def main() -> None:
         cases = {
             "sweep block": lambda: sweep_lambda(
                 t, u, w, pose0, lambdas, survey, "cw", dist, lap, max_roll=roll
+            ),
+            "sweep block previous": lambda: prev_sweep.sweep_lambda(
+                t, u, w, pose0, lambdas, survey, "cw", dist, lap, max_roll=roll
+            ),
+            "sweep poly previous": lambda: prev_sweep.sweep_lambda(
+                t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=roll
             ),
             "sweep poly new": lambda: sweep_lambda(
                 t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=roll
@@ -167,9 +202,14 @@ def main() -> None:
         + ", ".join(f"{k} {v:.2f} s" for k, v in warm.items())
     )
     rb = pairs / best["sweep block"]
+    rbp = pairs / best["sweep block previous"]
     print("rounded block, closed-form distance:")
     print(
         f"  sweep          : {best['sweep block'] * 1e3:8.1f} ms -> {rb / 1e6:7.1f} M pairs/s  ({rb / TARGET_PAIRS:.2f}x the 50 M/s target)"
+    )
+    print(
+        f"  sweep previous : {best['sweep block previous'] * 1e3:8.1f} ms -> {rbp / 1e6:7.1f} M pairs/s; new / previous {rb / rbp:.2f}x, "
+        f"scores' largest relative difference {_score_diff(res['sweep block'], res['sweep block previous'])[0]:.1e}"
     )
     print(
         f"  single-λ run   : {single * 1e3:8.1f} ms -> {t.size / single / 1e6:7.1f} M pairs/s; sweep vs a loop of single-λ runs {single * lambdas.size / best['sweep block']:.2f}x"
@@ -188,20 +228,16 @@ def main() -> None:
     print(
         f"  sweep old      : {best['sweep poly old'] * 1e3:8.1f} ms -> {ro / 1e6:7.1f} M pairs/s  (its grid, {old_build:.2f} s, rebuilt in every call)"
     )
-    print(f"  new / old      : {rn / ro:.2f}x")
-    new_s, old_s = res["sweep poly new"], res["sweep poly old"]
-    diffs = []
-    for key in ("xte_rms_m", "xte_p95_m", "xte_max_m", "on_road_fraction"):
-        diffs.append(
-            np.max(np.abs(new_s[key] - old_s[key]) / np.maximum(np.abs(old_s[key]), 1e-300))
-        )
-    same_leave = np.array_equal(
-        np.nan_to_num(new_s["time_to_leave_road_s"], nan=-1.0),
-        np.nan_to_num(old_s["time_to_leave_road_s"], nan=-1.0),
-    )
+    rp = pairs / best["sweep poly previous"]
     print(
-        f"  scores new vs old: largest relative difference {max(diffs):.1e}; time to leave the road identical: {same_leave}"
+        f"  sweep previous : {best['sweep poly previous'] * 1e3:8.1f} ms -> {rp / 1e6:7.1f} M pairs/s  (grid search per pair, two passes)"
     )
+    print(f"  new / old      : {rn / ro:.2f}x;  new / previous: {rn / rp:.2f}x")
+    for ref in ("old", "previous"):
+        diff, same_leave = _score_diff(res["sweep poly new"], res[f"sweep poly {ref}"])
+        print(
+            f"  scores new vs {ref}: largest relative difference {diff:.1e}; time to leave the road identical: {same_leave}"
+        )
     xn = t.size / best["xte new"]
     xo = t.size / best["xte old"]
     (xte_n, al_n), (xte_o, al_o) = res["xte new"], res["xte old"]
@@ -216,6 +252,20 @@ def main() -> None:
     print(
         f"  new vs old: max |dXTE| {np.max(np.abs(xte_n - xte_o)):.1e} m, max |d along| {np.max(np.abs(al_n - al_o)):.1e} m"
     )
+
+
+def _score_diff(new_s: dict, old_s: dict) -> tuple[float, bool]:
+    """Largest relative difference of the |XTE| scores, and whether the exits are identical."""
+    diffs = []
+    for key in ("xte_rms_m", "xte_p95_m", "xte_max_m", "on_road_fraction"):
+        diffs.append(
+            np.max(np.abs(new_s[key] - old_s[key]) / np.maximum(np.abs(old_s[key]), 1e-300))
+        )
+    same_leave = np.array_equal(
+        np.nan_to_num(new_s["time_to_leave_road_s"], nan=-1.0),
+        np.nan_to_num(old_s["time_to_leave_road_s"], nan=-1.0),
+    )
+    return float(max(diffs)), same_leave
 
 
 def _cpu(fn) -> float:
