@@ -35,8 +35,8 @@ bytes per sample and λ; the block shrinks to fit, down to ``MIN_KEEP_BLOCK`` λ
 and that bin's values are read back from them (one pass). Otherwise a second pass recomputes the
 paths and keeps only the values in the bin (for the polyline skipping the distances that stay,
 by the same Lipschitz argument, below the bin), so memory is O(λ × bins) however long the log
-(a 1-hour run at 1 kHz, 3.6 M samples, takes two passes; the sweep's peak RSS for it, 81 λ on a
-polyline, measured 0.5 GB).
+(a 1-hour run at 1 kHz, 3.6 M samples, takes two passes: 81 λ on a polyline measured a peak RSS
+of 0.5 GB, inputs included).
 """
 
 from __future__ import annotations
@@ -220,12 +220,12 @@ def _advance_polyline(
     cell's list (filled in ``far`` on a cell's first visit); outside the grid every segment is
     measured. Only distances are needed, so ties between segments need no rule here.
 
-    With ``thr`` empty every |XTE| is exact (the first or only pass). Otherwise (the second pass, which
-    needs only the values in bin ``target[j]``, whose lower edge is ``thr[j]``) |XTE| is 1-Lipschitz
-    in the position likewise: after an exact value D at some sample, |XTE| stays below the edge
-    while the distance travelled since is below thr − D, and 0 (a value below the bin too) is
-    written without any distance; ``budget[j]`` holds what is left of it. The statistics of that
-    pass are then not the path's, and the caller discards them.
+    With ``thr`` empty every |XTE| is exact (the first or only pass). Otherwise (the second
+    pass, which needs only the values in bin ``target[j]``, whose lower edge is ``thr[j]``),
+    |XTE| being 1-Lipschitz likewise, after an exact value D at some sample |XTE| stays below the
+    edge while the distance travelled since is below thr − D, and 0 (a value below the bin too)
+    is written without any distance; ``budget[j]`` holds what is left of it. The statistics of
+    that pass are then not the path's, and the caller discards them.
     """
     r_prev, za, zb, pa, pb, ss, pk = st[0], st[1], st[2], st[3], st[4], st[5], st[6]
     gx, gy, inv_cell, nx, ny, hw = geo[0], geo[1], 1.0 / geo[2], geo[3], geo[4], geo[5]
@@ -380,8 +380,8 @@ def _sweep_pass(
 
     The geometry is the rounded block when ``seg`` is empty, else the polyline ``seg`` with its
     grid (``geo``, ``start``, ``cand_seg``, and ``far`` filled in by :func:`_advance_polyline`).
-    With ``kept`` of one row per sample (else empty),
-    every |XTE| is written there (row i, column j), for :func:`_collect_kept`."""
+    With ``kept`` of one row per sample (else empty), every |XTE| is written there (row i,
+    column j), for :func:`_collect_kept`."""
     n = c2.shape[0]
     k = lam2.shape[0]
     collect = target[0] >= 0
