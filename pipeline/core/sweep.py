@@ -15,13 +15,13 @@ innermost, so that it runs in SIMD lanes):
   chord as ``integrate_position``;
 * |XTE| from the rounded block's closed-form distance (positions in the block's frame, from
   its centre), or, for a surveyed polyline, the exact distance to its nearest segment. That
-  distance is 1-Lipschitz in the point, so once a search has found the nearest segment at D
-  with every other one at least L away, the same segment stays the nearest while D + T < L − T
-  (T the distance travelled since): per pair only that segment's distance is computed, in a
-  branch-free loop over the λ, and the search — among the candidates of a precomputed grid
-  cell (:mod:`pipeline.core.segment_grid`), which also bounds L — runs only when the
-  certificate runs out (one pair in 10 to 20 on the benchmark's paths, mostly in the 1° arcs
-  of the corners, where the next segment is nearly as near). Certifying a window of
+  distance is 1-Lipschitz in the point, so once a search has found the nearest segment with
+  every other one at least L away, every other one stays at least L − T away (T the distance
+  travelled since): per pair only that segment's distance d is computed, in a branch-free loop
+  over the λ, and while d < L − T it is the nearest. The search — among the candidates of a
+  precomputed grid cell (:mod:`pipeline.core.segment_grid`), which also bounds L — runs only
+  when that fails (one pair in 18 on the benchmark's paths, mostly in the 1° arcs of the
+  corners, where the next segment is nearly as near). Certifying a window of
   neighbouring segments instead, to search less often in the corners, was measured slower:
   each sample then measures the whole window.
 
@@ -209,12 +209,12 @@ def _advance_polyline(
     their distances. A distance is the minimum over the segments of seg_d2 (as computed by
     :func:`pipeline.core.segment_grid.nearest_batch`), found without a search while a
     certificate holds: the distance to a polyline's segment is 1-Lipschitz in the point, so if
-    at some sample the nearest segment (its row of ``seg`` held in ``cs[:, j]``) is at D and
-    every other one at least L away, it stays the nearest while D + T < L − T, T the distance
-    travelled since (a step moves the point by at most |step|). ``cert[j]`` holds what is left
-    of L − D − 2T (less margins far above the rounding of the distances, so no other segment's
-    computed distance can be the smaller one), and the distance is then that one segment's,
-    computed for all λ in a branch-free loop. Where it runs out (or at a NaN), the grid search
+    at some sample every segment but the nearest (its row of ``seg`` held in ``cs[:, j]``) is
+    at least L away, each stays at least L − T away, T the distance travelled since (a step
+    moves the point by at most |step|). ``cert[j]`` holds L − T (less margins far above the
+    rounding of the distances); that segment's distance d, computed for all λ in a branch-free
+    loop, is the smallest while d < L − T (with a relative margin, so no other segment's
+    computed distance can be the smaller one). Where that fails (or at a NaN), the grid search
     of nearest_batch, which also gives L: the second smallest distance measured, bounded by the
     early-exit bound of the candidates it skips and by :func:`_far` for the segments outside the
     cell's list (filled in ``far`` on a cell's first visit); outside the grid every segment is
@@ -261,11 +261,12 @@ def _advance_polyline(
         # The certified segments' distances (branch-free, in SIMD lanes: their rows are held
         # per λ in ``cs``), then the searches where a certificate ran out, then the scores.
         for j in range(k):
-            cert[j] -= 2.0 * ds
+            cert[j] -= ds
             budget[j] -= ds
             d2s[j] = _d2(pa[j], pb[j], cs[0, j], cs[1, j], cs[2, j], cs[3, j], cs[4, j])
         for j in range(k):
-            if (bounded and budget[j] > 0.0) or (cert[j] > 0.0 and d2s[j] <= np.inf):
+            ell = cert[j]
+            if (bounded and budget[j] > 0.0) or (ell > 0.0 and ell * ell > d2s[j] * tie):
                 continue
             xa = pa[j]
             xb = pb[j]
@@ -309,8 +310,7 @@ def _advance_polyline(
             if bq < n_seg:
                 for r in range(5):
                     cs[r, j] = seg[bq, r]
-                lo = math.sqrt(sec) * (1.0 - 1e-9) - 1e-9
-                cert[j] = lo - math.sqrt(best) * (1.0 + 1e-9) - 1e-9
+                cert[j] = math.sqrt(sec) * (1.0 - 1e-9) - 1e-9
             else:  # a NaN point: no segment compares nearer; search again next time
                 cert[j] = -1.0
         if bounded:
