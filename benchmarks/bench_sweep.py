@@ -24,7 +24,9 @@ time is one core's work). The first, compiling calls are timed apart.
     python benchmarks/bench_sweep.py [--laps 6] [--lambdas 81] [--repeat 3]
 
 Needs a git checkout holding ``BASELINE`` and ``PREVIOUS`` (the old code is read with
-``git show``).
+``git show`` and written to ``motonav-bench-sweep`` in the system's temporary directory, where
+numba caches its kernels: run twice, the second run measures every version's code as loaded
+from numba's cache, the way the pipeline's jobs run it).
 """
 
 from __future__ import annotations
@@ -62,6 +64,13 @@ BASELINE = "87da46eb6355"
 PREVIOUS = "89b7d4f472ec"
 
 
+def _write_if_changed(path: Path, src: str) -> None:
+    """Write ``src`` unless the file holds it already: numba's cache of a module's kernels is
+    valid only while its source file's modification time stays the same."""
+    if not path.exists() or path.read_text() != src:
+        path.write_text(src)
+
+
 def _load_old(tmp: Path):
     """``sweep`` and ``geometry`` of BASELINE as modules ``_old_sweep`` / ``_old_geometry``
     (written to files so that numba can cache their kernels)."""
@@ -76,7 +85,7 @@ def _load_old(tmp: Path):
         # The old sweep imports helpers of its own geometry (since renamed in the package).
         src = src.replace("from pipeline.core.geometry import", "from _old_geometry import")
         path = tmp / f"_old_{name}.py"
-        path.write_text(src)
+        _write_if_changed(path, src)
         spec = importlib.util.spec_from_file_location(f"_old_{name}", path)
         mod = importlib.util.module_from_spec(spec)
         sys.modules[spec.name] = mod  # dataclasses look their module up there
@@ -95,7 +104,7 @@ def _load_previous(tmp: Path):
         text=True,
     ).stdout
     path = tmp / "_prev_sweep.py"
-    path.write_text(src)
+    _write_if_changed(path, src)
     spec = importlib.util.spec_from_file_location("_prev_sweep", path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod
@@ -132,61 +141,65 @@ def main() -> None:
     poly = _LineSurvey(line, survey.half_width_m)
     nav = navigate_basic(t, u, w, pose0, lam=1.1, max_roll=roll)
 
-    with tempfile.TemporaryDirectory() as tmp:
-        old_sweep, old_geometry = _load_old(Path(tmp))
-        prev_sweep = _load_previous(Path(tmp))
-        old_line = old_geometry.Polyline(line.points, closed=line.closed)
+    # The code from git history is written to files in one directory kept across runs, so that
+    # from the second run on numba loads its kernels from its cache, as it does the package's:
+    # the previous sweep measured 1.5x slower in a process that had just compiled it.
+    tmp = Path(tempfile.gettempdir()) / "motonav-bench-sweep"
+    tmp.mkdir(exist_ok=True)
+    old_sweep, old_geometry = _load_old(tmp)
+    prev_sweep = _load_previous(tmp)
+    old_line = old_geometry.Polyline(line.points, closed=line.closed)
 
-        # First calls: numba compiles the kernels (or loads its cache); the new grid is built.
-        def first(fn) -> float:
+    # First calls: numba compiles the kernels (or loads its cache); the new grid is built.
+    def first(fn) -> float:
+        c0 = time.process_time()
+        fn()
+        return time.process_time() - c0
+
+    n = 100
+    short = (t[:n], u[:n], w[:n], pose0, lambdas[:2])
+    warm = {
+        "block": first(lambda: sweep_lambda(*short, survey, "cw", dist[:n], None, max_roll=1)),
+        "poly new": first(lambda: sweep_lambda(*short, poly, "cw", dist[:n], None, max_roll=1)),
+        "previous": first(
+            lambda: prev_sweep.sweep_lambda(*short, poly, "cw", dist[:n], None, max_roll=1)
+        ),
+        "poly old": first(
+            lambda: old_sweep.sweep_lambda(*short, poly, "cw", dist[:n], None, max_roll=1)
+        ),
+    }
+    segment_grid._cached_index.cache_clear()
+    a_seg, b_seg = line.segments()
+    build = first(lambda: segment_grid.polyline_index(a_seg, b_seg))
+    old_build = first(lambda: old_sweep.polyline_grid(a_seg, b_seg))
+    first(lambda: old_line.cross_track_error(nav.x[:n], nav.y[:n]))
+
+    res: dict[str, object] = {}
+    cases = {
+        "sweep block": lambda: sweep_lambda(
+            t, u, w, pose0, lambdas, survey, "cw", dist, lap, max_roll=roll
+        ),
+        "sweep block previous": lambda: prev_sweep.sweep_lambda(
+            t, u, w, pose0, lambdas, survey, "cw", dist, lap, max_roll=roll
+        ),
+        "sweep poly previous": lambda: prev_sweep.sweep_lambda(
+            t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=roll
+        ),
+        "sweep poly new": lambda: sweep_lambda(
+            t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=roll
+        ),
+        "sweep poly old": lambda: old_sweep.sweep_lambda(
+            t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=roll
+        ),
+        "xte new": lambda: line.cross_track_error(nav.x, nav.y),
+        "xte old": lambda: old_line.cross_track_error(nav.x, nav.y),
+    }
+    best = dict.fromkeys(cases, np.inf)
+    for _ in range(a.repeat):  # interleaved rounds
+        for name, fn in cases.items():
             c0 = time.process_time()
-            fn()
-            return time.process_time() - c0
-
-        n = 100
-        short = (t[:n], u[:n], w[:n], pose0, lambdas[:2])
-        warm = {
-            "block": first(lambda: sweep_lambda(*short, survey, "cw", dist[:n], None, max_roll=1)),
-            "poly new": first(lambda: sweep_lambda(*short, poly, "cw", dist[:n], None, max_roll=1)),
-            "previous": first(
-                lambda: prev_sweep.sweep_lambda(*short, poly, "cw", dist[:n], None, max_roll=1)
-            ),
-            "poly old": first(
-                lambda: old_sweep.sweep_lambda(*short, poly, "cw", dist[:n], None, max_roll=1)
-            ),
-        }
-        segment_grid._cached_index.cache_clear()
-        a_seg, b_seg = line.segments()
-        build = first(lambda: segment_grid.polyline_index(a_seg, b_seg))
-        old_build = first(lambda: old_sweep.polyline_grid(a_seg, b_seg))
-        first(lambda: old_line.cross_track_error(nav.x[:n], nav.y[:n]))
-
-        res: dict[str, object] = {}
-        cases = {
-            "sweep block": lambda: sweep_lambda(
-                t, u, w, pose0, lambdas, survey, "cw", dist, lap, max_roll=roll
-            ),
-            "sweep block previous": lambda: prev_sweep.sweep_lambda(
-                t, u, w, pose0, lambdas, survey, "cw", dist, lap, max_roll=roll
-            ),
-            "sweep poly previous": lambda: prev_sweep.sweep_lambda(
-                t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=roll
-            ),
-            "sweep poly new": lambda: sweep_lambda(
-                t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=roll
-            ),
-            "sweep poly old": lambda: old_sweep.sweep_lambda(
-                t, u, w, pose0, lambdas, poly, "cw", dist, lap, max_roll=roll
-            ),
-            "xte new": lambda: line.cross_track_error(nav.x, nav.y),
-            "xte old": lambda: old_line.cross_track_error(nav.x, nav.y),
-        }
-        best = dict.fromkeys(cases, np.inf)
-        for _ in range(a.repeat):  # interleaved rounds
-            for name, fn in cases.items():
-                c0 = time.process_time()
-                res[name] = fn()
-                best[name] = min(best[name], time.process_time() - c0)
+            res[name] = fn()
+            best[name] = min(best[name], time.process_time() - c0)
 
     def single_run() -> None:
         nv = navigate_basic(t, u, w, pose0, lam=1.1)
