@@ -246,9 +246,14 @@ def simulate_run_in_memory(
     sim_cfg: dict[str, Any],
     t0_ns: int = 0,
     progress: Callable[[float], None] | None = None,
+    release: tuple[str, ...] = (),
 ) -> SimRun:
     """Simulate one run without writing anything (see the module docstring); ``progress``
-    (fraction) along the vehicle truth, most of the time a run takes."""
+    (fraction) along the vehicle truth, most of the time a run takes.
+
+    ``release``: truth fields set to None once the IMU's input has been built from them (the
+    simulate stage keeps only what it writes: 8 B a sample each, ~30 MB per field per hour at
+    1 kHz, which is what holds a long run's peak under its budget)."""
     fx = _effects(sim_cfg)
     drawn = draw_run(run_cfg, sim_cfg)
     truth = simulate_run_truth(run_cfg, survey_cfg, sim_cfg, t0_ns, drawn, progress)
@@ -258,6 +263,8 @@ def simulate_run_in_memory(
     idx = imu_indices(truth, sim_cfg)
     t_s = (truth.t_ns - truth.t_ns[0]) * 1e-9
     w_in, f_in = imu_sampler_input(truth, sim_cfg, drawn, seed, idx)
+    for name in release:
+        setattr(truth, name, None)
     model = imu_model(sim_cfg)
     errors = draw_imu_errors(rng_imu, model)  # the unit: drawn first, whatever the switches
     if not fx.sensor_errors:

@@ -148,8 +148,13 @@ def imu_input(
     AA(truth + vibration) sampled).
     """
     fs = 1.0 / float(t_truth_s[1] - t_truth_s[0])
-    g = anti_alias(np.asarray(gyro, float), fs, p)[imu_idx]
-    a = anti_alias(np.asarray(f, float), fs, p)[imu_idx]
+    imu_idx = np.asarray(imu_idx, np.int64)
+    # The IMU samples every truth sample (1 kHz): use the filtered arrays, no copy.
+    every = imu_idx.size == t_truth_s.size and bool(np.all(np.diff(imu_idx) == 1))
+    g = anti_alias(np.asarray(gyro, float), fs, p)
+    g = g if every else g[imu_idx]
+    a = anti_alias(np.asarray(f, float), fs, p)
+    a = a if every else a[imu_idx]
     if rng is None:
         return g, a
     up = max(1, round(p.internal_rate_hz / fs))
@@ -171,4 +176,6 @@ def imu_input(
         v, zi = signal.sosfilt(sos, v, axis=0, zi=zi)
         lo, hi = np.searchsorted(hi_idx, [b0, b1])
         vib[lo:hi] = v[hi_idx[lo:hi] - b0]
-    return g + vib[:, :3], a + vib[:, 3:]
+    g += vib[:, :3]  # g, a are this function's own arrays
+    a += vib[:, 3:]
+    return g, a

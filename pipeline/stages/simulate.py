@@ -38,6 +38,10 @@ from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 __all__ = ["TRUTH_RATE_HZ", "simulate_crossbow", "simulate_run", "simulate_run_truth"]
 
 
+#: Truth fields the MCAP does not carry, released once the IMU's input is built (memory).
+_NOT_WRITTEN = ("specific_force", "lean", "lat_accel", "camber", "grade", "route_s")
+
+
 def simulate_run(
     out_path: str | Path,
     run_id: str,
@@ -55,7 +59,12 @@ def simulate_run(
     # Steps: truth, IMU, speed and ticks, messages encoded, then the MCAP written (1 step).
     progress = Progress(f"simulate {run_id}", 5)
     sim_run = simulate_run_in_memory(
-        run, survey_cfg, sim, t0_ns, progress=lambda f: progress.update(k=2 * f)
+        run,
+        survey_cfg,
+        sim,
+        t0_ns,
+        progress=lambda f: progress.update(k=2 * f),
+        release=_NOT_WRITTEN,
     )
     truth, idx = sim_run.truth, sim_run.imu_idx
     progress.update(k=2)
