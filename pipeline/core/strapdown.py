@@ -90,27 +90,64 @@ def strapdown_complete(
     """Integrate the Complete Algorithm (Flowchart C.1) by classical RK4 at the sample rate.
 
     ``gyro`` (n, 3) holds ω₁, ω₂, ω₃ [rad/s] (FRD), ``accel`` (n, 3) the specific force f = a − g
-    [m/s²] (FRD). Inputs are taken as linear between samples (the RK4 mid-step value is the mean
-    of the two samples). Initial state: ``pose0`` (x, y, ψ), ``phi0``, ``theta0`` and velocity
-    (``v0``, ``v2_0``, ``v3_0``) along {a_i}; z starts at 0.
+    [m/s²] (FRD); either may also be a tuple of its three (n,) columns, which spares a long log
+    the (n, 3) copies. Inputs are taken as linear between samples (the RK4 mid-step value is the
+    mean of the two samples). Initial state: ``pose0`` (x, y, ψ), ``phi0``, ``theta0`` and
+    velocity (``v0``, ``v2_0``, ``v3_0``) along {a_i}; z starts at 0.
     """
     t_ns = np.asarray(t_ns, dtype=np.int64)
-    gyro = np.asarray(gyro, dtype=np.float64)
-    accel = np.asarray(accel, dtype=np.float64)
     n = t_ns.shape[0]
-    if gyro.shape != (n, 3) or accel.shape != (n, 3):
-        raise ValueError(
-            f"gyro {gyro.shape} and accel {accel.shape} must both be ({n}, 3) to match t_ns"
-        )
-    s_sig = -accel  # thesis s (D.10) = g − ẍ = −f
-    dt = np.diff(t_ns) * 1e-9
-    out = np.empty((n, 9))
+    gyro_cols = _three_columns(gyro, n, "gyro")
+    accel_cols = _three_columns(accel, n, "accel")
+    cols = [np.empty(n) for _ in range(9)]
     y = [pose0.psi, phi0, theta0, v0, v2_0, v3_0, pose0.x, pose0.y, 0.0]
-    out[0] = y
-    w_all = gyro.tolist()
-    s_all = s_sig.tolist()
-    for k in range(n - 1):
-        h = float(dt[k])
+    for col, value in zip(cols, y, strict=True):
+        col[0] = value
+    # The loop runs on Python floats (fast scalar math), but a whole (n, 3) array as lists costs
+    # ~150 B per sample (and the (n, 9) states as many again): inputs are converted and states
+    # stored a block of steps at a time. Each step sees exactly the values it saw before, so the
+    # result is bit-identical to one pass over the whole record.
+    for a in range(0, n - 1, _RK4_BLOCK):
+        b = min(a + _RK4_BLOCK, n - 1)
+        rows = _rk4_steps(
+            y,
+            (np.diff(t_ns[a : b + 1]) * 1e-9).tolist(),
+            np.column_stack([c[a : b + 1] for c in gyro_cols]).tolist(),
+            # thesis s (D.10) = g − ẍ = −f
+            np.column_stack([-c[a : b + 1] for c in accel_cols]).tolist(),
+            g,
+        )
+        block = np.array(rows)
+        for j, col in enumerate(cols):
+            col[a + 1 : b + 1] = block[:, j]
+        y = rows[-1]
+    return StrapdownStates(t_ns, *cols)
+
+
+def _three_columns(x: NDArray | tuple[NDArray, ...], n: int, name: str) -> tuple[NDArray, ...]:
+    """The three (n,) float64 columns of ``x``, an (n, 3) array or a tuple of its columns."""
+    if isinstance(x, tuple):
+        cols = tuple(np.asarray(c, dtype=np.float64) for c in x)
+        if len(cols) != 3 or any(c.shape != (n,) for c in cols):
+            raise ValueError(f"{name} must be three ({n},) columns to match t_ns")
+        return cols
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape != (n, 3):
+        raise ValueError(f"{name} {x.shape} must be ({n}, 3) to match t_ns")
+    return x[:, 0], x[:, 1], x[:, 2]
+
+
+#: Steps of the Complete Algorithm's RK4 loop converted to Python floats at a time.
+_RK4_BLOCK = 4096
+
+
+def _rk4_steps(
+    y: list[float], dt: list[float], w_all: list[list[float]], s_all: list[list[float]], g: float
+) -> list[list[float]]:
+    """Classical RK4 steps from state ``y`` over ``dt`` (one per step), with the body rates and
+    signal s = −f at the ``len(dt) + 1`` samples that bound them; the states after each step."""
+    rows = []
+    for k, h in enumerate(dt):
         wa, wb = w_all[k], w_all[k + 1]
         sa, sb = s_all[k], s_all[k + 1]
         wm = (0.5 * (wa[0] + wb[0]), 0.5 * (wa[1] + wb[1]), 0.5 * (wa[2] + wb[2]))
@@ -123,8 +160,8 @@ def strapdown_complete(
             a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
             for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)
         ]
-        out[k + 1] = y
-    return StrapdownStates(t_ns, *(out[:, j].copy() for j in range(9)))
+        rows.append(y)
+    return rows
 
 
 def navigate_complete(
@@ -173,12 +210,12 @@ def navigate_simplified(
     adjustment of Fig. 11 (:func:`pipeline.core.velocity.speed_from_accel`).
     """
     t_ns = np.asarray(t_ns, dtype=np.int64)
-    gyro = np.asarray(gyro, dtype=np.float64)
+    w1, _, w3 = _three_columns(gyro, t_ns.shape[0], "gyro")
     u = np.asarray(u, dtype=np.float64)
-    if gyro.shape != (t_ns.shape[0], 3) or u.shape != t_ns.shape:
-        raise ValueError(f"gyro {gyro.shape} must be (n, 3) and u {u.shape} (n,), n = {t_ns.size}")
-    phi, _ = roll_integrated(t_ns, gyro[:, 0], phi0)  # D.7 row 2, θ = 0
-    psi_dot = gyro[:, 2] / np.cos(phi)  # D.7 row 1, θ = 0 (E.5)
+    if u.shape != t_ns.shape:
+        raise ValueError(f"u {u.shape} must be (n,), n = {t_ns.size}")
+    phi, _ = roll_integrated(t_ns, w1, phi0)  # D.7 row 2, θ = 0
+    psi_dot = w3 / np.cos(phi)  # D.7 row 1, θ = 0 (E.5)
     psi = integrate_yaw(t_ns, psi_dot, pose0.psi)
     x, y = integrate_position(t_ns, u, psi, pose0.x, pose0.y)
     info = {

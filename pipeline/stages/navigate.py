@@ -17,10 +17,21 @@ from pipeline.campaign import start_pose, survey_from_config
 from pipeline.core.navigate import NavPath, Pose2D, navigate_basic, navigate_noroll
 from pipeline.core.refined import navigate_refined
 from pipeline.core.strapdown import navigate_complete, navigate_simplified
-from pipeline.io.tables import read_table, write_table
+from pipeline.io.tables import read_columns, read_table, write_table
 from pipeline.stages.registry import RUN_PARAMS, Arg, Stage, pairs
 
 ALGORITHMS = ("basic", "noroll", "simplified", "complete", "refined")
+
+#: Signal columns every variant reads (time, forward speed u, yaw gyro ω₃) and those only some
+#: algorithms read: the others are never loaded (each is 8 MB per million IMU samples).
+_BASE_COLUMNS = ("t_ns", "speed_mps", "gyro_z")
+_ALGORITHM_COLUMNS = {
+    "basic": ("gyro_x",),  # the fused roll models' roll-rate gyro
+    "noroll": (),
+    "simplified": ("gyro_x", "gyro_y", "speed_accel_mps"),
+    "complete": ("gyro_x", "gyro_y", "accel_x", "accel_y", "accel_z", "stationary"),
+    "refined": (),
+}
 
 
 def variants(navigate: dict[str, Any]) -> list[str]:
@@ -106,6 +117,16 @@ def reference_start(
     return Pose2D(x0, y0, float(course[i])), t0, info
 
 
+def signal_columns(names: list[str]) -> list[str]:
+    """The signal columns the path variants ``names`` read, in the table's order."""
+    from pipeline.io.tables import SCHEMAS
+
+    wanted = set(_BASE_COLUMNS)
+    for name in names:
+        wanted.update(_ALGORITHM_COLUMNS.get(name.split("-", 1)[0], ()))
+    return [c for c in SCHEMAS["signals"].names if c in wanted]
+
+
 def from_start(sig: dict[str, np.ndarray], t_start_ns: int | None) -> dict[str, np.ndarray]:
     """The signal rows from ``t_start_ns`` on (all of them for None)."""
     if t_start_ns is None:
@@ -113,6 +134,10 @@ def from_start(sig: dict[str, np.ndarray], t_start_ns: int | None) -> dict[str, 
     keep = sig["t_ns"] >= t_start_ns
     if keep.sum() < 2:
         raise ValueError("the path's start lies after the end of the IMU signals")
+    first = int(np.argmax(keep))
+    if keep[first:].all():
+        # Time-ordered signals keep a tail: views, not copies of every column.
+        return {k: v[first:] for k, v in sig.items()}
     return {k: v[keep] for k, v in sig.items()}
 
 
@@ -150,6 +175,12 @@ def write_path(path: str | Path, nav: NavPath, provenance: dict[str, Any]) -> No
     )
 
 
+def _axes(sig: dict[str, np.ndarray], sensor: str) -> tuple[np.ndarray, ...]:
+    """A triad's x, y, z columns, as the tuple the strapdown algorithms take instead of an
+    (n, 3) stack (which would copy 24 B per sample)."""
+    return tuple(sig[f"{sensor}_{a}"] for a in "xyz")
+
+
 def navigate_variant(
     name: str,
     sig: dict[str, np.ndarray],
@@ -159,7 +190,6 @@ def navigate_variant(
 ) -> NavPath:
     t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
     max_roll = np.deg2rad(params["max_roll_deg"])
-    gyro = np.column_stack([sig["gyro_x"], sig["gyro_y"], sig["gyro_z"]])
     if name == "basic" or name.startswith("basic-"):
         model = "pendulum" if name == "basic" else name.split("-", 1)[1]
         return navigate_basic(
@@ -175,7 +205,6 @@ def navigate_variant(
         )
     if name == "noroll":
         return navigate_noroll(t, u, w, pose0)
-    rest = sig["stationary"]
     if name == "simplified":
         # The thesis built both paths of Fig. 14 from the adjusted accelerometer speed (Fig. 11).
         speed = sig["speed_accel_mps"] if params["simplified_speed"] == "accel" else u
@@ -184,15 +213,16 @@ def navigate_variant(
                 "simplified: the accelerometer speed needs a rest interval to anchor it and the "
                 "log has none (navigate.simplified_speed: signals uses the speed signal)"
             )
-        nav = navigate_simplified(t, gyro, speed, pose0)
+        nav = navigate_simplified(t, _axes(sig, "gyro"), speed, pose0)
         nav.info["speed"] = params["simplified_speed"]
         return nav
     if name == "complete":
-        accel = np.column_stack([sig["accel_x"], sig["accel_y"], sig["accel_z"]])
+        accel = _axes(sig, "accel")
+        rest = sig["stationary"]
         # Level on the initial rest interval (the samples before the first moving one).
         n_rest = int(np.argmin(rest)) if rest[0] else 0
-        phi0, theta0 = level_attitude(accel[: max(n_rest, 50)])
-        nav = navigate_complete(t, gyro, accel, pose0, phi0=phi0, theta0=theta0)
+        phi0, theta0 = level_attitude(np.column_stack([a[: max(n_rest, 50)] for a in accel]))
+        nav = navigate_complete(t, _axes(sig, "gyro"), accel, pose0, phi0=phi0, theta0=theta0)
         nav.info.update(phi0=phi0, theta0=theta0)
         return nav
     if name == "refined":
@@ -235,7 +265,7 @@ def navigate_run(
     wheel_ticks_path: str | Path | None = None,
 ) -> None:
     """Run every variant in ``out`` (variant → output path); ``params`` is the ``navigate`` section."""
-    sig, meta = read_table(signals_path, "signals")
+    sig, meta = read_columns(signals_path, "signals", signal_columns(list(out)))
     pose0, t_start = initial_pose(params["initial_pose"], run, survey_cfg, reference_path, params)
     sig = from_start(sig, t_start)
     wheel_ticks = read_table(wheel_ticks_path, "wheel_ticks")[0] if wheel_ticks_path else None
@@ -260,6 +290,8 @@ def navigate_run(
         if ref is not None:
             extra["se2_alignment"] = align_to_reference(nav, ref, params["align_seconds"])
         write_path(path, nav, {**prov, **extra})
+        # Free this path before the next variant runs rather than when ``nav`` is rebound.
+        del nav
 
 
 def align_to_reference(nav: NavPath, ref: dict[str, np.ndarray], seconds: float) -> dict[str, Any]:
