@@ -43,7 +43,8 @@ def integrate_yaw(t_ns: NDArray[np.int64], psi_dot: NDArray, psi0: float) -> NDA
     out = np.empty(np.shape(psi_dot), dtype=np.float64)
     out[..., 0] = 0.0
     np.cumsum(inc, axis=-1, out=out[..., 1:])
-    return out + psi0
+    out += psi0  # in place: a long record holds one copy of ψ, not two
+    return out
 
 
 def integrate_position(
@@ -54,18 +55,25 @@ def integrate_position(
     Within a step the speed is the mean of its ends and ψ changes linearly, so the displacement is
     d·sinc(Δψ/2)·(cos ψ̄, sin ψ̄): exact on a steady circle, second order in general.
     """
+    # Temporaries are freed as soon as they are used and the sums shifted in place: a long
+    # record's step arrays are 8 B per sample each.
     dt = np.diff(np.asarray(t_ns, dtype=np.int64)) * 1e-9
     d = 0.5 * (u[..., 1:] + u[..., :-1]) * dt
+    del dt
     dpsi = np.diff(psi, axis=-1)
     psi_mid = psi[..., :-1] + 0.5 * dpsi
     chord = d * np.sinc(dpsi / (2 * np.pi))  # np.sinc(x) = sin(πx)/(πx)
+    del d, dpsi
     x = np.empty(np.shape(psi), dtype=np.float64)
     y = np.empty(np.shape(psi), dtype=np.float64)
-    x[..., 0] = 0.0
-    y[..., 0] = 0.0
-    np.cumsum(chord * np.cos(psi_mid), axis=-1, out=x[..., 1:])
-    np.cumsum(chord * np.sin(psi_mid), axis=-1, out=y[..., 1:])
-    return x + x0, y + y0
+    for out, trig, start in ((x, np.cos, x0), (y, np.sin, y0)):
+        step = trig(psi_mid)
+        step *= chord
+        out[..., 0] = 0.0
+        np.cumsum(step, axis=-1, out=out[..., 1:])
+        del step
+        out += start
+    return x, y
 
 
 def yaw_rate_basic(u: NDArray, omega: NDArray, lam: float | NDArray, max_roll: float | None):

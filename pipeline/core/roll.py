@@ -380,12 +380,14 @@ def _kalman_rts_py(dt, z, w1, q_phi, q_b, r, p_b0):  # pragma: no cover - compil
 
     F = [[1, −Δt], [0, 1]], B u = (ω̄₁Δt, 0), Q = diag(q_φΔt, q_bΔt), H = (1, 0): written out
     element by element so the compiled loop allocates nothing per sample.
+
+    Only the filtered states and covariances are stored (40 B per sample): the smoother
+    recomputes each prediction from them with the forward pass's own arithmetic, so it sees
+    the very values the forward pass had (storing them too cost another 40 B per sample).
     """
     n = z.size
     xf = np.empty((n, 2))
-    xp = np.empty((n, 2))
     pf = np.empty((n, 3))  # p00, p01, p11 (symmetric)
-    pp = np.empty((n, 3))
     x0, x1 = z[0], 0.0
     p00, p01, p11 = 1.0, 0.0, p_b0
     for k in range(n):
@@ -395,8 +397,6 @@ def _kalman_rts_py(dt, z, w1, q_phi, q_b, r, p_b0):  # pragma: no cover - compil
             a00 = p00 - 2 * h * p01 + h * h * p11 + q_phi * h
             a01 = p01 - h * p11
             p00, p01, p11 = a00, a01, p11 + q_b * h
-        xp[k, 0], xp[k, 1] = x0, x1
-        pp[k, 0], pp[k, 1], pp[k, 2] = p00, p01, p11
         s_ = p00 + r
         g0, g1 = p00 / s_, p01 / s_
         innov = z[k] - x0
@@ -404,25 +404,32 @@ def _kalman_rts_py(dt, z, w1, q_phi, q_b, r, p_b0):  # pragma: no cover - compil
         p00, p01, p11 = p00 - g0 * p00, p01 - g0 * p01, p11 - g1 * p01
         xf[k, 0], xf[k, 1] = x0, x1
         pf[k, 0], pf[k, 1], pf[k, 2] = p00, p01, p11
-    xs = xf.copy()
+    xs = xf  # smoothed in place: step k reads the filtered k and the smoothed k + 1
     for k in range(n - 2, -1, -1):
         h = dt[k]
+        f0, f1 = xf[k, 0], xf[k, 1]
+        p00, p01, p11 = pf[k, 0], pf[k, 1], pf[k, 2]
+        # The prediction to k + 1, as the forward pass computed it.
+        xp0 = f0 - h * f1 + 0.5 * (w1[k + 1] + w1[k]) * h
+        xp1 = f1
+        q00 = p00 - 2 * h * p01 + h * h * p11 + q_phi * h
+        q01 = p01 - h * p11
+        q11 = p11 + q_b * h
         # C = Pf Fᵀ Pp⁻¹ (2x2)
-        f00 = pf[k, 0] - h * pf[k, 1]
-        f01 = pf[k, 1]
-        f10 = pf[k, 1] - h * pf[k, 2]
-        f11 = pf[k, 2]
-        q00, q01, q11 = pp[k + 1, 0], pp[k + 1, 1], pp[k + 1, 2]
+        f00 = p00 - h * p01
+        f01 = p01
+        f10 = p01 - h * p11
+        f11 = p11
         det = q00 * q11 - q01 * q01
         i00, i01, i11 = q11 / det, -q01 / det, q00 / det
         c00 = f00 * i00 + f01 * i01
         c01 = f00 * i01 + f01 * i11
         c10 = f10 * i00 + f11 * i01
         c11 = f10 * i01 + f11 * i11
-        d0 = xs[k + 1, 0] - xp[k + 1, 0]
-        d1 = xs[k + 1, 1] - xp[k + 1, 1]
-        xs[k, 0] = xf[k, 0] + c00 * d0 + c01 * d1
-        xs[k, 1] = xf[k, 1] + c10 * d0 + c11 * d1
+        d0 = xs[k + 1, 0] - xp0
+        d1 = xs[k + 1, 1] - xp1
+        xs[k, 0] = f0 + c00 * d0 + c01 * d1
+        xs[k, 1] = f1 + c10 * d0 + c11 * d1
     return xs[:, 0], xs[:, 1]
 
 
@@ -500,7 +507,52 @@ def roll_model(
         fun = ROLL_MODELS[name]
     except KeyError:
         raise ValueError(f"unknown roll model {name!r}; known: {sorted(ROLL_MODELS)}") from None
+    params = params or {}
+    if _blockwise(u, omega, params, max_roll):
+        return _roll_blockwise(name, fun, u, omega, params, max_roll)
+    return _call_model(name, fun, u, omega, params, max_roll)
+
+
+#: Samples per block when a long record's roll is solved a block at a time.
+_ROLL_BLOCK = 65_536
+
+
+def _blockwise(u: NDArray, omega: NDArray, params: dict, max_roll: float | None) -> bool:
+    """Whether a roll is solved a block at a time: long 1-D records with scalar parameters.
+
+    The models are elementwise, but their bisections hold a dozen temporaries of the input's
+    size (~100 B per sample); blocks bound them. With ``max_roll`` None a domain error names
+    its sample, so such calls are left whole.
+    """
+    return (
+        max_roll is not None
+        and isinstance(u, np.ndarray)
+        and isinstance(omega, np.ndarray)
+        and u.ndim == 1
+        and u.shape == omega.shape
+        and u.size > _ROLL_BLOCK
+        and all(np.ndim(v) == 0 for v in params.values())
+    )
+
+
+def _roll_blockwise(
+    name: str, fun: Callable, u: NDArray, omega: NDArray, params: dict, max_roll: float
+) -> tuple[NDArray, int]:
+    """:func:`roll_model` a block of samples at a time; every sample gets the value the whole
+    record would give it (the math is elementwise), the clipped counts add up."""
+    phi = np.empty(u.shape)
+    n_clipped = 0
+    for a in range(0, u.size, _ROLL_BLOCK):
+        b = a + _ROLL_BLOCK
+        phi[a:b], n = _call_model(name, fun, u[a:b], omega[a:b], params, max_roll)
+        n_clipped += n
+    return phi, n_clipped
+
+
+def _call_model(
+    name: str, fun: Callable, u: NDArray, omega: NDArray, params: dict, max_roll: float | None
+) -> tuple[NDArray, int]:
     try:
-        return fun(u, omega, **(params or {}), max_roll=max_roll)
+        return fun(u, omega, **params, max_roll=max_roll)
     except TypeError as exc:
         raise ValueError(f"roll model {name!r}: bad parameters {params!r} ({exc})") from exc
