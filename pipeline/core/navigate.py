@@ -36,13 +36,38 @@ class NavPath:
     info: dict = field(default_factory=dict)
 
 
+#: Steps integrated at a time: a long record's step temporaries (8 B per sample each, a dozen
+#: of them) are bounded by the block instead of growing with the record.
+_STEP_BLOCK = 65_536
+
+
+def _blocks(n: int) -> range:
+    """Starts of the blocks of the n − 1 steps between n samples."""
+    return range(0, max(n - 1, 0), _STEP_BLOCK)
+
+
+def _accumulate(step: NDArray, out: NDArray, a: int) -> None:
+    """``out[..., a+1 : a+1+m]`` = running sum of ``step`` (m steps) continued from ``out[..., a]``.
+
+    The additions are those of one ``np.cumsum`` over the whole record (s_k = s_{k−1} + step_k,
+    the first sum being the first step itself), so a record summed block by block is
+    bit-identical to one summed at once.
+    """
+    if a:
+        step[..., 0] += out[..., a]
+    np.cumsum(step, axis=-1, out=out[..., a + 1 : a + 1 + step.shape[-1]])
+
+
 def integrate_yaw(t_ns: NDArray[np.int64], psi_dot: NDArray, psi0: float) -> NDArray:
     """ψ(t) = ψ₀ + ∫ψ̇ dt by the trapezoidal rule along the last axis."""
-    dt = np.diff(np.asarray(t_ns, dtype=np.int64)) * 1e-9
-    inc = 0.5 * (psi_dot[..., 1:] + psi_dot[..., :-1]) * dt
+    t_ns = np.asarray(t_ns, dtype=np.int64)
     out = np.empty(np.shape(psi_dot), dtype=np.float64)
     out[..., 0] = 0.0
-    np.cumsum(inc, axis=-1, out=out[..., 1:])
+    n = out.shape[-1]
+    for a in _blocks(n):
+        b = min(a + _STEP_BLOCK, n - 1) + 1  # samples a .. b − 1 bound the block's steps
+        dt = np.diff(t_ns[a:b]) * 1e-9
+        _accumulate(0.5 * (psi_dot[..., a + 1 : b] + psi_dot[..., a : b - 1]) * dt, out, a)
     out += psi0  # in place: a long record holds one copy of ψ, not two
     return out
 
@@ -55,24 +80,25 @@ def integrate_position(
     Within a step the speed is the mean of its ends and ψ changes linearly, so the displacement is
     d·sinc(Δψ/2)·(cos ψ̄, sin ψ̄): exact on a steady circle, second order in general.
     """
-    # Temporaries are freed as soon as they are used and the sums shifted in place: a long
-    # record's step arrays are 8 B per sample each.
-    dt = np.diff(np.asarray(t_ns, dtype=np.int64)) * 1e-9
-    d = 0.5 * (u[..., 1:] + u[..., :-1]) * dt
-    del dt
-    dpsi = np.diff(psi, axis=-1)
-    psi_mid = psi[..., :-1] + 0.5 * dpsi
-    chord = d * np.sinc(dpsi / (2 * np.pi))  # np.sinc(x) = sin(πx)/(πx)
-    del d, dpsi
+    t_ns = np.asarray(t_ns, dtype=np.int64)
     x = np.empty(np.shape(psi), dtype=np.float64)
     y = np.empty(np.shape(psi), dtype=np.float64)
-    for out, trig, start in ((x, np.cos, x0), (y, np.sin, y0)):
-        step = trig(psi_mid)
-        step *= chord
-        out[..., 0] = 0.0
-        np.cumsum(step, axis=-1, out=out[..., 1:])
-        del step
-        out += start
+    x[..., 0] = 0.0
+    y[..., 0] = 0.0
+    n = x.shape[-1]
+    for a in _blocks(n):
+        b = min(a + _STEP_BLOCK, n - 1) + 1  # samples a .. b − 1 bound the block's steps
+        dt = np.diff(t_ns[a:b]) * 1e-9
+        d = 0.5 * (u[..., a + 1 : b] + u[..., a : b - 1]) * dt
+        dpsi = np.diff(psi[..., a:b], axis=-1)
+        psi_mid = psi[..., a : b - 1] + 0.5 * dpsi
+        chord = d * np.sinc(dpsi / (2 * np.pi))  # np.sinc(x) = sin(πx)/(πx)
+        for out, trig in ((x, np.cos), (y, np.sin)):
+            step = trig(psi_mid)
+            step *= chord
+            _accumulate(step, out, a)
+    x += x0
+    y += y0
     return x, y
 
 
