@@ -96,13 +96,32 @@ def strapdown_complete(
     velocity (``v0``, ``v2_0``, ``v3_0``) along {a_i}; z starts at 0.
     """
     t_ns = np.asarray(t_ns, dtype=np.int64)
+    y0 = [pose0.psi, phi0, theta0, v0, v2_0, v3_0, pose0.x, pose0.y, 0.0]
+    cols, _ = _integrate_complete(t_ns, gyro, accel, y0, g, _STATES)
+    return StrapdownStates(t_ns, *(cols[name] for name in _STATES))
+
+
+#: The Complete Algorithm's states, in the order of :func:`_complete_rhs`.
+_STATES = ("psi", "phi", "theta", "v1", "v2", "v3", "x", "y", "z")
+
+
+def _integrate_complete(
+    t_ns: NDArray[np.int64],
+    gyro: NDArray | tuple[NDArray, ...],
+    accel: NDArray | tuple[NDArray, ...],
+    y0: list[float],
+    g: float,
+    keep: tuple[str, ...],
+) -> tuple[dict[str, NDArray], list[float]]:
+    """RK4 of :func:`strapdown_complete` from state ``y0``: the histories of the states named in
+    ``keep`` (a path needs 5 of the 9; the others cost 8 B per sample each) and the final state."""
     n = t_ns.shape[0]
     gyro_cols = _three_columns(gyro, n, "gyro")
     accel_cols = _three_columns(accel, n, "accel")
-    cols = [np.empty(n) for _ in range(9)]
-    y = [pose0.psi, phi0, theta0, v0, v2_0, v3_0, pose0.x, pose0.y, 0.0]
-    for col, value in zip(cols, y, strict=True):
-        col[0] = value
+    kept = [(j, np.empty(n)) for j, name in enumerate(_STATES) if name in keep]
+    for j, col in kept:
+        col[0] = y0[j]
+    y = y0
     # The loop runs on Python floats (fast scalar math), but a whole (n, 3) array as lists costs
     # ~150 B per sample (and the (n, 9) states as many again): inputs are converted and states
     # stored a block of steps at a time. Each step sees exactly the values it saw before, so the
@@ -118,10 +137,10 @@ def strapdown_complete(
             g,
         )
         block = np.array(rows)
-        for j, col in enumerate(cols):
+        for j, col in kept:
             col[a + 1 : b + 1] = block[:, j]
         y = rows[-1]
-    return StrapdownStates(t_ns, *cols)
+    return {_STATES[j]: col for j, col in kept}, y
 
 
 def _three_columns(x: NDArray | tuple[NDArray, ...], n: int, name: str) -> tuple[NDArray, ...]:
@@ -181,17 +200,19 @@ def navigate_complete(
     the integrated roll; pitch and the other velocity components are in
     :func:`strapdown_complete`. Bias makes this diverge within seconds (Section 5.1, D.28).
     """
-    st = strapdown_complete(t_ns, gyro, accel, pose0, phi0=phi0, theta0=theta0, v0=v0)
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    y0 = [pose0.psi, phi0, theta0, v0, 0.0, 0.0, pose0.x, pose0.y, 0.0]
+    st, end = _integrate_complete(t_ns, gyro, accel, y0, G, ("psi", "phi", "v1", "x", "y"))
     info = {
         "algorithm": "complete",
         "roll_model": "integrated",
         "lambda": float("nan"),
         "roll_clipped": 0,
-        "theta_end": float(st.theta[-1]),
-        "v2_end": float(st.v2[-1]),
-        "v3_end": float(st.v3[-1]),
+        "theta_end": float(end[2]),
+        "v2_end": float(end[4]),
+        "v3_end": float(end[5]),
     }
-    return NavPath(st.t_ns, st.x, st.y, st.psi, st.phi, st.v1, info)
+    return NavPath(t_ns, st["x"], st["y"], st["psi"], st["phi"], st["v1"], info)
 
 
 def navigate_simplified(
