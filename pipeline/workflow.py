@@ -304,13 +304,16 @@ def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
 #: tracking, error analysis) do not read runs and declare their floor. The slopes of export_gis,
 #: export_foxglove, report_signals and report_algorithms were re-measured after they stopped
 #: holding every full-rate table at once (one 20.5-minute run at 1 kHz, 1.23 M samples: 635, 858,
-#: 638 and 885 MB peak RSS, was 1331, ≈9700 (modelled), 1264 and 1911), rounded up.
+#: 638 and 885 MB peak RSS, was 1331, ≈9700 (modelled), 1264 and 1911), rounded up. navigate
+#: was re-measured after it stopped holding whole-record temporaries (every variant of one 1 kHz
+#: run cut or repeated to 0.15, 0.31, 1.23 and 3.68 M samples: 336, 351, 452 and 784 MB peak
+#: RSS, was 435, 586 and 1308 at the first three); the least-squares line, rounded up.
 MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "simulate": (1500, 160.0, 2170.0, 370.0),
     "simulate_crossbow": (1500, 160.0, 2170.0, 370.0),
     "ingest": (2000, 121.0, 70.0, 0.0),
     "condition": (1500, 200.0, 220.0, 0.0),
-    "navigate": (1500, 300.0, 705.0, 0.0),
+    "navigate": (1500, 310.0, 130.0, 0.0),
     "score": (1000, 284.0, 500.0, 0.0),
     "export_gis": (1000, 190.0, 400.0, 0.0),
     "export_foxglove": (1000, 196.0, 600.0, 0.0),
