@@ -307,7 +307,7 @@ def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
 #: 638 and 885 MB peak RSS, was 1331, ≈9700 (modelled), 1264 and 1911), rounded up. navigate
 #: was re-measured after it stopped holding whole-record temporaries (every variant of one 1 kHz
 #: run cut or repeated to 0.15, 0.31, 1.23 and 3.68 M samples: 336, 351, 452 and 784 MB peak
-#: RSS, was 435, 586 and 1308 at the first three); the least-squares line, rounded up.
+#: RSS, was 435, 586, 1308 and 2968); the least-squares line, rounded up.
 MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "simulate": (1500, 160.0, 2170.0, 370.0),
     "simulate_crossbow": (1500, 160.0, 2170.0, 370.0),
