@@ -29,7 +29,7 @@ The long-log check of issue #19 (one run of an hour at 1 kHz, every per-run rule
 table then has a column against the 2 GB budget)::
 
     python benchmarks/bench_campaign_scale.py --sizes 1 --durations 60 --imu-rate-hz 1000 \\
-        --per-run-only --no-dry-run
+        --per-run-only --no-dry-run --sweep-lambda-step 0.1
 """
 
 from __future__ import annotations
@@ -68,12 +68,19 @@ def laps_for(minutes: float, speed: float, rest_s: float = 30.0) -> float:
     return round(max(0.2, (minutes * 60.0 - rest_s) * speed / (CORNER_FACTOR * PERIMETER_M)), 2)
 
 
-def campaign_config(n_runs: int, minutes: float, imu_rate_hz: float | None = None) -> dict:
+def campaign_config(
+    n_runs: int,
+    minutes: float,
+    imu_rate_hz: float | None = None,
+    sweep_lambda_step: float | None = None,
+) -> dict:
     """config/config.yaml with ``n_runs`` simulated runs of about ``minutes`` each (at
-    ``imu_rate_hz``, default the config's)."""
+    ``imu_rate_hz``, default the config's; the sweep's λ grid at ``sweep_lambda_step``)."""
     cfg = yaml.safe_load((REPO / "config" / "config.yaml").read_text())
     if imu_rate_hz is not None:
         cfg["simulation"]["imu_rate_hz"] = float(imu_rate_hz)
+    if sweep_lambda_step is not None:
+        cfg["sweep"]["lambda"]["step"] = float(sweep_lambda_step)
     base = list(cfg["runs"].values())
     runs = {}
     for i in range(n_runs):
@@ -334,6 +341,12 @@ def main() -> None:
         "--imu-rate-hz", type=float, help="IMU rate of the scaled campaigns (default: the config's)"
     )
     ap.add_argument(
+        "--sweep-lambda-step",
+        type=float,
+        help="λ step of the scaled campaigns' sweep (default the config's 0.02); the grid sets "
+        "the sweep's time, not its memory (one path at a time, a capped buffer)",
+    )
+    ap.add_argument(
         "--per-run-only",
         action="store_true",
         help="scaled campaigns run only the per-run rules (" + ", ".join(PER_RUN_RULES) + ")",
@@ -365,7 +378,7 @@ def main() -> None:
             res = run_campaign(
                 root,
                 f"n{n}_m{m:g}",
-                campaign_config(n, m, args.imu_rate_hz),
+                campaign_config(n, m, args.imu_rate_hz, args.sweep_lambda_step),
                 per_run_only=args.per_run_only,
             )
             report(res, peer, stage)
