@@ -18,6 +18,7 @@ from pipeline.core.navigate import NavPath, Pose2D, navigate_basic, navigate_nor
 from pipeline.core.refined import navigate_refined
 from pipeline.core.strapdown import navigate_complete, navigate_simplified
 from pipeline.io.tables import read_columns, read_table, write_table
+from pipeline.progress import Progress
 from pipeline.stages.registry import RUN_PARAMS, Arg, Stage, pairs
 
 ALGORITHMS = ("basic", "noroll", "simplified", "complete", "refined")
@@ -277,7 +278,10 @@ def navigate_run(
         "signals_provenance": meta["provenance"],
     }
     ref = read_table(reference_path, "reference")[0] if params["initial_pose"] == "se2" else None
+    # One step per variant (a 1-hour 1 kHz variant takes seconds): a line at most every 10 s.
+    progress = Progress(f"navigate {Path(signals_path).parent.name}", len(out))
     for name, path in out.items():
+        progress.update(k=progress.k)
         try:
             nav = navigate_variant(name, sig, pose0, params, wheel_ticks)
         except ValueError as e:
@@ -292,6 +296,8 @@ def navigate_run(
         write_path(path, nav, {**prov, **extra})
         # Free this path before the next variant runs rather than when ``nav`` is rebound.
         del nav
+        progress.update()
+    progress.done()
 
 
 def align_to_reference(nav: NavPath, ref: dict[str, np.ndarray], seconds: float) -> dict[str, Any]:

@@ -25,6 +25,7 @@ from pipeline.core.metrics import (
 )
 from pipeline.core.trajectory_metrics import ate, drift_percent, roll_rms_error
 from pipeline.io.tables import read_table
+from pipeline.progress import Progress
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage, pairs
 
 POLICY_TEXT = {
@@ -156,7 +157,10 @@ def score_paths(
         n for n, have in (("survey", survey is not None), ("reference", ref["t_ns"].size)) if have
     ]
     skipped = {}
+    # One step per path (a 1-hour 1 kHz path takes seconds to score): a line at most every 10 s.
+    progress = Progress(f"score {run_id}", len(paths) + 1)
     for algo, p in paths.items():
+        progress.update()
         cols, meta = read_table(p, "path")
         prov = meta["provenance"]
         base = {"run": run_id, "direction": run["direction"], "algorithm": algo}
@@ -217,6 +221,7 @@ def score_paths(
             }
         )
         corner_rows += [{"algorithm": "reference", **c} for c in corners]
+    progress.done()
     out = {
         "run": run_id,
         "initial_pose_policy": params["initial_pose"],
