@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -192,18 +193,28 @@ def write_table(
         part.unlink(missing_ok=True)
 
 
-def read_table(path: str | Path, name: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read a canonical table: (columns as numpy arrays, the ``motonav`` metadata)."""
-    table = pq.read_table(path)
-    raw = (table.schema.metadata or {}).get(b"motonav")
+def read_table(
+    path: str | Path, name: str, columns: Sequence[str] | None = None
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read a canonical table: (columns as numpy arrays, the ``motonav`` metadata).
+
+    ``columns`` reads only those (the file is still checked against the whole schema): a
+    consumer of a long log that needs three of eleven columns holds only those three."""
+    schema = pq.read_schema(path)
+    raw = (schema.metadata or {}).get(b"motonav")
     if raw is None:
         raise TableError(f"{path}: not a motonav table (no 'motonav' file metadata)")
     meta = json.loads(raw)
     if meta.get("table") != name:
         raise TableError(f"{path}: expected table {name!r}, found {meta.get('table')!r}")
-    if table.schema.names != SCHEMAS[name].names:
-        raise TableError(f"{path}: columns {table.schema.names} differ from the {name!r} schema")
-    return {c: table.column(c).to_numpy() for c in table.schema.names}, meta
+    if schema.names != SCHEMAS[name].names:
+        raise TableError(f"{path}: columns {schema.names} differ from the {name!r} schema")
+    wanted = schema.names if columns is None else list(columns)
+    unknown = sorted(set(wanted) - set(schema.names))
+    if unknown:
+        raise TableError(f"{path}: no columns {unknown} in the {name!r} schema")
+    table = pq.read_table(path, columns=wanted)
+    return {c: table.column(c).to_numpy() for c in wanted}, meta
 
 
 # --------------------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pyarrow as pa
+import pyarrow.parquet as pq
 
 from pipeline.campaign import survey_from_config
 from pipeline.core.geometry import RoundedRectangle
@@ -483,6 +484,28 @@ def figure_run_signals(
     _save(fig, out)
 
 
+#: Colours of the algorithms drawn in :func:`figure_run_algorithms` (roll models: matplotlib's).
+ALGORITHM_PALETTE = {
+    "basic": "#1f5fbf",
+    "simplified": "#2ca02c",
+    "complete": "#9467bd",
+    "refined": "#e08214",
+    "noroll": "#d62728",
+}
+#: The paths drawn over the survey in Fig. 14 (the others only against time).
+_ALGORITHM_MAP = ("basic", "simplified")
+
+
+def _first_stamp(paths: dict[str, str]) -> tuple[int, list[str]]:
+    """(The first stamp of the first non-empty path table, the non-empty variants in order).
+    Skipped variants (empty tables) are drawn nowhere."""
+    drawn = [k for k, p in paths.items() if pq.read_metadata(p).num_rows]
+    if not drawn:
+        return 0, drawn
+    t_ns, _ = read_table(paths[drawn[0]], "path", ("t_ns",))
+    return int(t_ns["t_ns"][0]), drawn
+
+
 def figure_run_algorithms(
     paths: dict[str, str],
     reference: str,
@@ -492,37 +515,27 @@ def figure_run_algorithms(
     survey_cfg: dict[str, Any],
 ) -> None:
     """Thesis Figs. 12, 13 and 14 for one run: Euler angles from the gyros, roll of every
-    algorithm against the truth, and Basic against Simplified over the survey."""
+    algorithm against the truth, and Basic against Simplified over the survey.
+
+    One path table at a time, and only the columns drawn: a 1-hour 1 kHz run has a dozen
+    tables of 3.6 M rows, which together would take gigabytes. Each axes gets its lines in the
+    same order as when every table was held (reference first, then the variants), so the
+    figure is the same."""
     survey = survey_from_config(survey_cfg)
-    ref, ref_meta = read_table(reference, "reference")
-    ref_name = reference_label(ref_meta)
-    cols = {k: read_table(p, "path")[0] for k, p in paths.items()}
-    cols = {k: c for k, c in cols.items() if c["t_ns"].size}  # skipped variants drawn nowhere
-    t0 = int(next(iter(cols.values()))["t_ns"][0]) if cols else 0
+    t0, drawn = _first_stamp(paths)
     fig = plt.figure(figsize=(12, 9), layout="constrained")
     gs = fig.add_gridspec(2, 2)
     ax_psi = fig.add_subplot(gs[0, 0])
     ax_phi = fig.add_subplot(gs[1, 0], sharex=ax_psi)
     ax_map = fig.add_subplot(gs[:, 1])
-    palette = {
-        "basic": "#1f5fbf",
-        "simplified": "#2ca02c",
-        "complete": "#9467bd",
-        "refined": "#e08214",
-        "noroll": "#d62728",
-    }
-    if ref["t_ns"].size:
-        tr = (ref["t_ns"] - t0) * 1e-9
-        _plot(ax_psi, tr, np.rad2deg(np.unwrap(ref["yaw_rad"])), color="0.1", lw=2, label=ref_name)
-        if np.isfinite(ref["roll_rad"]).any():
-            _plot(ax_phi, tr, np.rad2deg(ref["roll_rad"]), color="0.1", lw=2, label=ref_name)
-    for name, c in cols.items():
-        color = palette.get(name, None)
-        lw = 1.3 if name in palette else 0.8
-        tt = (c["t_ns"] - t0) * 1e-9
-        _plot(ax_psi, tt, np.rad2deg(np.unwrap(c["yaw_rad"])), color=color, lw=lw, label=name)
-        if name != "noroll":
-            _plot(ax_phi, tt, np.rad2deg(c["roll_rad"]), color=color, lw=lw, label=name)
+    draw_survey(ax_map, survey, run["direction"])
+    _draw_algorithm_reference(ax_psi, ax_phi, ax_map, reference, t0)
+    for name in drawn:
+        _draw_algorithm(ax_psi, ax_phi, name, paths[name], t0)
+    for name in _ALGORITHM_MAP:  # read again, two columns: not held through the loop
+        if name in drawn:
+            c, _ = read_table(paths[name], "path", ("x_m", "y_m"))
+            _plot(ax_map, c["y_m"], c["x_m"], color=ALGORITHM_PALETTE[name], lw=1.4, label=name)
     ax_psi.set_ylabel("yaw ψ [deg]")
     ax_psi.set_title(f"Run {run_id} — Fig. 12: Euler angles (yaw) of every algorithm", fontsize=10)
     ax_phi.set_ylabel("roll φ [deg]")
@@ -533,24 +546,37 @@ def figure_run_algorithms(
     )
     ax_phi.set_ylim(-35, 35)
     ax_psi.legend(fontsize=7, ncol=2)
-    draw_survey(ax_map, survey, run["direction"])
-    if ref["t_ns"].size:
-        _plot(ax_map, ref["y_m"], ref["x_m"], color="0.1", lw=1, label=ref_name)
-    for name in ("basic", "simplified"):
-        if name in cols:
-            _plot(
-                ax_map,
-                cols[name]["y_m"],
-                cols[name]["x_m"],
-                color=palette[name],
-                lw=1.4,
-                label=name,
-            )
     ax_map.legend(fontsize=8)
     ax_map.set_title("Fig. 14: Basic against Simplified", fontsize=10)
     for a in (ax_psi, ax_phi):
         a.grid(alpha=0.3)
     _save(fig, out)
+
+
+def _draw_algorithm_reference(
+    ax_psi: plt.Axes, ax_phi: plt.Axes, ax_map: plt.Axes, reference: str, t0: int
+) -> None:
+    """The reference's yaw, roll and track."""
+    ref, meta = read_table(reference, "reference", ("t_ns", "x_m", "y_m", "yaw_rad", "roll_rad"))
+    name = reference_label(meta)
+    if not ref["t_ns"].size:
+        return
+    tr = (ref["t_ns"] - t0) * 1e-9
+    _plot(ax_psi, tr, np.rad2deg(np.unwrap(ref["yaw_rad"])), color="0.1", lw=2, label=name)
+    if np.isfinite(ref["roll_rad"]).any():
+        _plot(ax_phi, tr, np.rad2deg(ref["roll_rad"]), color="0.1", lw=2, label=name)
+    _plot(ax_map, ref["y_m"], ref["x_m"], color="0.1", lw=1, label=name)
+
+
+def _draw_algorithm(ax_psi: plt.Axes, ax_phi: plt.Axes, name: str, path: str, t0: int) -> None:
+    """One variant's yaw (unwrapped on all samples) and roll (not No-roll's: it has none)."""
+    c, _ = read_table(path, "path", ("t_ns", "yaw_rad", "roll_rad"))
+    color = ALGORITHM_PALETTE.get(name, None)
+    lw = 1.3 if name in ALGORITHM_PALETTE else 0.8
+    tt = (c["t_ns"] - t0) * 1e-9
+    _plot(ax_psi, tt, np.rad2deg(np.unwrap(c["yaw_rad"])), color=color, lw=lw, label=name)
+    if name != "noroll":
+        _plot(ax_phi, tt, np.rad2deg(c["roll_rad"]), color=color, lw=lw, label=name)
 
 
 def figure_error_growth(mc: dict, out: str) -> None:
