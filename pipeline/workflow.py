@@ -305,9 +305,10 @@ def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
 #: export_foxglove, report_signals and report_algorithms were re-measured after they stopped
 #: holding every full-rate table at once (one 20.5-minute run at 1 kHz, 1.23 M samples: 635, 858,
 #: 638 and 885 MB peak RSS, was 1331, ≈9700 (modelled), 1264 and 1911), rounded up.
-#: report_algorithms was fitted again after it read one table at a time, only the columns it
-#: draws: a 5.1-minute 1 kHz run (0.307 M samples) and its first half, 317 and 284 MB (were
-#: 483 and 370, 734 MB per M).
+#: report_algorithms was fitted again after it read one table at a time, batch-wise, only the
+#: columns it draws: a 5.1-minute 1 kHz run (0.307 M samples) and its first half, 280 and 277 MB
+#: (were 483 and 370, 734 MB per M); the slope declared is what one table's drawn columns and
+#: their derived series hold at once (~65 B per sample), above the 20 MB per M measured.
 MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "simulate": (1500, 160.0, 2170.0, 370.0),
     "simulate_crossbow": (1500, 160.0, 2170.0, 370.0),
@@ -321,7 +322,7 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "sweep_campaign": (1000, 245.0, 30.0, 0.0),
     "report_run": (1000, 226.0, 515.0, 0.0),
     "report_signals": (1000, 298.0, 300.0, 0.0),
-    "report_algorithms": (1000, 251.0, 220.0, 0.0),
+    "report_algorithms": (1000, 274.0, 65.0, 0.0),
     "model_tracking": (1500, 227.0, 0.0, 0.0),
     "error_analysis": (1000, 245.0, 0.0, 0.0),
     "lambda_table": (2000, 285.0, 230.0, 0.0),

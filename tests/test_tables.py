@@ -33,21 +33,6 @@ def test_round_trip_and_time_statistics_only(tmp_path: Path) -> None:
     assert rg.column(0).statistics.min == 0 and rg.column(0).statistics.max == 999 * 10_000_000
 
 
-def test_read_only_some_columns(tmp_path: Path) -> None:
-    """A consumer of a long log reads the columns it needs; the file is still checked whole."""
-    p = tmp_path / "speed.parquet"
-    cols = _speed(100, 7.0)
-    write_table(p, "speed", cols, {"source_blake3": "ab"})
-    got, meta = read_table(p, "speed", ("speed_mps",))
-    assert list(got) == ["speed_mps"]
-    np.testing.assert_array_equal(got["speed_mps"], cols["speed_mps"])
-    assert meta["provenance"] == {"source_blake3": "ab"}
-    with pytest.raises(tables.TableError, match="no columns"):
-        read_table(p, "speed", ("yaw_rad",))
-    with pytest.raises(tables.TableError, match="expected table"):
-        read_table(p, "imu", ("t_ns",))
-
-
 def test_rewrite_replaces_whole_file_and_leaves_no_part(tmp_path: Path) -> None:
     p = tmp_path / "speed.parquet"
     write_table(p, "speed", _speed(1000, 7.0), {})

@@ -193,14 +193,15 @@ def write_table(
         part.unlink(missing_ok=True)
 
 
-def read_table(
-    path: str | Path, name: str, columns: Sequence[str] | None = None
-) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read a canonical table: (columns as numpy arrays, the ``motonav`` metadata).
+def read_table(path: str | Path, name: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read a canonical table: (columns as numpy arrays, the ``motonav`` metadata)."""
+    table = pq.read_table(path)
+    meta = _table_meta(path, name, table.schema)
+    return {c: table.column(c).to_numpy() for c in table.schema.names}, meta
 
-    ``columns`` reads only those (the file is still checked against the whole schema): a
-    consumer of a long log that needs three of eleven columns holds only those three."""
-    schema = pq.read_schema(path)
+
+def _table_meta(path: str | Path, name: str, schema: pa.Schema) -> dict[str, Any]:
+    """The ``motonav`` metadata of the file at ``path``, checked to be canonical table ``name``."""
     raw = (schema.metadata or {}).get(b"motonav")
     if raw is None:
         raise TableError(f"{path}: not a motonav table (no 'motonav' file metadata)")
@@ -209,12 +210,43 @@ def read_table(
         raise TableError(f"{path}: expected table {name!r}, found {meta.get('table')!r}")
     if schema.names != SCHEMAS[name].names:
         raise TableError(f"{path}: columns {schema.names} differ from the {name!r} schema")
-    wanted = schema.names if columns is None else list(columns)
-    unknown = sorted(set(wanted) - set(schema.names))
-    if unknown:
-        raise TableError(f"{path}: no columns {unknown} in the {name!r} schema")
-    table = pq.read_table(path, columns=wanted)
-    return {c: table.column(c).to_numpy() for c in wanted}, meta
+    return meta
+
+
+#: Rows per Arrow batch and bytes of the file read at a time in :func:`read_columns`.
+_READ_BATCH_ROWS = 65_536
+_READ_BUFFER_BYTES = 1 << 20
+
+
+def read_columns(
+    path: str | Path, name: str, columns: Sequence[str]
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read some numeric or boolean columns of a canonical table, for long tables.
+
+    The same values as :func:`read_table` (as writable arrays), but the rows come a batch at a
+    time into arrays allocated once, so memory grows by the arrays alone: a whole table read
+    through Arrow raised RSS by ~3x its size (decoded chunks, their concatenation, and what
+    Arrow's allocator keeps of both after they are freed).
+    """
+    # Pages are streamed through a small buffer: pre-buffering reads whole column chunks (a
+    # table is one row group) into memory first.
+    with pq.ParquetFile(path, buffer_size=_READ_BUFFER_BYTES, pre_buffer=False) as pf:
+        schema = pf.schema_arrow
+        meta = _table_meta(path, name, schema)
+        unknown = sorted(set(columns) - set(schema.names))
+        if unknown:
+            raise TableError(f"{path}: table {name!r} has no columns {unknown}")
+        n = pf.metadata.num_rows
+        out = {c: np.empty(n, dtype=schema.field(c).type.to_pandas_dtype()) for c in columns}
+        start = 0
+        for batch in pf.iter_batches(_READ_BATCH_ROWS, columns=list(columns), use_threads=False):
+            stop = start + batch.num_rows
+            for c, col in zip(columns, batch.columns, strict=True):
+                if col.null_count:
+                    raise TableError(f"{path}: column {c!r} holds nulls")
+                out[c][start:stop] = col.to_numpy(zero_copy_only=False)
+            start = stop
+    return out, meta
 
 
 # --------------------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ import pyarrow.parquet as pq
 
 from pipeline.campaign import survey_from_config
 from pipeline.core.geometry import RoundedRectangle
-from pipeline.io.tables import read_sweep_table, read_table, write_sweep_table
+from pipeline.io.tables import read_columns, read_sweep_table, read_table, write_sweep_table
 
 #: PNG metadata without the matplotlib version or a date, so figures are byte-reproducible.
 PNG_META = {"Software": None}
@@ -502,7 +502,7 @@ def _first_stamp(paths: dict[str, str]) -> tuple[int, list[str]]:
     drawn = [k for k, p in paths.items() if pq.read_metadata(p).num_rows]
     if not drawn:
         return 0, drawn
-    t_ns, _ = read_table(paths[drawn[0]], "path", ("t_ns",))
+    t_ns, _ = read_columns(paths[drawn[0]], "path", ("t_ns",))
     return int(t_ns["t_ns"][0]), drawn
 
 
@@ -534,7 +534,7 @@ def figure_run_algorithms(
         _draw_algorithm(ax_psi, ax_phi, name, paths[name], t0)
     for name in _ALGORITHM_MAP:  # read again, two columns: not held through the loop
         if name in drawn:
-            c, _ = read_table(paths[name], "path", ("x_m", "y_m"))
+            c, _ = read_columns(paths[name], "path", ("x_m", "y_m"))
             _plot(ax_map, c["y_m"], c["x_m"], color=ALGORITHM_PALETTE[name], lw=1.4, label=name)
     ax_psi.set_ylabel("yaw ψ [deg]")
     ax_psi.set_title(f"Run {run_id} — Fig. 12: Euler angles (yaw) of every algorithm", fontsize=10)
@@ -557,7 +557,7 @@ def _draw_algorithm_reference(
     ax_psi: plt.Axes, ax_phi: plt.Axes, ax_map: plt.Axes, reference: str, t0: int
 ) -> None:
     """The reference's yaw, roll and track."""
-    ref, meta = read_table(reference, "reference", ("t_ns", "x_m", "y_m", "yaw_rad", "roll_rad"))
+    ref, meta = read_columns(reference, "reference", ("t_ns", "x_m", "y_m", "yaw_rad", "roll_rad"))
     name = reference_label(meta)
     if not ref["t_ns"].size:
         return
@@ -570,7 +570,7 @@ def _draw_algorithm_reference(
 
 def _draw_algorithm(ax_psi: plt.Axes, ax_phi: plt.Axes, name: str, path: str, t0: int) -> None:
     """One variant's yaw (unwrapped on all samples) and roll (not No-roll's: it has none)."""
-    c, _ = read_table(path, "path", ("t_ns", "yaw_rad", "roll_rad"))
+    c, _ = read_columns(path, "path", ("t_ns", "yaw_rad", "roll_rad"))
     color = ALGORITHM_PALETTE.get(name, None)
     lw = 1.3 if name in ALGORITHM_PALETTE else 0.8
     tt = (c["t_ns"] - t0) * 1e-9
