@@ -309,6 +309,9 @@ def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
 #: columns it draws: a 5.1-minute 1 kHz run (0.307 M samples) and its first half, 280 and 277 MB
 #: (were 483 and 370, 734 MB per M); the slope declared is what one table's drawn columns and
 #: their derived series hold at once (~65 B per sample), above the 20 MB per M measured.
+#: export_foxglove, after it read only the columns it writes, batch-wise, decimated before
+#: converting, and its messages kept columns as arrays (not lists): the same two runs, 260 and
+#: 239 MB (were 405 and 295, 715 MB per M; 138 now).
 MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "simulate": (1500, 160.0, 2170.0, 370.0),
     "simulate_crossbow": (1500, 160.0, 2170.0, 370.0),
@@ -317,7 +320,7 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "navigate": (1500, 300.0, 705.0, 0.0),
     "score": (1000, 284.0, 500.0, 0.0),
     "export_gis": (1000, 190.0, 400.0, 0.0),
-    "export_foxglove": (1000, 196.0, 600.0, 0.0),
+    "export_foxglove": (1000, 218.0, 140.0, 0.0),
     "sweep_run": (2500, 311.0, 650.0, 0.0),
     "sweep_campaign": (1000, 245.0, 30.0, 0.0),
     "report_run": (1000, 226.0, 515.0, 0.0),

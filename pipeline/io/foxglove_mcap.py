@@ -28,7 +28,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, overload
@@ -305,7 +305,9 @@ class Messages(Sequence[dict[str, Any]]):
 
     A 1-hour log has some 10^5 messages per topic: as dicts, all topics at once would take
     gigabytes; the writer needs one at a time (log-time order interleaves topics), so each is
-    built when it is written and dropped after."""
+    built when it is written and dropped after. The builders keep their columns as numpy arrays
+    and take one value at a time (``ndarray.item``, the same Python number ``tolist`` gives):
+    as Python lists the columns would take 32 B per value, four times the array."""
 
     def __init__(self, n: int, build: Callable[[int], dict[str, Any]]) -> None:
         self._n = n
@@ -330,17 +332,24 @@ def pose_in_frame_messages(
     t_ns: np.ndarray, x: np.ndarray, y: np.ndarray, yaw: np.ndarray, frame_id: str
 ) -> Messages:
     """One foxglove.PoseInFrame per sample (ENU position and yaw in ``frame_id``)."""
-    t, a, b, c = t_ns.tolist(), x.tolist(), y.tolist(), yaw.tolist()
-    if not len(t) == len(a) == len(b) == len(c):
-        raise ValueError("pose_in_frame_messages: columns differ in length")
+    t, a, b, c = _columns(t_ns, x, y, yaw, caller="pose_in_frame_messages")
     return Messages(
-        len(t),
+        t.size,
         lambda i: {
-            "timestamp": foxglove_time(t[i]),
+            "timestamp": foxglove_time(t.item(i)),
             "frame_id": frame_id,
-            "pose": pose(a[i], b[i], c[i]),
+            "pose": pose(a.item(i), b.item(i), c.item(i)),
         },
     )
+
+
+def _columns(t_ns: np.ndarray, *cols: np.ndarray, caller: str) -> tuple[np.ndarray, ...]:
+    """A builder's stamps and value columns as 1-D arrays of one length (dtypes kept: ``item``
+    gives what ``tolist`` gave)."""
+    out = tuple(np.asarray(c).ravel() for c in (t_ns, *cols))
+    if any(c.size != out[0].size for c in out):
+        raise ValueError(f"{caller}: columns differ in length")
+    return out
 
 
 def poses_in_frame(
@@ -377,18 +386,16 @@ def location_fix_messages(
     t_ns: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray, frame_id: str
 ) -> Messages:
     """One foxglove.LocationFix per sample; covariance unknown (computed, not measured)."""
-    t, a, b, c = t_ns.tolist(), lat.tolist(), lon.tolist(), alt.tolist()
-    if not len(t) == len(a) == len(b) == len(c):
-        raise ValueError("location_fix_messages: columns differ in length")
+    t, a, b, c = _columns(t_ns, lat, lon, alt, caller="location_fix_messages")
     zeros = [0.0] * 9
     return Messages(
-        len(t),
+        t.size,
         lambda i: {
-            "timestamp": foxglove_time(t[i]),
+            "timestamp": foxglove_time(t.item(i)),
             "frame_id": frame_id,
-            "latitude": a[i],
-            "longitude": b[i],
-            "altitude": c[i],
+            "latitude": a.item(i),
+            "longitude": b.item(i),
+            "altitude": c.item(i),
             "position_covariance": zeros,
             "position_covariance_type": COVARIANCE_UNKNOWN,
         },
@@ -451,19 +458,20 @@ def scene_update(
 def series_messages(t_ns: np.ndarray, fields: dict[str, np.ndarray]) -> Messages:
     """One series message per sample; a field whose value is not finite is left out."""
     names = sorted(fields)
-    cols = [np.asarray(fields[k], np.float64).tolist() for k in names]
-    t = t_ns.tolist()
-    if any(len(c) != len(t) for c in cols):
+    t_ns = np.asarray(t_ns).ravel()
+    cols = [np.asarray(fields[k], np.float64).ravel() for k in names]
+    if any(c.size != t_ns.size for c in cols):
         raise ValueError("series_messages: fields differ in length from t_ns")
 
     def build(i: int) -> dict[str, Any]:
-        msg: dict[str, Any] = {"timestamp": foxglove_time(t[i])}
+        msg: dict[str, Any] = {"timestamp": foxglove_time(t_ns.item(i))}
         for k, c in zip(names, cols, strict=True):
-            if math.isfinite(c[i]):
-                msg[k] = c[i]
+            v = c.item(i)
+            if math.isfinite(v):
+                msg[k] = v
         return msg
 
-    return Messages(len(t), build)
+    return Messages(t_ns.size, build)
 
 
 def decimate(t_ns: np.ndarray, max_rate_hz: float) -> np.ndarray:
@@ -496,6 +504,23 @@ class Topic:
     schema: dict[str, Any]
     log_time_ns: np.ndarray
     messages: Sequence[dict[str, Any]]
+
+
+#: Messages whose (log time, topic, index) are made Python ints at a time by the writer.
+_ORDER_BLOCK = 65_536
+
+
+def _log_time_order(times: list[np.ndarray]) -> Iterator[tuple[int, int, int]]:
+    """(Log time, topic, message index) of every message in log-time order (stable: equal times
+    keep the topics' order), as Python ints a block at a time: three whole lists of them would
+    take ~100 B per message of a run's ~10^6."""
+    all_t = np.concatenate(times)
+    which = np.concatenate([np.full(t.size, i, np.int64) for i, t in enumerate(times)])
+    index = np.concatenate([np.arange(t.size) for t in times])
+    order = np.argsort(all_t, kind="stable")
+    for a in range(0, order.size, _ORDER_BLOCK):
+        o = order[a : a + _ORDER_BLOCK]
+        yield from zip(all_t[o].tolist(), which[o].tolist(), index[o].tolist(), strict=True)
 
 
 def _json(obj: Any) -> bytes:
@@ -543,13 +568,7 @@ def write_foxglove_mcap(
                     schema_ids[text] = w.register_schema(tp.schema["title"], "jsonschema", text)
                 channel_ids.append(w.register_channel(tp.topic, "json", schema_ids[text]))
             if topics:
-                all_t = np.concatenate(times)
-                which = np.concatenate([np.full(t.size, i, np.int64) for i, t in enumerate(times)])
-                index = np.concatenate([np.arange(t.size) for t in times])
-                order = np.argsort(all_t, kind="stable")
-                for t_ns, c, j in zip(
-                    all_t[order].tolist(), which[order].tolist(), index[order].tolist(), strict=True
-                ):
+                for t_ns, c, j in _log_time_order(times):
                     w.add_message(
                         channel_ids[c],
                         log_time=t_ns,

@@ -51,7 +51,7 @@ from pipeline.io.foxglove_mcap import (
     series_schema,
     write_foxglove_mcap,
 )
-from pipeline.io.tables import read_table
+from pipeline.io.tables import SCHEMAS, read_columns
 from pipeline.stages.export_gis import EXPORT_PARAMS, gnss_origin, ned_to_geodetic
 from pipeline.stages.registry import Arg, Stage, pairs
 
@@ -60,6 +60,11 @@ POSE_RATE_HZ = 25.0
 #: Rate cap of the whole-path PosesInFrame drawn in the 3D panel [Hz].
 DRAW_RATE_HZ = 2.0
 FRAME = "map"
+#: Columns read: every one of a path table; of the reference, its track while the paths are
+#: scored against it, and then what its own topics show (not pitch).
+PATH_COLUMNS = tuple(SCHEMAS["path"].names)
+_REFERENCE_XY = ("t_ns", "x_m", "y_m")
+_REFERENCE_STATE = ("t_ns", "x_m", "y_m", "yaw_rad", "roll_rad")
 NED_FRAME = "ned"
 #: ``ned`` in ``map``: axes (north, east, down) = ENU (y, x, −z), a half turn about (1, 1, 0)/√2.
 NED_IN_ENU = {"x": math.sqrt(0.5), "y": math.sqrt(0.5), "z": 0.0, "w": 0.0}
@@ -127,40 +132,42 @@ def _track_topics(
     where it is written (the topics are decimated), and nothing of the full-rate table outlives
     this call."""
     t = cols["t_ns"]
-    ok = np.isfinite(cols["x_m"]) & np.isfinite(cols["y_m"]) & np.isfinite(cols["yaw_rad"])
-    x, y, yaw = ned_to_enu(cols["x_m"][ok], cols["y_m"][ok], cols["yaw_rad"][ok])
-    tk = t[ok]
+    okp = np.flatnonzero(np.isfinite(cols["x_m"]) & np.isfinite(cols["y_m"]))
+    ok = okp[np.isfinite(cols["yaw_rad"][okp])]
     out: list[Topic] = []
-    if tk.size:
-        i = decimate(tk, POSE_RATE_HZ)
+    if ok.size:
+        # Decimated first, then converted (pointwise): no full-rate copies of the columns.
+        tk = t[ok]
+        i = ok[decimate(tk, POSE_RATE_HZ)]
+        x, y, yaw = ned_to_enu(cols["x_m"][i], cols["y_m"][i], cols["yaw_rad"][i])
         out.append(
             Topic(
                 f"/motonav/{name}/pose",
                 POSE_IN_FRAME,
-                tk[i],
-                pose_in_frame_messages(tk[i], x[i], y[i], yaw[i], FRAME),
+                t[i],
+                pose_in_frame_messages(t[i], x, y, yaw, FRAME),
             )
         )
-        d = decimate(tk, DRAW_RATE_HZ)
+        d = ok[decimate(tk, DRAW_RATE_HZ)]
+        del tk
+        x, y, yaw = ned_to_enu(cols["x_m"][d], cols["y_m"][d], cols["yaw_rad"][d])
         out.append(
             Topic(
                 f"/motonav/{name}/path",
                 POSES_IN_FRAME,
-                tk[:1],
-                [poses_in_frame(int(tk[0]), x[d], y[d], yaw[d], FRAME)],
+                t[ok[:1]],
+                [poses_in_frame(int(t[ok[0]]), x, y, yaw, FRAME)],
             )
         )
-    okp = np.isfinite(cols["x_m"]) & np.isfinite(cols["y_m"])
-    if origin is not None and okp.any():
-        tp = t[okp]
-        i = decimate(tp, POSE_RATE_HZ)
-        lat, lon, alt = ned_to_geodetic(cols["x_m"][okp][i], cols["y_m"][okp][i], origin)
+    if origin is not None and okp.size:
+        i = okp[decimate(t[okp], POSE_RATE_HZ)]
+        lat, lon, alt = ned_to_geodetic(cols["x_m"][i], cols["y_m"][i], origin)
         out.append(
             Topic(
                 f"/motonav/{name}/fix",
                 LOCATION_FIX,
-                tp[i],
-                location_fix_messages(tp[i], lat, lon, alt, FRAME),
+                t[i],
+                location_fix_messages(t[i], lat, lon, alt, FRAME),
             )
         )
     i = decimate(t, POSE_RATE_HZ)
@@ -224,8 +231,8 @@ def export_foxglove(
 ) -> None:
     """Write the run's path variants (``paths``: variant → path table), reference, signals and
     survey to ``out`` (see the module docstring for the topics)."""
-    ref, ref_meta = read_table(reference, "reference")
-    sig, _ = read_table(signals, "signals")
+    # Through the loop over the paths only what their position error needs of the reference.
+    ref, ref_meta = read_columns(reference, "reference", _REFERENCE_XY)
     org = gnss_origin(params, ref_meta)
     direction = params["run"]["direction"]
     survey = survey_from_config(params["survey"])
@@ -236,7 +243,7 @@ def export_foxglove(
     starts: list[int] = []
     skipped = []
     for name in sorted(paths):
-        cols, _ = read_table(paths[name], "path")
+        cols, _ = read_columns(paths[name], "path", PATH_COLUMNS)
         if not cols["t_ns"].size:  # a skipped variant: metrics.json says why
             skipped.append(name)
             continue
@@ -244,10 +251,13 @@ def export_foxglove(
         track_topics += _track_topics(name, cols, _path_state(cols, survey, direction, ref), origin)
         del cols
     if ref["t_ns"].size:
+        ref, _ = read_columns(reference, "reference", _REFERENCE_STATE)
         starts.append(int(ref["t_ns"][0]))
         track_topics += _track_topics(
             "reference", ref, _reference_state(ref, survey, direction), origin
         )
+    del ref
+    sig, _ = read_columns(signals, "signals", ("t_ns", "gyro_z", "speed_mps"))
     if sig["t_ns"].size:
         starts.append(int(sig["t_ns"][0]))
     t0 = min(starts, default=0)  # the static topics' log time: the run's first sample
@@ -274,6 +284,7 @@ def export_foxglove(
                 ),
             )
         )
+    del sig
     if survey is not None:
         line = survey.centreline(direction)
         pts = np.asarray(line.points, np.float64)
