@@ -312,6 +312,11 @@ def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
 #: export_foxglove, after it read only the columns it writes, batch-wise, decimated before
 #: converting, and its messages kept columns as arrays (not lists): the same two runs, 260 and
 #: 239 MB (were 405 and 295, 715 MB per M; 138 now).
+#: sweep_run, after it read its tables batch-wise (the IMU again per cutoff, dropped once
+#: conditioned) and freed each λ's and variant's path before the next: 537 and 426 MB (were 634
+#: and 455, 1160 MB per M; 727 now). Most of what is left is the Complete Algorithm's RK4 on
+#: (n, 3) lists (navigate's code): with its block-wise RK4 (branch navmem) the same runs take
+#: 418 and 366 MB, (314, 340) once both are in.
 MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "simulate": (1500, 160.0, 2170.0, 370.0),
     "simulate_crossbow": (1500, 160.0, 2170.0, 370.0),
@@ -321,7 +326,7 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "score": (1000, 284.0, 500.0, 0.0),
     "export_gis": (1000, 190.0, 400.0, 0.0),
     "export_foxglove": (1000, 218.0, 140.0, 0.0),
-    "sweep_run": (2500, 311.0, 650.0, 0.0),
+    "sweep_run": (2500, 314.0, 730.0, 0.0),
     "sweep_campaign": (1000, 245.0, 30.0, 0.0),
     "report_run": (1000, 226.0, 515.0, 0.0),
     "report_signals": (1000, 298.0, 300.0, 0.0),

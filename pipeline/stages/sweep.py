@@ -17,7 +17,7 @@ from pipeline.campaign import lambda_grid, survey_from_config
 from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
 from pipeline.core.roll import FUSED_ROLL_MODELS
 from pipeline.core.sweep import METRIC_KEYS, sweep_lambda
-from pipeline.io.tables import SWEEP_SCHEMA, read_table, write_sweep_table
+from pipeline.io.tables import SCHEMAS, SWEEP_SCHEMA, read_columns, write_sweep_table
 from pipeline.progress import Progress
 from pipeline.stages.condition import condition_signals
 from pipeline.stages.navigate import from_start, initial_pose, navigate_variant, variants
@@ -26,6 +26,9 @@ from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 METRICS = (*METRIC_KEYS, "on_road_first_lap")
 #: Scores against the reference trajectory (NaN where the run has none), per λ and variant.
 REFERENCE_METRICS = ("position_error_mean_m", "position_error_rms_m", "position_error_final_m")
+#: What the sweep uses of the reference: its track (the position errors, and the conditioning's
+#: reference aid: rest detection, the speed check).
+_REFERENCE_TRACK = ("t_ns", "x_m", "y_m")
 
 
 def _reference_scores(
@@ -77,10 +80,11 @@ def sweep_run(
     """
     from pipeline.core.navigate import navigate_basic
 
-    imu, _ = read_table(tables["imu"], "imu")
-    spd, _ = read_table(tables["speed"], "speed")
-    wt, _ = read_table(tables["wheel_ticks"], "wheel_ticks")
-    ref, _ = read_table(tables["reference"], "reference")
+    # Batch-wise reads of what is used. The IMU table (the largest) is read again per cutoff
+    # and dropped once conditioned, so it is not held beside the paths.
+    spd, _ = read_columns(tables["speed"], "speed", SCHEMAS["speed"].names)
+    wt, _ = read_columns(tables["wheel_ticks"], "wheel_ticks", SCHEMAS["wheel_ticks"].names)
+    ref, _ = read_columns(tables["reference"], "reference", _REFERENCE_TRACK)
     score = score or {"window": {}, "alignment": "none", "align_seconds": None}
     survey = survey_from_config(survey_cfg)
     pose0, t_start = initial_pose(
@@ -129,6 +133,30 @@ def sweep_run(
         sc.update(_reference_scores(nav.t_ns, nav.x, nav.y, nav.u, ref, score))
         return sc
 
+    def _lambda_reference_scores(
+        t: np.ndarray, u: np.ndarray, w: np.ndarray, lam: float, max_roll: float
+    ) -> dict[str, float]:
+        """Reference scores of Basic's path at one λ (the path freed on return)."""
+        nav = navigate_basic(t, u, w, pose0, lam=lam, max_roll=max_roll)
+        return _reference_scores(t, nav.x, nav.y, nav.u, ref, score)
+
+    def _variant_row(name: str, sig: dict[str, np.ndarray]) -> tuple | None:
+        """(algorithm, roll model, λ, scores, crossover) of one other variant; None where it
+        does not run (the navigate stage reports why: skipped_variants in metrics.json). Its
+        path is freed on return, before the next variant's is computed."""
+        try:
+            nav = navigate_variant(name, sig, pose0, navigate, wt)
+        except ValueError:
+            return None
+        algo, _, model = name.partition("-")
+        model = model or nav.info.get("roll_model", "none")
+        lam = (
+            np.array([nav.info["lambda"]])
+            if np.isfinite(nav.info.get("lambda", np.nan))
+            else np.array([np.nan])
+        )
+        return algo, model, lam, _scores(nav), nav.info.get("crossover_hz", float("nan"))
+
     fused = [mm for mm in navigate["roll_models"] if mm in FUSED_ROLL_MODELS]
     crossovers = sweep.get("fused_crossover_hz") or [0.1]
     # Steps: per cutoff, the λ block, one per fused (model, crossover, λ), and the other variants.
@@ -138,7 +166,7 @@ def sweep_run(
     for cutoff in cutoffs:
         cond = {**condition, "lowpass": {**condition["lowpass"], "cutoff_hz": float(cutoff)}}
         sig, _ = condition_signals(
-            imu,
+            read_columns(tables["imu"], "imu", SCHEMAS["imu"].names)[0],
             spd,
             wt,
             cond,
@@ -160,17 +188,7 @@ def sweep_run(
             m = {key: np.full(lambdas.size, np.nan) for key in METRIC_KEYS}
             m["on_road_first_lap"] = np.zeros(lambdas.size, bool)
         if ref["t_ns"].size:
-            per = [
-                _reference_scores(
-                    t,
-                    (nav := navigate_basic(t, u, w, pose0, lam=float(lam), max_roll=max_roll)).x,
-                    nav.y,
-                    nav.u,
-                    ref,
-                    score,
-                )
-                for lam in lambdas
-            ]
+            per = [_lambda_reference_scores(t, u, w, float(lam), max_roll) for lam in lambdas]
             for key in REFERENCE_METRICS:
                 m[key] = np.array([p[key] for p in per])
         add("basic", "pendulum", lambdas, cutoff, duration, m)
@@ -180,33 +198,27 @@ def sweep_run(
             for fc in crossovers:
                 rp = {**navigate["roll_params"].get(model, {}), "crossover_hz": float(fc)}
                 for lam in lambdas:
-                    nav = navigate_basic(
-                        t,
-                        u,
-                        w,
-                        pose0,
-                        lam=float(lam),
-                        max_roll=max_roll,
-                        roll=model,
-                        roll_params=rp,
-                        roll_rate=sig["gyro_x"],
+                    # The path is scored and dropped before the next one is computed.
+                    sc = _scores(
+                        navigate_basic(
+                            t,
+                            u,
+                            w,
+                            pose0,
+                            lam=float(lam),
+                            max_roll=max_roll,
+                            roll=model,
+                            roll_params=rp,
+                            roll_rate=sig["gyro_x"],
+                        )
                     )
-                    add("basic", model, np.array([lam]), cutoff, duration, _scores(nav), fc)
+                    add("basic", model, np.array([lam]), cutoff, duration, sc, fc)
                     progress.update()
         for name in others:
-            try:
-                nav = navigate_variant(name, sig, pose0, navigate, wt)
-            except ValueError:
-                continue  # the navigate stage reports why (skipped_variants in metrics.json)
-            sc = _scores(nav)
-            algo, _, model = name.partition("-")
-            model = model or nav.info.get("roll_model", "none")
-            lam = (
-                np.array([nav.info["lambda"]])
-                if np.isfinite(nav.info.get("lambda", np.nan))
-                else np.array([np.nan])
-            )
-            add(algo, model, lam, cutoff, duration, sc, nav.info.get("crossover_hz", float("nan")))
+            row = _variant_row(name, sig)
+            if row is not None:
+                add(*row[:3], cutoff, duration, *row[3:])
+        del sig, t, u, w, dist
         progress.update()
     progress.done()
     meta = {
