@@ -305,18 +305,6 @@ def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
 #: export_foxglove, report_signals and report_algorithms were re-measured after they stopped
 #: holding every full-rate table at once (one 20.5-minute run at 1 kHz, 1.23 M samples: 635, 858,
 #: 638 and 885 MB peak RSS, was 1331, ≈9700 (modelled), 1264 and 1911), rounded up.
-#: report_algorithms was fitted again after it read one table at a time, batch-wise, only the
-#: columns it draws: a 5.1-minute 1 kHz run (0.307 M samples) and its first half, 280 and 277 MB
-#: (were 483 and 370, 734 MB per M); the slope declared is what one table's drawn columns and
-#: their derived series hold at once (~65 B per sample), above the 20 MB per M measured.
-#: export_foxglove, after it read only the columns it writes, batch-wise, decimated before
-#: converting, and its messages kept columns as arrays (not lists): the same two runs, 260 and
-#: 239 MB (were 405 and 295, 715 MB per M; 138 now).
-#: sweep_run, after it read its tables batch-wise (the IMU again per cutoff, dropped once
-#: conditioned) and freed each λ's and variant's path before the next: 537 and 426 MB (were 634
-#: and 455, 1160 MB per M; 727 now). Most of what is left is the Complete Algorithm's RK4 on
-#: (n, 3) lists (navigate's code): with its block-wise RK4 (branch navmem) the same runs take
-#: 418 and 366 MB, (314, 340) once both are in.
 MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "simulate": (1500, 160.0, 2170.0, 370.0),
     "simulate_crossbow": (1500, 160.0, 2170.0, 370.0),
@@ -339,6 +327,20 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "report_campaign": (1000, 139.0, 50.0, 0.0),
     "archive": (1000, 0.0, 0.0, 0.0),
 }
+
+# Refits of MEM_MODEL for long logs (#19 item 5), each on a 5.1-minute 1 kHz run (0.307 M IMU
+# samples) and its first half. report_algorithms, after it read one table at a time, batch-wise,
+# only the columns it draws: 280 and 277 MB (were 483 and 370, 734 MB per M); the slope declared
+# is what one table's drawn columns and their derived series hold at once (~65 B per sample),
+# above the 20 MB per M measured.
+# export_foxglove, after it read only the columns it writes, batch-wise, decimated before
+# converting, and its messages kept columns as arrays (not lists): 260 and 239 MB (were 405 and
+# 295, 715 MB per M; 138 now). sweep_run, after it read its tables batch-wise (the IMU again per
+# cutoff, dropped once conditioned) and freed each λ's and variant's path before the next: 537
+# and 426 MB (were 634 and 455, 1160 MB per M; 727 now). Most of what is left is the Complete
+# Algorithm's RK4 on (n, 3) lists (navigate's code): with its block-wise RK4 (branch navmem) the
+# same runs take 418 and 366 MB, a fit of (314, 340) once both are in.
+
 #: A rule not measured yet (a new stage) declares the smallest floor until it is fitted.
 DEFAULT_MEM_MODEL: tuple[int, float, float, float] = (1000, 0.0, 0.0, 0.0)
 #: Headroom over the fitted peak: RSS varies with the data (rest, stops, damage), and the fits
