@@ -337,9 +337,10 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
 # converting, and its messages kept columns as arrays (not lists): 260 and 239 MB (were 405 and
 # 295, 715 MB per M; 138 now). sweep_run, after it read its tables batch-wise (the IMU again per
 # cutoff, dropped once conditioned) and freed each λ's and variant's path before the next: 537
-# and 426 MB (were 634 and 455, 1160 MB per M; 727 now). Most of what is left is the Complete
-# Algorithm's RK4 on (n, 3) lists (navigate's code): with its block-wise RK4 (branch navmem) the
-# same runs take 418 and 366 MB, a fit of (314, 340) once both are in.
+# and 426 MB (were 598 and 448, 979 MB per M; 727 now; numba's kernels cached, a first run
+# compiles them for ~35 MB more). Most of what is left is the Complete Algorithm's RK4 on (n, 3)
+# lists (navigate's code): merged with its block-wise RK4 (branch navmem) the same runs take 416
+# and 369 MB, a fit of (321, 310) once both are in.
 
 #: A rule not measured yet (a new stage) declares the smallest floor until it is fitted.
 DEFAULT_MEM_MODEL: tuple[int, float, float, float] = (1000, 0.0, 0.0, 0.0)
