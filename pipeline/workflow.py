@@ -316,12 +316,12 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "navigate": (1500, 310.0, 130.0, 0.0),
     "score": (1000, 284.0, 500.0, 0.0),
     "export_gis": (1000, 190.0, 400.0, 0.0),
-    "export_foxglove": (1000, 196.0, 600.0, 0.0),
-    "sweep_run": (2500, 311.0, 650.0, 0.0),
+    "export_foxglove": (1000, 218.0, 140.0, 0.0),
+    "sweep_run": (2500, 314.0, 730.0, 0.0),
     "sweep_campaign": (1000, 245.0, 30.0, 0.0),
     "report_run": (1000, 226.0, 515.0, 0.0),
     "report_signals": (1000, 298.0, 300.0, 0.0),
-    "report_algorithms": (1000, 227.0, 600.0, 0.0),
+    "report_algorithms": (1000, 274.0, 65.0, 0.0),
     "model_tracking": (1500, 227.0, 0.0, 0.0),
     "error_analysis": (1000, 245.0, 0.0, 0.0),
     "lambda_table": (2000, 285.0, 230.0, 0.0),
@@ -330,6 +330,21 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "report_campaign": (1000, 139.0, 50.0, 0.0),
     "archive": (1000, 0.0, 0.0, 0.0),
 }
+
+# Refits of MEM_MODEL for long logs (#19 item 5), each on a 5.1-minute 1 kHz run (0.307 M IMU
+# samples) and its first half. report_algorithms, after it read one table at a time, batch-wise,
+# only the columns it draws: 280 and 277 MB (were 483 and 370, 734 MB per M); the slope declared
+# is what one table's drawn columns and their derived series hold at once (~65 B per sample),
+# above the 20 MB per M measured.
+# export_foxglove, after it read only the columns it writes, batch-wise, decimated before
+# converting, and its messages kept columns as arrays (not lists): 260 and 239 MB (were 405 and
+# 295, 715 MB per M; 138 now). sweep_run, after it read its tables batch-wise (the IMU again per
+# cutoff, dropped once conditioned) and freed each λ's and variant's path before the next: 537
+# and 426 MB (were 598 and 448, 979 MB per M; 727 now; numba's kernels cached, a first run
+# compiles them for ~35 MB more). Most of what is left is the Complete Algorithm's RK4 on (n, 3)
+# lists (navigate's code): merged with its block-wise RK4 (branch navmem) the same runs take 416
+# and 369 MB, a fit of (321, 310) once both are in.
+
 #: A rule not measured yet (a new stage) declares the smallest floor until it is fitted.
 DEFAULT_MEM_MODEL: tuple[int, float, float, float] = (1000, 0.0, 0.0, 0.0)
 #: Headroom over the fitted peak: RSS varies with the data (rest, stops, damage), and the fits
