@@ -309,15 +309,15 @@ def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
 #: run cut or repeated to 0.15, 0.31, 1.23 and 3.68 M samples: 336, 351, 452 and 784 MB peak
 #: RSS, was 435, 586, 1308 and 2968); the least-squares line, rounded up.
 MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
-    "simulate": (1500, 160.0, 2170.0, 370.0),
-    "simulate_crossbow": (1500, 160.0, 2170.0, 370.0),
+    "simulate": (1500, 300.0, 250.0, 160.0),
+    "simulate_crossbow": (1500, 300.0, 250.0, 160.0),
     "ingest": (2000, 121.0, 70.0, 0.0),
     "condition": (1500, 200.0, 220.0, 0.0),
     "navigate": (1500, 310.0, 130.0, 0.0),
     "score": (1000, 284.0, 500.0, 0.0),
     "export_gis": (1000, 190.0, 400.0, 0.0),
     "export_foxglove": (1000, 218.0, 140.0, 0.0),
-    "sweep_run": (2500, 314.0, 730.0, 0.0),
+    "sweep_run": (2500, 321.0, 310.0, 0.0),
     "sweep_campaign": (1000, 245.0, 30.0, 0.0),
     "report_run": (1000, 226.0, 515.0, 0.0),
     "report_signals": (1000, 298.0, 300.0, 0.0),
@@ -412,6 +412,14 @@ def resources(config: dict[str, Any], rule: str) -> dict[str, Any]:
     :data:`RUNTIME_MIN` (else :data:`DEFAULT_RUNTIME_MIN`). Threads stay Snakemake's default, 1:
     every stage runs on one core."""
     return {"mem_mb": mem_mb(config, rule), "runtime": RUNTIME_MIN.get(rule, DEFAULT_RUNTIME_MIN)}
+
+
+# simulate, after its MCAP writer encoded a block of messages at a time, its vibration was
+# generated in blocks and the whole-run rotation matrices went (one 1 kHz run: 0.307 M and 3.6 M
+# IMU = truth samples, 437 and 1780 MB peak RSS, were 1000 and ~9900 modelled; the default
+# campaign's 100 Hz runs ≤ 321 MB): 160 B per truth sample (the truth the IMU and the odometry
+# are built from) and 250 per IMU sample. sweep_run refitted merged with navigate's block-wise
+# RK4: 321 MB + 310 MB per M.
 
 
 def mem_mb(config: dict[str, Any], rule: str) -> Callable[[Any], int]:

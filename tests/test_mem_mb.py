@@ -55,8 +55,13 @@ def test_long_fast_run_declares_more(cfg: dict) -> None:
     wc = SimpleNamespace(run="cw2")
     for rule in ("simulate", "navigate", "sweep_run"):
         assert mem_mb(big, rule)(wc) >= mem_mb(cfg, rule)(wc)
-    # the measurement of a 20-minute run at 500 Hz: simulate peaked at 1.9 GB
-    assert mem_mb(big, "simulate")(wc) >= 1900
+    # The 1-hour 1 kHz run of #19 item 5 (3.6 M IMU and truth samples) peaked at 1780 MB in
+    # simulate and 784 MB in navigate: what the rules declare for it must cover that.
+    hour = copy.deepcopy(cfg)
+    hour["simulation"]["imu_rate_hz"] = 1000.0
+    hour["runs"]["cw2"]["simulate"]["laps"] = 1.75 * 60 / 2.8
+    assert mem_mb(hour, "simulate")(wc) >= 1780
+    assert mem_mb(hour, "navigate")(wc) >= 784
     # campaign-level rules add up their runs; the simulation-only ones do not depend on them
     assert mem_mb(big, "model_tracking")(SimpleNamespace()) == MEM_MODEL["model_tracking"][0]
 
