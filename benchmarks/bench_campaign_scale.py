@@ -13,8 +13,10 @@ smallest size (``--grid``: every size × every duration). Prints, per campaign:
 - wall time, per run and per run-hour, and the ratio to the default campaign's time;
 - the per-job overhead — the start-up of an empty job (``motonav --help``; and of a stage's
   imports) — against the mean per-job time from Snakemake's ``results/benchmarks/`` files;
-- peak RSS per rule (max of the benchmark files' ``max_rss``, MB) against the rule's declared
-  ``mem_mb`` (from ``snakemake -n``), as a ratio;
+- peak RSS per rule, MB: each job's kernel high-water mark, which ``motonav`` prints at exit
+  under ``MOTONAV_PEAK_RSS`` (Snakemake's benchmark files sample RSS every 30 s once a job has
+  run 15 s, so they miss short peaks of long jobs; their figure is printed beside it), against
+  the rule's declared ``mem_mb`` (from ``snakemake -n``) and against 2000 MB, as ratios;
 - a least-squares fit over all campaigns of total wall time = a·runs + b·(runs × minutes), with
   its residual; and the MB per million IMU samples of each rule's peak RSS (fit over the runs).
 
@@ -54,8 +56,8 @@ REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SIZES = [6, 24]
 DEFAULT_MINUTES = [2.5, 10.0]
 DRY_RUN_RUNS = 200
-#: Issue #19: every job of a 1-hour 1 kHz run within 2 GB (peak RSS; 1 GB = 1000 MB here, as
-#: Snakemake's benchmark files report MB).
+#: Issue #19: every job of a 1-hour 1 kHz run within 2 GB of peak RSS, read as 2000 MB (MiB, as
+#: the peaks are reported: on the safe side of 2 × 10⁹ B).
 LONG_LOG_BUDGET_MB = 2000.0
 #: Centreline perimeter of the default block (167 m × 124 m, 10 m corners) and the factor for
 #: the time lost braking into and accelerating out of corners, fitted to the default runs.
@@ -102,6 +104,7 @@ def campaign_config(
 
 def env() -> dict[str, str]:
     e = dict(os.environ)
+    e["MOTONAV_PEAK_RSS"] = "1"  # each job's log ends with its exact peak RSS (pipeline.cli)
     e["PYTHONPATH"] = os.pathsep.join([str(REPO), *filter(None, [e.get("PYTHONPATH")])])
     return e
 
@@ -153,6 +156,24 @@ def benchmarks(cwd: Path) -> dict[str, list[dict[str, float]]]:
     return rows
 
 
+_PEAK_RE = re.compile(r"^motonav [\w-]+: peak RSS ([0-9.]+) MB$", re.M)
+
+
+def kernel_peaks(cwd: Path) -> dict[tuple[str, str], float]:
+    """(rule, run) → the job's peak RSS [MB] from the last line of its log (the kernel's
+    high-water mark that ``motonav`` prints under MOTONAV_PEAK_RSS; run "" for a campaign
+    rule). Snakemake's benchmark files sample RSS every 30 s once a job has run 15 s, so for
+    long jobs they can miss the peak; this cannot."""
+    out = {}
+    root = cwd / "results" / "logs"
+    for f in sorted(root.glob("*/*.log")) + sorted(root.glob("*.log")):
+        hits = _PEAK_RE.findall(f.read_text(errors="replace"))
+        if hits:
+            rule = f.parent.name if f.parent != root else f.stem
+            out[(rule, f.stem if f.parent != root else "")] = float(hits[-1])
+    return out
+
+
 def imu_samples(cwd: Path) -> dict[str, tuple[int, float]]:
     """IMU samples and span [s] of each run, from its qa.json."""
     out = {}
@@ -185,6 +206,18 @@ PER_RUN_RULES = (
 )
 
 
+def _with_kernel_peaks(
+    bench: dict[str, list[dict[str, float]]], peaks: dict[tuple[str, str], float]
+) -> dict[str, list[dict[str, float]]]:
+    """Each benchmark row's ``max_rss`` replaced by its job's exact peak where the log has it
+    (``sampled_rss`` keeps Snakemake's figure)."""
+    for rule, rows in bench.items():
+        for r in rows:
+            r["sampled_rss"] = r["max_rss"]
+            r["max_rss"] = peaks.get((rule, r["run"]), r["max_rss"])
+    return bench
+
+
 def run_campaign(root: Path, name: str, cfg: dict, per_run_only: bool = False) -> dict:
     cwd = root / name
     cwd.mkdir(parents=True)
@@ -204,7 +237,7 @@ def run_campaign(root: Path, name: str, cfg: dict, per_run_only: bool = False) -
         "jobs": sum(jobs.values()),
         "jobs_per_rule": jobs,
         "mem_mb": mem,
-        "bench": benchmarks(cwd),
+        "bench": _with_kernel_peaks(benchmarks(cwd), kernel_peaks(cwd)),
         "samples": samples,
         "run_hours": sum(s for _, s in samples.values()) / 3600.0,
         "minutes": float(np.mean([s for _, s in samples.values()])) / 60.0,
@@ -236,17 +269,19 @@ def report(res: dict, peer: dict, empty_s: float) -> None:
     )
     print(
         f"{'rule':18s} {'jobs':>4s} {'mean s':>7s} {'max s':>7s} {'peak RSS MB':>11s} "
-        f"{'mem_mb':>7s} {'peak RSS / declared mem_mb':>27s} {'peak RSS / 2 GB':>16s}"
+        f"{'(sampled)':>9s} {'mem_mb':>7s} {'peak RSS / declared mem_mb':>27s} "
+        f"{'peak RSS / 2000 MB':>18s}"
     )
     for rule in sorted(b, key=lambda r: -max(x["max_rss"] for x in b[r])):
         rows = b[rule]
         rss = max(x["max_rss"] for x in rows)
+        sampled = max(x.get("sampled_rss", x["max_rss"]) for x in rows)
         declared = res["mem_mb"].get(rule)
         ratio = f"{rss / declared:.2f}" if declared else "-"
         print(
             f"{rule:18s} {len(rows):4d} {np.mean([x['s'] for x in rows]):7.2f} "
-            f"{max(x['s'] for x in rows):7.2f} {rss:11.0f} {declared or 0:7d} {ratio:>27s} "
-            f"{rss / LONG_LOG_BUDGET_MB:16.2f}"
+            f"{max(x['s'] for x in rows):7.2f} {rss:11.0f} {sampled:9.0f} {declared or 0:7d} "
+            f"{ratio:>27s} {rss / LONG_LOG_BUDGET_MB:18.2f}"
         )
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from typing import Any
 
@@ -94,6 +95,23 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as e:
         print(f"motonav {args.cmd}: error: {e}", file=sys.stderr)
         return 2
+    finally:
+        if os.environ.get(PEAK_RSS_ENV):
+            _print_peak_rss(args.cmd)
+
+
+#: Set (to anything) to have every command end with its peak RSS on stderr (the job's log):
+#: the kernel's high-water mark, exact, where Snakemake's benchmark files sample RSS every 30 s
+#: after a job's first 15 s and miss short peaks (benchmarks/bench_campaign_scale.py reads it).
+PEAK_RSS_ENV = "MOTONAV_PEAK_RSS"
+PEAK_RSS_LINE = "motonav {cmd}: peak RSS {mb:.1f} MB"
+
+
+def _print_peak_rss(cmd: str) -> None:
+    import resource
+
+    kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    print(PEAK_RSS_LINE.format(cmd=cmd, mb=kib / 1024.0), file=sys.stderr)
 
 
 def _dispatch(args: argparse.Namespace) -> int:
