@@ -534,9 +534,11 @@ def write_foxglove_mcap(
     *,
     chunk_size: int = 1 << 20,
     compression: Literal["zstd", "none"] = "zstd",
+    progress: Callable[[int, int], None] | None = None,
 ) -> None:
     """Write ``topics`` as JSON messages to an MCAP file (no profile: the Foxglove schemas are
-    profile-independent), in log-time order, atomically (a temporary name, then a rename)."""
+    profile-independent), in log-time order, atomically (a temporary name, then a rename).
+    ``progress(done, total)`` is called every 4096 messages."""
     from mcap.writer import CompressionType, Writer
     from mcap.writer import __version__ as mcap_version
 
@@ -568,7 +570,10 @@ def write_foxglove_mcap(
                     schema_ids[text] = w.register_schema(tp.schema["title"], "jsonschema", text)
                 channel_ids.append(w.register_channel(tp.topic, "json", schema_ids[text]))
             if topics:
-                for t_ns, c, j in _log_time_order(times):
+                total = sum(t.size for t in times)
+                for done, (t_ns, c, j) in enumerate(_log_time_order(times)):
+                    if progress is not None and not done & 0xFFF:
+                        progress(done, total)
                     w.add_message(
                         channel_ids[c],
                         log_time=t_ns,

@@ -52,6 +52,7 @@ from pipeline.io.foxglove_mcap import (
     write_foxglove_mcap,
 )
 from pipeline.io.tables import SCHEMAS, read_columns
+from pipeline.progress import Progress
 from pipeline.stages.export_gis import EXPORT_PARAMS, gnss_origin, ned_to_geodetic
 from pipeline.stages.registry import Arg, Stage, pairs
 
@@ -317,7 +318,10 @@ def export_foxglove(
         meta["note"] = (
             "no GNSS origin known (ingest.gnss_origin unset, reference not NavSatFix): no LocationFix topics"
         )
-    write_foxglove_mcap(out, topics, meta)
+    # The messages are written one by one (JSON): a line at most every 10 s on a long run.
+    progress = Progress(f"export-foxglove {params.get('run_id')}: messages", 0)
+    write_foxglove_mcap(out, topics, meta, progress=lambda done, total: progress.update(k=done))
+    progress.done()
 
 
 STAGES = (

@@ -18,6 +18,7 @@ import numpy as np
 from pipeline.campaign import survey_from_config
 from pipeline.io.gis import LOCAL, WGS84, GisWriter, Track
 from pipeline.io.tables import read_table
+from pipeline.progress import Progress
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage, pairs
 
 
@@ -90,8 +91,10 @@ def export_gis(
         meta,
         f"motonav run {params.get('run_id')}: paths, reference, survey",
     )
+    progress = Progress(f"export-gis {params.get('run_id')}", len(paths) + 2)
     try:
         for name in sorted(paths):
+            progress.update()
             cols, _ = read_table(paths[name], "path")
             if not cols["t_ns"].size:  # a skipped variant: metrics.json says why
                 continue
@@ -110,6 +113,7 @@ def export_gis(
             out.add(track("survey", pts[:, 0], pts[:, 1], props))
     finally:
         out.close()
+    progress.done()
 
 
 def _gnss_origin(cfg: dict[str, Any], run_id: str | None) -> dict[str, Any]:
