@@ -311,17 +311,17 @@ def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
 MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "simulate": (1500, 300.0, 250.0, 160.0),
     "simulate_crossbow": (1500, 300.0, 250.0, 160.0),
-    "ingest": (2000, 121.0, 260.0, 0.0),
+    "ingest": (2000, 121.0, 290.0, 0.0),
     "condition": (1500, 200.0, 370.0, 0.0),
     "navigate": (1500, 310.0, 130.0, 0.0),
     "score": (1000, 284.0, 500.0, 0.0),
-    "export_gis": (1000, 190.0, 400.0, 0.0),
-    "export_foxglove": (1000, 218.0, 140.0, 0.0),
+    "export_gis": (1000, 190.0, 460.0, 0.0),
+    "export_foxglove": (1000, 218.0, 210.0, 0.0),
     "sweep_run": (2500, 321.0, 310.0, 0.0),
     "sweep_campaign": (1000, 245.0, 30.0, 0.0),
     "report_run": (1000, 226.0, 515.0, 0.0),
     "report_signals": (1000, 298.0, 320.0, 0.0),
-    "report_algorithms": (1000, 274.0, 65.0, 0.0),
+    "report_algorithms": (1000, 274.0, 80.0, 0.0),
     "model_tracking": (1500, 227.0, 0.0, 0.0),
     "error_analysis": (1000, 245.0, 0.0, 0.0),
     "lambda_table": (2000, 285.0, 230.0, 0.0),
@@ -420,6 +420,12 @@ def resources(config: dict[str, Any], rule: str) -> dict[str, Any]:
 # campaign's 100 Hz runs ≤ 321 MB): 160 B per truth sample (the truth the IMU and the odometry
 # are built from) and 250 per IMU sample. sweep_run refitted merged with navigate's block-wise
 # RK4: 321 MB + 310 MB per M.
+# The 1-hour 1 kHz check (one 55-minute run, 3.32 M IMU samples; each job's kernel high-water
+# mark, motonav under MOTONAV_PEAK_RSS): export_gis 1703 MB, score 1658, condition 1426,
+# sweep_run 1318, report_signals 1253 (1347 sampled by Snakemake, the job's process tree),
+# report_run 1202, ingest 1071, export_foxglove 893, navigate 742, report_algorithms 526;
+# simulate 1780 at 3.6 M. The slopes of ingest, condition, export_gis, export_foxglove,
+# report_signals and report_algorithms were raised to these (rounded up), the others cover them.
 
 
 def mem_mb(config: dict[str, Any], rule: str) -> Callable[[Any], int]:
