@@ -241,11 +241,15 @@ def read_columns(
         start = 0
         for batch in pf.iter_batches(_READ_BATCH_ROWS, columns=list(columns), use_threads=False):
             stop = start + batch.num_rows
+            if stop > n:  # the row count the footer states is what was allocated
+                raise TableError(f"{path}: more rows than the {n} its footer states")
             for c, col in zip(columns, batch.columns, strict=True):
                 if col.null_count:
                     raise TableError(f"{path}: column {c!r} holds nulls")
                 out[c][start:stop] = col.to_numpy(zero_copy_only=False)
             start = stop
+    if start != n:
+        raise TableError(f"{path}: {start} rows read, its footer states {n}")
     return out, meta
 
 
