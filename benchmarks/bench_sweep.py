@@ -71,45 +71,42 @@ def _write_if_changed(path: Path, src: str) -> None:
         path.write_text(src)
 
 
+def _git_module(tmp: Path, rev: str, name: str, module: str, edit=lambda src: src):
+    """``pipeline/core/<name>.py`` of commit ``rev`` (after ``edit``) imported as ``module``,
+    from a file under ``tmp`` so that numba can cache its kernels."""
+    src = subprocess.run(
+        ["git", "-C", str(ROOT), "show", f"{rev}:pipeline/core/{name}.py"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    path = tmp / f"{module}.py"
+    _write_if_changed(path, edit(src))
+    spec = importlib.util.spec_from_file_location(module, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up there
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def _load_old(tmp: Path):
-    """``sweep`` and ``geometry`` of BASELINE as modules ``_old_sweep`` / ``_old_geometry``
-    (written to files so that numba can cache their kernels)."""
-    mods = []
-    for name in ("geometry", "sweep"):
-        src = subprocess.run(
-            ["git", "-C", str(ROOT), "show", f"{BASELINE}:pipeline/core/{name}.py"],
-            check=True,
-            capture_output=True,
-            text=True,
-        ).stdout
-        # The old sweep imports helpers of its own geometry (since renamed in the package).
-        src = src.replace("from pipeline.core.geometry import", "from _old_geometry import")
-        path = tmp / f"_old_{name}.py"
-        _write_if_changed(path, src)
-        spec = importlib.util.spec_from_file_location(f"_old_{name}", path)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = mod  # dataclasses look their module up there
-        spec.loader.exec_module(mod)
-        mods.append(mod)
-    return mods[::-1]
+    """``sweep`` and ``geometry`` of BASELINE as modules ``_old_sweep`` / ``_old_geometry``."""
+    geometry = _git_module(tmp, BASELINE, "geometry", "_old_geometry")
+    # The old sweep imports helpers of its own geometry (since renamed in the package).
+    sweep = _git_module(
+        tmp,
+        BASELINE,
+        "sweep",
+        "_old_sweep",
+        lambda src: src.replace("from pipeline.core.geometry import", "from _old_geometry import"),
+    )
+    return sweep, geometry
 
 
 def _load_previous(tmp: Path):
     """``sweep`` of PREVIOUS as module ``_prev_sweep`` (its helpers, unchanged since, from the
     package)."""
-    src = subprocess.run(
-        ["git", "-C", str(ROOT), "show", f"{PREVIOUS}:pipeline/core/sweep.py"],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
-    path = tmp / "_prev_sweep.py"
-    _write_if_changed(path, src)
-    spec = importlib.util.spec_from_file_location("_prev_sweep", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return _git_module(tmp, PREVIOUS, "sweep", "_prev_sweep")
 
 
 def main() -> None:

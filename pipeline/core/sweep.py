@@ -324,13 +324,7 @@ def _advance_polyline(
                     budget[j] = thr[j] * (1.0 - 1e-6) - x
         else:
             for j in range(k):
-                x = math.sqrt(d2s[j])
-                row[j] = x
-                ss[j] += x * x
-                pk[j] = max(pk[j], x)
-                off = x > hw
-                n_off[j] += off
-                first[j] = min(first[j], i if off else first[j])
+                _score(i, j, math.sqrt(d2s[j]), row, ss, pk, n_off, first, hw)
 
 
 @numba.njit(cache=True, nogil=True)

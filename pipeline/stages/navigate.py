@@ -281,7 +281,7 @@ def navigate_run(
     # One step per variant (a 1-hour 1 kHz variant takes seconds): a line at most every 10 s.
     progress = Progress(f"navigate {Path(signals_path).parent.name}", len(out))
     for name, path in out.items():
-        progress.update(k=progress.k)
+        progress.update(0)  # a line if 10 s have passed
         try:
             nav = navigate_variant(name, sig, pose0, params, wheel_ticks)
         except ValueError as e:
