@@ -127,7 +127,9 @@ def dry_run(cwd: Path, *args: str) -> tuple[dict[str, int], dict[str, int]]:
         if m.group(1) not in ("total", "all"):
             jobs[m.group(1)] = int(m.group(2))
     mem: dict[str, int] = {}
-    for m in re.finditer(r"^(?:local)?rule (\w+):\n(.*?)(?=^\[|\Z)", out, re.M | re.S):
+    # A group job (the SLURM profile) lists its rules indented under "Group job run": the
+    # leading blanks are optional here, or grouped rules would show no mem_mb.
+    for m in re.finditer(r"^\s*(?:local)?rule (\w+):\n(.*?)(?=^\s*\[|\Z)", out, re.M | re.S):
         r = re.search(r"mem_mb=(\d+)", m.group(2))
         if r:
             mem[m.group(1)] = max(mem.get(m.group(1), 0), int(r.group(1)))
@@ -349,7 +351,9 @@ def slurm_dry_run(root: Path) -> None:
             f"  SLURM submissions: {groups} group jobs (one per run: its {len(per_run)} rules in "
             f"series) + {sum(jobs.values()) - grouped} campaign jobs = "
             f"{groups + sum(jobs.values()) - grouped}, against {sum(jobs.values())} ungrouped "
-            f"({sum(jobs.values()) / (groups + sum(jobs.values()) - grouped):.1f}x fewer)"
+            f"({sum(jobs.values()) / (groups + sum(jobs.values()) - grouped):.1f}x fewer); "
+            f"each group job asks for the largest mem_mb of its rules, "
+            f"{max(mem.get(r, 0) for r in per_run)} MB, on 1 CPU"
         )
     for rule, n in sorted(jobs.items(), key=lambda kv: (-kv[1], kv[0])):
         print(f"  {rule:18s} {n:5d}  mem_mb {mem.get(rule, 0)}")

@@ -422,6 +422,8 @@ properties:
     default: {}
     properties:
       lambda_step: {type: number, exclusiveMinimum: 0, default: 0.005, description: "step of the λ grid 0.7-1.7 on which λ* is found"}
+      max_runs: {type: integer, minimum: 0, default: 6, description: "at most this many of the campaign's simulated block runs are re-simulated (0: all): both directions, each direction's seed template first, the rest evenly spaced; the study simulates each run it uses about 28 times, so without a limit a 96-run campaign makes it the longest job by far"}
+      max_laps: {type: number, exclusiveMinimum: 0, default: 2.0, description: "each re-simulated run is cut to at most this many laps (its memory and time are those of a run this long)"}
       seeds_per_direction: {type: integer, minimum: 0, default: 10, description: "seeds per direction for the cw/ccw comparison (0 or 1: skipped)"}
       seed_base: {type: integer, minimum: 0, default: 5000, description: "first seed of the cw runs (ccw: + 1000)"}
       seed_templates:

@@ -325,7 +325,8 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "model_tracking": (1500, 227.0, 0.0, 0.0),
     "error_analysis": (1000, 245.0, 0.0, 0.0),
     "lambda_table": (2000, 285.0, 230.0, 0.0),
-    "lambda_study": (1500, 0.0, 0.0, 0.0),  # in memory, one run at a time; not measured yet
+    # in memory, one run of at most lambda_study.max_laps laps at a time; not measured yet
+    "lambda_study": (1500, 0.0, 0.0, 0.0),
     "report_montage": (1000, 231.0, 170.0, 0.0),
     "report_campaign": (1000, 139.0, 50.0, 0.0),
     "archive": (1000, 0.0, 0.0, 0.0),

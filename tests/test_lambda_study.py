@@ -109,3 +109,56 @@ def test_seed_templates_fall_back_to_the_first_run_each_way(default_config) -> N
     assert _template(c, "ccw") == "ccw3"
     c.runs = {r: v for r, v in c.runs.items() if v["direction"] == "ccw"}
     assert _template(c, "cw") is None
+
+
+def _runs(n_cw: int, n_ccw: int, laps: float = 1.5) -> dict:
+    runs = {}
+    for d, n in (("cw", n_cw), ("ccw", n_ccw)):
+        for i in range(n):
+            runs[f"{d}{i}"] = {"direction": d, "simulate": {"seed": i, "laps": laps}}
+    return runs
+
+
+def test_study_runs_keeps_a_campaign_within_its_limits_as_it_is() -> None:
+    """The default campaign (6 runs, under 2 laps) is re-simulated whole: the same objects."""
+    from pipeline.stages.lambda_study import study_runs
+
+    runs = _runs(3, 3)
+    out = study_runs(runs, 6, 2.0, {"cw": "cw0", "ccw": "ccw0"})
+    assert list(out) == list(runs)
+    assert all(out[r] is runs[r] for r in runs)
+    assert list(study_runs(runs, 0, 2.0, {})) == list(runs)  # 0: every run
+
+
+def test_study_runs_caps_count_balanced_with_templates_and_cuts_laps() -> None:
+    from pipeline.stages.lambda_study import study_runs
+
+    runs = _runs(48, 48, laps=30.0)
+    out = study_runs(runs, 6, 2.0, {"cw": "cw7", "ccw": "nope"})
+    assert len(out) == 6
+    dirs = [v["direction"] for v in out.values()]
+    assert dirs.count("cw") == dirs.count("ccw") == 3
+    assert "cw7" in out and "ccw0" in out  # the configured template, else the first that way
+    assert {"cw47", "ccw47"} <= set(out)  # evenly spaced: the last of each direction too
+    assert all(v["simulate"]["laps"] == 2.0 for v in out.values())
+    assert runs["cw7"]["simulate"]["laps"] == 30.0  # the campaign's config is not touched
+    # Uneven directions: the larger half goes to the direction with more runs; an odd cap.
+    out = study_runs(_runs(10, 2), 5, 2.0, {})
+    assert [v["direction"] for v in out.values()].count("ccw") == 2
+    assert len(out) == 5
+    assert list(out) == sorted(out, key=list(_runs(10, 2)).index)  # config order kept
+    with pytest.raises(ValueError, match="max_laps"):
+        study_runs(runs, 6, 0.0, {})
+
+
+def test_study_records_what_it_left_out(default_config) -> None:
+    from pipeline.stages.lambda_study import Campaign
+
+    cfg = copy.deepcopy(default_config)
+    cfg["lambda_study"]["max_runs"] = 2
+    cfg["lambda_study"]["max_laps"] = 1.0
+    c = Campaign(stage_params(cfg, "lambda-study", None))
+    assert list(c.runs) == ["cw1", "ccw1"]
+    assert c.left_out == ["cw2", "cw3", "ccw2", "ccw3"]
+    assert all(v["simulate"]["laps"] == 1.0 for v in c.runs.values())
+    assert cfg["runs"]["cw1"]["simulate"]["laps"] == 1.70

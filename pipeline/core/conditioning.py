@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
 
 def butter_lowpass(x: NDArray, fs_hz: float, cutoff_hz: float, order: int = 4) -> NDArray:
@@ -23,6 +22,11 @@ def butter_lowpass(x: NDArray, fs_hz: float, cutoff_hz: float, order: int = 4) -
         raise ValueError(f"cutoff_hz={cutoff_hz} must lie in (0, fs/2 = {fs_hz / 2})")
     if order < 1:
         raise ValueError(f"order={order} must be >= 1")
+    # Imported here, not at module level: scipy.signal (and the scipy.stats it pulls in) is
+    # about 0.8 s of a job's start-up, and navigate and the sweep use this module only for
+    # its rest-interval helpers (bench_campaign_scale.py: per-job overhead).
+    from scipy import signal
+
     x = np.asarray(x, dtype=np.float64)
     sos = signal.butter(order, cutoff_hz, btype="low", output="sos", fs=fs_hz)
     padlen = min(3 * (2 * len(sos) + 1), x.shape[0] - 1)

@@ -8,6 +8,7 @@ roll-rate gyro (Simplified Algorithm) and the registry :data:`ROLL_MODELS`.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -372,7 +373,7 @@ def roll_fused_kalman(
     r = 1.0 / float(np.median(dt)) if n > 1 else 1.0
     if n < 2:
         return z.copy(), np.zeros(n)
-    return _kalman_rts(dt, z, w1, q_phi, q_b, r, (2 * np.pi * crossover_hz) ** 2)
+    return _kalman_rts()(dt, z, w1, q_phi, q_b, r, (2 * np.pi * crossover_hz) ** 2)
 
 
 def _kalman_rts_py(dt, z, w1, q_phi, q_b, r, p_b0):  # pragma: no cover - compiled below
@@ -433,16 +434,16 @@ def _kalman_rts_py(dt, z, w1, q_phi, q_b, r, p_b0):  # pragma: no cover - compil
     return xs[:, 0], xs[:, 1]
 
 
-def _compile_kalman():
+@functools.cache
+def _kalman_rts():
+    """The compiled filter-smoother, built on first use: importing numba is about 0.2 s of a
+    job's start-up, paid by stages that import this module but never fuse (the exports)."""
     try:
         import numba
 
         return numba.njit(cache=True)(_kalman_rts_py)
     except ImportError:  # pragma: no cover - numba is a dependency
         return _kalman_rts_py
-
-
-_kalman_rts = _compile_kalman()
 
 
 #: Roll estimates that fuse a (u, ω) model with the roll-rate gyro (they need t and ω₁ too).

@@ -83,21 +83,78 @@ def best_lambda(lambdas: np.ndarray, objective: np.ndarray) -> float:
     return float(lambdas[int(np.nanargmin(objective))])
 
 
+def study_runs(
+    runs: dict[str, dict[str, Any]],
+    max_runs: int,
+    max_laps: float,
+    templates: dict[str, str],
+) -> dict[str, dict[str, Any]]:
+    """The runs the study re-simulates: at most ``max_runs`` of ``runs`` (0: all), each cut to at
+    most ``max_laps`` laps.
+
+    The study re-simulates every run it uses about 28 times (each effect off, each parameter at
+    both ends), so its cost grows with runs × length: a 96-run campaign, or one of 40-minute
+    runs, would make it the campaign's longest job by far (bench_campaign_scale.py), while λ*
+    is a property of the simulated machine and rider, not of how many runs the campaign has.
+    The pick is deterministic and keeps both directions: half of ``max_runs`` from each
+    direction (the larger half to the direction with more runs), the seed template of that
+    direction first, the rest evenly spaced in config order. A campaign within both limits is
+    used as it is.
+    """
+    if max_runs < 0 or max_laps <= 0:
+        raise ValueError(f"max_runs={max_runs} must be >= 0 and max_laps={max_laps} > 0")
+    picked = list(runs)
+    if 0 < max_runs < len(runs):
+        by_dir: dict[str, list[str]] = {}
+        for r, v in runs.items():
+            by_dir.setdefault(v["direction"], []).append(r)
+        order = sorted(by_dir, key=lambda d: (-len(by_dir[d]), d))
+        quota = {d: max_runs // len(order) for d in order}
+        for d in order[: max_runs % len(order)]:
+            quota[d] += 1
+        keep: set[str] = set()
+        for d in order:
+            ids, k = by_dir[d], min(quota[d], len(by_dir[d]))
+            if k == 0:
+                continue
+            first = templates.get(d) if templates.get(d) in ids else ids[0]
+            rest = [r for r in ids if r != first]
+            pos = np.round(np.linspace(0, len(rest) - 1, k - 1)).astype(int) if k > 1 else []
+            keep |= {first, *(rest[i] for i in pos)}
+        picked = [r for r in runs if r in keep]
+    out = {}
+    for r in picked:
+        v = runs[r]
+        if float(v["simulate"]["laps"]) > max_laps:
+            v = copy.deepcopy(v)
+            v["simulate"]["laps"] = max_laps
+        out[r] = v
+    return out
+
+
 class Campaign:
     """The study's view of the config: simulated block runs and how to score them."""
 
     def __init__(self, p: dict[str, Any]) -> None:
-        self.runs = {
+        self.study = p["lambda_study"]
+        block = {
             r: v
             for r, v in p["runs"].items()
             if "simulate" in v and v["simulate"].get("route", "block") == "block"
         }
+        self.runs = study_runs(
+            block,
+            int(self.study["max_runs"]),
+            float(self.study["max_laps"]),
+            self.study.get("seed_templates") or {},
+        )
+        #: Simulated block runs of the campaign the study leaves out (``max_runs``).
+        self.left_out = [r for r in block if r not in self.runs]
         self.survey_cfg = p["survey"]
         self.sim = p["simulation"]
         self.condition = p["condition"]
         self.wheel_radius_m = p["wheel_radius_m"]
         self.max_roll = float(np.deg2rad(p["navigate"]["max_roll_deg"]))
-        self.study = p["lambda_study"]
         self.lambdas = lambda_grid(self.study["lambda_step"])
 
     def objective(
@@ -255,6 +312,12 @@ def lambda_study(p: dict[str, Any], out_json: str, out_figure: str) -> None:
         "runs": list(c.runs),
         "modelled_effects": list(MODELLED_EFFECTS),
     }
+    # Recorded only when a limit bites, so a campaign within both limits writes what it did.
+    if c.left_out:
+        out["runs_left_out"] = {"max_runs": c.study["max_runs"], "runs": c.left_out}
+    cut = [r for r, v in c.runs.items() if v["simulate"] != p["runs"][r]["simulate"]]
+    if cut:
+        out["laps_cut_to"] = {"max_laps": c.study["max_laps"], "runs": cut}
     if len(c.runs) == 0 or survey_from_config(c.survey_cfg) is None:
         out["note"] = "no simulated block run with a survey: no λ study"
         Path(out_json).write_text(json.dumps(out, indent=1) + "\n")
