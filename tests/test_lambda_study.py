@@ -162,3 +162,21 @@ def test_study_records_what_it_left_out(default_config) -> None:
     assert c.left_out == ["cw2", "cw3", "ccw2", "ccw3"]
     assert all(v["simulate"]["laps"] == 1.0 for v in c.runs.values())
     assert cfg["runs"]["cw1"]["simulate"]["laps"] == 1.70
+
+
+def test_report_says_when_the_study_left_runs_out() -> None:
+    from pipeline.report.html import lambda_study_section
+
+    row = {"switched_off": "none (all on)", "lambda_star": 1.0, "delta_lambda_star": 0.0}
+    ls = {
+        "decomposition": {"rows": [{**row, "xte_rms_m": 2.0}], "tyre_lambda_0p3g": 1.17},
+        "lambda_grid": [0.7, 1.7, 0.005],
+        "objective": "mean XTE RMS",
+        "sensitivity": [],
+        "runs": ["cw000", "ccw001"],
+    }
+    assert "re-simulated" not in "".join(lambda_study_section(ls))
+    ls["runs_left_out"] = {"max_runs": 2, "runs": ["cw002"]}
+    ls["laps_cut_to"] = {"max_laps": 2.0, "runs": ["cw000"]}
+    text = "".join(lambda_study_section(ls))
+    assert "re-simulated 2 of the campaign's runs (cw000, ccw001), at most 2 laps each" in text

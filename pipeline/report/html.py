@@ -117,6 +117,14 @@ def lambda_study_section(ls: dict[str, Any]) -> list[str]:
         f"{rows[-1]['lambda_star']:.3f}. Each Δλ* is measured with the other effects on, so "
         "they need not add up.</p>"
     )
+    left, cut = ls.get("runs_left_out"), ls.get("laps_cut_to")
+    if left or cut:  # the study's limits bit (lambda_study.max_runs, max_laps)
+        h.append(
+            f"<p class='note'>The study re-simulated {len(ls['runs'])} of the campaign's runs "
+            f"({html.escape(', '.join(ls['runs']))})"
+            + (f", at most {cut['max_laps']:g} laps each" if cut else "")
+            + "; see <code>lambda_study.max_runs</code> and <code>max_laps</code>.</p>"
+        )
     h += _table(
         ["effect switched off", "λ*", "Δλ* vs all on", "mean XTE RMS at λ* [m]"],
         [
