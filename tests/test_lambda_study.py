@@ -175,7 +175,7 @@ def test_report_says_when_the_study_left_runs_out() -> None:
         "sensitivity": [],
         "runs": ["cw000", "ccw001"],
     }
-    assert "re-simulated" not in "".join(lambda_study_section(ls))
+    assert "of the campaign's runs" not in "".join(lambda_study_section(ls))
     ls["runs_left_out"] = {"max_runs": 2, "runs": ["cw002"]}
     ls["laps_cut_to"] = {"max_laps": 2.0, "runs": ["cw000"]}
     text = "".join(lambda_study_section(ls))
