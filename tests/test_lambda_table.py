@@ -220,3 +220,54 @@ def test_bin_whose_optimum_is_off_the_search_range_falls_back() -> None:
     tb = fit_lambda_table(u, w, _psi_dot(lam, u, w), U_EDGES, W_EDGES, min_count=50)
     assert np.isnan(tb.values[:, 0]).all() and (tb.counts[:, 0] >= 50).all()
     np.testing.assert_allclose(tb.values[:, 1], 1.1, atol=1e-5)
+
+
+def test_run_folds_are_leave_one_out_up_to_the_limit_then_consecutive_blocks() -> None:
+    from pipeline.stages.lambda_table import MAX_FOLDS, run_folds
+
+    ids = [f"r{i}" for i in range(MAX_FOLDS)]
+    assert run_folds(ids) == [[r] for r in ids]
+    ids = [f"r{i:02d}" for i in range(96)]
+    folds = run_folds(ids)
+    assert len(folds) == MAX_FOLDS
+    assert [r for f in folds for r in f] == ids  # each run once, config order
+    assert {len(f) for f in folds} == {16}
+    sizes = {len(f) for f in run_folds(ids[:25])}
+    assert sizes <= {4, 5} and len(run_folds(ids[:25])) == MAX_FOLDS
+
+
+def test_cross_validation_never_trains_on_a_held_out_run(monkeypatch) -> None:
+    """With more runs than folds, every run gets a row, scored by a fit that did not see it."""
+    from pipeline.stages import lambda_table as lt
+
+    seen: list[set[str]] = []
+
+    class Run:
+        def __init__(self, rid: str) -> None:
+            self.rid, self.direction = rid, "cw"
+
+        def scores(self, lam: float) -> dict[str, float]:
+            return {"xte_rms_m": 1.0, "on_road_fraction": 1.0}
+
+    class Table:
+        values = np.ones((2, 2))
+
+    def fake_fit(train):
+        seen.append({r.rid for r in train})
+        return dict.fromkeys(lt.VARIANTS, 1.0) | {"table_xte": (Table(), 1.0)}, Table()
+
+    monkeypatch.setattr(lt, "fit_variants", fake_fit)
+    monkeypatch.setattr(lt, "_apply", lambda v, run: 1.0)
+    monkeypatch.setattr(lt, "turning", lambda u, w, c: np.zeros(1, bool))
+    monkeypatch.setattr(lt, "_table_json", lambda tb: {})
+    data = {f"r{i:02d}": Run(f"r{i:02d}") for i in range(14)}
+    for r in data.values():
+        r.u = r.w = np.zeros(1)
+    out: dict = {}
+    lt._cross_validate(data, out)
+    assert [row["held_out"] for row in out["cross_validation"]] == list(data)
+    assert out["cross_validation_folds"] == lt.MAX_FOLDS
+    folds = lt.run_folds(list(data))
+    for fold, train in zip(folds, seen[: len(folds)], strict=True):
+        assert train.isdisjoint(fold) and train | set(fold) == set(data)
+    assert seen[-1] == set(data)  # the final fit uses every run

@@ -326,8 +326,9 @@ def figure_model_tracking(weave: dict, city: dict, out: str) -> None:
     _save(fig, out)
 
 
-def figure_lambda_table(table: Any, cv: list[dict], out: str) -> None:
-    """The fitted λ(u, |ω|) table and its leave-one-run-out effect on XTE RMS."""
+def figure_lambda_table(table: Any, cv: list[dict], out: str, folds: int | None = None) -> None:
+    """The fitted λ(u, |ω|) table and its cross-validated effect on XTE RMS (leave-one-run-out,
+    or ``folds`` folds of consecutive runs)."""
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.6), layout="constrained")
     if table is None:
         for a in (ax, ax2):
@@ -370,9 +371,16 @@ def figure_lambda_table(table: Any, cv: list[dict], out: str) -> None:
     ]
     for off, (key, label, color) in zip((-0.3, -0.1, 0.1, 0.3), bars, strict=True):
         ax2.bar(xx + off, [r[key] for r in cv], 0.2, label=label, color=color)
-    ax2.set_xticks(xx, runs)
+    if len(runs) > 12:  # a big campaign: upright labels would overlap
+        ax2.set_xticks(xx, runs, rotation=90, fontsize=6)
+    else:
+        ax2.set_xticks(xx, runs)
     ax2.set_ylabel("XTE RMS on the held-out run [m]")
-    ax2.set_title("leave-one-run-out cross-validation")
+    ax2.set_title(
+        f"cross-validation, {folds} folds of consecutive runs"
+        if folds
+        else "leave-one-run-out cross-validation"
+    )
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3, axis="y")
     _save(fig, out)

@@ -75,8 +75,13 @@ def lambda_table_section(lt: dict[str, Any]) -> list[str]:
         f"{lt['min_abs_u_omega_over_g']:g}; a bin with fewer than {lt['min_count']} samples uses "
         "the constant fitted to the same target on the same samples. On the path objective (mean "
         "XTE RMS of the training runs, the sweep's), the constant λ is fitted directly and the "
-        "table keeps its shape with one fitted scale. Leave-one-run-out: fitted on the other runs, "
-        "scored on the held-out one.</p>"
+        "table keeps its shape with one fitted scale. "
+        + (
+            f"Cross-validated in {lt['cross_validation_folds']} folds of consecutive runs: "
+            "fitted on the other folds, scored on each held-out run.</p>"
+            if lt.get("cross_validation_folds")
+            else "Leave-one-run-out: fitted on the other runs, scored on the held-out one.</p>"
+        )
     )
     names = [
         ("constant_yaw", "constant, yaw rate"),

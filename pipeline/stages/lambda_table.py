@@ -8,8 +8,9 @@ Two targets, each with a table and a constant fitted to it on the same training 
 * path: the sweep's objective, mean XTE RMS over the training runs — the constant λ that
   minimises it, and the heading-rate table's shape times the scale that minimises it.
 
-Leave-one-run-out: fitted on the other runs, every variant drives the held-out run and is
-scored against the survey, so neither the table nor the constant is judged on its own data.
+Leave-one-run-out (beyond :data:`MAX_FOLDS` runs, that many folds of consecutive runs): fitted
+on the other runs, every variant drives the held-out run and is scored against the survey, so
+neither the table nor the constant is judged on its own data.
 """
 
 from __future__ import annotations
@@ -38,6 +39,19 @@ MIN_C = 0.05  # |uω/g|: below, λ moves ψ̇ by under 0.25 % (see turning)
 LAMBDA_GRID = np.round(np.arange(0.80, 1.60 + 1e-9, 0.005), 6)
 SCALE_GRID = np.round(np.arange(0.80, 1.25 + 1e-9, 0.005), 6)
 VARIANTS = ("constant_yaw", "table_yaw", "constant_xte", "table_xte")
+#: Cross-validation folds: leave-one-run-out up to this many runs; beyond, this many folds of
+#: consecutive runs (config order), each held out whole. Every fold refits the table's scale on
+#: its training runs (91 scales × a path per run), so leave-one-out grows with the square of the
+#: runs: 9.5 s for 6 runs, 99 s for 24, and about 27 min for 96 (bench_campaign_scale.py).
+MAX_FOLDS = 6
+
+
+def run_folds(ids: list[str], max_folds: int = MAX_FOLDS) -> list[list[str]]:
+    """``ids`` in ``min(len(ids), max_folds)`` folds of consecutive runs, sizes differing by at
+    most one (run i of n in fold ⌊i·k/n⌋): one run per fold, leave-one-out, when n ≤ max_folds."""
+    n = len(ids)
+    k = min(n, max_folds)
+    return [[ids[i] for i in range(n) if i * k // n == f] for f in range(k)]
 
 
 def true_yaw_rate(sig_t_ns: np.ndarray, ref: dict[str, np.ndarray]) -> np.ndarray:
@@ -64,6 +78,7 @@ class RunData:
         self.survey, self.max_roll = survey, max_roll
         self.dist = distance_travelled(self.t, self.u)
         self.lap = first_lap_index(self.dist, survey.perimeter_m)
+        self._grid_xte: np.ndarray | None = None
 
     def scores(self, lam: np.ndarray | float) -> dict[str, Any]:
         """XTE scores of the Basic Algorithm with λ per sample (or one constant)."""
@@ -83,6 +98,13 @@ class RunData:
         )  # fmt: skip
         return m["xte_rms_m"]
 
+    def grid_xte(self) -> np.ndarray:
+        """:meth:`sweep` on :data:`LAMBDA_GRID`, computed once: every fold this run trains in
+        asks for the same numbers."""
+        if self._grid_xte is None:
+            self._grid_xte = self.sweep(LAMBDA_GRID)
+        return self._grid_xte
+
 
 def _concat(runs: list[RunData], key: str) -> np.ndarray:
     return np.concatenate([getattr(r, key) for r in runs])
@@ -95,7 +117,7 @@ def fit_variants(train: list[RunData]) -> tuple[dict[str, Any], LambdaTable]:
     table = fit_lambda_table(
         u, w, pd, U_EDGES, W_EDGES, min_count=MIN_COUNT, min_c=MIN_C, max_roll=max_roll
     )
-    xte = np.mean([r.sweep(LAMBDA_GRID) for r in train], axis=0)
+    xte = np.mean([r.grid_xte() for r in train], axis=0)
     lam_xte = float(LAMBDA_GRID[int(np.argmin(xte))])
     shapes = [table.lookup(r.u, r.w) for r in train]
     per_scale = [
@@ -166,7 +188,9 @@ def lambda_table_cv(
         else:
             table = out.pop("_table")
             Path(out_json).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
-            figure_lambda_table(table, out["cross_validation"], out_figure)
+            figure_lambda_table(
+                table, out["cross_validation"], out_figure, out.get("cross_validation_folds")
+            )
             return
     out["note"] = note
     Path(out_json).write_text(json.dumps(out, indent=1) + "\n")
@@ -174,24 +198,29 @@ def lambda_table_cv(
 
 
 def _cross_validate(data: dict[str, RunData], out: dict[str, Any]) -> None:
-    """Leave-one-run-out rows and the all-runs fit, into ``out`` (its table under ``_table``)."""
+    """Cross-validation rows, one per held-out run (:func:`run_folds`: leave-one-run-out up to
+    :data:`MAX_FOLDS` runs), and the all-runs fit, into ``out`` (its table under ``_table``)."""
     cv = []
-    for held in data:
-        fitted, table = fit_variants([data[r] for r in data if r != held])
-        run = data[held]
-        row: dict[str, Any] = {
-            "held_out": held,
-            "direction": run.direction,
-            "constant_yaw_lambda": fitted["constant_yaw"],
-            "constant_xte_lambda": fitted["constant_xte"],
-            "table_xte_scale": fitted["table_xte"][1],
-            "table_bins_fitted": int(np.isfinite(table.values).sum()),
-        }
-        for name in VARIANTS:
-            sc = run.scores(_apply(fitted[name], run))
-            row[f"{name}_xte_rms_m"] = sc["xte_rms_m"]
-            row[f"{name}_on_road_fraction"] = sc["on_road_fraction"]
-        cv.append(row)
+    folds = run_folds(list(data))
+    for fold in folds:
+        fitted, table = fit_variants([data[r] for r in data if r not in fold])
+        for held in fold:
+            run = data[held]
+            row: dict[str, Any] = {
+                "held_out": held,
+                "direction": run.direction,
+                "constant_yaw_lambda": fitted["constant_yaw"],
+                "constant_xte_lambda": fitted["constant_xte"],
+                "table_xte_scale": fitted["table_xte"][1],
+                "table_bins_fitted": int(np.isfinite(table.values).sum()),
+            }
+            for name in VARIANTS:
+                sc = run.scores(_apply(fitted[name], run))
+                row[f"{name}_xte_rms_m"] = sc["xte_rms_m"]
+                row[f"{name}_on_road_fraction"] = sc["on_road_fraction"]
+            cv.append(row)
+    if len(folds) < len(data):  # written only then: a leave-one-out campaign writes what it did
+        out["cross_validation_folds"] = len(folds)
     fitted, table = fit_variants(list(data.values()))
     out["table_yaw"] = _table_json(table)
     out["constant_yaw_lambda"] = fitted["constant_yaw"]
