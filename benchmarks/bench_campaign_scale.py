@@ -26,6 +26,9 @@ config/profiles/slurm``; it needs no cluster): the job count, and jobs per rule.
     PYTHONPATH=. python benchmarks/bench_campaign_scale.py               # sizes 6, 24; 2.5, 10 min
     python benchmarks/bench_campaign_scale.py --runs 96 --minutes 40     # add a size and a length
     python benchmarks/bench_campaign_scale.py --sizes 2 --durations 2.5 20   # replace them
+    python benchmarks/bench_campaign_scale.py --against REV --only-against --no-dry-run
+        # the default campaign, then run cw1's per-run jobs timed with commit REV's code and this
+        # tree's, alternately: what a start-up cut saves, measured in one invocation
 
 The long-log check of issue #19 (one run of an hour at 1 kHz, every per-run rule; the peak RSS
 table then has a column against the 2 GB budget)::
@@ -246,6 +249,58 @@ def run_campaign(root: Path, name: str, cfg: dict, per_run_only: bool = False) -
     }
 
 
+def export_tree(rev: str, dest: Path) -> Path:
+    """The package of commit ``rev`` (``git archive``), unpacked under ``dest``: a PYTHONPATH
+    that runs that commit's stages."""
+    dest.mkdir(parents=True, exist_ok=True)
+    tar = subprocess.run(
+        ["git", "-C", str(REPO), "archive", rev, "pipeline"], check=True, capture_output=True
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=tar, check=True)
+    return dest
+
+
+def run_commands(cwd: Path, run: str) -> list[tuple[str, str]]:
+    """(rule, shell command) of every per-run job of ``run``, from a dry run of the finished
+    campaign in ``cwd`` (``-p --forceall``): its log is ``results/logs/<rule>/<run>.log``."""
+    p = snakemake(cwd, "-n", "-p", "--forceall", "--configfile", "config.yaml")
+    out = []
+    for line in (p.stdout + p.stderr).splitlines():
+        if line.startswith("Shell command: "):
+            m = re.search(rf"results/logs/(\w+)/{re.escape(run)}\.log", line)
+            if m:
+                out.append((m.group(1), line.removeprefix("Shell command: ")))
+    return out
+
+
+def against(cwd: Path, rev: str, root: Path, run: str = "cw1", repeat: int = 3) -> None:
+    """Each per-run job of ``run`` in the finished campaign ``cwd`` timed with commit ``rev``'s
+    code and with this tree's, alternately (best of ``repeat``), in this invocation: what the
+    per-job start-up cuts save. The jobs rewrite their outputs in place (the same bytes either
+    way: results are byte-identical, benchmarks/check_byte_identical.py)."""
+    old = export_tree(rev, root / f"tree-{rev}")
+    trees = {"old": old, "new": REPO}
+    best: dict[tuple[str, str], float] = {}
+    cmds = run_commands(cwd, run)
+    for _ in range(repeat):
+        for rule, cmd in cmds:
+            for name, tree in trees.items():
+                e = env()
+                e["PYTHONPATH"] = str(tree)
+                t = time.perf_counter()
+                subprocess.run(cmd, shell=True, cwd=cwd, env=e, check=True)
+                dt = time.perf_counter() - t
+                best[rule, name] = min(best.get((rule, name), math.inf), dt)
+    print(f"\n== run {run}'s per-run jobs, commit {rev} against this tree (best of {repeat}, s)")
+    print(f"{'rule':18s} {rev[:10]:>10s} {'this tree':>10s} {'this / old':>10s}")
+    for rule, _ in cmds:
+        o, n = best[rule, "old"], best[rule, "new"]
+        print(f"{rule:18s} {o:10.2f} {n:10.2f} {n / o:10.2f}")
+    to = sum(best[r, "old"] for r, _ in cmds)
+    tn = sum(best[r, "new"] for r, _ in cmds)
+    print(f"{'all':18s} {to:10.2f} {tn:10.2f} {tn / to:10.2f}")
+
+
 def report(res: dict, peer: dict, empty_s: float) -> None:
     b = res["bench"]
     total_job_s = sum(r["s"] for rows in b.values() for r in rows)
@@ -374,6 +429,17 @@ def main() -> None:
         help="replace the run lengths [min]",
     )
     ap.add_argument("--grid", action="store_true", help="every size x every length")
+    ap.add_argument(
+        "--against",
+        metavar="REV",
+        help="also time one run's per-run jobs with commit REV's code and this tree's, in the "
+        "default campaign (what per-job start-up cuts save)",
+    )
+    ap.add_argument(
+        "--only-against",
+        action="store_true",
+        help="with --against: the default campaign and that comparison only",
+    )
     ap.add_argument("--no-dry-run", action="store_true", help="skip the 200-run dry run")
     ap.add_argument("--keep", type=Path, help="run in this folder (kept) instead of a temp one")
     ap.add_argument(
@@ -412,6 +478,10 @@ def main() -> None:
         default_cfg = yaml.safe_load((REPO / "config" / "config.yaml").read_text())
         peer = run_campaign(root, "default", default_cfg)
         report(peer, peer, stage)
+        if args.against:
+            against(root / "default", args.against, root)
+            if args.only_against:
+                return
         results = [peer]
         for n, m in cells:
             res = run_campaign(
