@@ -271,3 +271,33 @@ def test_cross_validation_never_trains_on_a_held_out_run(monkeypatch) -> None:
     for fold, train in zip(folds, seen[: len(folds)], strict=True):
         assert train.isdisjoint(fold) and train | set(fold) == set(data)
     assert seen[-1] == set(data)  # the final fit uses every run
+
+
+def test_figure_of_a_big_campaign_shows_the_spread(tmp_path) -> None:
+    """Past 12 runs the cross-validation panel is one box per variant, not 4 bars per run."""
+    import matplotlib.pyplot as plt
+
+    from pipeline.core.lambda_table import LambdaTable
+    from pipeline.report import figures
+
+    tb = LambdaTable(U_EDGES, W_EDGES, np.full((2, 2), 1.1), np.full((2, 2), 400), 1.1)
+    keys = ("constant_yaw", "table_yaw", "constant_xte", "table_xte")
+    cv = [{"held_out": f"r{i}"} | {f"{k}_xte_rms_m": 1.0 + i % 3 for k in keys} for i in range(20)]
+    drawn = {}
+    real = figures._save
+
+    def spy(fig, out):
+        drawn["bars"] = len(fig.axes[1].patches)
+        drawn["title"] = fig.axes[1].get_title()
+        real(fig, out)
+
+    figures._save = spy
+    try:
+        figures.figure_lambda_table(tb, cv, str(tmp_path / "big.png"), 6)
+        assert drawn == {"bars": 0, "title": "cross-validation, 6 folds of consecutive runs"}
+        figures.figure_lambda_table(tb, cv[:6], str(tmp_path / "small.png"))
+        assert drawn["bars"] == 24 and drawn["title"].startswith("leave-one-run-out")
+    finally:
+        figures._save = real
+        plt.close("all")
+    assert (tmp_path / "big.png").stat().st_size > 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -369,19 +370,29 @@ def figure_lambda_table(table: Any, cv: list[dict], out: str, folds: int | None 
         ("constant_xte_xte_rms_m", "constant λ, fitted to the XTE", "0.35"),
         ("table_xte_xte_rms_m", "λ(u, ω) shape, scale fitted to the XTE", "#1f5fbf"),
     ]
-    for off, (key, label, color) in zip((-0.3, -0.1, 0.1, 0.3), bars, strict=True):
-        ax2.bar(xx + off, [r[key] for r in cv], 0.2, label=label, color=color)
-    if len(runs) > 12:  # a big campaign: upright labels would overlap
-        ax2.set_xticks(xx, runs, rotation=90, fontsize=6)
+    if len(runs) > 12:  # a big campaign: four bars per run would be a comb; the spread instead
+        vals = [[r[key] for r in cv] for key, _, _ in bars]
+        ax2.boxplot(vals, showmeans=True, showfliers=False, widths=0.5)  # points drawn below
+        jitter = np.linspace(-0.18, 0.18, len(runs))
+        for i, (v, (_, _, color)) in enumerate(zip(vals, bars, strict=True)):
+            ax2.scatter(i + 1 + jitter, v, s=7, color=color, alpha=0.7, zorder=3)
+        ax2.set_xticks(
+            np.arange(1, len(bars) + 1),
+            [textwrap.fill(label, 20) for _, label, _ in bars],
+            fontsize=7,
+        )
+        ax2.set_ylabel(f"XTE RMS on the held-out run [m], {len(runs)} runs (▲ mean)")
     else:
+        for off, (key, label, color) in zip((-0.3, -0.1, 0.1, 0.3), bars, strict=True):
+            ax2.bar(xx + off, [r[key] for r in cv], 0.2, label=label, color=color)
         ax2.set_xticks(xx, runs)
-    ax2.set_ylabel("XTE RMS on the held-out run [m]")
+        ax2.legend(fontsize=8)
+        ax2.set_ylabel("XTE RMS on the held-out run [m]")
     ax2.set_title(
         f"cross-validation, {folds} folds of consecutive runs"
         if folds
         else "leave-one-run-out cross-validation"
     )
-    ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3, axis="y")
     _save(fig, out)
 
