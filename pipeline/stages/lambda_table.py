@@ -42,7 +42,8 @@ VARIANTS = ("constant_yaw", "table_yaw", "constant_xte", "table_xte")
 #: Cross-validation folds: leave-one-run-out up to this many runs; beyond, this many folds of
 #: consecutive runs (config order), each held out whole. Every fold refits the table's scale on
 #: its training runs (91 scales × a path per run), so leave-one-out grows with the square of the
-#: runs: 9.5 s for 6 runs, 99 s for 24, and about 27 min for 96 (bench_campaign_scale.py).
+#: runs: 9.5 s for 6 runs, 99 s for 24 and 1555 s for 96 (bench_campaign_scale.py); in six
+#: folds the same 96 runs took 111 s, their mean held-out XTE RMS within 0.004 m of leave-one-out.
 MAX_FOLDS = 6
 
 
