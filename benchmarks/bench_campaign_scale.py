@@ -54,6 +54,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from check_byte_identical import copy_source  # a sibling script: benchmarks/ is sys.path[0]
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SIZES = [6, 24]
@@ -249,17 +250,6 @@ def run_campaign(root: Path, name: str, cfg: dict, per_run_only: bool = False) -
     }
 
 
-def export_tree(rev: str, dest: Path) -> Path:
-    """The package of commit ``rev`` (``git archive``), unpacked under ``dest``: a PYTHONPATH
-    that runs that commit's stages."""
-    dest.mkdir(parents=True, exist_ok=True)
-    tar = subprocess.run(
-        ["git", "-C", str(REPO), "archive", rev, "pipeline"], check=True, capture_output=True
-    ).stdout
-    subprocess.run(["tar", "-x", "-C", str(dest)], input=tar, check=True)
-    return dest
-
-
 def run_commands(cwd: Path, run: str) -> list[tuple[str, str]]:
     """(rule, shell command) of every per-run job of ``run``, from a dry run of the finished
     campaign in ``cwd`` (``-p --forceall``): its log is ``results/logs/<rule>/<run>.log``."""
@@ -278,7 +268,8 @@ def against(cwd: Path, rev: str, root: Path, run: str = "cw1", repeat: int = 3) 
     code and with this tree's, alternately (best of ``repeat``), in this invocation: what the
     per-job start-up cuts save. The jobs rewrite their outputs in place (the same bytes either
     way: results are byte-identical, benchmarks/check_byte_identical.py)."""
-    old = export_tree(rev, root / f"tree-{rev}")
+    old = root / f"tree-{rev}"
+    copy_source(rev, old)  # git archive of rev: a PYTHONPATH that runs that commit's stages
     trees = {"old": old, "new": REPO}
     best: dict[tuple[str, str], float] = {}
     cmds = run_commands(cwd, run)

@@ -47,7 +47,7 @@ OUTPUT_DIRS = ("results", "reports")
 SKIPPED = ("results/benchmarks/", "results/logs/")
 
 
-def _copy_source(src: str, dest: Path) -> None:
+def copy_source(src: str, dest: Path) -> None:
     """A clean copy of ``src`` (a worktree folder or a git ref of this repo) into ``dest``."""
     dest.mkdir(parents=True)
     if Path(src).is_dir():
@@ -80,7 +80,7 @@ def build(src: str, work: Path, out: Path, cores: int) -> str:
     """Run the default campaign of ``src`` in ``work`` and move its outputs to ``out``."""
     if work.exists():
         shutil.rmtree(work)
-    _copy_source(src, work)
+    copy_source(src, work)
     env = {**os.environ, "PYTHONPATH": str(work)}
     print(f"[{src}] snakemake --cores {cores} in {work}", file=sys.stderr, flush=True)
     log = out.with_suffix(".snakemake.log")

@@ -273,10 +273,8 @@ def test_cross_validation_never_trains_on_a_held_out_run(monkeypatch) -> None:
     assert seen[-1] == set(data)  # the final fit uses every run
 
 
-def test_figure_of_a_big_campaign_shows_the_spread(tmp_path) -> None:
+def test_figure_of_a_big_campaign_shows_the_spread(tmp_path, monkeypatch) -> None:
     """Past 12 runs the cross-validation panel is one box per variant, not 4 bars per run."""
-    import matplotlib.pyplot as plt
-
     from pipeline.core.lambda_table import LambdaTable
     from pipeline.report import figures
 
@@ -291,13 +289,9 @@ def test_figure_of_a_big_campaign_shows_the_spread(tmp_path) -> None:
         drawn["title"] = fig.axes[1].get_title()
         real(fig, out)
 
-    figures._save = spy
-    try:
-        figures.figure_lambda_table(tb, cv, str(tmp_path / "big.png"), 6)
-        assert drawn == {"bars": 0, "title": "cross-validation, 6 folds of consecutive runs"}
-        figures.figure_lambda_table(tb, cv[:6], str(tmp_path / "small.png"))
-        assert drawn["bars"] == 24 and drawn["title"].startswith("leave-one-run-out")
-    finally:
-        figures._save = real
-        plt.close("all")
+    monkeypatch.setattr(figures, "_save", spy)
+    figures.figure_lambda_table(tb, cv, str(tmp_path / "big.png"), 6)
+    assert drawn == {"bars": 0, "title": "cross-validation, 6 folds of consecutive runs"}
+    figures.figure_lambda_table(tb, cv[:6], str(tmp_path / "small.png"))
+    assert drawn["bars"] == 24 and drawn["title"].startswith("leave-one-run-out")
     assert (tmp_path / "big.png").stat().st_size > 0
