@@ -369,126 +369,62 @@ def _ride(
     dynamic: bool,
     progress: Callable[[float], None] | None = None,
 ) -> dict[str, NDArray]:
-    """Integrate the rider + lean EOM + Frenet path (semi-implicit Euler at the truth rate);
-    ``progress(fraction done)`` every 2¹⁶ steps (the loop is most of a long run's cost)."""
+    """Integrate the rider + lean EOM + Frenet path (semi-implicit Euler at the truth rate, the
+    compiled loop of :mod:`pipeline.sim.rider_loop`); ``progress(fraction done)`` every 2¹⁶
+    steps (the loop is most of a long run's cost)."""
+    from pipeline.sim.rider_loop import loop_constants, ride_block
+
     n = t.size
     dt = float(t[1] - t[0]) if n > 1 else 1e-3
     # The route on a uniform arc-length grid (index arithmetic instead of np.interp per step).
     ds = 0.05
     sg = np.arange(0.0, route.s[-1] + ds, ds)
-    kap_g = np.interp(sg, route.s, route.kappa).tolist()
-    cam_g = np.interp(sg, route.s, camber_s).tolist()
-    last = len(kap_g) - 1
+    kap_g = np.interp(sg, route.s, route.kappa)
+    cam_g = np.interp(sg, route.s, camber_s)
     h, tc = vehicle.com_height_m, vehicle.crown_radius_m
     l_, k2, e = h - tc, vehicle.roll_gyration_m**2, vehicle.spin_inertia_per_mass_m
-    dj = vehicle.yaw_pitch_inertia_diff_per_mass_m2
-    b_cg = vehicle.com_ahead_of_rear_m
     big_l, big_h = k2 + l_ * (l_ + tc), tc + l_ + e
     wn, zt = rider.lean_natural_freq_rad_s, rider.lean_damping_ratio
-    c1, c2 = big_l * wn * wn / big_h, 2 * zt * wn * big_l / big_h
     wo, zo = rider.path_natural_freq_rad_s, rider.path_damping_ratio
-    ky, kv = wo * wo, 2 * zo * wo
-    tp = rider.preview_s if dynamic else 0.0
-    kmax, tau_s, v_feet = rider.max_curvature_per_m, rider.steer_lag_s, rider.feet_down_speed_mps
-    g = G
-    sin, cos, atan2, asin, hypot = math.sin, math.cos, math.atan2, math.asin, math.hypot
-
-    def lookup(arr: list[float], s: float) -> float:
-        x = s / ds
-        i = int(x)
-        if i >= last:
-            return arr[last]
-        if i < 0:
-            return arr[0]
-        f = x - i
-        return arr[i] + f * (arr[i + 1] - arr[i])
-
-    def steady_r(a: float, c: float) -> float:  # inverse of (1)'s equilibrium, from the normal
-        nn = g * cos(c) + a * sin(c)
-        aa = a * cos(c) - g * sin(c)
-        return atan2(aa * (l_ + e), nn * l_) + asin(aa * tc / hypot(nn * l_, aa * (l_ + e)))
-
-    out_s = np.empty(n)
-    out_ey = np.empty(n)
-    out_ep = np.empty(n)
-    out_phi = np.empty(n)
-    out_kap = np.empty(n)
-    s, ey, ep = 0.0, 0.0, float(rider.heading_error_rad)
-    phi, phid, kap = steady_r(0.0, lookup(cam_g, 0.0)) + lookup(cam_g, 0.0), 0.0, 0.0
-    spd = speed.tolist()
-    x_cmd = 0.0  # the rider's lateral-acceleration command to the steering, horizontal
-    for i in range(n):
-        if progress is not None and not i & 0xFFFF:
-            progress(i / n)
-        u = spd[i]
-        u_next = spd[i + 1] if i + 1 < n else u
-        kr = lookup(kap_g, s)
-        c = lookup(cam_g, s)
-        out_s[i], out_ey[i], out_ep[i], out_kap[i] = s, ey, ep, kap
-        a = u * u * kap  # the rear contact path's lateral acceleration this step, uψ̇
-        sd = u * cos(ep) / (1.0 - kr * ey)
-        if dynamic:  # the errors of P, b ahead: e_y + b sin e_ψ and its rate
-            ey_p = ey + b_cg * sin(ep)
-            ey_p_dot = u * sin(ep) + b_cg * cos(ep) * (u * kap - kr * sd)
-            a_d = u * u * lookup(kap_g, s + b_cg + u * tp) - ky * ey_p - kv * ey_p_dot
-        else:
-            a_d = u * u * lookup(kap_g, s) - ky * ey - kv * u * sin(ep)
-        phr = phi - c
-        lean_eom = dynamic and u >= v_feet
-        if lean_eom:
-            # Inner loop: lean towards the steady lean a_d needs (counter-steering): the drive
-            # of (1) wanted, P's lateral acceleration.
-            sp, cp = sin(phr), cos(phr)
-            phr_d = steady_r(a_d, c)
-            nd = g * cos(c) + a_d * sin(c)
-            a_eq = nd * l_ * sp / (tc + (l_ + e) * cp)
-            target = (a_eq + c1 * (phr - phr_d) + c2 * phid + g * sin(c)) / cos(c)
-        else:  # kinematic steering (lean_dynamics off, or feet down)
-            target = a_d
-        if dynamic and b_cg > 0.0:
-            # The steering gets x_cmd, the target's first-order lag over b/u, so that
-            # x + (b/u)ẋ (P's a + bψ̈ for a rear path following x) is the target; feet down
-            # too (rate floored at the feet-down speed), so the command is continuous when the
-            # feet go down or up and the lever term has no step there.
-            k_cmd = x_cmd / max(u * u, 0.25)
-            x_cmd += (dt * max(u, v_feet) / b_cg) * (target - x_cmd)
-        else:
-            k_cmd = target / max(u * u, 0.25)
-        k_cmd = min(max(k_cmd, -kmax), kmax)
-        kap_next = kap + dt * (k_cmd - kap) / tau_s
-        if dynamic:
-            out_phi[i] = phi
-            if lean_eom:
-                # P, below the mass centre, is b ahead of the rear contact: its lateral
-                # acceleration is a + bψ̈ (see the module docstring). ψ̈ = d(uκ)/dt over this
-                # step, u κ̇ + u̇ κ with κ̇ = (κ_cmd − κ)/τ_s the steer lag's own rate (bounded by
-                # 2κ_max/τ_s) and u̇ the schedule's: exactly the increment of the integrated yaw
-                # rate uκ, no differencing of the route's curvature.
-                psdd = (u_next * kap_next - u * kap) / dt
-                a_p = a + b_cg * psdd
-                w2 = (u * kap) ** 2  # ψ̇²
-                a_g = a_p - w2 * (tc * sin(c) + l_ * sin(phi))
-                nn = g * cos(c) + a_g * sin(c)
-                aa = a_g * cos(c) - g * sin(c)
-                phdd = (
-                    nn * l_ * sp
-                    - (tc + l_ * cp) * aa
-                    - e * a * cp
-                    - dj * w2 * sp * cp
-                    + tc * l_ * phid * phid * sp
-                ) / (k2 + l_ * (l_ + tc * cp))
-            else:  # feet down: held at the balance lean of a = 0
-                phdd = -16.0 * (phr - steady_r(0.0, c)) - 8.0 * phid
-            phid += dt * phdd
-            phi += dt * phid
-        kap = kap_next
-        ey += dt * u * sin(ep)
-        ep += dt * (u * out_kap[i] - kr * sd)
-        s += dt * sd
-    res = {"s": out_s, "ey": out_ey, "epsi": out_ep, "kappa": out_kap}
-    if dynamic:
-        res["lean"] = out_phi
-    return res
+    consts = loop_constants(
+        dt=dt,
+        g=G,
+        l_=l_,
+        k2=k2,
+        e=e,
+        dj=vehicle.yaw_pitch_inertia_diff_per_mass_m2,
+        b_cg=vehicle.com_ahead_of_rear_m,
+        tc=tc,
+        c1=big_l * wn * wn / big_h,
+        c2=2 * zt * wn * big_l / big_h,
+        ky=wo * wo,
+        kv=2 * zo * wo,
+        tp=rider.preview_s if dynamic else 0.0,
+        kmax=rider.max_curvature_per_m,
+        tau_s=rider.steer_lag_s,
+        v_feet=rider.feet_down_speed_mps,
+    )
+    # Start at the balance lean of a = 0 on the start's camber (roll_steady_balance's inverse).
+    c0 = float(cam_g[0])
+    nn, aa = G * math.cos(c0), -G * math.sin(c0)
+    phi0 = math.atan2(aa * (l_ + e), nn * l_) + math.asin(
+        aa * tc / math.hypot(nn * l_, aa * (l_ + e))
+    )
+    # s, e_y, e_ψ, φ, φ̇, κ, x_cmd (rider_loop.STATE)
+    state = np.array([0.0, 0.0, float(rider.heading_error_rad), phi0 + c0, 0.0, 0.0, 0.0])
+    out = {k: np.empty(n) for k in ("s", "ey", "epsi", "lean", "kappa")}
+    spd = np.ascontiguousarray(speed, dtype=np.float64)
+    step = 1 << 16
+    for i0 in range(0, n, step):
+        if progress is not None:
+            progress(i0 / n)
+        ride_block(
+            i0, min(n, i0 + step), spd, kap_g, cam_g, ds, state, consts, dynamic,
+            out["s"], out["ey"], out["epsi"], out["lean"], out["kappa"],
+        )  # fmt: skip
+    if not dynamic:
+        del out["lean"]
+    return out
 
 
 #: Samples per block of simulate_truth's body-frame kinematics.

@@ -1,0 +1,68 @@
+"""The compiled rider loop (pipeline.sim.rider_loop) is the Python loop, bit for bit.
+
+numba compiles the same source CPython runs (``py_func``); without fastmath LLVM keeps IEEE
+semantics (no FMA contraction, no reassociation), so both must agree exactly. A difference would
+change every simulated log, and the campaign's results would no longer reproduce across a change
+that was meant only to be faster.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.core.geometry import RoundedRectangle
+from pipeline.sim import rider_loop
+from pipeline.sim.route import block_route
+from pipeline.sim.vehicle import RiderParams, VehicleParams, _ride, _schedule
+
+
+def _inputs(dynamic: bool):
+    survey = RoundedRectangle(167.0, 124.0, 7.3, 10.0)
+    route = block_route(
+        survey, "cw", laps=0.35, start_along_m=60.0, lane_offset_m=1.8,
+        corner_radius_m=10.0, transition_m=6.0,
+    )  # fmt: skip
+    # A cambered, undulating road: the loop's camber terms and its feet-down branch at the rests.
+    camber = np.deg2rad(2.0) * np.sin(route.s / 17.0)
+    rider = RiderParams(rest_start_s=2.0, rest_end_s=2.0, heading_error_rad=0.01)
+    t, _, speed = _schedule(route, rider, 1000.0)
+    return t, speed, route, camber, VehicleParams(), rider, dynamic
+
+
+@pytest.mark.parametrize("dynamic", [True, False])
+def test_compiled_rider_loop_equals_python(dynamic: bool, monkeypatch) -> None:
+    args = _inputs(dynamic)
+    compiled = _ride(*args)
+    monkeypatch.setattr(rider_loop, "ride_block", rider_loop.ride_block.py_func)
+    python = _ride(*args)
+    assert (
+        compiled.keys()
+        == python.keys()
+        == ({"s", "ey", "epsi", "kappa", "lean"} if dynamic else {"s", "ey", "epsi", "kappa"})
+    )
+    for k in compiled:
+        assert np.array_equal(compiled[k], python[k]), k
+    # The run moved and leaned, so the comparison covered the loop's turning branches.
+    assert compiled["s"][-1] > 50.0
+    if dynamic:
+        assert np.max(np.abs(compiled["lean"])) > np.deg2rad(10.0)
+
+
+def test_blocks_carry_the_state(monkeypatch) -> None:
+    """Integrated in blocks of 1000 steps, the loop is the loop integrated in blocks of 2¹⁶."""
+    args = _inputs(True)
+    whole = _ride(*args)
+    calls = []
+    original = rider_loop.ride_block
+
+    def small_blocks(i0, i1, *rest):
+        for a in range(i0, i1, 1000):
+            calls.append(a)
+            original(a, min(i1, a + 1000), *rest)
+
+    monkeypatch.setattr(rider_loop, "ride_block", small_blocks)
+    blocks = _ride(*args)
+    assert len(calls) > 10
+    for k in whole:
+        assert np.array_equal(whole[k], blocks[k]), k
