@@ -5,6 +5,7 @@
 import copy
 import json
 import os
+import re
 import shlex
 
 from pipeline import paths as P
@@ -12,6 +13,7 @@ from pipeline.runs import SIMULATED_DIR
 from pipeline.workflow import (
     check_runs,
     ingest_inputs,
+    lambda_study_cases,
     params_json,
     path_variants,
     resources,
@@ -52,6 +54,7 @@ SIM_INPUTS = (
     if SIM_SECTIONS
     else {}
 )
+LAMBDA_CASES = lambda_study_cases(config) if SIM_SECTIONS else []
 VARIANTS = path_variants(config)
 # The map figures show the thesis's contrast: Basic against the roll-blind path (Figs. 1, 15).
 MAP_VARIANTS = [v for v in ("noroll", "basic") if v in VARIANTS] or VARIANTS[:1]
@@ -412,12 +415,34 @@ rule lambda_table:
         " --out-json {output.json} --out-figure {output.figure} 2> {log}"
 
 
+# The λ study's cases (each effect off, each parameter at one end, the seed runs) are
+# independent re-simulations: one job each, so they run side by side; rule lambda_study gathers.
+rule lambda_study_case:
+    wildcard_constraints:
+        case="|".join(map(re.escape, LAMBDA_CASES)) or "(?!)",
+    output:
+        P.LAMBDA_STUDY_CASE,
+    params:
+        p=params_json(config, "lambda-study-case"),
+    log:
+        P.log("lambda_study_case", wildcard="case"),
+    resources:
+        **resources(config, "lambda_study_case"),
+    benchmark:
+        P.benchmark("lambda_study_case", wildcard="case")
+    shell:
+        "motonav lambda-study-case --params {params.p:q} --case {wildcards.case} --out {output} 2> {log}"
+
+
 rule lambda_study:
+    input:
+        expand(P.LAMBDA_STUDY_CASE, case=LAMBDA_CASES),
     output:
         json=P.LAMBDA_STUDY,
         figure=report(P.LAMBDA_STUDY_FIGURE, category="λ sweep", labels={"figure": "λ decomposition"}),
     params:
         p=params_json(config, "lambda-study"),
+        cases=lambda wc, input: " ".join(f"--case-result {f}" for f in input),
     log:
         P.log("lambda_study", per_run=False),
     resources:
@@ -425,7 +450,8 @@ rule lambda_study:
     benchmark:
         P.benchmark("lambda_study", per_run=False)
     shell:
-        "motonav lambda-study --params {params.p:q} --out-json {output.json} --out-figure {output.figure} 2> {log}"
+        "motonav lambda-study --params {params.p:q} {params.cases} --out-json {output.json}"
+        " --out-figure {output.figure} 2> {log}"
 
 
 rule report_montage:

@@ -30,6 +30,8 @@ MODEL_TRACKING = "results/model_tracking.json"
 ERROR_ANALYSIS = "results/error_analysis.json"
 LAMBDA_TABLE = "results/lambda_table.json"
 LAMBDA_STUDY = "results/lambda_study.json"
+#: One case of the λ study (rule lambda_study_case): every run's objective over the λ grid.
+LAMBDA_STUDY_CASE = "results/lambda_study/{case}.json"
 
 RUN_PATHS_FIGURE = "reports/{run}/paths.png"
 SIGNALS_FIGURE = "reports/{run}/signals.png"
@@ -49,11 +51,13 @@ def variant_paths(variants: list[str], run: str = "{run}") -> list[str]:
     return [PATH.format(run=run, variant=v) for v in variants]
 
 
-def log(rule: str, per_run: bool = True) -> str:
-    """A rule's log file (its command's stderr)."""
-    return f"results/logs/{rule}/{{run}}.log" if per_run else f"results/logs/{rule}.log"
+def log(rule: str, per_run: bool = True, wildcard: str = "run") -> str:
+    """A rule's log file (its command's stderr): one per ``{wildcard}`` unless not ``per_run``."""
+    return f"results/logs/{rule}/{{{wildcard}}}.log" if per_run else f"results/logs/{rule}.log"
 
 
-def benchmark(rule: str, per_run: bool = True) -> str:
+def benchmark(rule: str, per_run: bool = True, wildcard: str = "run") -> str:
     """A rule's Snakemake benchmark file (wall time, peak memory)."""
-    return f"results/benchmarks/{rule}/{{run}}.tsv" if per_run else f"results/benchmarks/{rule}.tsv"
+    if not per_run:
+        return f"results/benchmarks/{rule}.tsv"
+    return f"results/benchmarks/{rule}/{{{wildcard}}}.tsv"

@@ -255,6 +255,16 @@ def simulation_sections(config: dict[str, Any]) -> bool:
     return want == "on"
 
 
+def lambda_study_cases(config: dict[str, Any]) -> list[str]:
+    """The λ study's case jobs (rule lambda_study_case; none without a simulation section, or
+    without a simulated block run with a survey: :func:`pipeline.stages.lambda_study.case_ids`)."""
+    if not simulation_sections(config):
+        return []
+    from pipeline.stages.lambda_study import case_ids
+
+    return case_ids(stage_params(config, "lambda-study", None))
+
+
 def path_variants(config: dict[str, Any]) -> list[str]:
     """Names of the path variants every run gets (see :mod:`pipeline.stages.navigate`)."""
     from pipeline.stages.navigate import variants
@@ -326,7 +336,9 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "error_analysis": (1000, 245.0, 0.0, 0.0),
     "lambda_table": (2000, 285.0, 230.0, 0.0),
     # in memory, one run of at most lambda_study.max_laps laps at a time; not measured yet
-    "lambda_study": (1500, 0.0, 0.0, 0.0),
+    "lambda_study_case": (1500, 0.0, 0.0, 0.0),
+    # the gather reads the cases' small tables
+    "lambda_study": (1000, 0.0, 0.0, 0.0),
     "report_montage": (1000, 231.0, 170.0, 0.0),
     "report_campaign": (1000, 139.0, 50.0, 0.0),
     "archive": (1000, 0.0, 0.0, 0.0),
@@ -403,7 +415,7 @@ RUNTIME_MIN: dict[str, int] = {
     "sweep_run": 15,
     "model_tracking": 10,
     "lambda_table": 10,
-    "lambda_study": 10,
+    "lambda_study_case": 10,
     "archive": 10,
 }
 
@@ -434,7 +446,12 @@ def mem_mb(config: dict[str, Any], rule: str) -> Callable[[Any], int]:
     campaign-level rule), from :data:`MEM_MODEL` (:data:`DEFAULT_MEM_MODEL` for a rule not in
     it), never below the rule's floor."""
     floor, base, per_imu, per_truth = MEM_MODEL.get(rule, DEFAULT_MEM_MODEL)
-    simulation_only = rule in ("model_tracking", "error_analysis")
+    simulation_only = rule in (
+        "model_tracking",
+        "error_analysis",
+        "lambda_study_case",
+        "lambda_study",
+    )
 
     def f(wildcards: Any) -> int:
         run = getattr(wildcards, "run", None)

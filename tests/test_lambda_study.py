@@ -53,16 +53,18 @@ def test_in_memory_run_is_the_pipeline_run(tmp_path, default_config) -> None:
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory, default_config) -> dict:
-    from pipeline.stages.lambda_study import lambda_study
+    from pipeline.stages.lambda_study import case_ids, lambda_study, lambda_study_case
 
     cfg = _short(default_config, ("cw1", "ccw1"))
     cfg["lambda_study"] = {**cfg["lambda_study"], "seeds_per_direction": 3, "lambda_step": 0.01}
     out = tmp_path_factory.mktemp("study")
-    lambda_study(
-        stage_params(cfg, "lambda-study", None),
-        str(out / "s.json"),
-        str(out / "s.png"),
-    )
+    p = stage_params(cfg, "lambda-study", None)
+    # As the workflow runs it: one job per case, each writing its file, then the gather.
+    files = []
+    for case in case_ids(p):
+        files.append(str(out / f"{case}.json"))
+        lambda_study_case(p, case, files[-1])
+    lambda_study(p, str(out / "s.json"), str(out / "s.png"), files)
     assert (out / "s.png").stat().st_size > 0
     return {"res": json.loads((out / "s.json").read_text()), "cfg": cfg}
 
@@ -96,6 +98,30 @@ def test_sensitivity_and_direction_tables_are_consistent(study) -> None:
     lo, hi = d["bootstrap_95ci"]
     assert lo <= d["difference_cw_minus_ccw"] <= hi
     assert d["exceeds_seed_spread"] == (lo > 0 or hi < 0)
+
+
+def test_cases_cover_the_study(study, tmp_path) -> None:
+    """Every effect, every sensitivity end and every seed run comes from exactly one case, and
+    the gather refuses a study with a case missing."""
+    from pipeline.stages.lambda_study import MODELLED_EFFECTS, SENSITIVITY, case_ids, lambda_study
+
+    cfg = study["cfg"]
+    p = stage_params(cfg, "lambda-study", None)
+    ids = case_ids(p)
+    assert len(ids) == len(set(ids))
+    assert {f"off-{e}" for e in MODELLED_EFFECTS} | {"base", "off-all"} <= set(ids)
+    n_sens = sum(2 for _, k, _ in SENSITIVITY if k != "speed_scale")
+    assert sum(i.startswith("sens-") for i in ids) == n_sens
+    # 3 seeds per direction: one case each way
+    assert [i for i in ids if i.startswith("seeds-")] == ["seeds-cw-0", "seeds-ccw-0"]
+    rows = {r["switched_off"] for r in study["res"]["decomposition"]["rows"]}
+    assert rows == {"none (all on)", "all of them", *MODELLED_EFFECTS}
+    with pytest.raises(ValueError, match="no --case file"):
+        lambda_study(p, str(tmp_path / "s.json"), str(tmp_path / "s.png"), [])
+    with pytest.raises(ValueError, match="not one of this campaign's"):
+        from pipeline.stages.lambda_study import lambda_study_case
+
+        lambda_study_case(p, "off-gravity", str(tmp_path / "x.json"))
 
 
 def test_seed_templates_fall_back_to_the_first_run_each_way(default_config) -> None:

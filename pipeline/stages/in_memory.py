@@ -67,6 +67,27 @@ def simulate_tables(
     )
 
 
+def condition_tables(
+    tables: SimulatedRun,
+    condition: dict[str, Any],
+    wheel_radius_m: float,
+    speed_scale: float = 1.0,
+) -> dict[str, np.ndarray]:
+    """The conditioned ``signals`` columns of a simulated run's tables (not modified).
+
+    ``speed_scale`` multiplies the speed circuit's output: a calibration error of its radius R₀
+    (v = R₀Φ·n/Δt, thesis eq. E.2) on top of the run's own drawn one (simulation.draws).
+    """
+    from pipeline.stages.condition import condition_signals
+
+    speed = {**tables.speed, "speed_mps": tables.speed["speed_mps"] * speed_scale}
+    ref = tables.reference if condition.get("use_reference") else None
+    sig, _ = condition_signals(
+        tables.imu, speed, tables.wheel_ticks, condition, wheel_radius_m, ref
+    )
+    return sig
+
+
 def simulate_signals(
     run: dict[str, Any],
     survey_cfg: dict[str, Any],
@@ -76,17 +97,7 @@ def simulate_signals(
     t0_ns: int = 0,
     speed_scale: float = 1.0,
 ) -> tuple[dict[str, np.ndarray], SimulatedRun]:
-    """The conditioned ``signals`` columns of a simulated run, and its tables.
-
-    ``speed_scale`` multiplies the speed circuit's output: a calibration error of its radius R₀
-    (v = R₀Φ·n/Δt, thesis eq. E.2) on top of the run's own drawn one (simulation.draws).
-    """
-    from pipeline.stages.condition import condition_signals
-
+    """The conditioned ``signals`` columns of a simulated run (:func:`condition_tables`), and
+    its tables."""
     tables = simulate_tables(run, survey_cfg, sim, t0_ns)
-    tables.speed["speed_mps"] = tables.speed["speed_mps"] * speed_scale
-    ref = tables.reference if condition.get("use_reference") else None
-    sig, _ = condition_signals(
-        tables.imu, tables.speed, tables.wheel_ticks, condition, wheel_radius_m, ref
-    )
-    return sig, tables
+    return condition_tables(tables, condition, wheel_radius_m, speed_scale), tables

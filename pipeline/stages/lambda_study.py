@@ -25,9 +25,6 @@ from typing import Any
 import numpy as np
 
 from pipeline.campaign import SIM_EFFECTS, start_pose, survey_from_config, tyre_lambda
-from pipeline.core.metrics import distance_travelled, first_lap_index
-from pipeline.core.sweep import sweep_lambda
-from pipeline.stages.in_memory import simulate_signals
 from pipeline.stages.registry import Arg, Param, Stage
 
 #: The effects measured: every switch of ``simulation.effects``.
@@ -62,21 +59,28 @@ def run_objective(
     wheel_radius_m: float,
     max_roll: float,
     lambdas: np.ndarray,
-    speed_scale: float = 1.0,
-) -> np.ndarray:
-    """XTE RMS of one simulated run for every λ of ``lambdas`` (``speed_scale``: see
-    :func:`pipeline.stages.in_memory.simulate_signals`)."""
-    sig, _ = simulate_signals(
-        run, survey_cfg, sim, condition, wheel_radius_m, speed_scale=speed_scale
-    )
+    speed_scales: tuple[float, ...] = (1.0,),
+) -> list[np.ndarray]:
+    """XTE RMS of one simulated run for every λ of ``lambdas``, one array per speed scale of
+    ``speed_scales`` (the speed circuit's output × the scale, see
+    :func:`pipeline.stages.in_memory.simulate_signals`; the run is simulated once for all)."""
+    from pipeline.core.metrics import distance_travelled, first_lap_index
+    from pipeline.core.sweep import sweep_lambda
+    from pipeline.stages.in_memory import condition_tables, simulate_tables
+
+    tables = simulate_tables(run, survey_cfg, sim)
     survey = survey_from_config(survey_cfg)
-    t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
-    dist = distance_travelled(t, u)
-    m = sweep_lambda(
-        t, u, w, start_pose(run, survey), lambdas, survey, run["direction"], dist,
-        first_lap_index(dist, survey.perimeter_m), max_roll=max_roll,
-    )  # fmt: skip
-    return m["xte_rms_m"]
+    out = []
+    for scale in speed_scales:
+        sig = condition_tables(tables, condition, wheel_radius_m, speed_scale=scale)
+        t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
+        dist = distance_travelled(t, u)
+        m = sweep_lambda(
+            t, u, w, start_pose(run, survey), lambdas, survey, run["direction"], dist,
+            first_lap_index(dist, survey.perimeter_m), max_roll=max_roll,
+        )  # fmt: skip
+        out.append(m["xte_rms_m"])
+    return out
 
 
 def best_lambda(lambdas: np.ndarray, objective: np.ndarray) -> float:
@@ -157,19 +161,28 @@ class Campaign:
         self.max_roll = float(np.deg2rad(p["navigate"]["max_roll_deg"]))
         self.lambdas = lambda_grid(self.study["lambda_step"])
 
-    def objective(
-        self, run: dict[str, Any], sim: dict[str, Any] | None = None, speed_scale: float = 1.0
-    ) -> np.ndarray:
-        return run_objective(
-            run, self.survey_cfg, sim or self.sim, self.condition, self.wheel_radius_m,
-            self.max_roll, self.lambdas, speed_scale,
-        )  # fmt: skip
+    def objectives(
+        self, sim: dict[str, Any] | None = None, speed_scales: tuple[float, ...] = (1.0,)
+    ) -> list[dict[str, np.ndarray]]:
+        """Each run's objective (XTE RMS over the λ grid), one dict per speed scale."""
+        per = {
+            r: run_objective(
+                v,
+                self.survey_cfg,
+                sim or self.sim,
+                self.condition,
+                self.wheel_radius_m,
+                self.max_roll,
+                self.lambdas,
+                speed_scales,
+            )
+            for r, v in self.runs.items()
+        }
+        return [{r: o[k] for r, o in per.items()} for k in range(len(speed_scales))]
 
-    def lambda_star(
-        self, sim: dict[str, Any] | None = None, speed_scale: float = 1.0
-    ) -> dict[str, Any]:
-        """λ* of the campaign (mean objective over its runs) and of each run."""
-        per = {r: self.objective(v, sim, speed_scale) for r, v in self.runs.items()}
+    def lambda_star(self, per: dict[str, np.ndarray]) -> dict[str, Any]:
+        """λ* of the campaign (mean objective over its runs) and of each run, from the runs'
+        objectives ``per``."""
         mean = np.mean(list(per.values()), axis=0)
         return {
             "lambda_star": best_lambda(self.lambdas, mean),
@@ -182,13 +195,123 @@ def _with_effects(sim: dict[str, Any], off: tuple[str, ...]) -> dict[str, Any]:
     return {**sim, "effects": {**(sim.get("effects") or {}), **dict.fromkeys(off, False)}}
 
 
-def decomposition(c: Campaign) -> dict[str, Any]:
+# --- the study's cases -------------------------------------------------------------------------
+# Each case is one Snakemake job (rule lambda_study_case) that re-simulates its runs in memory
+# and writes every run's objective; the gather (rule lambda_study) reads them all. The study was
+# one job of about 300 s on one core (issue #28); its cases are independent, so they run side by
+# side on local cores or as separate SLURM jobs. The base case also evaluates the speed
+# calibration's ends: they rescale the speed of the same simulated runs (thesis eq. E.2), so
+# they cost a conditioning and a sweep each, not a re-simulation.
+
+#: Seed runs of the direction comparison per case job (a seed run is one run: ~1 s of work).
+SEEDS_PER_CASE = 5
+_SPEED_KEY = "speed_scale"
+
+
+def _sensitivity_sim(sim: dict[str, Any], key: str, factor: float) -> tuple[dict[str, Any], float]:
+    """``sim`` with the parameter ``key`` (``section.key`` for a nested one) × ``factor``, and
+    the value it takes."""
+    if "." in key:
+        sec, sub = key.split(".")
+        v = sim[sec][sub] * factor
+        return {**sim, sec: {**sim[sec], sub: v}}, v
+    v = sim[key] * factor
+    return {**sim, key: v}, v
+
+
+def _speed_scales() -> tuple[float, ...]:
+    rel = next(r for _, k, r in SENSITIVITY if k == _SPEED_KEY)
+    return (1.0, 1.0 - rel, 1.0 + rel)
+
+
+def case_ids(p: dict[str, Any]) -> list[str]:
+    """The study's case jobs for the parameters ``p`` of stage ``lambda-study`` (none: the
+    campaign has no simulated block run with a survey, and the gather says so).
+
+    ``base`` (all effects on, and the speed calibration at both ends), ``off-<effect>`` and
+    ``off-all`` (the decomposition), ``sens-<key>-minus|plus`` (the sensitivity, the speed
+    calibration's in ``base``), ``seeds-<direction>-<k>`` (the direction comparison,
+    :data:`SEEDS_PER_CASE` seed runs each).
+    """
+    c = Campaign(p)
+    if len(c.runs) == 0 or survey_from_config(c.survey_cfg) is None:
+        return []
+    ids = ["base", *(f"off-{e}" for e in MODELLED_EFFECTS), "off-all"]
+    ids += [
+        f"sens-{k}-{end}" for _, k, _ in SENSITIVITY if k != _SPEED_KEY for end in ("minus", "plus")
+    ]
+    n = int(c.study["seeds_per_direction"])
+    if n >= 2:
+        chunks = range((n + SEEDS_PER_CASE - 1) // SEEDS_PER_CASE)
+        ids += [f"seeds-{d}-{k}" for d in ("cw", "ccw") for k in chunks]
+    return ids
+
+
+def _listed(per: dict[str, np.ndarray]) -> dict[str, list[float]]:
+    # JSON floats are repr()'s shortest round trip: the gather reads back the same doubles.
+    return {r: [float(x) for x in o] for r, o in per.items()}
+
+
+def run_case(c: Campaign, case: str) -> dict[str, Any]:
+    """One case of :func:`case_ids`: every run's objective over the λ grid (JSON-able)."""
+    out: dict[str, Any] = {"case": case}
+    if case == "base":
+        scales = _speed_scales()
+        per = c.objectives(speed_scales=scales)
+        out["speed_scales"] = {f"{s!r}": _listed(o) for s, o in zip(scales, per, strict=True)}
+    elif case.startswith("off-"):
+        eff = MODELLED_EFFECTS if case == "off-all" else (case[4:],)
+        if not set(eff) <= set(MODELLED_EFFECTS):
+            raise ValueError(f"lambda-study case {case!r}: unknown effect")
+        out["objectives"] = _listed(c.objectives(_with_effects(c.sim, eff))[0])
+    elif case.startswith("sens-"):
+        key, _, end = case[5:].rpartition("-")
+        row = next((r for r in SENSITIVITY if r[1] == key), None)
+        if row is None or key == _SPEED_KEY or end not in ("minus", "plus"):
+            raise ValueError(f"lambda-study case {case!r}: not a sensitivity case")
+        sim, v = _sensitivity_sim(c.sim, key, 1.0 + (1 if end == "plus" else -1) * row[2])
+        out["value"] = v
+        out["objectives"] = _listed(c.objectives(sim)[0])
+    elif case.startswith("seeds-"):
+        d, _, k = case[6:].partition("-")
+        rid = _template(c, d)
+        out["template"] = rid
+        n = int(c.study["seeds_per_direction"])
+        seeds = range(int(k) * SEEDS_PER_CASE, min(n, (int(k) + 1) * SEEDS_PER_CASE))
+        if rid is not None:
+            lam = {}
+            for i in seeds:
+                run = copy.deepcopy(c.runs[rid])
+                run["simulate"]["seed"] = _seed(c, d, i)
+                obj = run_objective(
+                    run, c.survey_cfg, c.sim, c.condition, c.wheel_radius_m, c.max_roll, c.lambdas
+                )[0]
+                lam[str(i)] = best_lambda(c.lambdas, obj)
+            out["lambda_star"] = lam
+    else:
+        raise ValueError(f"unknown lambda-study case {case!r}; one of {case_ids_hint()}")
+    return out
+
+
+def case_ids_hint() -> str:
+    return "base, off-<effect>, off-all, sens-<key>-minus|plus, seeds-<cw|ccw>-<k>"
+
+
+def _seed(c: Campaign, direction: str, k: int) -> int:
+    return int(c.study["seed_base"]) + 1000 * (direction == "ccw") + k
+
+
+def _objectives(case: dict[str, Any]) -> dict[str, np.ndarray]:
+    return {r: np.asarray(o, dtype=np.float64) for r, o in case["objectives"].items()}
+
+
+def decomposition(c: Campaign, cases: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """λ* with all effects on, each modelled one off in turn, and all of them off."""
-    base = c.lambda_star()
+    base = c.lambda_star(_base_objectives(cases, 1.0))
     rows = [{"switched_off": "none (all on)", **base, "delta_lambda_star": 0.0}]
-    for eff in (*((e,) for e in MODELLED_EFFECTS), MODELLED_EFFECTS):
-        r = c.lambda_star(_with_effects(c.sim, eff))
-        label = eff[0] if len(eff) == 1 else "all of them"
+    for eff in (*MODELLED_EFFECTS, "all"):
+        r = c.lambda_star(_objectives(cases[f"off-{eff}"]))
+        label = eff if eff != "all" else "all of them"
         rows.append(
             {
                 "switched_off": label,
@@ -213,24 +336,24 @@ def decomposition(c: Campaign) -> dict[str, Any]:
     }
 
 
-def sensitivity(c: Campaign, base: float) -> list[dict[str, Any]]:
+def _base_objectives(cases: dict[str, dict[str, Any]], scale: float) -> dict[str, np.ndarray]:
+    per = cases["base"]["speed_scales"][f"{scale!r}"]
+    return {r: np.asarray(o, dtype=np.float64) for r, o in per.items()}
+
+
+def sensitivity(c: Campaign, cases: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
     """λ* with each uncertain parameter at its nominal value × (1 ± its relative uncertainty)."""
     rows = []
     for label, key, rel in SENSITIVITY:
         row: dict[str, Any] = {"parameter": label, "key": key, "relative_change": rel}
         for sign, name in ((-1, "minus"), (1, "plus")):
-            if key == "speed_scale":
-                r = c.lambda_star(speed_scale=1.0 + sign * rel)
+            if key == _SPEED_KEY:
+                r = c.lambda_star(_base_objectives(cases, 1.0 + sign * rel))
                 row[f"value_{name}"] = 1.0 + sign * rel
-            elif "." in key:
-                sec, sub = key.split(".")
-                v = c.sim[sec][sub] * (1.0 + sign * rel)
-                r = c.lambda_star({**c.sim, sec: {**c.sim[sec], sub: v}})
-                row[f"value_{name}"] = v
             else:
-                v = c.sim[key] * (1.0 + sign * rel)
-                r = c.lambda_star({**c.sim, key: v})
-                row[f"value_{name}"] = v
+                case = cases[f"sens-{key}-{name}"]
+                r = c.lambda_star(_objectives(case))
+                row[f"value_{name}"] = case["value"]
             row[f"lambda_star_{name}"] = r["lambda_star"]
         row["dlambda_star_per_unit_change"] = (
             row["lambda_star_plus"] - row["lambda_star_minus"]
@@ -266,23 +389,28 @@ def _template(c: Campaign, direction: str) -> str | None:
     return next((r for r, v in c.runs.items() if v["direction"] == direction), None)
 
 
-def direction_seeds(c: Campaign) -> dict[str, Any] | None:
+def direction_seeds(c: Campaign, cases: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
     """Per-run λ* of one template run per direction over ``seeds_per_direction`` seeds (None
     without a simulated block run in both directions)."""
     n = int(c.study["seeds_per_direction"])
     out: dict[str, Any] = {"seeds_per_direction": n, "templates": {}, "lambda_star": {}}
     for d in ("cw", "ccw"):
+        parts = [v for k, v in cases.items() if k.startswith(f"seeds-{d}-")]
         rid = _template(c, d)
         if rid is None:
             return None
-        tmpl = c.runs[rid]
+        lam: dict[str, float] = {}
+        for part in parts:
+            if part["template"] != rid:
+                raise ValueError(
+                    f"lambda-study case {part['case']}: template {part['template']}, not {rid}"
+                )
+            lam.update(part["lambda_star"])
+        missing = [k for k in range(n) if str(k) not in lam]
+        if missing:
+            raise ValueError(f"lambda-study: no case gave the {d} seed runs {missing}")
         out["templates"][d] = rid
-        vals = []
-        for k in range(n):
-            run = copy.deepcopy(tmpl)
-            run["simulate"]["seed"] = int(c.study["seed_base"]) + 1000 * (d == "ccw") + k
-            vals.append(best_lambda(c.lambdas, c.objective(run)))
-        out["lambda_star"][d] = vals
+        out["lambda_star"][d] = [lam[str(k)] for k in range(n)]
     a, b = np.array(out["lambda_star"]["cw"]), np.array(out["lambda_star"]["ccw"])
     rng = np.random.default_rng(int(c.study["seed_base"]))
     lo, hi = bootstrap_ci(a, b, rng)
@@ -301,8 +429,24 @@ def direction_seeds(c: Campaign) -> dict[str, Any] | None:
     return out
 
 
-def lambda_study(p: dict[str, Any], out_json: str, out_figure: str) -> None:
-    """Run the three parts and write ``out_json`` and the figure."""
+def lambda_study_case(p: dict[str, Any], case: str, out_json: str) -> None:
+    """Run one case of :func:`case_ids` and write its objectives to ``out_json``."""
+    ids = case_ids(p)
+    if case not in ids:
+        raise ValueError(f"lambda-study case {case!r} is not one of this campaign's: {ids}")
+    res = run_case(Campaign(p), case)
+    Path(out_json).parent.mkdir(parents=True, exist_ok=True)
+    Path(out_json).write_text(json.dumps(res) + "\n")
+
+
+def lambda_study(
+    p: dict[str, Any], out_json: str, out_figure: str, case_files: list[str] | None = None
+) -> None:
+    """Gather the cases' objectives into ``out_json`` and the figure: the three parts.
+
+    ``case_files``: the case jobs' outputs (rule lambda_study_case); None runs every case here,
+    one after the other (what the study did as one job).
+    """
     from pipeline.report.figures import figure_lambda_study
 
     c = Campaign(p)
@@ -318,34 +462,56 @@ def lambda_study(p: dict[str, Any], out_json: str, out_figure: str) -> None:
     cut = [r for r, v in c.runs.items() if v["simulate"] != p["runs"][r]["simulate"]]
     if cut:
         out["laps_cut_to"] = {"max_laps": c.study["max_laps"], "runs": cut}
-    if len(c.runs) == 0 or survey_from_config(c.survey_cfg) is None:
+    ids = case_ids(p)
+    if not ids:
         out["note"] = "no simulated block run with a survey: no λ study"
         Path(out_json).write_text(json.dumps(out, indent=1) + "\n")
         figure_lambda_study(None, out_figure)
         return
-    out["decomposition"] = decomposition(c)
-    base = out["decomposition"]["rows"][0]["lambda_star"]
-    out["sensitivity"] = sensitivity(c, base)
-    out["direction"] = direction_seeds(c) if c.study["seeds_per_direction"] >= 2 else None
+    if case_files is None:
+        cases = {k: run_case(c, k) for k in ids}
+    else:
+        cases = {}
+        for f in case_files:
+            res = json.loads(Path(f).read_text())
+            cases[res["case"]] = res
+        missing = sorted(set(ids) - set(cases))
+        if missing:
+            raise ValueError(f"lambda-study: no --case file for the cases {missing}")
+    out["decomposition"] = decomposition(c, cases)
+    out["sensitivity"] = sensitivity(c, cases)
+    n = int(c.study["seeds_per_direction"])
+    out["direction"] = direction_seeds(c, cases) if n >= 2 else None
     Path(out_json).parent.mkdir(parents=True, exist_ok=True)
     Path(out_json).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     figure_lambda_study(out, out_figure)
 
 
+_PARAMS = (
+    Param("runs", dict, "runs"),
+    Param("survey", dict, "survey"),
+    Param("simulation", dict, "simulation"),
+    Param("condition", dict, "condition"),
+    Param("wheel_radius_m", float, "ingest.wheel_radius_m"),
+    Param("navigate", dict, "navigate"),
+    Param("lambda_study", dict, "lambda_study"),
+)
+
 STAGES = (
+    Stage(
+        name="lambda-study-case",
+        help="one case of the λ study: its runs re-simulated, each run's XTE RMS over the λ grid",
+        outputs=(Arg("--out"),),
+        options=(Arg("--case", help=case_ids_hint()),),
+        params=_PARAMS,
+        call=lambda a, p: lambda_study_case(p, a.case, a.out),
+    ),
     Stage(
         name="lambda-study",
         help="λ* with each simulated effect off, parameter sensitivity, cw/ccw seeds",
+        inputs=(Arg("--case-result", many="append", required=False, metavar="JSON"),),
         outputs=(Arg("--out-json"), Arg("--out-figure")),
-        params=(
-            Param("runs", dict, "runs"),
-            Param("survey", dict, "survey"),
-            Param("simulation", dict, "simulation"),
-            Param("condition", dict, "condition"),
-            Param("wheel_radius_m", float, "ingest.wheel_radius_m"),
-            Param("navigate", dict, "navigate"),
-            Param("lambda_study", dict, "lambda_study"),
-        ),
-        call=lambda a, p: lambda_study(p, a.out_json, a.out_figure),
+        params=_PARAMS,
+        call=lambda a, p: lambda_study(p, a.out_json, a.out_figure, a.case_result or None),
     ),
 )

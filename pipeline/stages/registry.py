@@ -44,6 +44,7 @@ STAGE_MODULES: dict[str, str] = {
     "model-tracking": "tracking",
     "error-analysis": "error_analysis",
     "lambda-table": "lambda_table",
+    "lambda-study-case": "lambda_study",
     "lambda-study": "lambda_study",
     "report-sweep": "report",
     "report-campaign": "report",

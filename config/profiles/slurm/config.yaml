@@ -38,7 +38,9 @@ slurm-status-command: squeue
 slurm-init-seconds-before-status-checks: 20
 
 # One group job per run (group "run", one connected component each): the campaign-level rules
-# (sweep_campaign, lambda_table, the montage and the campaign report) stay single jobs.
+# (sweep_campaign, lambda_table, the montage and the campaign report) stay single jobs, and so
+# does each case of the λ study (rule lambda_study_case, ~30 jobs of a few seconds to a minute
+# each, 1500 MB): they are what the cluster runs side by side.
 groups:
   simulate: run
   simulate_crossbow: run
