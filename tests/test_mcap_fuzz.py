@@ -210,6 +210,9 @@ def _read_damaged_traced(path: Path, imu: dict, wheel: dict, copies: bool) -> No
 @example("no_crc", [("size", 300000, b"\x07")])
 @example("indexed", [("crc0", 0, b"\x00"), ("size", 900000, b"\x0f")])
 @example("no_summary", [("size", 100000, b"\x07")])
+# A field of the schema text renamed (it still parses) and a payload cut out of the fast path:
+# the interpreted decoder's message lacked the field, an AttributeError escaped (issue #28).
+@example("unchunked", [("overwrite", 2642, b"q"), ("insert", 26210, b"\x00")])
 def test_damaged_log_is_salvaged_or_refused(
     tmp_path: Path, variant: str, edits: list[tuple[str, int, bytes]]
 ) -> None:

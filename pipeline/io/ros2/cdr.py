@@ -395,21 +395,33 @@ def decode_generic(
             msg = decoder(bytes(data))
         except Exception as exc:  # the interpreted decoder raises struct.error, IndexError, ...
             raise CdrEncodingError(f"message {i}: {type(exc).__name__}: {exc}") from exc
-        for it in items:
-            if isinstance(it, _Stamp):
-                sec = int(msg.header.stamp.sec)
-                if sec >= 2**31:  # mcap_ros2's built-in Time reads sec as uint32
-                    sec -= 2**32
-                out["stamp_ns"][i] = sec * NS_PER_S + int(msg.header.stamp.nanosec)
-            elif isinstance(it, _Field):
-                if len(it.paths) == 1 and it.count:
-                    val = _get_path(msg, it.paths[0])
-                elif it.count:
-                    val = [_get_path(msg, p) for p in it.paths]
-                else:
-                    val = _get_path(msg, it.paths[0])
-                out[it.key][i] = val
+        try:
+            _copy_generic(msg, items, out, i)
+        except AttributeError as exc:
+            # The schema text parsed but does not declare a field the layout reads (a damaged
+            # or foreign definition under a known name): found by tests/test_mcap_fuzz.py.
+            raise CdrEncodingError(
+                f"message {i}: the schema text of {schema_name!r} lacks a field: {exc}"
+            ) from exc
     return out
+
+
+def _copy_generic(msg: Any, items: tuple, out: dict[str, np.ndarray], i: int) -> None:
+    """Row ``i`` of ``out`` from a message the interpreted decoder built."""
+    for it in items:
+        if isinstance(it, _Stamp):
+            sec = int(msg.header.stamp.sec)
+            if sec >= 2**31:  # mcap_ros2's built-in Time reads sec as uint32
+                sec -= 2**32
+            out["stamp_ns"][i] = sec * NS_PER_S + int(msg.header.stamp.nanosec)
+        elif isinstance(it, _Field):
+            if len(it.paths) == 1 and it.count:
+                val = _get_path(msg, it.paths[0])
+            elif it.count:
+                val = [_get_path(msg, p) for p in it.paths]
+            else:
+                val = _get_path(msg, it.paths[0])
+            out[it.key][i] = val
 
 
 # --------------------------------------------------------------------------------------------
