@@ -277,6 +277,15 @@ def tyre_slip(par: CDLFParams, state: NDArray, delta: float) -> tuple[float, flo
     return delta - np.arctan2(v + par.p * psid, u), -np.arctan2(v, u)
 
 
+def _cross(a: NDArray, b: NDArray) -> NDArray:
+    """a × b of two 3-vectors: numpy's own formula, each component one product minus another
+    (so the same doubles as ``np.cross``), without its axis handling, which was 34 s of the
+    58 s of a model_tracking job (360 000 calls in the weave's integration)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def cdlf_rhs(
     par: CDLFParams, state: NDArray, inp: CDLFInputs, *, tyres: bool = True
 ) -> tuple[NDArray, dict]:
@@ -304,8 +313,8 @@ def cdlf_rhs(
     a[3:, 0] = [0.0, -ie, 0.0]
     a[3:, 2] = [jj4 * c, jj2 * s, jj3 * c]
     a[3:, 3] = [jj1, 0.0, jj4]
-    a[3:, 4] = -np.cross(k_f, -a3)
-    a[3:, 5] = -np.cross(k_r, -a3)
+    a[3:, 4] = -_cross(k_f, -a3)
+    a[3:, 5] = -_cross(k_r, -a3)
     h_known = np.array(
         [
             (jj3 - jj2) * psid**2 * s * c + ie * u * psid * c,
@@ -315,8 +324,8 @@ def cdlf_rhs(
     )
     b1 = np.array([1.0, 0.0, 0.0])
     m_known = (
-        np.cross(k_f, inp.S_f * b1 + ff * a2)
-        + np.cross(k_r, inp.S_r * b1 + fr * a2)
+        _cross(k_f, inp.S_f * b1 + ff * a2)
+        + _cross(k_r, inp.S_r * b1 + fr * a2)
         + (inp.M_f + inp.M_r) * a3
     )
     r[3:] = m_known - h_known
@@ -423,7 +432,7 @@ def external_wrench(
     f_f = inp.S_f * b1 + state[FF] * a2 - aux["N_f"] * a3
     f_r = inp.S_r * b1 + state[FR] * a2 - aux["N_r"] * a3
     force = f_f + f_r - aux["F_a"] * b1 + par.m * par.g * a3
-    moment = np.cross(k_f, f_f) + np.cross(k_r, f_r) + (inp.M_f + inp.M_r) * a3
+    moment = _cross(k_f, f_f) + _cross(k_r, f_r) + (inp.M_f + inp.M_r) * a3
     return rot.T @ force, rot.T @ moment
 
 
@@ -459,7 +468,7 @@ def mechanics(par: CDLFParams, state: NDArray, inp: CDLFInputs, aux: dict, dstat
     b1 = np.array([1.0, 0.0, 0.0])
     power = 0.0
     for k, sf, f, n in ((k_r, inp.S_r, fr, aux["N_r"]), (k_f, inp.S_f, ff, aux["N_f"])):
-        v_point = xd_b + np.cross(om_b, k)  # velocity of the frame point at T_i
+        v_point = xd_b + _cross(om_b, k)  # velocity of the frame point at T_i
         power += (sf * b1 + f * a2_b - n * a3_b) @ v_point
     power += -aux["F_a"] * xd_b[0] + (inp.M_f + inp.M_r) * (a3_b @ om_b)
     ud, psidd = dstate[U], dstate[PSID]
