@@ -5,6 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# The README's test command gives the same result on every run: each hypothesis test draws the
+# examples a hash of the test itself seeds (derandomize), and no example database replays what
+# an earlier run on this machine found. To explore new examples for as long as one wants:
+#   pytest -m fuzz -n 0 --hypothesis-profile explore --fuzz-examples 20000
+# (a failure prints the seed and a @reproduce_failure blob to keep as an @example).
+settings.register_profile("repeatable", derandomize=True, database=None, print_blob=True)
+settings.register_profile("explore", derandomize=False, database=None, print_blob=True)
+settings.load_profile("repeatable")
 
 ROOT = Path(__file__).resolve().parents[1]
 

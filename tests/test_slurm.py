@@ -192,7 +192,7 @@ def test_every_job_ran_on_slurm(campaigns, capsys):
         info = _scontrol(slurm_id)
         comment = info.get("Comment", "")
         # a group job is commented rule_<group>_<its rules, shortened with ...>
-        m = re.fullmatch(r"rule_(run)_[\w.]+|rule_(\w+?)(?:_wildcards_(.*))?", comment)
+        m = re.fullmatch(r"rule_(run|lambda)_[\w.]+|rule_(\w+?)(?:_wildcards_(.*))?", comment)
         assert m, f"SLURM job {slurm_id}: unexpected comment {comment!r}"
         rows.append(
             {
@@ -223,8 +223,9 @@ def test_every_job_ran_on_slurm(campaigns, capsys):
     # batch log shows the inner Snakemake running.
     ran: Counter = Counter()
     groups = [r for r in rows if r["rule"] == "run"]
+    lambda_jobs = [r for r in rows if r["rule"] == "lambda"]
     for r in rows:
-        if r["rule"] == "run":
+        if r["rule"] in ("run", "lambda"):
             # the group's own Snakemake is told its jobs: --target-jobs rule:wildcards ...
             targets = re.search(r"--target-jobs (.+?) --allowed-rules", r["log"].read_text())
             assert targets, f"{r['log']}: no --target-jobs in the group job's log"
@@ -233,6 +234,9 @@ def test_every_job_ran_on_slurm(campaigns, capsys):
             ran[r["rule"]] += 1
     assert ran == expected, f"jobs per rule on SLURM {dict(ran)} != local run {dict(expected)}"
     assert len(groups) == len(TINY["runs"]), "one group job per run"
+    # The λ study's cases are SLURM jobs of their own, six cases each, run side by side.
+    n_cases = expected["lambda_study_case"]
+    assert len(lambda_jobs) == -(-n_cases // 6) and len(lambda_jobs) > 1, (n_cases, lambda_jobs)
     assert len(rows) < sum(expected.values()) / 2, "grouping should cut the SLURM jobs"
     assert all(ran[rule] >= 1 for rule in expected)
     # Status came from squeue (no slurmdbd here), not from a fallback to sacct.
