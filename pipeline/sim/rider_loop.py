@@ -4,7 +4,7 @@ The loop is sequential (each step's lean, steer and path state feed the next), s
 vectorise it; in CPython it was 2.6 s of a 2.7 s simulated run and most of the λ study's and the
 test suite's time. It is the same arithmetic as the Python it replaced, operation for operation
 (no fastmath, no reassociation: LLVM does not contract a·b + c into an FMA without it), so the
-truth is bit-identical; ``tests/test_rider_loop.py`` runs the compiled kernel against its own
+truth is bit-identical; ``tests/test_sim_kernels.py`` runs the compiled kernel against its own
 ``py_func`` (the same source in CPython) and asserts equality.
 
 Imported only by :func:`pipeline.sim.vehicle._ride` when a run is simulated: importing numba is

@@ -62,6 +62,9 @@ def engine_rpm(speed: NDArray, p: VibrationParams) -> NDArray:
     return rpm
 
 
+#: The engine harmonics in numpy instead of the compiled loop (the reference the tests compare).
+_numpy_harmonics = False
+
 #: High-rate samples generated, filtered and sampled at a time (memory per block ~10 MB).
 BLOCK = 1 << 16
 
@@ -104,10 +107,21 @@ class VibrationStream:
         phase = 2 * np.pi * cyc  # instantaneous phase of the firing frequency
         amp = (rpm / 3000.0) ** 2
         out = np.zeros((speed.size, 6))
-        for j, (order, rel) in enumerate(ENGINE_ORDERS):
-            ok = order * f_fire < 0.45 * fs
-            out += (
-                (ok * amp * rel)[:, None] * self.amp6 * np.sin(order * phase[:, None] + self.ph0[j])
+        if _numpy_harmonics:
+            for j, (order, rel) in enumerate(ENGINE_ORDERS):
+                ok = order * f_fire < 0.45 * fs
+                out += (
+                    (ok * amp * rel)[:, None]
+                    * self.amp6
+                    * np.sin(order * phase[:, None] + self.ph0[j])
+                )
+        else:
+            from pipeline.sim.vibration_kernel import add_engine_harmonics
+
+            orders = np.array([o for o, _ in ENGINE_ORDERS])
+            rels = np.array([r for _, r in ENGINE_ORDERS])
+            add_engine_harmonics(
+                out, phase, f_fire, amp, orders, rels, self.amp6, self.ph0, 0.45 * fs
             )
         w, self.zi = signal.sosfilt(
             self.sos, self.rng.standard_normal((speed.size, 6)), axis=0, zi=self.zi

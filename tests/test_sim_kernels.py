@@ -1,4 +1,7 @@
-"""The compiled rider loop (pipeline.sim.rider_loop) is the Python loop, bit for bit.
+"""The simulator's compiled loops are the Python and numpy they replaced, bit for bit.
+
+The rider loop (pipeline.sim.rider_loop) against its own source run by CPython, and the engine
+harmonics (pipeline.sim.vibration_kernel) against the numpy expression.
 
 numba compiles the same source CPython runs (``py_func``); without fastmath LLVM keeps IEEE
 semantics (no FMA contraction, no reassociation), so both must agree exactly. A difference would
@@ -66,3 +69,22 @@ def test_blocks_carry_the_state(monkeypatch) -> None:
     assert len(calls) > 10
     for k in whole:
         assert np.array_equal(whole[k], blocks[k]), k
+
+
+def test_compiled_engine_harmonics_equal_numpy(monkeypatch) -> None:
+    from pipeline.sim import vibration
+
+    rng = np.random.default_rng(3)
+    # Idle, every gear and the shift points, and a stop; at 800 Hz the third harmonic passes
+    # 0.45 fs above 3600 rpm and switches off.
+    speed = np.concatenate([np.zeros(3000), np.linspace(0.0, 40.0, 20_000), np.full(5000, 12.0)])
+    p = vibration.VibrationParams()
+    out = {}
+    for numpy_form in (True, False):
+        monkeypatch.setattr(vibration, "_numpy_harmonics", numpy_form)
+        gen = vibration.VibrationStream(800.0, p, np.random.default_rng(rng.integers(1 << 30)))
+        gen.ph0 = np.random.default_rng(5).uniform(0, 2 * np.pi, gen.ph0.shape)
+        gen.rng = np.random.default_rng(9)
+        out[numpy_form] = np.concatenate([gen.block(speed[:11_000]), gen.block(speed[11_000:])])
+    assert np.array_equal(out[True], out[False])
+    assert np.std(out[False][:, 5]) > 0.1  # the vertical accelerometer channel shakes
