@@ -234,9 +234,11 @@ def test_every_job_ran_on_slurm(campaigns, capsys):
             ran[r["rule"]] += 1
     assert ran == expected, f"jobs per rule on SLURM {dict(ran)} != local run {dict(expected)}"
     assert len(groups) == len(TINY["runs"]), "one group job per run"
-    # The λ study's cases are SLURM jobs of their own, six cases each, run side by side.
+    # The λ study's cases run as SLURM jobs of their own, side by side, at most six cases each
+    # (Snakemake groups the cases ready when it submits, so a group may hold fewer).
     n_cases = expected["lambda_study_case"]
-    assert len(lambda_jobs) == -(-n_cases // 6) and len(lambda_jobs) > 1, (n_cases, lambda_jobs)
+    assert -(-n_cases // 6) <= len(lambda_jobs) < n_cases, (n_cases, len(lambda_jobs))
+    assert len(lambda_jobs) > 1
     assert len(rows) < sum(expected.values()) / 2, "grouping should cut the SLURM jobs"
     assert all(ran[rule] >= 1 for rule in expected)
     # Status came from squeue (no slurmdbd here), not from a fallback to sacct.
