@@ -257,12 +257,12 @@ def simulation_sections(config: dict[str, Any]) -> bool:
 
 def lambda_study_cases(config: dict[str, Any]) -> list[str]:
     """The λ study's case jobs (rule lambda_study_case; none without a simulation section, or
-    without a simulated block run with a survey: :func:`pipeline.stages.lambda_study.case_ids`)."""
+    without a simulated block run with a survey: :func:`pipeline.stages.lambda_study.case_jobs`)."""
     if not simulation_sections(config):
         return []
-    from pipeline.stages.lambda_study import case_ids
+    from pipeline.stages.lambda_study import case_jobs
 
-    return case_ids(stage_params(config, "lambda-study", None))
+    return list(case_jobs(stage_params(config, "lambda-study", None)))
 
 
 def path_variants(config: dict[str, Any]) -> list[str]:

@@ -21,6 +21,11 @@ def tiny_config(name: str = "tiny", laps: float = 1.1, **simulate: Any) -> dict[
             "b": {"direction": "ccw", "start": {"along_m": 50.0}, "simulate": {"seed": 8, **sim}},
         },
         "sweep": {"lambda": {"start": 0.9, "stop": 1.3, "step": 0.1}},
+        # The λ study's direction comparison with two seeds each way, not ten: the end-to-end
+        # tests check that the study runs and reproduces, not its statistics
+        # (tests/test_lambda_study.py does). Seven cases per job: a tiny run's case takes about a
+        # job's start-up.
+        "lambda_study": {"seeds_per_direction": 2, "cases_per_job": 7},
     }
 
 

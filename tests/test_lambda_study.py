@@ -53,17 +53,19 @@ def test_in_memory_run_is_the_pipeline_run(tmp_path, default_config) -> None:
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory, default_config) -> dict:
-    from pipeline.stages.lambda_study import case_ids, lambda_study, lambda_study_case
+    from pipeline.stages.lambda_study import case_jobs, lambda_study, lambda_study_case
 
     cfg = _short(default_config, ("cw1", "ccw1"))
-    cfg["lambda_study"] = {**cfg["lambda_study"], "seeds_per_direction": 3, "lambda_step": 0.01}
+    cfg["lambda_study"] = {
+        **cfg["lambda_study"], "seeds_per_direction": 3, "lambda_step": 0.01, "cases_per_job": 4,
+    }  # fmt: skip
     out = tmp_path_factory.mktemp("study")
     p = stage_params(cfg, "lambda-study", None)
-    # As the workflow runs it: one job per case, each writing its file, then the gather.
+    # As the workflow runs it: the case jobs, each writing its file, then the gather.
     files = []
-    for case in case_ids(p):
-        files.append(str(out / f"{case}.json"))
-        lambda_study_case(p, case, files[-1])
+    for job in case_jobs(p):
+        files.append(str(out / f"{job}.json"))
+        lambda_study_case(p, job, files[-1])
     lambda_study(p, str(out / "s.json"), str(out / "s.png"), files)
     assert (out / "s.png").stat().st_size > 0
     return {"res": json.loads((out / "s.json").read_text()), "cfg": cfg}
@@ -116,6 +118,13 @@ def test_cases_cover_the_study(study, tmp_path) -> None:
     assert [i for i in ids if i.startswith("seeds-")] == ["seeds-cw-0", "seeds-ccw-0"]
     rows = {r["switched_off"] for r in study["res"]["decomposition"]["rows"]}
     assert rows == {"none (all on)", "all of them", *MODELLED_EFFECTS}
+    # Batched four to a job (the fixture's cases_per_job), every case exactly once, in order.
+    from pipeline.stages.lambda_study import case_jobs
+
+    jobs = case_jobs(p)
+    assert [k for ks in jobs.values() for k in ks] == ids
+    assert all(len(ks) <= 4 for ks in jobs.values()) and len(jobs) == -(-len(ids) // 4)
+    assert list(case_jobs({**p, "lambda_study": {**p["lambda_study"], "cases_per_job": 1}})) == ids
     with pytest.raises(ValueError, match="no --case file"):
         lambda_study(p, str(tmp_path / "s.json"), str(tmp_path / "s.png"), [])
     with pytest.raises(ValueError, match="not one of this campaign's"):

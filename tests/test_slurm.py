@@ -34,6 +34,8 @@ pytestmark = pytest.mark.e2e
 
 # Two short simulated runs, as in tests/test_workflow_e2e.py.
 TINY = tiny_config("tiny-slurm")
+# Each λ-study case its own job, as in the default campaign: the profile groups them for SLURM.
+TINY["lambda_study"] = {**TINY["lambda_study"], "cases_per_job": 1}
 
 SUBMITTED = re.compile(r"Job (\S+) has been submitted with SLURM jobid (\d+) \(log: (.+?)\)\.")
 RUN_ID = re.compile(r"SLURM run ID: (\S+)")

@@ -294,7 +294,10 @@ def run_case(c: Campaign, case: str) -> dict[str, Any]:
 
 
 def case_ids_hint() -> str:
-    return "base, off-<effect>, off-all, sens-<key>-minus|plus, seeds-<cw|ccw>-<k>"
+    return (
+        "a case (base, off-<effect>, off-all, sens-<key>-minus|plus, seeds-<cw|ccw>-<k>), or "
+        "cases-<k> with lambda_study.cases_per_job > 1"
+    )
 
 
 def _seed(c: Campaign, direction: str, k: int) -> int:
@@ -429,12 +432,30 @@ def direction_seeds(c: Campaign, cases: dict[str, dict[str, Any]]) -> dict[str, 
     return out
 
 
-def lambda_study_case(p: dict[str, Any], case: str, out_json: str) -> None:
-    """Run one case of :func:`case_ids` and write its objectives to ``out_json``."""
+def case_jobs(p: dict[str, Any]) -> dict[str, list[str]]:
+    """The case jobs (rule lambda_study_case): job id -> the cases it runs, in order.
+
+    ``lambda_study.cases_per_job`` 1 (the default) makes each case its own job, named by it, so
+    a campaign's cases run side by side; more puts that many consecutive cases in a job
+    (``cases-<k>``), for small campaigns whose cases take less than a job's start-up.
+    """
     ids = case_ids(p)
-    if case not in ids:
-        raise ValueError(f"lambda-study case {case!r} is not one of this campaign's: {ids}")
-    res = run_case(Campaign(p), case)
+    per = int(p["lambda_study"].get("cases_per_job", 1))
+    if per < 1:
+        raise ValueError(f"lambda_study.cases_per_job must be >= 1, got {per}")
+    if per == 1:
+        return {k: [k] for k in ids}
+    return {f"cases-{j // per}": ids[j : j + per] for j in range(0, len(ids), per)}
+
+
+def lambda_study_case(p: dict[str, Any], job: str, out_json: str) -> None:
+    """Run the cases of job ``job`` (:func:`case_jobs`) and write their objectives to
+    ``out_json``."""
+    jobs = case_jobs(p)
+    if job not in jobs:
+        raise ValueError(f"lambda-study case {job!r} is not one of this campaign's: {list(jobs)}")
+    c = Campaign(p)
+    res = {"cases": [run_case(c, k) for k in jobs[job]]}
     Path(out_json).parent.mkdir(parents=True, exist_ok=True)
     Path(out_json).write_text(json.dumps(res) + "\n")
 
@@ -473,8 +494,8 @@ def lambda_study(
     else:
         cases = {}
         for f in case_files:
-            res = json.loads(Path(f).read_text())
-            cases[res["case"]] = res
+            for res in json.loads(Path(f).read_text())["cases"]:
+                cases[res["case"]] = res
         missing = sorted(set(ids) - set(cases))
         if missing:
             raise ValueError(f"lambda-study: no --case file for the cases {missing}")
