@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from pipeline.report.html import best_lambda, best_lambda_cv, best_pair, pair_cv
+from pipeline.report.lambda_optima import best_lambda, best_lambda_cv, best_pair, pair_cv
 
 
 def _f(x: str | None) -> float:

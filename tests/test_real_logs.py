@@ -554,7 +554,7 @@ def test_speed_scale_against_gnss_is_estimated(sim_log, tmp_path, default_config
 
 
 def test_best_lambda_flags_the_grid_edge_and_cross_validates():
-    from pipeline.report.html import best_lambda, best_lambda_cv
+    from pipeline.report.lambda_optima import best_lambda, best_lambda_cv
 
     lam = np.round(np.arange(0.8, 1.61, 0.1), 2)
     sweep = {"lambda": [], "run": [], "direction": [], "obj": []}
