@@ -80,6 +80,10 @@ def test_crossbow_ingest_takes_a_plain_csv(tmp_path, default_config):
     ingest(cap, tmp_path / "b", default_config["ingest"], {**run, "companion_log": str(plain)})
     a, _ = read_table(tmp_path / "a" / "speed.parquet", "speed")
     b, meta = read_table(tmp_path / "b" / "speed.parquet", "speed")
-    assert "companion_csv" in meta["provenance"]["reader"]
+    assert meta["provenance"]["reader"] == "pipeline.io.companion_csv (speed)"
+    v1_reader = read_table(tmp_path / "a" / "speed.parquet", "speed")[1]["provenance"]["reader"]
+    assert v1_reader == "pipeline.io.companion_log (speed)"
+    imu_reader = read_table(tmp_path / "a" / "imu.parquet", "imu")[1]["provenance"]["reader"]
+    assert imu_reader == "pipeline.io.crossbow (18-byte scaled-mode packets)"
     np.testing.assert_allclose(b["speed_mps"], a["speed_mps"], atol=1e-8)
     np.testing.assert_allclose(b["t_ns"], a["t_ns"], atol=2)

@@ -595,3 +595,34 @@ def test_an_accelerometer_reporting_acceleration_is_caught_by_the_turns(sim_log,
     basic = next(r for r in metrics["metrics"] if r["algorithm"] == "basic")
     # The run's drawn speed-calibration and start-heading errors (issue #16) remain.
     assert basic["position_error_mean_m"] < 8.0
+
+
+def test_a_placeholder_forward_accelerometer_is_named_as_simplifieds_cause():
+    """A logger that writes 0 for an accelerometer axis it does not have: the Simplified path
+    (accelerometer speed, Fig. 11) is skipped for that reason, not as a path that never moves."""
+    from pipeline.core.navigate import Pose2D
+    from pipeline.stages.condition import condition_signals
+    from pipeline.stages.navigate import navigate_variant
+
+    imu, spd = _synthetic_imu(0.0)  # accel_x and accel_y are 0 throughout: placeholders
+    params = {"lowpass": {"order": 4, "cutoff_hz": 3.0}, "bias": "auto", "speed_source": "circuit"}
+    params["stationary"] = {
+        "speed_threshold_mps": 0.05,
+        "gyro_threshold_rad_s": 0.05,
+        "min_duration_s": 3.0,
+        "trim_s": 0.5,
+        "max_start_s": 5.0,
+    }
+    cols, summary = condition_signals(imu, spd, None, params, 0.32)
+    assert summary["stationary_intervals_s"], "the log has a rest: that is not the cause"
+    assert "placeholder" in summary["speed_accel"] and "x, y" in summary["speed_accel"]
+    assert np.isnan(cols["speed_accel_mps"]).all()
+    nav = {"max_roll_deg": 60.0, "simplified_speed": "accel"}
+    with pytest.raises(ValueError, match="forward axis is constant") as e:
+        navigate_variant("simplified", cols, Pose2D(0, 0, 0), nav, None, summary["speed_accel"])
+    assert "never moves" not in str(e.value)
+    # A forward axis that measures something: no reason, an accelerometer speed.
+    rng = np.random.default_rng(1)
+    imu["accel_x"] = rng.normal(0.0, 0.02, imu["t_ns"].size)
+    cols, summary = condition_signals(imu, spd, None, params, 0.32)
+    assert "speed_accel" not in summary and np.isfinite(cols["speed_accel_mps"]).all()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 import blake3
@@ -99,6 +100,11 @@ def test_ingest_writes_canonical_tables_with_provenance(sim_cw, tmp_path, defaul
     # The hash the reader fed while decoding is the file's BLAKE3, in every table.
     want = blake3.blake3(Path(out).read_bytes()).hexdigest()
     assert meta["provenance"]["source_blake3"] == want
+    # The reader named is a module that exists and holds the MCAP reader (it once named
+    # pipeline.io.mcap_ros2, gone for several releases).
+    reader = meta["provenance"]["reader"]
+    assert reader.endswith(" (vectorised CDR fast path)")
+    assert hasattr(importlib.import_module(reader.split(" ")[0]), "read_topics")
     for name in ("speed", "reference", "wheel_ticks"):
         assert (
             read_table(tmp_path / f"{name}.parquet", name)[1]["provenance"]["source_blake3"] == want

@@ -80,6 +80,8 @@ def condition_run(
         **{k: summary[k] for k in ("lowpass", "bias_method", "gyro_bias_rad_s", "speed_source")},
     }
     prov["imu_source_blake3"] = imu_meta["provenance"].get("source_blake3")
+    if "speed_accel" in summary:  # why there is none: the navigate stage says so when skipping
+        prov["speed_accel"] = summary["speed_accel"]
     write_table(out_signals, "signals", cols, prov)
     Path(out_json).write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
 
@@ -219,10 +221,12 @@ def condition_signals(
         bias_summary = bias.tolist()
 
     u_circuit = suppress_residual_speed(u_f, stationary)
-    # The accelerometer speed is anchored at rest (Fig. 11); a log without rest has none.
+    # The accelerometer speed is anchored at rest (Fig. 11); a log without rest has none, and
+    # neither has one whose forward axis is a placeholder (see accel_speed_unavailable).
+    no_accel_speed = accel_speed_unavailable(imu, stationary)
     u_accel = (
         speed_from_accel(t, accel_f[:, 0], stationary)
-        if stationary.any()
+        if no_accel_speed is None
         else np.full(t.size, np.nan)
     )
     source = params["speed_source"]
@@ -272,7 +276,28 @@ def condition_signals(
         summary["gyro_threshold_rad_s"] = threshold
     if checks:
         summary["speed_check"] = checks
+    if no_accel_speed is not None:
+        summary["speed_accel"] = no_accel_speed
     return cols, summary
+
+
+def accel_speed_unavailable(imu: dict[str, np.ndarray], stationary: np.ndarray) -> str | None:
+    """Why the accelerometer speed (Fig. 11) cannot be formed, or None when it can.
+
+    A forward axis (body x) that never changes is a placeholder, not a measurement (some
+    loggers write 0 for an axis they do not have): integrated, it is a speed of 0, so the
+    Simplified path would stand still and be skipped as "never moves", hiding the cause.
+    """
+    fx = np.asarray(imu["accel_x"], dtype=np.float64)
+    if fx.size > 1 and float(np.nanstd(fx)) < 1e-9:
+        flat = [a for a in "xyz" if float(np.nanstd(imu[f"accel_{a}"])) < 1e-9]
+        return (
+            f"the accelerometer's forward axis is constant ({fx[0]:g} m/s² throughout; "
+            f"constant axes: {', '.join(flat)}): a placeholder, not a measurement"
+        )
+    if not stationary.any():
+        return "the log has no rest interval to anchor it"
+    return None
 
 
 def _speed_checks(

@@ -10,6 +10,7 @@ dropped or invalid packets and messages, salvage, time span and clock offset, pe
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -49,9 +50,9 @@ def _provenance(
     prov = {
         "source_path": src,
         "source_blake3": src_hash,
-        # The reader's name as recorded since the first release (the code now lives in
-        # pipeline.io.mcap): kept, so tables made before and after the move compare equal.
-        "reader": "pipeline.io.mcap_ros2 ("
+        # The module that read the log, from the function itself, so it stays true when the
+        # code moves (it said "pipeline.io.mcap_ros2" long after that module was gone).
+        "reader": f"{read_topics.__module__} ("
         + ("vectorised CDR fast path" if s.fast_path else "generic decoder")
         + ")",
         "topic": data.topic,
@@ -512,6 +513,14 @@ def ingest_mcap(
     _write_qa(out / "qa.json", qa)
 
 
+def companion_reader(log: Any) -> Callable[..., Any]:
+    """The function that read a companion log (``read_any_companion`` picks it by content)."""
+    from pipeline.io.companion_csv import read_companion_csv
+    from pipeline.io.companion_log import read_companion_log
+
+    return read_companion_csv if log.meta.get("format") == "csv" else read_companion_log
+
+
 def _companion_speed(log: Any, wheel_radius_m: float) -> tuple[np.ndarray, np.ndarray]:
     """(t_ns, speed) of a companion log on its own clock; a tick log through eq. E.2."""
     if log.kind == "speed":
@@ -652,7 +661,7 @@ def ingest_crossbow(
     prov = {
         "source_path": str(capture),
         "source_blake3": cap_hash,
-        "reader": "pipeline.io.crossbow (18-byte scaled-mode packets)",
+        "reader": f"{read_crossbow.__module__} (18-byte scaled-mode packets)",
         "messages_read": st.packets_ok,
         "messages_dropped": packets_lost,
         "checksum_failures": st.checksum_failures,
@@ -677,7 +686,7 @@ def ingest_crossbow(
     sprov = {
         "source_path": str(companion),
         "source_blake3": log_hash,
-        "reader": f"pipeline.io.companion_{'csv' if log.meta.get('format') == 'csv' else 'log'} ({log.kind})",
+        "reader": f"{companion_reader(log).__module__} ({log.kind})",
         "messages_read": int(log.t_ns.size),
         "messages_dropped": log.n_malformed,
         "malformed_lines": [list(m) for m in log.malformed],

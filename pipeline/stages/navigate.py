@@ -188,7 +188,10 @@ def navigate_variant(
     pose0: Pose2D,
     params: dict[str, Any],
     wheel_ticks: dict | None,
+    accel_speed_missing: str | None = None,
 ) -> NavPath:
+    """One path variant. ``accel_speed_missing`` is the condition stage's reason for an
+    accelerometer speed of NaN (the signals table's ``speed_accel`` provenance), if any."""
     t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
     max_roll = np.deg2rad(params["max_roll_deg"])
     if name == "basic" or name.startswith("basic-"):
@@ -210,9 +213,10 @@ def navigate_variant(
         # The thesis built both paths of Fig. 14 from the adjusted accelerometer speed (Fig. 11).
         speed = sig["speed_accel_mps"] if params["simplified_speed"] == "accel" else u
         if not np.isfinite(speed).all():
+            why = accel_speed_missing or "the log has no rest interval to anchor it"
             raise ValueError(
-                "simplified: the accelerometer speed needs a rest interval to anchor it and the "
-                "log has none (navigate.simplified_speed: signals uses the speed signal)"
+                f"simplified: no accelerometer speed (Fig. 11): {why} "
+                "(navigate.simplified_speed: signals uses the speed signal)"
             )
         nav = navigate_simplified(t, _axes(sig, "gyro"), speed, pose0)
         nav.info["speed"] = params["simplified_speed"]
@@ -283,7 +287,9 @@ def navigate_run(
     for name, path in out.items():
         progress.update(0)  # a line if 10 s have passed
         try:
-            nav = navigate_variant(name, sig, pose0, params, wheel_ticks)
+            nav = navigate_variant(
+                name, sig, pose0, params, wheel_ticks, meta["provenance"].get("speed_accel")
+            )
         except ValueError as e:
             # One variant that cannot run (a missing signal) must not cost the others: it is
             # written empty, with the reason, and the score stage reports it as skipped.
