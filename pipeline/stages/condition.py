@@ -15,6 +15,7 @@ Writes the ``signals`` table (everything on the IMU clock) and a JSON summary fo
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -110,18 +111,82 @@ def condition_signals(
     """The ``signals`` columns and a summary from canonical imu / speed / wheel-tick columns.
 
     ``ref`` (a reference table, or None) aids rest detection, checks the speed signal and gives
-    the ``course`` bias where there is no rest; see :func:`condition_run`.
+    the ``course`` bias where there is no rest; see :func:`condition_run`. The steps: the
+    streams checked to overlap, the low-pass filters (Figs. 9, 10), the rest intervals, the
+    speed checked against the reference, the gyro bias removed, the speed signals (circuit,
+    accelerometer (Fig. 11), wheel ticks (eq. E.3)).
     """
     t = imu["t_ns"]
-    if t.size < 10 or spd["t_ns"].size < 2:
-        raise ValueError(
-            f"too few IMU ({t.size}) or speed ({spd['t_ns'].size}) samples to condition"
+    _check_overlap(t, spd["t_ns"])
+    fs = sample_rate_hz(t)
+    lp = params["lowpass"]
+    gyro = np.column_stack([imu[f"gyro_{a}"] for a in "xyz"])
+    accel = np.column_stack([imu[f"accel_{a}"] for a in "xyz"])
+    # Speed onto the IMU clock: linear interpolation, held at the ends (no extrapolation).
+    u_raw = np.interp(t.astype(np.float64), spd["t_ns"].astype(np.float64), spd["speed_mps"])
+    gyro_f = butter_lowpass(gyro, fs, *_lowpass_for(lp, "gyro"))
+    accel_f = butter_lowpass(accel, fs, *_lowpass_for(lp, "accel"))
+    ref_v = None  # the reference's (speed, course, valid) on the IMU clock
+    if ref is not None:
+        ref_v = reference_velocity(
+            ref["t_ns"], ref["x_m"], ref["y_m"], t, params.get("reference_window_s", 1.0)
         )
+    rest = find_rest(t, u_raw, gyro_f, params["stationary"], ref_v)
+    checks: dict[str, Any] = {}
+    if ref_v is not None:
+        at_rest = params.get("speed_check", {}).get("at_rest", "zero")
+        moving_at_rest, checks = _speed_checks(
+            t, u_raw, rest.stationary, ref_v[0], ref_v[2], params["stationary"]
+        )
+        if at_rest == "zero":
+            u_raw = np.where(moving_at_rest, 0.0, u_raw)
+        checks["at_rest"] = at_rest
+    # Ringing of the filter at a stop must not make a stopped wheel roll backwards.
+    u_f = np.maximum(butter_lowpass(u_raw, fs, *_lowpass_for(lp, "speed")), 0.0)
+    bias = remove_gyro_bias(t, gyro, gyro_f, u_f, fs, params, rest, ref_v)
+    no_accel_speed = accel_speed_unavailable(imu, rest.stationary)
+    speeds = speed_signals(
+        t, u_f, accel_f, rest.stationary, no_accel_speed, params["speed_source"], wt, wheel_radius_m
+    )
+    cols = {**speeds, "stationary": rest.stationary}
+    cols.update({f"gyro_{a}": bias.gyro[:, i] for i, a in enumerate("xyz")})
+    cols.update({f"accel_{a}": accel_f[:, i] for i, a in enumerate("xyz")})
+    t0 = int(t[0])
+    summary = {
+        "sample_rate_hz": fs,
+        "lowpass": {"type": "butterworth, zero-phase (sosfiltfilt)", **lp},
+        "bias_method": bias.method,
+        "gyro_bias_rad_s": bias.summary,
+        "stationary_intervals_s": [
+            [_rel_s(iv.t_start_ns, t0), _rel_s(iv.t_stop_ns, t0)] for iv in rest.intervals
+        ],
+        "speed_source": params["speed_source"],
+    }
+    if bias.first is not None:
+        summary["bias_interval"] = {
+            "start_s": _rel_s(bias.first.t_start_ns, t0),
+            "stop_s": _rel_s(bias.first.t_stop_ns, t0),
+        }
+    if bias.requested != bias.method or bias.extra:
+        summary["bias_method_requested"] = bias.requested
+        summary.update(bias.extra)
+    if params["stationary"].get("adaptive_gyro_threshold", False):
+        summary["gyro_threshold_rad_s"] = rest.threshold
+    if checks:
+        summary["speed_check"] = checks
+    if no_accel_speed is not None:
+        summary["speed_accel"] = no_accel_speed
+    return cols, summary
+
+
+def _check_overlap(t: np.ndarray, ts: np.ndarray) -> None:
+    """Enough samples, and speed and IMU streams that overlap in time."""
+    if t.size < 10 or ts.size < 2:
+        raise ValueError(f"too few IMU ({t.size}) or speed ({ts.size}) samples to condition")
     # Streams that do not overlap in time cannot be combined: interpolation would hold the
     # speed's first or last value over the whole IMU log (a path that never moves, or one that
     # moves at a made-up speed), so refuse, with both spans. A speed logger that starts late or
     # stops early is normal; one that covers under a tenth of the IMU log is on another clock.
-    ts = spd["t_ns"]
     overlap = min(int(t[-1]), int(ts[-1])) - max(int(t[0]), int(ts[0]))
     span = int(t[-1]) - int(t[0])
     if overlap <= 0.1 * span:
@@ -131,24 +196,29 @@ def condition_signals(
             f"of its {span * 1e-9:.1f} s: the streams are on different clocks (set "
             "stream_clock_offsets or clock_offset_ns) or from different rides"
         )
-    fs = sample_rate_hz(t)
-    lp = params["lowpass"]
-    st = params["stationary"]
-    gyro = np.column_stack([imu[f"gyro_{a}"] for a in "xyz"])
-    accel = np.column_stack([imu[f"accel_{a}"] for a in "xyz"])
-    tf = t.astype(np.float64)
-    # Speed onto the IMU clock: linear interpolation, held at the ends (no extrapolation).
-    u_raw = np.interp(tf, spd["t_ns"].astype(np.float64), spd["speed_mps"])
-    gyro_f = butter_lowpass(gyro, fs, *_lowpass_for(lp, "gyro"))
-    accel_f = butter_lowpass(accel, fs, *_lowpass_for(lp, "accel"))
 
-    ref_speed = ref_course = ref_ok = None
-    if ref is not None:
-        ref_speed, ref_course, ref_ok = reference_velocity(
-            ref["t_ns"], ref["x_m"], ref["y_m"], t, params.get("reference_window_s", 1.0)
-        )
+
+@dataclass
+class Rest:
+    """The rest intervals found: per sample, as intervals, and the gyro threshold used."""
+
+    stationary: np.ndarray
+    intervals: list
+    threshold: float
+
+
+def find_rest(
+    t: np.ndarray,
+    u_raw: np.ndarray,
+    gyro_f: np.ndarray,
+    st: dict[str, Any],
+    ref_v: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+) -> Rest:
+    """Rest: slow (by the speed, or by the reference where it can tell) and a quiet gyro, for at
+    least ``stationary.min_duration_s``."""
     slow = np.abs(u_raw) <= st["speed_threshold_mps"]
-    if ref_ok is not None:
+    if ref_v is not None:
+        ref_speed, _, ref_ok = ref_v
         # Where the reference can tell, it decides: a stale speed reading (a logger repeating
         # its last value) must not hide a stop, nor a speed dropout invent one.
         slow = np.where(ref_ok, ref_speed <= st.get("reference_speed_threshold_mps", 0.3), slow)
@@ -163,30 +233,45 @@ def condition_signals(
     stationary = np.zeros(t.size, bool)
     for iv in intervals:
         stationary[iv.start : iv.stop] = True
+    return Rest(stationary, intervals, threshold)
 
-    checks: dict[str, Any] = {}
-    if ref_ok is not None:
-        at_rest = params.get("speed_check", {}).get("at_rest", "zero")
-        moving_at_rest, checks = _speed_checks(t, u_raw, stationary, ref_speed, ref_ok, st)
-        if at_rest == "zero":
-            u_raw = np.where(moving_at_rest, 0.0, u_raw)
-        checks["at_rest"] = at_rest
-    # Ringing of the filter at a stop must not make a stopped wheel roll backwards.
-    u_f = np.maximum(butter_lowpass(u_raw, fs, *_lowpass_for(lp, "speed")), 0.0)
 
+@dataclass
+class Bias:
+    """The bias-corrected gyro, how its bias was got (method asked and used) and its summary."""
+
+    gyro: np.ndarray
+    method: str
+    requested: str
+    summary: Any
+    first: Any = None  # the rest interval an ``initial`` or ``interpolated`` bias starts from
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def remove_gyro_bias(
+    t: np.ndarray,
+    gyro: np.ndarray,
+    gyro_f: np.ndarray,
+    u_f: np.ndarray,
+    fs: float,
+    params: dict[str, Any],
+    rest: Rest,
+    ref_v: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+) -> Bias:
+    """The gyro bias by ``condition.bias``: from the first rest (``initial``), interpolated
+    between rests, or from the motion (``auto`` picks by what the log has)."""
+    st, intervals, threshold = params["stationary"], rest.intervals, rest.threshold
     t0 = int(t[0])
     method, opts = _bias_spec(params["bias"])
     requested = method
     if method == "auto":
-        method = "interpolated" if intervals else ("course" if ref_ok is not None else "median")
+        method = "interpolated" if intervals else ("course" if ref_v is not None else "median")
     found = (
         ", ".join(
             f"{_rel_s(iv.t_start_ns, t0):.1f}-{_rel_s(iv.t_stop_ns, t0):.1f} s" for iv in intervals
         )
         or "none"
     )
-    first = None
-    bias_extra: dict[str, Any] = {}
     if method == "initial":
         try:
             first = initial_stationary_interval(intervals, t0, st["max_start_s"])
@@ -199,9 +284,8 @@ def condition_signals(
                 "condition.bias: auto, interpolated, course or fixed"
             ) from None
         bias = bias_from_interval(gyro, first, st["trim_s"], fs)
-        gyro_c = gyro_f - bias
-        bias_summary: Any = bias.tolist()
-    elif method == "interpolated":
+        return Bias(gyro_f - bias, method, requested, bias.tolist(), first)
+    if method == "interpolated":
         if not intervals:
             raise ValueError(
                 f"condition.bias = interpolated needs at least one rest interval (speed <= "
@@ -209,27 +293,34 @@ def condition_signals(
                 f"for >= {st['min_duration_s']} s) and the log has none; use condition.bias: "
                 "auto (bias from the motion), course (with a reference) or fixed"
             )
-        first = intervals[0]
         bias_t = bias_from_rest_intervals(t, gyro, intervals, st["trim_s"])
-        gyro_c = gyro_f - bias_t
-        bias_summary = [bias_from_interval(gyro, iv, st["trim_s"], fs).tolist() for iv in intervals]
-    else:
-        bias, bias_extra = _bias_from_motion(
-            method, opts, t, gyro_f, u_f, ref_course, ref_ok, ref_speed, fs
-        )
-        gyro_c = gyro_f - bias
-        bias_summary = bias.tolist()
+        per_rest = [bias_from_interval(gyro, iv, st["trim_s"], fs).tolist() for iv in intervals]
+        return Bias(gyro_f - bias_t, method, requested, per_rest, intervals[0])
+    ref_speed, ref_course, ref_ok = ref_v if ref_v is not None else (None, None, None)
+    bias, extra = _bias_from_motion(method, opts, t, gyro_f, u_f, ref_course, ref_ok, ref_speed, fs)
+    return Bias(gyro_f - bias, method, requested, bias.tolist(), None, extra)
 
+
+def speed_signals(
+    t: np.ndarray,
+    u_f: np.ndarray,
+    accel_f: np.ndarray,
+    stationary: np.ndarray,
+    no_accel_speed: str | None,
+    source: str,
+    wt: dict[str, np.ndarray] | None,
+    wheel_radius_m: float,
+) -> dict[str, np.ndarray]:
+    """The speed signals: the speed circuit's (zero at rest), the accelerometer's (Fig. 11),
+    and ``speed_mps``, the one ``condition.speed_source`` picks (or the wheel ticks', eq. E.3)."""
     u_circuit = suppress_residual_speed(u_f, stationary)
     # The accelerometer speed is anchored at rest (Fig. 11); a log without rest has none, and
     # neither has one whose forward axis is a placeholder (see accel_speed_unavailable).
-    no_accel_speed = accel_speed_unavailable(imu, stationary)
     u_accel = (
         speed_from_accel(t, accel_f[:, 0], stationary)
         if no_accel_speed is None
         else np.full(t.size, np.nan)
     )
-    source = params["speed_source"]
     if source == "circuit":
         u = u_circuit
     elif source == "accel":
@@ -242,43 +333,14 @@ def condition_signals(
         t_v, v = speed_from_ticks(
             wt["t_ns"], float(wt["increment_rad"][0]), wheel_radius_m, formula="E.3"
         )
-        u = np.interp(tf, t_v.astype(np.float64), v, left=0.0, right=0.0)
+        u = np.interp(t.astype(np.float64), t_v.astype(np.float64), v, left=0.0, right=0.0)
         u = suppress_residual_speed(u, stationary)
-
-    cols = {
+    return {
         "t_ns": t,
         "speed_mps": u,
         "speed_accel_mps": u_accel,
         "speed_circuit_mps": u_circuit,
-        "stationary": stationary,
     }
-    cols.update({f"gyro_{a}": gyro_c[:, i] for i, a in enumerate("xyz")})
-    cols.update({f"accel_{a}": accel_f[:, i] for i, a in enumerate("xyz")})
-    summary = {
-        "sample_rate_hz": fs,
-        "lowpass": {"type": "butterworth, zero-phase (sosfiltfilt)", **lp},
-        "bias_method": method,
-        "gyro_bias_rad_s": bias_summary,
-        "stationary_intervals_s": [
-            [_rel_s(iv.t_start_ns, t0), _rel_s(iv.t_stop_ns, t0)] for iv in intervals
-        ],
-        "speed_source": source,
-    }
-    if first is not None:
-        summary["bias_interval"] = {
-            "start_s": _rel_s(first.t_start_ns, t0),
-            "stop_s": _rel_s(first.t_stop_ns, t0),
-        }
-    if requested != method or bias_extra:
-        summary["bias_method_requested"] = requested
-        summary.update(bias_extra)
-    if st.get("adaptive_gyro_threshold", False):
-        summary["gyro_threshold_rad_s"] = threshold
-    if checks:
-        summary["speed_check"] = checks
-    if no_accel_speed is not None:
-        summary["speed_accel"] = no_accel_speed
-    return cols, summary
 
 
 def accel_speed_unavailable(imu: dict[str, np.ndarray], stationary: np.ndarray) -> str | None:
