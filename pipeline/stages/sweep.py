@@ -8,6 +8,7 @@ cutoff and every metric.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +62,136 @@ def _reference_scores(
     }
 
 
+@dataclass
+class _Sweep:
+    """One run's sweep: what every row needs (run, start pose, survey, reference, scoring)
+    and the table's columns, filled row block by row block."""
+
+    run_id: str
+    run: dict[str, Any]
+    navigate: dict[str, Any]
+    survey: Any
+    ref: dict[str, np.ndarray]
+    score: dict[str, Any]
+    pose0: Any
+    wt: dict[str, np.ndarray]
+    cols: dict[str, list] = field(default_factory=lambda: {k: [] for k in SWEEP_SCHEMA.names})
+
+    def add(
+        self,
+        algo: str,
+        model: str,
+        lam: np.ndarray,
+        cutoff: float,
+        duration: float,
+        m: dict,
+        crossover: float = float("nan"),
+    ) -> None:
+        """Rows for each λ of ``lam`` with the metrics ``m`` (arrays over λ, or scalars)."""
+        cols, k = self.cols, lam.size
+        cols["crossover_hz"] += [float(crossover)] * k
+        cols["run"] += [self.run_id] * k
+        cols["direction"] += [self.run["direction"]] * k
+        cols["algorithm"] += [algo] * k
+        cols["roll_model"] += [model] * k
+        cols["lambda"] += lam.tolist()
+        cols["cutoff_hz"] += [float(cutoff)] * k
+        cols["duration_s"] += [duration] * k
+        for key in (*METRICS, *REFERENCE_METRICS):
+            v = m.get(key, np.nan if key != "on_road_first_lap" else False)
+            cols[key] += np.broadcast_to(np.atleast_1d(v), (k,)).tolist()
+
+    def scores(self, nav: Any) -> dict[str, Any]:
+        """Survey and reference scores of one single-λ path."""
+        sc: dict[str, Any] = {}
+        survey = self.survey
+        if survey is not None:
+            d = distance_travelled(nav.t_ns, nav.u)
+            xte = survey.cross_track_error(nav.x, nav.y, self.run["direction"])
+            sc = xte_scores(
+                nav.t_ns, xte, d, survey.half_width_m, first_lap_index(d, survey.perimeter_m)
+            )
+        sc.update(_reference_scores(nav.t_ns, nav.x, nav.y, nav.u, self.ref, self.score))
+        return sc
+
+    def pendulum_lambdas(
+        self, sig: dict[str, np.ndarray], lambdas: np.ndarray, max_roll: float
+    ) -> dict[str, np.ndarray]:
+        """Basic with the pendulum roll (eq. 2) over the λ grid: the survey metrics in one
+        compiled pass, the reference scores one path per λ (each freed on return)."""
+        from pipeline.core.navigate import navigate_basic
+
+        t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
+        survey = self.survey
+        if survey is not None:
+            dist = distance_travelled(t, u)
+            lap = first_lap_index(dist, survey.perimeter_m)
+            # The block's closed-form distance or a surveyed polyline's (through a grid): exact.
+            m = sweep_lambda(
+                t,
+                u,
+                w,
+                self.pose0,
+                lambdas,
+                survey,
+                self.run["direction"],
+                dist,
+                lap,
+                max_roll=max_roll,
+            )
+            del dist
+        else:
+            m = {key: np.full(lambdas.size, np.nan) for key in METRIC_KEYS}
+            m["on_road_first_lap"] = np.zeros(lambdas.size, bool)
+        if self.ref["t_ns"].size:
+            per = []
+            for lam in lambdas:
+                nav = navigate_basic(t, u, w, self.pose0, lam=float(lam), max_roll=max_roll)
+                per.append(_reference_scores(t, nav.x, nav.y, nav.u, self.ref, self.score))
+                del nav
+            for key in REFERENCE_METRICS:
+                m[key] = np.array([p[key] for p in per])
+        return m
+
+    def fused_path_scores(
+        self, sig: dict[str, np.ndarray], model: str, fc: float, lam: float, max_roll: float
+    ) -> dict[str, Any]:
+        """Scores of Basic with a fused roll (pendulum + roll gyro) at one (λ, crossover); the
+        path is scored and dropped before the next one is computed."""
+        from pipeline.core.navigate import navigate_basic
+
+        rp = {**self.navigate["roll_params"].get(model, {}), "crossover_hz": float(fc)}
+        nav = navigate_basic(
+            sig["t_ns"],
+            sig["speed_mps"],
+            sig["gyro_z"],
+            self.pose0,
+            lam=float(lam),
+            max_roll=max_roll,
+            roll=model,
+            roll_params=rp,
+            roll_rate=sig["gyro_x"],
+        )
+        return self.scores(nav)
+
+    def variant_row(self, name: str, sig: dict[str, np.ndarray]) -> tuple | None:
+        """(algorithm, roll model, λ, scores, crossover) of one other variant; None where it
+        does not run (the navigate stage reports why: skipped_variants in metrics.json). Its
+        path is freed on return, before the next variant's is computed."""
+        try:
+            nav = navigate_variant(name, sig, self.pose0, self.navigate, self.wt)
+        except ValueError:
+            return None
+        algo, _, model = name.partition("-")
+        model = model or nav.info.get("roll_model", "none")
+        lam = (
+            np.array([nav.info["lambda"]])
+            if np.isfinite(nav.info.get("lambda", np.nan))
+            else np.array([np.nan])
+        )
+        return algo, model, lam, self.scores(nav), nav.info.get("crossover_hz", float("nan"))
+
+
 def sweep_run(
     tables: dict[str, str | Path],
     out_path: str | Path,
@@ -77,18 +208,26 @@ def sweep_run(
 
     Survey metrics (the compiled pass) where the run has a survey; reference metrics (position
     error, per λ by :func:`navigate_basic`) where it has a reference; NaN columns otherwise.
+    Per low-pass cutoff: Basic over the λ grid, each fused roll over (λ, crossover), then the
+    other variants at their configured settings.
     """
-    from pipeline.core.navigate import navigate_basic
-
     # Batch-wise reads of what is used. The IMU table (the largest) is read again per cutoff
     # and dropped once conditioned, so it is not held beside the paths.
     spd, _ = read_columns(tables["speed"], "speed", SCHEMAS["speed"].names)
     wt, _ = read_columns(tables["wheel_ticks"], "wheel_ticks", SCHEMAS["wheel_ticks"].names)
     ref, _ = read_columns(tables["reference"], "reference", _REFERENCE_TRACK)
-    score = score or {"window": {}, "alignment": "none", "align_seconds": None}
-    survey = survey_from_config(survey_cfg)
     pose0, t_start = initial_pose(
         navigate["initial_pose"], run, survey_cfg, tables["reference"], navigate
+    )
+    sw = _Sweep(
+        run_id,
+        run,
+        navigate,
+        survey_from_config(survey_cfg),
+        ref,
+        score or {"window": {}, "alignment": "none", "align_seconds": None},
+        pose0,
+        wt,
     )
     lambdas = lambda_grid(sweep["lambda"])
     cutoffs = sweep["cutoff_hz"] or [condition["lowpass"]["cutoff_hz"]]
@@ -97,68 +236,9 @@ def sweep_run(
         for v in variants({**navigate, "algorithms": sweep["algorithms"] or navigate["algorithms"]})
         if v != "basic"
     ]
-    cols: dict[str, list] = {k: [] for k in SWEEP_SCHEMA.names}
-
-    def add(
-        algo: str,
-        model: str,
-        lam: np.ndarray,
-        cutoff: float,
-        duration: float,
-        m: dict,
-        crossover: float = float("nan"),
-    ) -> None:
-        k = lam.size
-        cols["crossover_hz"] += [float(crossover)] * k
-        cols["run"] += [run_id] * k
-        cols["direction"] += [run["direction"]] * k
-        cols["algorithm"] += [algo] * k
-        cols["roll_model"] += [model] * k
-        cols["lambda"] += lam.tolist()
-        cols["cutoff_hz"] += [float(cutoff)] * k
-        cols["duration_s"] += [duration] * k
-        for key in (*METRICS, *REFERENCE_METRICS):
-            v = m.get(key, np.nan if key != "on_road_first_lap" else False)
-            cols[key] += np.broadcast_to(np.atleast_1d(v), (k,)).tolist()
-
-    def _scores(nav: Any) -> dict[str, Any]:
-        """Survey and reference scores of one single-λ path."""
-        sc: dict[str, Any] = {}
-        if survey is not None:
-            d = distance_travelled(nav.t_ns, nav.u)
-            xte = survey.cross_track_error(nav.x, nav.y, run["direction"])
-            sc = xte_scores(
-                nav.t_ns, xte, d, survey.half_width_m, first_lap_index(d, survey.perimeter_m)
-            )
-        sc.update(_reference_scores(nav.t_ns, nav.x, nav.y, nav.u, ref, score))
-        return sc
-
-    def _lambda_reference_scores(
-        t: np.ndarray, u: np.ndarray, w: np.ndarray, lam: float, max_roll: float
-    ) -> dict[str, float]:
-        """Reference scores of Basic's path at one λ (the path freed on return)."""
-        nav = navigate_basic(t, u, w, pose0, lam=lam, max_roll=max_roll)
-        return _reference_scores(t, nav.x, nav.y, nav.u, ref, score)
-
-    def _variant_row(name: str, sig: dict[str, np.ndarray]) -> tuple | None:
-        """(algorithm, roll model, λ, scores, crossover) of one other variant; None where it
-        does not run (the navigate stage reports why: skipped_variants in metrics.json). Its
-        path is freed on return, before the next variant's is computed."""
-        try:
-            nav = navigate_variant(name, sig, pose0, navigate, wt)
-        except ValueError:
-            return None
-        algo, _, model = name.partition("-")
-        model = model or nav.info.get("roll_model", "none")
-        lam = (
-            np.array([nav.info["lambda"]])
-            if np.isfinite(nav.info.get("lambda", np.nan))
-            else np.array([np.nan])
-        )
-        return algo, model, lam, _scores(nav), nav.info.get("crossover_hz", float("nan"))
-
     fused = [mm for mm in navigate["roll_models"] if mm in FUSED_ROLL_MODELS]
     crossovers = sweep.get("fused_crossover_hz") or [0.1]
+    max_roll = np.deg2rad(navigate["max_roll_deg"])
     # Steps: per cutoff, the λ block, one per fused (model, crossover, λ), and the other variants.
     progress = Progress(
         f"sweep {run_id}", len(cutoffs) * (2 + len(fused) * len(crossovers) * lambdas.size)
@@ -174,51 +254,28 @@ def sweep_run(
             ref if cond.get("use_reference") and ref["t_ns"].size >= 2 else None,
         )
         sig = from_start(sig, t_start)
-        t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
-        dist = distance_travelled(t, u)
-        duration = (int(t[-1]) - int(t[0])) * 1e-9
-        max_roll = np.deg2rad(navigate["max_roll_deg"])
-        if survey is not None:
-            lap = first_lap_index(dist, survey.perimeter_m)
-            # The block's closed-form distance or a surveyed polyline's (through a grid): exact.
-            m = sweep_lambda(
-                t, u, w, pose0, lambdas, survey, run["direction"], dist, lap, max_roll=max_roll
-            )
-        else:
-            m = {key: np.full(lambdas.size, np.nan) for key in METRIC_KEYS}
-            m["on_road_first_lap"] = np.zeros(lambdas.size, bool)
-        if ref["t_ns"].size:
-            per = [_lambda_reference_scores(t, u, w, float(lam), max_roll) for lam in lambdas]
-            for key in REFERENCE_METRICS:
-                m[key] = np.array([p[key] for p in per])
-        add("basic", "pendulum", lambdas, cutoff, duration, m)
+        duration = (int(sig["t_ns"][-1]) - int(sig["t_ns"][0])) * 1e-9
+        sw.add(
+            "basic",
+            "pendulum",
+            lambdas,
+            cutoff,
+            duration,
+            sw.pendulum_lambdas(sig, lambdas, max_roll),
+        )
         progress.update()
         # The fused roll's crossover beside λ (its pendulum uses λ): one path per pair.
         for model in fused:
             for fc in crossovers:
-                rp = {**navigate["roll_params"].get(model, {}), "crossover_hz": float(fc)}
                 for lam in lambdas:
-                    # The path is scored and dropped before the next one is computed.
-                    sc = _scores(
-                        navigate_basic(
-                            t,
-                            u,
-                            w,
-                            pose0,
-                            lam=float(lam),
-                            max_roll=max_roll,
-                            roll=model,
-                            roll_params=rp,
-                            roll_rate=sig["gyro_x"],
-                        )
-                    )
-                    add("basic", model, np.array([lam]), cutoff, duration, sc, fc)
+                    sc = sw.fused_path_scores(sig, model, fc, lam, max_roll)
+                    sw.add("basic", model, np.array([lam]), cutoff, duration, sc, fc)
                     progress.update()
         for name in others:
-            row = _variant_row(name, sig)
+            row = sw.variant_row(name, sig)
             if row is not None:
-                add(*row[:3], cutoff, duration, *row[3:])
-        del sig, t, u, w, dist
+                sw.add(*row[:3], cutoff, duration, *row[3:])
+        del sig
         progress.update()
     progress.done()
     meta = {
@@ -229,7 +286,7 @@ def sweep_run(
         else navigate["initial_pose"],
         "lambda_grid": sweep["lambda"],
     }
-    write_sweep_table(cols, out_path, meta)
+    write_sweep_table(sw.cols, out_path, meta)
 
 
 STAGES = (
