@@ -276,21 +276,15 @@ def _load_configfiles(configfiles: list[Path], schema: Path) -> dict[str, Any]:
     return copy.deepcopy(cfg)
 
 
-def collect(
-    config: dict[str, Any],
-    workdir: Path,
-    code_dir: Path,
-    out: Path,
-    configfiles: list[Path] = (),
-) -> tuple[list[Entry], dict[str, Any]]:
-    """The archive's members and the manifest's header (everything but the file list)."""
-    git = git_info(code_dir)
-    entries: dict[str, Entry] = {}
-    notes: list[str] = []
+class _Members:
+    """The archive's members by archive name; one name may be added twice only for one file."""
 
-    def add(e: Entry) -> None:
+    def __init__(self) -> None:
+        self.entries: dict[str, Entry] = {}
+
+    def add(self, e: Entry) -> None:
         name = _safe(e.arcname)
-        old = entries.get(name)
+        old = self.entries.get(name)
         if old is not None:
             same = (
                 old.source is not None
@@ -300,103 +294,32 @@ def collect(
             if not same and old.sha256() != e.sha256():
                 raise ValueError(f"two different files would be archived as {name}")
             return
-        entries[name] = e
+        self.entries[name] = e
 
+
+def collect(
+    config: dict[str, Any],
+    workdir: Path,
+    code_dir: Path,
+    out: Path,
+    configfiles: list[Path] = (),
+) -> tuple[list[Entry], dict[str, Any]]:
+    """The archive's members and the manifest's header (everything but the file list).
+
+    In order: the code, the raw inputs (with the config relocated where one lies outside the
+    campaign folder), the results and reports, the config (and a diff of uncommitted code),
+    then a note if code changed after the results were written."""
+    git = git_info(code_dir)
+    members = _Members()
+    notes: list[str] = []
     roots = [workdir, code_dir]
     for rel in code_files(code_dir, git is not None):
-        add(Entry(rel, "code", source=_content(code_dir / rel, roots, "code file")))
-
-    raws: dict[str, dict[str, dict[str, Any]]] = {}
-    relocated = copy.deepcopy(config)
-    for run, roles in raw_inputs(config).items():
-        raws[run] = {}
-        for role, given in roles.items():
-            src = Path(given) if Path(given).is_absolute() else workdir / given
-            what = f"raw input of run {run} ({role})"
-            if src.is_symlink() or src.is_dir():
-                # named by the config, so allowed to point anywhere; archived by content
-                src_content = _content(src, None, what)
-            elif not src.is_file():
-                raise FileNotFoundError(f"{what} not found: {given}")
-            else:
-                src_content = src
-            sha = sha256_file(src_content)
-            inside = _lexically_inside(src, workdir)
-            if inside is None and (parent := _inside(src.parent, workdir)) is not None:
-                # the campaign folder reached by another spelling (a link to it, say)
-                inside = src.name if parent == "." else f"{parent}/{src.name}"
-            arc = inside if inside is not None else f"raw/external/{sha[:16]}/{src.name}"
-            if inside is None:
-                notes.append(f"run {run}: {role} input {given} lies outside the campaign folder")
-                key = {"log": "input", "companion": "companion_log"}.get(role)
-                if key and key in relocated["runs"][run]:
-                    relocated["runs"][run][key] = arc
-            add(Entry(arc, "raw", source=src_content))
-            raws[run][role] = {
-                "path": given,
-                "archived_as": arc,
-                "sha256": sha,
-                SOURCE_HASH: source_hash_file(src_content),
-                "size": src_content.stat().st_size,
-                "produced_by": "rule simulate" if "simulate" in config["runs"][run] else "config",
-            }
-
-    out_r = out.resolve()
-    part = out_r.with_name(out_r.name + ".part")
-    for f in _walk(workdir / "results"):
-        rel = f.relative_to(workdir).as_posix()
-        if rel.split("/")[1] in EXCLUDED_RESULTS or f.resolve() in (out_r, part):
-            continue
-        add(Entry(rel, "result", source=_content(f, roots, "result")))
-    for f in _walk(workdir / "reports"):
-        rel = f.relative_to(workdir).as_posix()
-        if f.resolve() in (out_r, part) or f.name.endswith((".tar.gz", ".tgz", ".part")):
-            continue  # the archive itself, or an earlier one
-        add(Entry(rel, "report", source=_content(f, roots, "report file")))
-
-    def dump(obj: Any) -> bytes:
-        return (json.dumps(obj, indent=2, ensure_ascii=False) + "\n").encode()
-
-    # key order kept: the order of runs is the order of the report's rows and figures.
-    add(Entry(f"{META_DIR}/config.json", "config", data=dump(config)))
-    if relocated != config:
-        add(Entry(f"{META_DIR}/config-relocated.json", "config", data=dump(relocated)))
-    cfiles = []
-    for f in configfiles:
-        src = f if f.is_absolute() else workdir / f
-        rel = _inside(src, workdir) or f"external/{sha256_file(src)[:16]}/{src.name}"
-        arc = f"{META_DIR}/configfiles/{rel}"
-        add(Entry(arc, "config", source=_content(src, None, "config file")))
-        # as given, but relative to the campaign folder when inside it: the manifest (and so the
-        # archive's bytes) must not depend on where the campaign folder lies
-        cfiles.append({"given": _inside(src, workdir) or str(f), "archived_as": arc})
-    if git and git["modified"]:
-        diff = subprocess.run(
-            ["git", "-C", str(code_dir), "diff", "--binary", "HEAD", "--", "."],
-            capture_output=True,
-            check=True,
-        ).stdout
-        add(Entry(f"{META_DIR}/git-diff-HEAD.patch", "meta", data=diff))
-
-    # Snakemake reruns a job when its rule changes, not when the package it calls does: code
-    # edited after the results were written may not be the code that wrote them.
-    made = [e.source.stat().st_mtime for e in entries.values() if e.kind in ("result", "report")]
-    newer = [
-        e.arcname
-        for e in entries.values()
-        if e.kind == "code"
-        and made
-        and (e.arcname.endswith(".py") or e.arcname in ("Snakefile", "config/schema.yaml"))
-        and not e.arcname.startswith(("tests/", "benchmarks/"))
-        and e.source.stat().st_mtime > min(made)
-    ]
-    if newer:
-        notes.append(
-            "code changed after the oldest result was written (results may not come from the "
-            "archived code; rerun from scratch to be sure): " + ", ".join(sorted(newer))
-        )
-        print(f"motonav archive: warning: {notes[-1]}", file=sys.stderr)
-
+        members.add(Entry(rel, "code", source=_content(code_dir / rel, roots, "code file")))
+    raws, relocated = _add_raw_inputs(members, config, workdir, notes)
+    _add_outputs(members, workdir, out, roots)
+    cfiles = _add_config(members, config, relocated, configfiles, workdir, code_dir, git)
+    _note_stale_code(members.entries, notes)
+    entries = members.entries
     if "SOURCE_DATE_EPOCH" in os.environ:
         mtime = int(os.environ["SOURCE_DATE_EPOCH"])
     else:
@@ -441,6 +364,124 @@ def collect(
         ),
     }
     return [entries[k] for k in sorted(entries)], header
+
+
+def _add_raw_inputs(
+    members: _Members, config: dict[str, Any], workdir: Path, notes: list[str]
+) -> tuple[dict[str, dict[str, dict[str, Any]]], dict[str, Any]]:
+    """Every run's raw inputs, archived by content; a file outside the campaign folder goes
+    under ``raw/external/`` and the relocated config points there."""
+    raws: dict[str, dict[str, dict[str, Any]]] = {}
+    relocated = copy.deepcopy(config)
+    for run, roles in raw_inputs(config).items():
+        raws[run] = {}
+        for role, given in roles.items():
+            src = Path(given) if Path(given).is_absolute() else workdir / given
+            what = f"raw input of run {run} ({role})"
+            if src.is_symlink() or src.is_dir():
+                # named by the config, so allowed to point anywhere; archived by content
+                src_content = _content(src, None, what)
+            elif not src.is_file():
+                raise FileNotFoundError(f"{what} not found: {given}")
+            else:
+                src_content = src
+            sha = sha256_file(src_content)
+            inside = _lexically_inside(src, workdir)
+            if inside is None and (parent := _inside(src.parent, workdir)) is not None:
+                # the campaign folder reached by another spelling (a link to it, say)
+                inside = src.name if parent == "." else f"{parent}/{src.name}"
+            arc = inside if inside is not None else f"raw/external/{sha[:16]}/{src.name}"
+            if inside is None:
+                notes.append(f"run {run}: {role} input {given} lies outside the campaign folder")
+                key = {"log": "input", "companion": "companion_log"}.get(role)
+                if key and key in relocated["runs"][run]:
+                    relocated["runs"][run][key] = arc
+            members.add(Entry(arc, "raw", source=src_content))
+            raws[run][role] = {
+                "path": given,
+                "archived_as": arc,
+                "sha256": sha,
+                SOURCE_HASH: source_hash_file(src_content),
+                "size": src_content.stat().st_size,
+                "produced_by": "rule simulate" if "simulate" in config["runs"][run] else "config",
+            }
+
+    return raws, relocated
+
+
+def _add_outputs(members: _Members, workdir: Path, out: Path, roots: list[Path]) -> None:
+    """``results/`` (less per-job logs and timings) and ``reports/`` (less archives)."""
+    out_r = out.resolve()
+    part = out_r.with_name(out_r.name + ".part")
+    for f in _walk(workdir / "results"):
+        rel = f.relative_to(workdir).as_posix()
+        if rel.split("/")[1] in EXCLUDED_RESULTS or f.resolve() in (out_r, part):
+            continue
+        members.add(Entry(rel, "result", source=_content(f, roots, "result")))
+    for f in _walk(workdir / "reports"):
+        rel = f.relative_to(workdir).as_posix()
+        if f.resolve() in (out_r, part) or f.name.endswith((".tar.gz", ".tgz", ".part")):
+            continue  # the archive itself, or an earlier one
+        members.add(Entry(rel, "report", source=_content(f, roots, "report file")))
+
+
+def _dump(obj: Any) -> bytes:
+    return (json.dumps(obj, indent=2, ensure_ascii=False) + "\n").encode()
+
+
+def _add_config(
+    members: _Members,
+    config: dict[str, Any],
+    relocated: dict[str, Any],
+    configfiles: list[Path],
+    workdir: Path,
+    code_dir: Path,
+    git: dict[str, Any] | None,
+) -> list[dict[str, str]]:
+    """The validated (and relocated) config, the config files as given, and a diff of code
+    not committed; returns the config files' manifest entries."""
+    # key order kept: the order of runs is the order of the report's rows and figures.
+    members.add(Entry(f"{META_DIR}/config.json", "config", data=_dump(config)))
+    if relocated != config:
+        members.add(Entry(f"{META_DIR}/config-relocated.json", "config", data=_dump(relocated)))
+    cfiles = []
+    for f in configfiles:
+        src = f if f.is_absolute() else workdir / f
+        rel = _inside(src, workdir) or f"external/{sha256_file(src)[:16]}/{src.name}"
+        arc = f"{META_DIR}/configfiles/{rel}"
+        members.add(Entry(arc, "config", source=_content(src, None, "config file")))
+        # as given, but relative to the campaign folder when inside it: the manifest (and so the
+        # archive's bytes) must not depend on where the campaign folder lies
+        cfiles.append({"given": _inside(src, workdir) or str(f), "archived_as": arc})
+    if git and git["modified"]:
+        diff = subprocess.run(
+            ["git", "-C", str(code_dir), "diff", "--binary", "HEAD", "--", "."],
+            capture_output=True,
+            check=True,
+        ).stdout
+        members.add(Entry(f"{META_DIR}/git-diff-HEAD.patch", "meta", data=diff))
+    return cfiles
+
+
+def _note_stale_code(entries: dict[str, Entry], notes: list[str]) -> None:
+    # Snakemake reruns a job when its rule changes, not when the package it calls does: code
+    # edited after the results were written may not be the code that wrote them.
+    made = [e.source.stat().st_mtime for e in entries.values() if e.kind in ("result", "report")]
+    newer = [
+        e.arcname
+        for e in entries.values()
+        if e.kind == "code"
+        and made
+        and (e.arcname.endswith(".py") or e.arcname in ("Snakefile", "config/schema.yaml"))
+        and not e.arcname.startswith(("tests/", "benchmarks/"))
+        and e.source.stat().st_mtime > min(made)
+    ]
+    if newer:
+        notes.append(
+            "code changed after the oldest result was written (results may not come from the "
+            "archived code; rerun from scratch to be sure): " + ", ".join(sorted(newer))
+        )
+        print(f"motonav archive: warning: {notes[-1]}", file=sys.stderr)
 
 
 class _HashingReader(io.RawIOBase):
