@@ -453,7 +453,6 @@ def sweep_lambda(
     passes, about 0.4 MB per λ of a block whatever the run's length); the scores are the same.
     """
     from pipeline.core.geometry import direction_sign
-    from pipeline.core.roll import RollDomainError
 
     t_ns = np.asarray(t_ns, dtype=np.int64)
     u = np.asarray(u, dtype=np.float64)
@@ -468,41 +467,12 @@ def sweep_lambda(
     hw = float(survey.half_width_m)
     c = u * w / G  # eq. 2 without λ
     c2 = c * c
-    if max_roll is None:
-        over = np.flatnonzero(np.max(lambdas**2) * c2 >= 1.0) if k_all else np.empty(0, int)
-        if over.size:
-            i = int(over[0])
-            lam_hi = lambdas[np.argmax(np.abs(lambdas))]
-            raise RollDomainError(
-                f"λuω/g = {lam_hi * c[i]:.3f} at sample {i}: |λuω/g| must stay below 1 for eq. 2"
-            )
-        cos2_min = 0.0
-    else:
-        cos2_min = math.cos(max_roll) ** 2
+    cos2_min = _roll_bound(lambdas, c, c2, max_roll)
     dt = np.diff(t_ns) * 1e-9
     quarter_dt = 0.25 * dt
     step = 0.5 * (u[1:] + u[:-1]) * dt  # distance per step, as in integrate_position
-    xy0 = (np.array(pose0.x), np.array(pose0.y))
-    if isinstance(survey, RoundedRectangle):
-        ha, hb, rc = 0.5 * survey.length_m, 0.5 * survey.width_m, survey.corner_radius_m
-        a0, b0 = (float(v) for v in survey.to_local(*xy0))
-        z0 = np.array([a0 - ha, b0 - hb])  # in the block's frame, from its centre
-        psi0 = pose0.psi - survey.heading
-        x0 = abs(float(survey.signed_distance(*xy0)))
-        geo = np.array([ha - rc, hb - rc, rc, hw])
-        seg, start, cand_seg = np.zeros((0, 5)), np.zeros(1, np.int64), np.zeros(0, np.int32)
-        cand_d = np.zeros(0)
-    else:
-        a, b = survey.centreline(direction).segments()
-        if len(a) == 0:
-            raise ValueError("sweep_lambda: the survey's centreline has no segment")
-        seg, grid, start, cand_seg, cand_d, _ = polyline_index(a, b)  # cached per survey
-        geo = np.append(grid, hw)
-        z0 = np.array([pose0.x, pose0.y], dtype=np.float64)
-        psi0 = pose0.psi
-        x0 = float(polyline_distance(z0[0], z0[1], seg, geo, start, cand_seg, cand_d))
+    z0, psi0, x0, geo, seg, start, cand_seg, cand_d = _start_on_survey(survey, pose0, direction, hw)
     t_s = (t_ns - t_ns[0]) * 1e-9
-    k95 = int(np.ceil(0.95 * n)) - 1  # nearest rank, as xte_scores
     out = {key: np.empty(k_all) for key in METRIC_KEYS}
     out["on_road_first_lap"] = np.zeros(k_all, bool)
     # Polyline: each visited cell's bound of the segments outside its list (_far), computed
@@ -516,47 +486,108 @@ def sweep_lambda(
     flat = np.empty(n * blk if one_pass else 0)
     for b in range(0, k_all, blk):
         lam2 = np.ascontiguousarray(lambdas[b : b + blk] ** 2)
-        k = lam2.size
-        kept = flat[: n * k].reshape(n if one_pass else 0, k)
-        st = np.zeros((7, k))
-        n_off = np.zeros(k, np.int64)
-        first = np.zeros(k, np.int64)
-        hist = np.zeros((k, N_BINS), np.int64)
-        no_target = np.full(k, -1, np.int64)
-        empty = np.zeros(1)
+        kept = flat[: n * lam2.size].reshape(n if one_pass else 0, lam2.size)
         args = (lam2, c2, w, quarter_dt, step, *consts)
-        no_thr = np.zeros(0)
-        _sweep_pass(
-            *args, hist, no_target, no_thr, np.zeros(k + 1, np.int64), empty, st, n_off, first,
-            kept,
-        )  # fmt: skip
-        # The bin holding the k95-th value, and how many values lie below it.
-        cum = np.cumsum(hist, axis=1)
-        target = np.argmax(cum > k95, axis=1).astype(np.int64)
-        rows = np.arange(k)
-        below = cum[rows, target] - hist[rows, target]
-        cand_off = np.concatenate([[0], np.cumsum(hist[rows, target])]).astype(np.int64)
-        cand = np.empty(int(cand_off[-1]))
-        # A value is below bin ``target`` iff its float32 is below the bin's lower edge (the
-        # keys are its top bits); the edge bin 0 also holds everything smaller, so no edge.
-        edge = ((target + _KEY_LO) << 16).astype(np.uint32).view(np.float32)
-        thr = np.where(target > 0, edge, 0.0).astype(np.float64) if not block else no_thr
-        if one_pass:
-            _collect_kept(kept, target, cand_off, cand)
-        else:
-            st2, n_off2, first2 = np.zeros((7, k)), np.zeros(k, np.int64), np.zeros(k, np.int64)
-            _sweep_pass(*args, hist, target, thr, cand_off, cand, st2, n_off2, first2, kept)
-        sl = slice(b, b + k)
-        for j in range(k):
-            cj = cand[cand_off[j] : cand_off[j + 1]]
-            out["xte_p95_m"][b + j] = np.partition(cj, k95 - below[j])[k95 - below[j]]
-        left = first < n
-        fi = np.where(left, first, 0)
-        out["xte_rms_m"][sl] = np.sqrt(st[5] / n)
-        out["xte_max_m"][sl] = st[6]
-        out["on_road_fraction"][sl] = 1.0 - n_off / n
-        out["time_to_leave_road_s"][sl] = np.where(left, t_s[fi], np.nan)
-        out["distance_to_leave_road_m"][sl] = np.where(left, dist[fi], np.nan)
-        if lap_index is not None:
-            out["on_road_first_lap"][sl] = ~left | (first > lap_index)
+        _score_lambda_block(
+            out, slice(b, b + lam2.size), args, kept, one_pass, block, t_s, dist, lap_index
+        )
     return out
+
+
+def _roll_bound(lambdas: NDArray, c: NDArray, c2: NDArray, max_roll: float | None) -> float:
+    """cos² of the largest roll allowed: 0 (none) with ``max_roll`` None, after checking that
+    λuω/g stays below 1 for every λ (eq. 2 has no roll otherwise)."""
+    from pipeline.core.roll import RollDomainError
+
+    if max_roll is not None:
+        return math.cos(max_roll) ** 2
+    k_all = lambdas.size
+    over = np.flatnonzero(np.max(lambdas**2) * c2 >= 1.0) if k_all else np.empty(0, int)
+    if over.size:
+        i = int(over[0])
+        lam_hi = lambdas[np.argmax(np.abs(lambdas))]
+        raise RollDomainError(
+            f"λuω/g = {lam_hi * c[i]:.3f} at sample {i}: |λuω/g| must stay below 1 for eq. 2"
+        )
+    return 0.0
+
+
+def _start_on_survey(survey: Any, pose0: Pose2D, direction: str, hw: float) -> tuple:
+    """The start pose in the kernel's frame and the survey's geometry: the block's (closed
+    form, in its own frame from its centre) or a polyline's (segments and their grid)."""
+    xy0 = (np.array(pose0.x), np.array(pose0.y))
+    if isinstance(survey, RoundedRectangle):
+        ha, hb, rc = 0.5 * survey.length_m, 0.5 * survey.width_m, survey.corner_radius_m
+        a0, b0 = (float(v) for v in survey.to_local(*xy0))
+        z0 = np.array([a0 - ha, b0 - hb])  # in the block's frame, from its centre
+        psi0 = pose0.psi - survey.heading
+        x0 = abs(float(survey.signed_distance(*xy0)))
+        geo = np.array([ha - rc, hb - rc, rc, hw])
+        seg, start, cand_seg = np.zeros((0, 5)), np.zeros(1, np.int64), np.zeros(0, np.int32)
+        cand_d = np.zeros(0)
+        return z0, psi0, x0, geo, seg, start, cand_seg, cand_d
+    a, b = survey.centreline(direction).segments()
+    if len(a) == 0:
+        raise ValueError("sweep_lambda: the survey's centreline has no segment")
+    seg, grid, start, cand_seg, cand_d, _ = polyline_index(a, b)  # cached per survey
+    geo = np.append(grid, hw)
+    z0 = np.array([pose0.x, pose0.y], dtype=np.float64)
+    x0 = float(polyline_distance(z0[0], z0[1], seg, geo, start, cand_seg, cand_d))
+    return z0, pose0.psi, x0, geo, seg, start, cand_seg, cand_d
+
+
+def _score_lambda_block(
+    out: dict[str, NDArray],
+    sl: slice,
+    args: tuple,
+    kept: NDArray,
+    one_pass: bool,
+    block: bool,
+    t_s: NDArray,
+    dist: NDArray,
+    lap_index: int | None,
+) -> None:
+    """One block of λ: the compiled pass (a second one for the 95th percentile when the |XTE|
+    were not kept), then the block's scores into ``out[key][sl]``."""
+    n, k = t_s.size, args[0].size
+    k95 = int(np.ceil(0.95 * n)) - 1  # nearest rank, as xte_scores
+    st = np.zeros((7, k))
+    n_off = np.zeros(k, np.int64)
+    first = np.zeros(k, np.int64)
+    hist = np.zeros((k, N_BINS), np.int64)
+    no_target = np.full(k, -1, np.int64)
+    empty = np.zeros(1)
+    no_thr = np.zeros(0)
+    _sweep_pass(
+        *args, hist, no_target, no_thr, np.zeros(k + 1, np.int64), empty, st, n_off, first,
+        kept,
+    )  # fmt: skip
+    # The bin holding the k95-th value, and how many values lie below it.
+    cum = np.cumsum(hist, axis=1)
+    target = np.argmax(cum > k95, axis=1).astype(np.int64)
+    rows = np.arange(k)
+    below = cum[rows, target] - hist[rows, target]
+    cand_off = np.concatenate([[0], np.cumsum(hist[rows, target])]).astype(np.int64)
+    cand = np.empty(int(cand_off[-1]))
+    # A value is below bin ``target`` iff its float32 is below the bin's lower edge (the
+    # keys are its top bits); the edge bin 0 also holds everything smaller, so no edge.
+    edge = ((target + _KEY_LO) << 16).astype(np.uint32).view(np.float32)
+    thr = np.where(target > 0, edge, 0.0).astype(np.float64) if not block else no_thr
+    if one_pass:
+        _collect_kept(kept, target, cand_off, cand)
+    else:
+        st2, n_off2, first2 = np.zeros((7, k)), np.zeros(k, np.int64), np.zeros(k, np.int64)
+        _sweep_pass(*args, hist, target, thr, cand_off, cand, st2, n_off2, first2, kept)
+    b = sl.start
+    for j in range(k):
+        cj = cand[cand_off[j] : cand_off[j + 1]]
+        out["xte_p95_m"][b + j] = np.partition(cj, k95 - below[j])[k95 - below[j]]
+    left = first < n
+    fi = np.where(left, first, 0)
+    out["xte_rms_m"][sl] = np.sqrt(st[5] / n)
+    out["xte_max_m"][sl] = st[6]
+    out["on_road_fraction"][sl] = 1.0 - n_off / n
+    out["time_to_leave_road_s"][sl] = np.where(left, t_s[fi], np.nan)
+    out["distance_to_leave_road_m"][sl] = np.where(left, dist[fi], np.nan)
+    if lap_index is not None:
+        out["on_road_first_lap"][sl] = ~left | (first > lap_index)
