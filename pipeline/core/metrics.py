@@ -259,6 +259,52 @@ def _shoelace_ned(poly: NDArray) -> float:
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
+def _corner_pass(
+    est: np.ndarray,
+    big_s: np.ndarray,
+    xte: np.ndarray,
+    line: tuple,
+    c: int,
+    centre: float,
+    radius_m: float,
+    turn: float,
+) -> dict[str, float | int | str] | None:
+    """One pass of the path through corner ``c``'s window around station ``centre``: the
+    signed area between path and centreline from gate to gate (shoelace), or None when the
+    run starts or ends inside the window. ``line`` is the centreline's (points, stations, lap
+    length, closed)."""
+    p, st, lap, closed = line
+    lo, hi = centre - radius_m, centre + radius_m
+    above_lo = big_s >= lo
+    if not above_lo.any():
+        return None
+    i0 = int(np.argmax(above_lo))
+    if i0 == 0:
+        return None  # the run starts inside (or past) the window
+    above_hi = big_s[i0:] > hi
+    if not above_hi.any():
+        return None  # the run ends inside the window
+    i1 = i0 + int(np.argmax(above_hi))
+    fa = (lo - big_s[i0 - 1]) / (big_s[i0] - big_s[i0 - 1])
+    fb = (hi - big_s[i1 - 1]) / (big_s[i1] - big_s[i1 - 1])
+    a = est[i0 - 1] + fa * (est[i0] - est[i0 - 1])
+    b = est[i1 - 1] + fb * (est[i1] - est[i1 - 1])
+    path = np.vstack([a, est[i0:i1], b])
+    poly = np.vstack([_centreline_piece(p, st, lap, closed, lo, hi), path[::-1]])
+    right_area = _shoelace_ned(poly)
+    w = xte[i0:i1]
+    return {
+        "corner": c,
+        "lap": int(np.floor((centre - big_s[0]) / lap)) if closed else 0,
+        "turn": "right" if turn > 0 else "left",
+        "area_m2": turn * right_area,
+        "peak_cut_m": float(np.max(turn * w)) if w.size else float("nan"),
+        "peak_xte_m": float(w[np.argmax(np.abs(w))]) if w.size else float("nan"),
+        "i_start": i0,
+        "i_end": i1,
+    }
+
+
 def corner_cutting(
     est_xy: ArrayLike,
     centreline: Polyline,
@@ -329,38 +375,15 @@ def corner_cutting(
         else:
             m_range = range(1)
         for m in m_range:
-            centre = sc + m * lap
-            lo, hi = centre - radius_m, centre + radius_m
-            above_lo = big_s >= lo
-            if not above_lo.any():
-                continue
-            i0 = int(np.argmax(above_lo))
-            if i0 == 0:
-                continue  # the run starts inside (or past) the window
-            above_hi = big_s[i0:] > hi
-            if not above_hi.any():
-                continue  # the run ends inside the window
-            i1 = i0 + int(np.argmax(above_hi))
-            fa = (lo - big_s[i0 - 1]) / (big_s[i0] - big_s[i0 - 1])
-            fb = (hi - big_s[i1 - 1]) / (big_s[i1] - big_s[i1 - 1])
-            a = est[i0 - 1] + fa * (est[i0] - est[i0 - 1])
-            b = est[i1 - 1] + fb * (est[i1] - est[i1 - 1])
-            path = np.vstack([a, est[i0:i1], b])
-            poly = np.vstack([_centreline_piece(p, st, lap, closed, lo, hi), path[::-1]])
-            right_area = _shoelace_ned(poly)
-            w = xte[i0:i1]
-            row: dict[str, float | int | str] = {
-                "corner": c,
-                "lap": int(np.floor((centre - big_s[0]) / lap)) if closed else 0,
-                "turn": "right" if turn > 0 else "left",
-                "area_m2": turn * right_area,
-                "peak_cut_m": float(np.max(turn * w)) if w.size else float("nan"),
-                "peak_xte_m": float(w[np.argmax(np.abs(w))]) if w.size else float("nan"),
-                "i_start": i0,
-                "i_end": i1,
-            }
-            if t is not None:
-                row["t_start_ns"], row["t_end_ns"] = int(t[i0]), int(t[i1 - 1])
-            rows.append(row)
+            row = _corner_pass(
+                est, big_s, xte, (p, st, lap, closed), c, sc + m * lap, radius_m, turn
+            )
+            if row is not None:
+                if t is not None:
+                    row["t_start_ns"], row["t_end_ns"] = (
+                        int(t[row["i_start"]]),
+                        int(t[row["i_end"] - 1]),
+                    )
+                rows.append(row)
     rows.sort(key=lambda r: (int(r["i_start"]), int(r["corner"])))
     return rows

@@ -137,6 +137,29 @@ def score_window(cols: dict, window: dict[str, Any]) -> dict:
     return {k: v[keep] for k, v in cols.items()}
 
 
+def _score_reference(
+    ref: dict[str, np.ndarray], survey: Any, direction: str, score: dict[str, Any]
+) -> tuple[dict, list]:
+    """The truth itself against the survey: how far the rider's line is from the centreline
+    (its speed from the steps between its positions; no reference to score it against)."""
+    speed = np.concatenate(
+        [
+            [0.0],
+            np.hypot(*np.diff(np.column_stack([ref["x_m"], ref["y_m"]]), axis=0).T)
+            / np.maximum(np.diff(ref["t_ns"]) * 1e-9, 1e-9),
+        ]
+    )
+    ref_cols = {
+        "t_ns": ref["t_ns"],
+        "x_m": ref["x_m"],
+        "y_m": ref["y_m"],
+        "speed_mps": speed,
+        "roll_rad": ref["roll_rad"],
+    }
+    empty = {k: np.zeros(0) for k in ref} | {"t_ns": np.zeros(0, np.int64)}
+    return score_path(ref_cols, empty, survey, direction, score)
+
+
 def score_paths(
     paths: dict[str, str | Path],
     reference_path: str | Path,
@@ -194,23 +217,7 @@ def score_paths(
             + "; ".join(f"{a}: {r}" for a, r in skipped.items())
         )
     if ref["t_ns"].size and survey is not None:
-        # The truth itself against the survey: how far the rider's line is from the centreline.
-        speed = np.concatenate(
-            [
-                [0.0],
-                np.hypot(*np.diff(np.column_stack([ref["x_m"], ref["y_m"]]), axis=0).T)
-                / np.maximum(np.diff(ref["t_ns"]) * 1e-9, 1e-9),
-            ]
-        )
-        ref_cols = {
-            "t_ns": ref["t_ns"],
-            "x_m": ref["x_m"],
-            "y_m": ref["y_m"],
-            "speed_mps": speed,
-            "roll_rad": ref["roll_rad"],
-        }
-        empty = {k: np.zeros(0) for k in ref} | {"t_ns": np.zeros(0, np.int64)}
-        row, corners = score_path(ref_cols, empty, survey, run["direction"], score)
+        row, corners = _score_reference(ref, survey, run["direction"], score)
         rows.append(
             {
                 "run": run_id,
