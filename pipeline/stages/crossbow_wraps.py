@@ -130,17 +130,8 @@ def restore_lost_wraps(
         row["t_s"] = round(float(out[p + 1] - out[0]) * 1e-9, 3)
         cands = wrap_candidates(int(d[p]), period, tol, j_max)
         row["candidates"] = cands[:8]
-        lo, hi = int(bounds[k]), int(bounds[k + 2])
-        a = np.arange(lo, p + 1)
-        b = np.arange(p + 1, hi)
-        win = int(WINDOW_S * 1e9)
-        a = a[out[a] >= out[p] - win]
-        b = b[out[b] <= out[p + 1] + win]
-        if (
-            a.size < 2
-            or b.size < 2
-            or min(out[a[-1]] - out[a[0]], out[b[-1]] - out[b[0]]) < int(MIN_WINDOW_S * 1e9)
-        ):
+        a, b = _windows(out, int(bounds[k]), int(p), int(bounds[k + 2]))
+        if a is None:
             row["status"] = "uncorrected: too little data either side to align with the host"
             rows.append(row)
             continue
@@ -156,22 +147,8 @@ def restore_lost_wraps(
         row.update(quality_before=round(q_a, 3), quality_after=round(q_b, 3))
         shift = off_b - off_a  # later samples run early by this much on the decoder's clock
         row["host_offset_step_s"] = round(shift * 1e-9, 4)
-        near = [j for j in cands if abs(j * wrap_ns - shift) <= 0.5 * wrap_ns]
-        if near and min(q_a, q_b) >= WINDOW_MIN_QUALITY:
-            # the timer's periodicity is the evidence; the host clock picks the candidate
-            j = min(near, key=lambda j: abs(j * wrap_ns - shift))
-        elif (
-            not cands
-            and min(q_a, q_b) >= min_quality
-            and abs(shift - round(shift / wrap_ns) * wrap_ns) < 0.25 * wrap_ns
-        ):
-            j = max(round(shift / wrap_ns), 0)  # a unit that does not sample periodically
-        else:
-            why = (
-                "host-clock alignment too weak either side"
-                if min(q_a, q_b) < WINDOW_MIN_QUALITY
-                else "the host clock agrees with no candidate number of wraps"
-            )
+        j, why = _wraps_lost(cands, shift, wrap_ns, min(q_a, q_b), min_quality)
+        if j is None:
             row["status"] = f"uncorrected: {why}"
             rows.append(row)
             continue
@@ -190,6 +167,46 @@ def restore_lost_wraps(
     qa["uncorrected"] = sum(r["status"].startswith("uncorrected") for r in rows)
     qa["steps"] = rows
     return out, qa
+
+
+def _windows(
+    out: np.ndarray, lo: int, p: int, hi: int
+) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
+    """The samples within ``WINDOW_S`` before and after the suspect step after packet ``p``
+    (bounded by the neighbouring suspects ``lo``, ``hi``), or (None, None) when either side has
+    under ``MIN_WINDOW_S`` of data to align with the host clock."""
+    a = np.arange(lo, p + 1)
+    b = np.arange(p + 1, hi)
+    win = int(WINDOW_S * 1e9)
+    a = a[out[a] >= out[p] - win]
+    b = b[out[b] <= out[p + 1] + win]
+    if (
+        a.size < 2
+        or b.size < 2
+        or min(out[a[-1]] - out[a[0]], out[b[-1]] - out[b[0]]) < int(MIN_WINDOW_S * 1e9)
+    ):
+        return None, None
+    return a, b
+
+
+def _wraps_lost(
+    cands: list[int], shift: float, wrap_ns: float, quality: float, min_quality: float
+) -> tuple[int | None, str]:
+    """How many whole timer wraps the step hides, from the host clock's offset ``shift``
+    across it (the poorer side's ``quality``); None, and why, when it cannot be told."""
+    near = [j for j in cands if abs(j * wrap_ns - shift) <= 0.5 * wrap_ns]
+    if near and quality >= WINDOW_MIN_QUALITY:
+        # the timer's periodicity is the evidence; the host clock picks the candidate
+        return min(near, key=lambda j: abs(j * wrap_ns - shift)), ""
+    if (
+        not cands
+        and quality >= min_quality
+        and abs(shift - round(shift / wrap_ns) * wrap_ns) < 0.25 * wrap_ns
+    ):
+        return max(round(shift / wrap_ns), 0), ""  # a unit that does not sample periodically
+    if quality < WINDOW_MIN_QUALITY:
+        return None, "host-clock alignment too weak either side"
+    return None, "the host clock agrees with no candidate number of wraps"
 
 
 def _offset(
