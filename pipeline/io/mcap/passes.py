@@ -255,6 +255,41 @@ class _ScanResult:
     data_crc_failed = False
 
 
+def _decode_chunk(
+    col: _Collector, body: bytes, idx: dict[int, np.ndarray], validate_crcs: bool
+) -> None:
+    """Decode one chunk into ``col`` (its MessageIndex ``idx``, empty when not trusted), or
+    skip it when its index shows only known, unwanted channels; a bad chunk is dropped and
+    counted."""
+    # Skip chunks whose MessageIndex shows only known, unwanted channels.
+    if idx and all(c in col.channels for c in idx) and not any(col.wanted(c) for c in idx):
+        return
+    if col.times_only and idx and all(c in col.channels for c in idx):
+        # Listing a cut-off log (inspect): its MessageIndex records already hold every
+        # message's log time, as the summary's would. Decompress only chunks that may
+        # bring a new Channel record, not every chunk of the file.
+        for c, entries in idx.items():
+            if col.wanted(c):
+                col.add_times(c, entries[:, 0])
+        return
+    try:
+        compression, usize, ccrc, records = _parse_chunk(body)
+        buf = col.inflate(compression, records, usize)
+        crc_ok = False
+        if ccrc != 0 and validate_crcs:
+            if crc32(buf) != ccrc:
+                raise _BadChunk("chunk CRC mismatch", crc=True)
+            crc_ok = True
+        pos = None
+        if idx:
+            wanted = [c for c in idx if col.wanted(c)]
+            if wanted and all(c in col.channels for c in idx):
+                pos = np.concatenate([idx[c][:, 1] for c in wanted]).astype(np.int64)
+        col.add_buffer(buf, pos, crc_ok, idx)
+    except _BadChunk as exc:
+        col.drop_chunk(exc, {c: e for c, e in idx.items() if col.wanted(c)})
+
+
 def _linear_scan(
     path: str, size: int, col: _Collector, validate_crcs: bool, digest: _FileDigest
 ) -> _ScanResult:
@@ -273,33 +308,7 @@ def _linear_scan(
             return
         _, body = pending
         idx, pending, index = (index if index_complete else {}), None, {}
-        # Skip chunks whose MessageIndex shows only known, unwanted channels.
-        if idx and all(c in col.channels for c in idx) and not any(col.wanted(c) for c in idx):
-            return
-        if col.times_only and idx and all(c in col.channels for c in idx):
-            # Listing a cut-off log (inspect): its MessageIndex records already hold every
-            # message's log time, as the summary's would. Decompress only chunks that may
-            # bring a new Channel record, not every chunk of the file.
-            for c, entries in idx.items():
-                if col.wanted(c):
-                    col.add_times(c, entries[:, 0])
-            return
-        try:
-            compression, usize, ccrc, records = _parse_chunk(body)
-            buf = col.inflate(compression, records, usize)
-            crc_ok = False
-            if ccrc != 0 and validate_crcs:
-                if crc32(buf) != ccrc:
-                    raise _BadChunk("chunk CRC mismatch", crc=True)
-                crc_ok = True
-            pos = None
-            if idx:
-                wanted = [c for c in idx if col.wanted(c)]
-                if wanted and all(c in col.channels for c in idx):
-                    pos = np.concatenate([idx[c][:, 1] for c in wanted]).astype(np.int64)
-            col.add_buffer(buf, pos, crc_ok, idx)
-        except _BadChunk as exc:
-            col.drop_chunk(exc, {c: e for c, e in idx.items() if col.wanted(c)})
+        _decode_chunk(col, body, idx, validate_crcs)
 
     with open(path, "rb", buffering=1 << 20) as fh:
         digest.catch_up(fh, 8)
