@@ -42,33 +42,10 @@ __all__ = ["TRUTH_RATE_HZ", "simulate_crossbow", "simulate_run", "simulate_run_t
 _NOT_WRITTEN = ("specific_force", "lean", "lat_accel", "camber", "grade", "route_s")
 
 
-def simulate_run(
-    out_path: str | Path,
-    run_id: str,
-    run: dict[str, Any],
-    survey_cfg: dict[str, Any],
-    sim: dict[str, Any],
-    topics: dict[str, Any],
-    t0_ns: int,
-) -> None:
-    """Simulate ``run`` and write it to ``out_path``; byte-identical for the same inputs."""
-    if "simulate" not in run:
-        raise ValueError(f"runs.{run_id}: no 'simulate' section")
-    if "along_m" not in (run.get("start") or {}):
-        raise ValueError(f"runs.{run_id}.start.along_m is needed to place a simulated run")
-    # Steps: truth, IMU, speed and ticks, messages encoded, then the MCAP written (1 step).
-    progress = Progress(f"simulate {run_id}", 5)
-    sim_run = simulate_run_in_memory(
-        run,
-        survey_cfg,
-        sim,
-        t0_ns,
-        progress=lambda f: progress.update(k=2 * f),
-        release=_NOT_WRITTEN,
-    )
+def _messages(sim_run: Any, sim: dict[str, Any]) -> tuple[CdrColumns, ...]:
+    """The run's ROS 2 messages as columns the writer encodes a block at a time: IMU,
+    speed (TwistStamped), rear-wheel ticks, and the truth as Odometry (the reference)."""
     truth, idx = sim_run.truth, sim_run.imu_idx
-    progress.update(k=2)
-    seed = run["simulate"]["seed"]
     t_imu = sim_run.imu["t_ns"]
     gyro_frd, accel_frd = sim_run.imu["gyro"], sim_run.imu["accel"]
     n = idx.size
@@ -135,6 +112,37 @@ def simulate_run(
         frame_id="map",
         child_frame_id="base_link",
     )
+    return imu_rows, speed_rows, tick_rows, odom_rows
+
+
+def simulate_run(
+    out_path: str | Path,
+    run_id: str,
+    run: dict[str, Any],
+    survey_cfg: dict[str, Any],
+    sim: dict[str, Any],
+    topics: dict[str, Any],
+    t0_ns: int,
+) -> None:
+    """Simulate ``run`` and write it to ``out_path``; byte-identical for the same inputs."""
+    if "simulate" not in run:
+        raise ValueError(f"runs.{run_id}: no 'simulate' section")
+    if "along_m" not in (run.get("start") or {}):
+        raise ValueError(f"runs.{run_id}.start.along_m is needed to place a simulated run")
+    # Steps: truth, IMU, speed and ticks, messages encoded, then the MCAP written (1 step).
+    progress = Progress(f"simulate {run_id}", 5)
+    sim_run = simulate_run_in_memory(
+        run,
+        survey_cfg,
+        sim,
+        t0_ns,
+        progress=lambda f: progress.update(k=2 * f),
+        release=_NOT_WRITTEN,
+    )
+    progress.update(k=2)
+    seed = run["simulate"]["seed"]
+    t_imu, t_speed, t_tick_ns = sim_run.imu["t_ns"], sim_run.speed["t_ns"], sim_run.ticks_ns
+    imu_rows, speed_rows, tick_rows, odom_rows = _messages(sim_run, sim)
     progress.update()
     channels = [
         Channel(topics["imu"], "sensor_msgs/msg/Imu", imu_rows, t_imu + 2_000_000),
