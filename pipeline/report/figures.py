@@ -409,8 +409,6 @@ def figure_run_signals(
     """Thesis Figs. 9, 10, 11 and 16 for one run: raw against filtered accelerometer and gyro
     signals, the integrated forward accelerometer before and after the rest adjustment, and the
     speed sources side by side."""
-    from pipeline.core.velocity import speed_from_ticks
-
     imu, _ = read_table(imu_path, "imu")
     sig, meta = read_table(signals_path, "signals")
     spd, _ = read_table(speed_path, "speed")
@@ -438,7 +436,16 @@ def figure_run_signals(
         "Fig. 10: gyros, raw (faint) and filtered with the rest-interval bias removed", fontsize=10
     )
     ax.legend(ncol=3, fontsize=8)
-    ax = axes[2]
+    _fig11_accelerometer_speed(axes[2], ts, sig)
+    _fig16_speed_sources(axes[3], t0, ts, sig, spd, wt, wheel_radius_m, bias)
+    for a in axes:
+        a.grid(alpha=0.3)
+    _save(fig, out)
+
+
+def _fig11_accelerometer_speed(ax: Any, ts: np.ndarray, sig: dict[str, np.ndarray]) -> None:
+    """Fig. 11: the integrated forward accelerometer (D.26), then after the linear adjustment
+    that zeroes it at every detected rest."""
     dt = np.diff(sig["t_ns"]) * 1e-9
     raw_int = np.concatenate(
         [[0.0], np.cumsum(0.5 * (sig["accel_x"][1:] + sig["accel_x"][:-1]) * dt)]
@@ -461,7 +468,21 @@ def figure_run_signals(
     ax.set_ylabel("speed [m/s]")
     ax.set_title("Fig. 11: velocity from the forward accelerometer", fontsize=10)
     ax.legend(fontsize=8)
-    ax = axes[3]
+
+
+def _fig16_speed_sources(
+    ax: Any,
+    t0: int,
+    ts: np.ndarray,
+    sig: dict[str, np.ndarray],
+    spd: dict[str, np.ndarray],
+    wt: dict[str, np.ndarray],
+    wheel_radius_m: float,
+    bias: Any,
+) -> None:
+    """Fig. 16: the speed sources side by side: speed circuit, accelerometer, wheel ticks (E.3)."""
+    from pipeline.core.velocity import speed_from_ticks
+
     _plot(
         ax,
         (spd["t_ns"] - t0) * 1e-9,
@@ -498,9 +519,6 @@ def figure_run_signals(
         fontsize=10,
     )
     ax.legend(fontsize=8)
-    for a in axes:
-        a.grid(alpha=0.3)
-    _save(fig, out)
 
 
 #: Colours of the algorithms drawn in :func:`figure_run_algorithms` (roll models: matplotlib's).
