@@ -18,13 +18,8 @@ MAX_FUNCTION_LINES = 100
 MAX_MODULE_LINES = 800
 COMPILED = {"njit", "jit", "vectorize", "guvectorize", "cfunc"}
 
-#: Functions over the limit in files another branch is changing now (issue #29): split there,
-#: then the entry goes. Keep it short; a new entry needs the same reason.
-ALLOWED_LONG_FUNCTIONS = {
-    # The lead is numba-compiling the simulator's rider loop (pipeline/sim/).
-    ("pipeline/sim/vehicle.py", "simulate_truth"),
-    ("pipeline/sim/vehicle.py", "_ride"),
-}
+#: Functions allowed over the limit, each with its reason (none now: keep it that way).
+ALLOWED_LONG_FUNCTIONS: set[tuple[str, str]] = set()
 
 
 def _compiled(node: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:

@@ -436,6 +436,129 @@ def _blocks(n: int):
     return (slice(a, min(n, a + _BLOCK)) for a in range(0, n, _BLOCK))
 
 
+def _path_from_curvature(
+    route: RoutePath, rider: RiderParams, speed: NDArray, kappa: NDArray, dt: float
+) -> tuple[NDArray, NDArray, NDArray]:
+    """The path as the integral of the vehicle's own curvature (explicit Euler, as the loop's
+    Frenet states): ψ̇ = uκ, (ẋ, ẏ) = u(cos ψ, sin ψ). The Frenet states only steer the rider."""
+    step = speed * kappa * dt
+    psi_path = (
+        route.psi[0] + rider.heading_error_rad + np.concatenate([[0.0], np.cumsum(step[:-1])])
+    )
+    x = route.x[0] + np.concatenate([[0.0], np.cumsum((speed * np.cos(psi_path))[:-1] * dt)])
+    y = route.y[0] + np.concatenate([[0.0], np.cumsum((speed * np.sin(psi_path))[:-1] * dt)])
+    return psi_path, x, y
+
+
+def _frame_roll(lean: NDArray, vehicle: VehicleParams, fx: Effects, fs_hz: float) -> NDArray:
+    """Rider lean relative to the frame: Δ = ratio·lean (lagged); frame roll = lean − μΔ."""
+    if fx.rider_lean and vehicle.rider_lean_ratio != 0.0:
+        delta = vehicle.rider_lean_ratio * _first_order(lean, fs_hz, vehicle.rider_lean_lag_s)
+        return lean - vehicle.rider_moment_share * delta
+    return lean.copy()
+
+
+def _pitch(
+    phi: NDArray,
+    speed: NDArray,
+    s: NDArray,
+    route: RoutePath,
+    road,
+    vehicle: VehicleParams,
+    fx: Effects,
+    fs_hz: float,
+) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Pitch θ and the road's grade, elevation and heave along the ride (``road`` None: flat).
+
+    Pitch: suspension response to braking and acceleration, the static pitch of unequal crown
+    radii (the rear centre drops t_r(1 − cos φ), the front t_f(1 − cos φ)), the road's grade and
+    its road-excited pitch mode.
+    """
+    a_long = np.gradient(speed, 1.0 / fs_hz)
+    theta = (
+        (vehicle.crown_radius_rear_m - vehicle.crown_radius_front_m)
+        * (1 - np.cos(phi))
+        / vehicle.wheelbase_m
+    )
+    if fx.braking_pitch:
+        theta = theta + _second_order(
+            vehicle.pitch_per_accel_rad * a_long,
+            fs_hz,
+            vehicle.pitch_natural_freq_rad_s,
+            vehicle.pitch_damping_ratio,
+        )
+    if road is not None:
+        grade = np.interp(s, route.s, road.grade)
+        elev = np.interp(s, route.s, road.elevation)
+        heave, pitch_mode = road.suspension_response(s, fs_hz, vehicle.wheelbase_m)
+        theta = theta + grade + pitch_mode
+    else:
+        grade = np.zeros_like(s)
+        elev = np.zeros_like(s)
+        heave = np.zeros_like(s)
+    return theta, grade, elev, heave
+
+
+def _body_rates(psi_body: NDArray, phi: NDArray, theta: NDArray, fs_hz: float) -> NDArray:
+    """Body rates (n, 3) FRD from the Euler rates (eq. D.6)."""
+    phi_dot = np.gradient(phi, 1.0 / fs_hz)
+    theta_dot = np.gradient(theta, 1.0 / fs_hz)
+    psi_dot = np.gradient(np.unwrap(psi_body), 1.0 / fs_hz)
+    gyro = np.empty((psi_body.size, 3))
+    gyro[:, 0] = -psi_dot * np.cos(phi) * np.sin(theta) + phi_dot * np.cos(theta)
+    gyro[:, 1] = psi_dot * np.sin(phi) + theta_dot
+    gyro[:, 2] = psi_dot * np.cos(phi) * np.cos(theta) + phi_dot * np.sin(theta)
+    return gyro
+
+
+def _specific_force_at_imu(
+    x: NDArray,
+    y: NDArray,
+    z: NDArray,
+    psi_path: NDArray,
+    psi_body: NDArray,
+    phi: NDArray,
+    theta: NDArray,
+    off_lat: NDArray,
+    off_up: NDArray,
+    vehicle: VehicleParams,
+    fx: Effects,
+    dt: float,
+) -> NDArray:
+    """Specific force (n, 3) in body axes at the IMU.
+
+    Positions in NED: the rear contact point (x, y, z), the contact point P below the mass
+    centre b ahead of it along the path's heading (the P of (1), so G's acceleration here is
+    the one the lean balance uses: a + bψ̈ laterally, −bψ̇² along), centre of mass G (``off_lat``
+    and ``off_up``: t along the road normal to the crown centre, l along the lean; heave of the
+    sprung mass), the IMU at R_nb r from G. Built a block of samples at a time: R_nb and its
+    temporaries (~6 × 72 B a sample) are never held for the whole run, which is what bounds the
+    simulator's memory on long runs.
+    """
+    n = x.size
+    arm = np.asarray(vehicle.imu_lever_arm_m, dtype=float)
+    lever = fx.lever_arm and not vehicle.imu_on_contact_path
+    b_com = vehicle.com_ahead_of_rear_m
+    p_imu = np.empty((n, 3))  # becomes the specific force in NED, then in body axes
+    for sl in _blocks(n):
+        if vehicle.imu_on_contact_path:
+            p_imu[sl] = np.column_stack([x[sl], y[sl], z[sl]])
+            continue
+        cps, sps = np.cos(psi_path[sl]), np.sin(psi_path[sl])
+        p_imu[sl, 0] = x[sl] + b_com * cps - off_lat[sl] * sps
+        p_imu[sl, 1] = y[sl] + b_com * sps + off_lat[sl] * cps
+        p_imu[sl, 2] = z[sl] - off_up[sl]
+        if lever:
+            p_imu[sl] += rot_nb(psi_body[sl], phi[sl], theta[sl]) @ arm
+    for k in range(3):  # f = p̈ − g (NED, g down), one axis at a time
+        p_imu[:, k] = np.gradient(np.gradient(p_imu[:, k], dt), dt)
+    p_imu[:, 2] -= G
+    f_b = p_imu
+    for sl in _blocks(n):
+        f_b[sl] = np.einsum("nji,nj->ni", rot_nb(psi_body[sl], phi[sl], theta[sl]), p_imu[sl])
+    return f_b
+
+
 def simulate_truth(
     route: RoutePath,
     vehicle: VehicleParams,
@@ -460,15 +583,8 @@ def simulate_truth(
     camber_s = road.camber if use_road else zeros_s
     ride = _ride(t, speed, route, camber_s, vehicle, rider, fx.lean_dynamics, progress)
     s = ride["s"]
-    # The path is the integral of the vehicle's own curvature (explicit Euler, as the loop's
-    # Frenet states): ψ̇ = uκ, (ẋ, ẏ) = u(cos ψ, sin ψ). The Frenet states only steer the rider.
     dt = 1.0 / fs_hz
-    step = speed * ride["kappa"] * dt
-    psi_path = (
-        route.psi[0] + rider.heading_error_rad + np.concatenate([[0.0], np.cumsum(step[:-1])])
-    )
-    x = route.x[0] + np.concatenate([[0.0], np.cumsum((speed * np.cos(psi_path))[:-1] * dt)])
-    y = route.y[0] + np.concatenate([[0.0], np.cumsum((speed * np.sin(psi_path))[:-1] * dt)])
+    psi_path, x, y = _path_from_curvature(route, rider, speed, ride["kappa"], dt)
     lat = speed**2 * ride["kappa"]
     camber = np.interp(s, route.s, camber_s)
     h, tc = vehicle.com_height_m, vehicle.crown_radius_m
@@ -479,39 +595,10 @@ def simulate_truth(
         # The steady toroidal lean (with the wheel gyroscopes e and camber; no ψ̇² terms):
         # for e = c = 0 exactly :func:`roll_steady_toroidal`.
         lean = roll_steady_balance(lat, h, tc, e, camber)
-    # Rider lean relative to the frame: Δ = ratio·lean (lagged); frame roll = lean − μΔ.
-    if fx.rider_lean and vehicle.rider_lean_ratio != 0.0:
-        delta = vehicle.rider_lean_ratio * _first_order(lean, fs_hz, vehicle.rider_lean_lag_s)
-        phi = lean - vehicle.rider_moment_share * delta
-    else:
-        phi = lean.copy()
-    a_long = np.gradient(speed, 1.0 / fs_hz)
-    # Pitch: suspension response to braking and acceleration, the static pitch of unequal
-    # crown radii (the rear centre drops t_r(1 − cos φ), the front t_f(1 − cos φ)), the road's
-    # grade and its road-excited pitch mode.
-    theta = (
-        (vehicle.crown_radius_rear_m - vehicle.crown_radius_front_m)
-        * (1 - np.cos(phi))
-        / vehicle.wheelbase_m
+    phi = _frame_roll(lean, vehicle, fx, fs_hz)
+    theta, grade, elev, heave = _pitch(
+        phi, speed, s, route, road if use_road else None, vehicle, fx, fs_hz
     )
-    if fx.braking_pitch:
-        theta = theta + _second_order(
-            vehicle.pitch_per_accel_rad * a_long,
-            fs_hz,
-            vehicle.pitch_natural_freq_rad_s,
-            vehicle.pitch_damping_ratio,
-        )
-    if use_road:
-        grade = np.interp(s, route.s, road.grade)
-        elev = np.interp(s, route.s, road.elevation)
-        heave, pitch_mode = road.suspension_response(s, fs_hz, vehicle.wheelbase_m)
-        theta = theta + grade + pitch_mode
-    else:
-        grade = np.zeros_like(s)
-        elev = np.zeros_like(s)
-        heave = np.zeros_like(s)
-    phi_dot = np.gradient(phi, 1.0 / fs_hz)
-    theta_dot = np.gradient(theta, 1.0 / fs_hz)
     # The body yaws with the path plus the sideslip angle; the velocity follows the path.
     # The slip builds up through the tyre's relaxation (σ ≈ 0.25 m, a few hundredths of a second
     # at these speeds); a 10 rad/s second-order lag keeps it smooth.
@@ -520,48 +607,17 @@ def simulate_truth(
     else:
         beta = np.zeros_like(lat)
     psi_body = psi_path + beta
-    del beta, a_long
-    psi_dot = np.gradient(np.unwrap(psi_body), 1.0 / fs_hz)
-    n = psi_body.size
-    # Body rates from the Euler rates (eq. D.6).
-    gyro = np.empty((n, 3))
-    gyro[:, 0] = -psi_dot * np.cos(phi) * np.sin(theta) + phi_dot * np.cos(theta)
-    gyro[:, 1] = psi_dot * np.sin(phi) + theta_dot
-    gyro[:, 2] = psi_dot * np.cos(phi) * np.cos(theta) + phi_dot * np.sin(theta)
-    del psi_dot, phi_dot, theta_dot
-    # Positions in NED: the rear contact point (x, y, z), the contact point P below the mass
-    # centre b ahead of it along the path's heading (the P of (1), so G's acceleration here is
-    # the one the lean balance uses: a + bψ̈ laterally, −bψ̇² along), centre of mass G (t along
-    # the road normal to the crown centre, l along the lean; heave of the sprung mass), the IMU
-    # at R_nb r from G. Built a block of samples at a time, as is the specific force below:
-    # R_nb and its temporaries (~6 × 72 B a sample) are never held for the whole run, which is
-    # what bounds the simulator's memory on long runs.
+    del beta
+    gyro = _body_rates(psi_body, phi, theta, fs_hz)
     z = -elev
     del elev
     off_lat = tc * np.sin(camber) + (h - tc) * np.sin(lean)
     off_up = tc * np.cos(camber) + (h - tc) * np.cos(lean) + heave
     del heave
-    arm = np.asarray(vehicle.imu_lever_arm_m, dtype=float)
-    lever = fx.lever_arm and not vehicle.imu_on_contact_path
-    b_com = vehicle.com_ahead_of_rear_m
-    p_imu = np.empty((n, 3))  # becomes the specific force in NED, then in body axes
-    for sl in _blocks(n):
-        if vehicle.imu_on_contact_path:
-            p_imu[sl] = np.column_stack([x[sl], y[sl], z[sl]])
-            continue
-        cps, sps = np.cos(psi_path[sl]), np.sin(psi_path[sl])
-        p_imu[sl, 0] = x[sl] + b_com * cps - off_lat[sl] * sps
-        p_imu[sl, 1] = y[sl] + b_com * sps + off_lat[sl] * cps
-        p_imu[sl, 2] = z[sl] - off_up[sl]
-        if lever:
-            p_imu[sl] += rot_nb(psi_body[sl], phi[sl], theta[sl]) @ arm
+    f_b = _specific_force_at_imu(
+        x, y, z, psi_path, psi_body, phi, theta, off_lat, off_up, vehicle, fx, dt
+    )
     del off_lat, off_up
-    for k in range(3):  # f = p̈ − g (NED, g down), one axis at a time
-        p_imu[:, k] = np.gradient(np.gradient(p_imu[:, k], dt), dt)
-    p_imu[:, 2] -= G
-    f_b = p_imu
-    for sl in _blocks(n):
-        f_b[sl] = np.einsum("nji,nj->ni", rot_nb(psi_body[sl], phi[sl], theta[sl]), p_imu[sl])
     if fx.leaned_wheel_radius:
         r_roll = (
             vehicle.wheel_radius_rear_m
