@@ -35,6 +35,17 @@ $defs:
     properties:
       speed: {anyOf: [{type: integer}, {const: estimate}], default: 0}
       reference: {anyOf: [{type: integer}, {const: estimate}], default: 0}
+  units:
+    description: "Units and signs of the log's IMU and speed messages, turned to SI at ingest (pipeline/stages/units.py); qa.json units says what was applied and checks it against the reference. motonav init writes these when a log's figures show a mistake. MCAP logs only."
+    type: object
+    additionalProperties: false
+    properties:
+      gyro: {enum: [rad_s, deg_s], description: "angular_velocity unit (REP-103: rad/s)"}
+      speed: {enum: [m_s, km_h, mph], description: "forward-speed unit"}
+      accel: {enum: [m_s2, g], description: "linear_acceleration unit (REP-103: m/s^2)"}
+      speed_sign: {enum: [1, -1], description: "-1: the logger's speed is positive backwards"}
+      speed_scale: {type: number, exclusiveMinimum: 0, description: "calibration ratio the speed is multiplied by (after its unit), e.g. a wrong rolling radius"}
+      gyro_signs: {type: array, items: {enum: [1, -1]}, minItems: 3, maxItems: 3, description: "signs of the sensor's gyro axes x, y, z (a mirrored axis: -1), before the mounting rotation"}
   lowpass_override:
     description: Per-signal Butterworth settings; a missing key takes the common value.
     type: object
@@ -76,6 +87,9 @@ $defs:
         description: This run's IMU mounting (overrides ingest.imu_mounting_rotation) - a rotation or "estimate".
         anyOf: [{$ref: "#/$defs/rotation"}, {const: estimate}]
       speed_from_reference: {type: boolean, description: "this run's log has no speed stream (overrides ingest.speed_from_reference)"}
+      units:
+        $ref: "#/$defs/units"
+        description: This run's units and signs (override ingest.units key by key).
       stream_clock_offsets:
         $ref: "#/$defs/stream_clock_offsets"
         description: This run's stream clock offsets (overrides ingest.stream_clock_offsets).
@@ -163,6 +177,9 @@ properties:
       stream_clock_offsets:
         $ref: "#/$defs/stream_clock_offsets"
         default: {speed: 0, reference: 0}
+      units:
+        $ref: "#/$defs/units"
+        default: {gyro: rad_s, speed: m_s, accel: m_s2, speed_sign: 1, speed_scale: 1.0, gyro_signs: [1, 1, 1]}
       speed_from_reference: {type: boolean, default: false, description: "the log has no speed stream: use the reference's ground speed (a central difference of its positions) as the forward speed; scores against that reference are then not independent of it"}
       clock_offset_max_s: {type: number, exclusiveMinimum: 0, default: 3.0, description: "largest clock offset an estimate searches"}
       clock_offset_min_quality: {type: number, minimum: 0, maximum: 1, default: 0.6, description: "an estimated clock offset whose peak correlation is lower is refused - an MCAP stream offset falls back to 0 (reported in qa.json); a Crossbow run with clock_offset_ns: estimate stops with the quality in the error (give the offset)"}

@@ -215,6 +215,60 @@ def summary_lines(run_id: str, src: str, found: dict[str, Any]) -> list[str]:
     return lines
 
 
+def units_verdict(run_id: str, found: dict[str, Any]) -> dict[str, Any]:
+    """What ``found`` (an :func:`analyse` result) says of the log's units and signs.
+
+    Returns ``{"fix": units keys to write (may be empty), "lines": one per problem, naming it with
+    its figure, "refuse": a one-line reason or None}`` (:func:`pipeline.stages.units.problems`).
+    """
+    import numpy as np
+
+    from pipeline.stages.units import problems, up_sensor_axis
+
+    qa = found["qa"]
+    u = qa.get("units")
+    if not u:  # a Crossbow capture: its scales are the ingest.crossbow keys
+        return {"fix": {}, "lines": [], "refuse": None}
+    m = qa.get("mounting", {})
+    rot = m.get("rotation_flu_from_sensor")
+    rot = rot if isinstance(rot, list) else None
+    given = u["given"]
+    found_problems = problems(u["check"], given, up_sensor_axis(rot))
+    if str(m.get("up_axis_check", "")).startswith("flipped") and rot is not None:
+        # The mounting was turned upside down because the yaw gyro turned against the GNSS
+        # course. Before that half turn the accelerometer put the sensor's axis k up: if that
+        # axis points up (+), the accelerometer is right and the yaw gyro is mirrored; if down
+        # (−), the accelerometer reports acceleration (−g) and the half turn stands.
+        pre_up = -np.asarray(rot, np.float64)[2]
+        k = int(np.argmax(np.abs(pre_up)))
+        if pre_up[k] > 0.9:
+            signs = [int(v) for v in given["gyro_signs"]]
+            signs[k] = -signs[k]
+            found_problems.append(
+                {
+                    "what": f"yaw gyro mirrored (sensor {'xyz'[k]} turns against the GNSS "
+                    "course while the accelerometer has it pointing up)",
+                    "figure": f"yaw gyro vs course: correlation {m.get('up_axis_quality', 0):+.2f}"
+                    f", {m.get('flipped_quality', 0):+.2f} mirrored",
+                    "fix": {"gyro_signs": signs},
+                }
+            )
+    fix: dict[str, Any] = {}
+    lines = []
+    refuse = None
+    for pr in found_problems:
+        if "refuse" in pr:
+            refuse = refuse or f"{pr['what']}: {pr['figure']}; cannot tell the fix: {pr['refuse']}"
+            lines.append(f"  units: {pr['what']}: {pr['figure']}; refused ({pr['refuse']})")
+            continue
+        fix.update(pr["fix"])
+        wrote = ", ".join(f"{k}: {v}" for k, v in pr["fix"].items())
+        lines.append(
+            f"  units: {pr['what']}: {pr['figure']}; fixed: runs.{run_id}.units {{{wrote}}}"
+        )
+    return {"fix": fix, "lines": lines, "refuse": refuse}
+
+
 def _comment(lines: list[str], indent: str = "") -> str:
     return "".join(f"{indent}# {ln}\n" for ln in lines)
 
@@ -241,6 +295,9 @@ def render(
         "- condition.use_reference: GNSS decides rest where it can, and speed that reads motion",
         "  while GNSS and the gyro agree the vehicle stands is set to 0 (condition.speed_check).",
         "- direction only sets the sign convention of cross-track error (no survey: unused).",
+        "- runs.<run>.units: written only where a log's figures show a unit or sign mistake (yaw",
+        "  gyro against the GNSS course rate, speed against the GNSS ground speed, the specific",
+        "  force at rest); the run's comment names the figure.",
     ]
     if left_out:
         head += ["", "Logs left out (the stages could not take them):", *left_out]
@@ -337,11 +394,34 @@ def init_campaign(
                 left_out.append(f"{run['input']}: {e}")
                 echo(f"{rid}: left out: {e}")
                 continue
+            # Units and signs: a fix is written into the run and the log analysed again with
+            # it (the rest, bias, offsets and mounting all depend on them); a figure that
+            # cannot tell leaves the log out, in one line.
+            verdict = units_verdict(rid, found)
+            if verdict["fix"] and not verdict["refuse"]:
+                cfg["runs"][rid]["units"] = dict(verdict["fix"])
+                full = copy.deepcopy(cfg)
+                validate(full, str(schema_path()))
+                try:
+                    found = analyse(run["input"], rid, full)
+                except (ValueError, OSError) as e:
+                    verdict["refuse"] = f"with the fix {verdict['fix']}: {e}"
+                again = units_verdict(rid, found) if not verdict["refuse"] else None
+                if again and (again["fix"] or again["refuse"]):
+                    verdict["refuse"] = (
+                        f"the units fix {verdict['fix']} did not hold: "
+                        + "; ".join(ln.strip() for ln in again["lines"])
+                    )
+            if verdict["refuse"]:
+                msg = f"{run['input']}: {verdict['refuse']}"
+                left_out.append(msg)
+                echo(f"{rid}: left out: {verdict['refuse']}")
+                continue
             if "error" in found["condition"]:
                 left_out.append(f"{run['input']}: {found['condition']['error']}")
                 echo(f"{rid}: left out: {found['condition']['error']}")
                 continue
-            notes[rid] = summary_lines(rid, run["input"], found)
+            notes[rid] = summary_lines(rid, run["input"], found) + verdict["lines"]
         for ln in notes[rid]:
             echo(ln)
     for rid in [r for r in cfg["runs"] if r not in notes]:

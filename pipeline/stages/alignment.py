@@ -31,7 +31,10 @@ def _smooth(t_ns: np.ndarray, x: np.ndarray, cutoff_hz: float) -> np.ndarray:
     """Zero-phase low-pass at the stream's own median rate (nothing when too short to filter)."""
     if t_ns.size < 30:
         return np.asarray(x, dtype=np.float64)
-    fs = 1e9 / float(np.median(np.diff(t_ns)))
+    dt = float(np.median(np.diff(t_ns)))
+    if not dt > 0:  # stamps that do not increase (ingest refuses them): no rate to filter at
+        return np.asarray(x, dtype=np.float64)
+    fs = 1e9 / dt
     if not 0 < cutoff_hz < 0.45 * fs:
         return np.asarray(x, dtype=np.float64)
     return butter_lowpass(np.nan_to_num(np.asarray(x, np.float64)), fs, cutoff_hz, 2)

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.errors import LogError
 from pipeline.frames import (
     enu_to_ned_position,
     quat_enu_flu_to_euler_ned,
@@ -31,7 +32,8 @@ from pipeline.io.mcap import (
 from pipeline.io.tables import empty_columns, write_table
 from pipeline.progress import HashProgress, Progress
 from pipeline.stages.registry import Arg, Param, Stage
-from pipeline.stages.stream_sanity import imu_sanity, mcap_timing
+from pipeline.stages.stream_sanity import check_stamps_increase, imu_sanity, mcap_timing
+from pipeline.stages.units import apply_units, check_units, merged_units
 
 #: Where the forward speed sits in each supported speed message type.
 _SPEED_FIELDS = {
@@ -358,6 +360,7 @@ def ingest_mcap(
     # ingest.timing on the stamps as written (a jump or gap refused, or the longest consistent
     # IMU segment kept), before anything uses them; then the sensor flags (sensor frame).
     timing_qa = mcap_timing(src, got, params.get("timing"))
+    check_stamps_increase(src, got)
     # Non-finite samples are dropped and counted here, once, so no later stage spreads them.
     dropped_nf = {"imu": drop_non_finite(imu, list(_IMU_FIELDS))}
     sanity_qa = (
@@ -371,6 +374,15 @@ def ingest_mcap(
         dropped_nf["reference"] = drop_non_finite(
             got["reference"], [f for f in ref_fields if f not in ("status", "altitude")]
         )
+    # The log's units and signs (ingest.units, runs.<run>.units) to SI, before anything uses
+    # the values (the mounting estimate levels on g, the rest detection thresholds in rad/s).
+    units = merged_units(params, run)
+    units_qa = apply_units(
+        imu.columns.get("angular_velocity"),
+        imu.columns.get("linear_acceleration"),
+        None,
+        units,
+    )
     ref_table = None
     if "reference" in got and ref_schema == "sensor_msgs/msg/NavSatFix":
         ref_table = gnss_reference(got["reference"], params.get("gnss_origin"))
@@ -383,6 +395,7 @@ def ingest_mcap(
         spd = got["speed"]
         t_spd = spd.t_ns
         u = spd.columns[key] if col is None else spd.columns[key][:, col]
+        u = u * units_qa["speed_factor"] if units_qa["speed_factor"] != 1.0 else u
     mounting_qa: dict[str, Any] = {"method": "given", "rotation_flu_from_sensor": rot}
     if rot == "estimate":
         from pipeline.stages.alignment import estimate_mounting
@@ -411,6 +424,17 @@ def ingest_mcap(
                 min_quality=params["clock_offset_min_quality"],
             )
             mounting_qa = {**mounting_qa, **up_qa, "rotation_flu_from_sensor": rot}
+    units_check = check_units(
+        imu.t_ns,
+        imu.columns["angular_velocity"],
+        imu.columns["linear_acceleration"],
+        np.asarray(imu.columns["angular_velocity"], np.float64) @ np.asarray(rot)[2] * -1.0,
+        t_spd,
+        u,
+        ref_table,
+        max_lag_s=params["clock_offset_max_s"],
+        speed_from_reference=speed_from_ref,
+    )
     frd = write_imu_table(src, src_hash, imu, out / "imu.parquet", rot)
 
     offsets = {"speed": 0, "reference": 0}
@@ -503,6 +527,13 @@ def ingest_mcap(
         else stream_qa(spd_t, source="reference"),
         "clock_offset": offsets_qa,
         "mounting": mounting_qa,
+        "units": {
+            **units_qa,
+            "speed_units": "not applied: the speed is the reference's (SI)"
+            if speed_from_ref
+            else "applied",
+            "check": units_check,
+        },
     }
     if topics.get("reference"):
         qa["reference"] = qa_of(got["reference"]) | dropped_nf["reference"]
@@ -577,6 +608,15 @@ def ingest_crossbow(
 
     out = Path(out_dir)
     xb = params["crossbow"]
+    from pipeline.stages.units import is_default, merged_units
+
+    if not is_default(merged_units(params, run)):
+        raise LogError(
+            f"{capture}: ingest.units applies to MCAP logs; a Crossbow capture's scales are "
+            "ingest.crossbow.* and its companion log's runs.<run>.companion_csv.speed_unit",
+            file=str(capture),
+            place="ingest.units",
+        )
     cap = read_crossbow(
         capture,
         mode="scaled",

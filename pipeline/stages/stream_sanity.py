@@ -260,6 +260,30 @@ def mcap_timing(src: str, streams: dict[str, TopicData], limits: dict[str, Any] 
     return qa
 
 
+def check_stamps_increase(src: str, streams: dict[str, TopicData]) -> None:
+    """Refuse, naming the stream, its topic and the message, a stream whose sorted stamps repeat.
+
+    The reader sorts by time, so a clock that stood still (every IMU message stamped alike, a
+    logger that copied one header) reaches the stages as stamps that do not increase: rates
+    divide by a zero spacing, filters get no sample rate. Refused here, in one line, rather
+    than as a ZeroDivisionError three calls later.
+    """
+    from pipeline.stages.units import first_repeated_stamp
+
+    for name, d in streams.items():
+        bad = first_repeated_stamp(d.t_ns, d.stats.file_order)
+        if bad is None:
+            continue
+        raise TimingError(
+            f"{src}: stream {name} (topic {d.topic!r}): time stamps do not increase: message "
+            f"{bad['message_index']} (file order) repeats the stamp before it "
+            f"({bad['t_ns']} ns); {bad['repeats']} of {d.t_ns.size} messages do. Check the "
+            "logger's clock (ingest.time_source: log uses the MCAP log time instead)",
+            file=src,
+            place=f"{name} message {bad['message_index']}",
+        )
+
+
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(first, last) indices of the runs of True in ``mask``."""
     m = np.concatenate([[False], mask, [False]])

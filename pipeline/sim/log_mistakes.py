@@ -1,0 +1,69 @@
+"""A copy of an MCAP log with one of the mistakes real loggers make (for tests and benchmarks).
+
+The mistakes ``motonav init`` must name, fix or refuse (pipeline/stages/units.py): an IMU in
+deg/s, a speed in km/h, a speed with the wrong sign, a mirrored yaw gyro, and every IMU message
+stamped alike. The IMU and speed topics are the ones ``motonav init`` would pick (by schema);
+every topic is copied, decoded and re-encoded, with its log times as they were. The source is
+only read.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+MISTAKES = ("gyro_deg_s", "speed_km_h", "speed_reversed", "yaw_gyro_mirrored", "imu_stamps_alike")
+
+#: The field holding the forward speed in each speed schema (its x column for vectors).
+_SPEED_FIELD = {
+    "geometry_msgs/msg/TwistStamped": "linear",
+    "geometry_msgs/msg/TwistWithCovarianceStamped": "linear",
+    "nav_msgs/msg/Odometry": "linear",
+    "std_msgs/msg/Float64": "data",
+}
+
+
+def _apply(mistake: str, role: str, cols: dict[str, np.ndarray], schema: str) -> None:
+    if role == "imu":
+        w = cols["angular_velocity"]
+        if mistake == "gyro_deg_s":
+            w *= 180.0 / np.pi
+        elif mistake == "yaw_gyro_mirrored":
+            w[:, 2] *= -1.0  # the sensor's z (REP-103 FLU: up), the others as they were
+        elif mistake == "imu_stamps_alike":
+            cols["stamp_ns"][:] = cols["stamp_ns"][0]
+    elif role == "speed":
+        v = cols[_SPEED_FIELD[schema]]
+        col = v if v.ndim == 1 else v[:, 0]
+        if mistake == "speed_km_h":
+            col *= 3.6
+        elif mistake == "speed_reversed":
+            col *= -1.0
+
+
+def write_with_mistake(src: str | Path, dst: str | Path, mistake: str) -> dict[str, str | None]:
+    """Write ``dst``, a copy of MCAP ``src`` with ``mistake`` (one of :data:`MISTAKES`, or
+    ``none`` for a plain re-encoded copy). Returns the IMU and speed topics it changed."""
+    from pipeline.init_campaign import choose_topics
+    from pipeline.io.mcap import Channel, inspect, read_topic, write_ros2_mcap
+    from pipeline.io.ros2 import cdr
+
+    if mistake not in (*MISTAKES, "none"):
+        raise ValueError(f"unknown mistake {mistake!r}; one of {', '.join(MISTAKES)}")
+    if Path(src).resolve() == Path(dst).resolve():
+        raise ValueError(f"{dst}: would overwrite its source")
+    rows = inspect(str(src))
+    topics = choose_topics(rows, str(src))
+    roles = {topics["imu"]: "imu", topics["speed"]: "speed"}
+    channels = []
+    for r in rows:
+        has_header = r["schema"] != "std_msgs/msg/Float64"
+        d = read_topic(str(src), r["topic"], time_source="header" if has_header else "log")
+        cols = {k: np.array(v) for k, v in d.columns.items()}
+        log_t = cols.pop("log_time_ns", d.t_ns).astype(np.int64)
+        if r["topic"] in roles:
+            _apply(mistake, roles[r["topic"]], cols, r["schema"])
+        channels.append(Channel(r["topic"], r["schema"], cdr.encode(r["schema"], **cols), log_t))
+    write_ros2_mcap(str(dst), channels)
+    return {"imu": topics["imu"], "speed": topics["speed"]}
