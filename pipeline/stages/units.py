@@ -45,8 +45,10 @@ MAX_PLAUSIBLE_SPEED_MPS = 90.0
 #: A speed ratio within this of 1 (after the units) is reported, not corrected: GNSS ground
 #: speed and a speed circuit differ by a few per cent on clean logs.
 CALIBRATION_TOLERANCE = 0.05
-#: A ratio names a unit when it lies within this factor of the unit's nominal ratio.
-_UNIT_MATCH = 1.25
+#: A speed ratio names a unit when it lies within this factor of the unit's nominal ratio (the
+#: rest is a calibration); km/h and mph lie 1.61 apart, and a speed circuit more than 15 % off
+#: is more likely another mistake than a rolling radius.
+_UNIT_MATCH = 1.15
 #: The yaw-rate ratio: rad/s and deg/s differ by 57; cos φ and GNSS noise move it by < 2x.
 _GYRO_MATCH = 2.5
 G = 9.80665
