@@ -199,3 +199,35 @@ def test_a_crossbow_run_refuses_mcap_units():
             {"crossbow": {}, "units": {"gyro": "deg_s"}},
             {},
         )
+
+
+def test_every_stage_refuses_a_table_whose_stamps_do_not_increase(clean_run, tmp_path):
+    """A hand-made (or old) imu table with one repeated stamp: the next stage names the file and
+    the row in one line, where it would otherwise divide by a zero sample spacing."""
+    from pipeline.io.tables import read_table, write_table
+
+    cfg, *_, out = clean_run
+    cols, meta = read_table(out / "imu.parquet", "imu")
+    cols["t_ns"] = cols["t_ns"].copy()
+    cols["t_ns"][100] = cols["t_ns"][99]
+    bad = tmp_path / "imu.parquet"
+    write_table(bad, "imu", cols, meta["provenance"])
+    with pytest.raises(
+        ValueError, match=r"imu\.parquet: table 'imu': t_ns does not increase at row 100"
+    ):
+        read_table(bad, "imu")
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
+    r = subprocess.run(
+        [
+            *(sys.executable, "-m", "pipeline.cli", "condition", "--config", "c.yaml"),
+            *("--run", "ride", "--imu", str(bad), "--speed", str(out / "speed.parquet")),
+            *("--reference", str(out / "reference.parquet")),
+            *("--out", "s.parquet", "--summary", "s.json"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    (line,) = [ln for ln in r.stderr.splitlines() if "error" in ln]
+    assert "row 100" in line and "imu.parquet" in line

@@ -193,11 +193,36 @@ def write_table(
         part.unlink(missing_ok=True)
 
 
+#: Tables whose rows are samples in time: their ``t_ns`` must strictly increase.
+TIME_SERIES = frozenset({"imu", "speed", "reference", "wheel_ticks", "signals", "path"})
+
+
+def check_increasing(path: str | Path, name: str, t_ns: np.ndarray) -> None:
+    """Refuse a time-series table whose stamps repeat or go back, naming the file and the row:
+    every stage divides by sample spacings (rates, filters, integrals), and a zero one would
+    stop it with a ZeroDivisionError or spread NaN instead of saying what is wrong."""
+    if name not in TIME_SERIES or t_ns.size < 2:
+        return
+    bad = np.flatnonzero(np.diff(np.asarray(t_ns, np.int64)) <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise TableError(
+            f"{path}: table {name!r}: t_ns does not increase at row {i} ({int(t_ns[i])} ns "
+            f"after {int(t_ns[i - 1])} ns); {bad.size} of {t_ns.size} rows do not",
+            file=str(path),
+            place=f"row {i}",
+        )
+
+
 def read_table(path: str | Path, name: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read a canonical table: (columns as numpy arrays, the ``motonav`` metadata)."""
+    """Read a canonical table: (columns as numpy arrays, the ``motonav`` metadata); a
+    time-series table's stamps are checked to increase (:func:`check_increasing`)."""
     table = pq.read_table(path)
     meta = _table_meta(path, name, table.schema)
-    return {c: table.column(c).to_numpy() for c in table.schema.names}, meta
+    cols = {c: table.column(c).to_numpy() for c in table.schema.names}
+    if "t_ns" in cols:
+        check_increasing(path, name, cols["t_ns"])
+    return cols, meta
 
 
 def _table_meta(path: str | Path, name: str, schema: pa.Schema) -> dict[str, Any]:
@@ -250,6 +275,8 @@ def read_columns(
             start = stop
     if start != n:
         raise TableError(f"{path}: {start} rows read, its footer states {n}")
+    if "t_ns" in out:
+        check_increasing(path, name, out["t_ns"])
     return out, meta
 
 
