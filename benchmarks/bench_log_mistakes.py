@@ -12,7 +12,8 @@ originals and the copies together (one campaign; the config is not touched after
 distance to the original log's own GNSS fixes over the first ``--max-s`` seconds of the path.
 
 It prints, per log and mistake, what ``init`` said (the ``units:`` lines it wrote, or why it
-left the log out), the mean error, the clean log's, and their ratio. The goal (issue #26): fixed
+left the log out), the mean error, the clean log's, and their ratio. ``--unfixed`` drops the
+fixes init wrote before running, to show what each mistake costs without them. The goal (issue #26): fixed
 copies within 10 % of the clean log's error, refused ones named in one line.
 """
 
@@ -85,6 +86,12 @@ def main() -> int:
     ap.add_argument("--workdir", help="where the campaign runs (default: a temporary folder)")
     ap.add_argument("--max-s", type=float, default=100.0)
     ap.add_argument("--cores", type=int, default=2)
+    ap.add_argument(
+        "--unfixed",
+        action="store_true",
+        help="contrast: drop the runs' units fixes from init's config before snakemake (what the "
+        "mistakes cost without them)",
+    )
     a = ap.parse_args()
     logs = pick_logs(a.folder, a.logs)
     if not logs:
@@ -114,6 +121,13 @@ def main() -> int:
     if init.returncode != 0:
         print(init.stdout + init.stderr)
         return 1
+    if a.unfixed:
+        import yaml
+
+        cfg = yaml.safe_load((work / "campaign.yaml").read_text())
+        for r in cfg["runs"].values():
+            r.pop("units", None)
+        (work / "campaign.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     snakefile = Path(__file__).resolve().parent.parent / "Snakefile"
     targets = [f"results/{rid}/metrics.json" for *_, rid in cases if not _left_out(said[rid])]
     run = subprocess.run(
@@ -150,7 +164,7 @@ def main() -> int:
             goal = "-"
         elif _left_out(said[rid]):
             goal = "ok" if len(said[rid]) == 1 and "\n" not in said[rid][0] else "FAIL"
-        elif err is not None and base is not None and said[rid]:
+        elif err is not None and base is not None and said[rid] and not a.unfixed:
             goal = "ok" if err <= 1.10 * base else "FAIL"
         else:
             goal = "FAIL"

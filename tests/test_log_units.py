@@ -231,3 +231,20 @@ def test_every_stage_refuses_a_table_whose_stamps_do_not_increase(clean_run, tmp
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     (line,) = [ln for ln in r.stderr.splitlines() if "error" in ln]
     assert "row 100" in line and "imu.parquet" in line
+
+
+def test_ingest_names_the_problems_in_qa_when_the_config_is_written_by_hand(clean_log, tmp_path):
+    from pipeline.config import stage_params
+
+    log = tmp_path / "kmh.mcap"
+    write_with_mistake(clean_log, log, "speed_km_h")
+    cfg, qa, *_ = _run_stages(log, tmp_path)
+    assert qa["units"]["problems"] == []  # init fixed it ...
+    cfg["runs"]["kmh"].pop("units")  # ... and by hand it is not
+    from pipeline.stages.ingest import ingest
+
+    p = stage_params(cfg, "ingest", "kmh")
+    ingest(str(log), tmp_path / "hand", p["ingest"], p["run"])
+    qa = json.loads((tmp_path / "hand" / "qa.json").read_text())
+    (pr,) = qa["units"]["problems"]
+    assert pr["fix"] == {"speed": "km_h"} and re.search(r"= \+3\.[56]", pr["figure"])

@@ -33,7 +33,8 @@ from pipeline.io.tables import empty_columns, write_table
 from pipeline.progress import HashProgress, Progress
 from pipeline.stages.registry import Arg, Param, Stage
 from pipeline.stages.stream_sanity import check_stamps_increase, imu_sanity, mcap_timing
-from pipeline.stages.units import apply_units, check_units, merged_units
+from pipeline.stages.units import apply_units, check_units, merged_units, up_sensor_axis
+from pipeline.stages.units import problems as unit_problems
 
 #: Where the forward speed sits in each supported speed message type.
 _SPEED_FIELDS = {
@@ -533,6 +534,8 @@ def ingest_mcap(
             if speed_from_ref
             else "applied",
             "check": units_check,
+            # Named here too, so a config written by hand shows them (motonav init fixes them).
+            "problems": unit_problems(units_check, units, up_sensor_axis(rot)),
         },
     }
     if topics.get("reference"):
