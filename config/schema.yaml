@@ -294,8 +294,10 @@ properties:
       initial_pose: {enum: [survey, reference, se2], default: survey, description: "survey: the run's configured start; reference: the reference's position and course at its first moment of steady motion (the path starts there); se2: start at the survey pose, then move the path by the rigid motion that best fits the reference over its first align_seconds of motion"}
       align_seconds: {type: number, exclusiveMinimum: 0, default: 30.0, description: "for initial_pose se2: seconds of motion the fit uses"}
       start_speed_mps: {type: number, exclusiveMinimum: 0, default: 1.5, description: "for initial_pose reference: the reference moves steadily once its speed stays above this ..."}
-      start_hold_s: {type: number, minimum: 0, default: 3.0, description: "... for this long; the path starts there"}
+      start_hold_s: {type: number, minimum: 0, default: 3.0, description: "... for this long: the first steady motion, whose course is the start heading (the path starts there with start_at: steady)"}
       start_course_window_s: {type: number, exclusiveMinimum: 0, default: 1.0, description: "for initial_pose reference: the start heading is the reference's course over this window (central difference)"}
+      start_at: {enum: [first_motion, steady], default: first_motion, description: "for initial_pose reference: first_motion = the path starts where the reference first moves (above start_speed_mps for start_motion_min_s), heading carried back by the yaw gyro from the first steady stretch, so a ride that moves, stops and moves on is navigated whole; steady = it starts at the first steady stretch (start_hold_s)"}
+      start_motion_min_s: {type: number, exclusiveMinimum: 0, default: 1.0, description: "for start_at first_motion: the reference moves once above start_speed_mps for this long (shorter: GNSS jitter at rest)"}
       algorithms:
         description: Algorithms to run on every run (thesis Flowcharts 1-4 and the roll-blind baseline).
         type: array

@@ -7,7 +7,7 @@ writes what it found as comments beside each choice, so the config says what it 
 It prints a short summary per log. Nothing under the logs' folders is written.
 
 The config it writes has no survey (real roads are not the thesis's block): runs are scored
-against their reference (GNSS), from its first moment of steady motion, for at most
+against their reference (GNSS), from its first motion, for at most
 ``score.window.max_s`` seconds.
 """
 
@@ -282,7 +282,7 @@ def render(
         "  snakemake --cores 2 --configfile THIS_FILE",
         "Every key is documented in config/schema.yaml. What the choices below rest on:",
         "- no survey: real roads are not the thesis's block; runs are scored against their",
-        "  reference (GNSS) from its first moment of steady motion (navigate.initial_pose:",
+        "  reference (GNSS) from its first motion (navigate.initial_pose:",
         "  reference), for at most score.window.max_s seconds. A surveyed road can be added",
         "  per run (runs.<run>.survey) or for the campaign (survey).",
         "- ingest.imu_mounting_rotation: estimate - roll/pitch of the mount from the mean",

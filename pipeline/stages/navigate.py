@@ -52,12 +52,15 @@ def initial_pose(
     survey_cfg: dict[str, Any] | None,
     reference_path: str | Path,
     params: dict[str, Any] | None = None,
+    signals: dict[str, np.ndarray] | None = None,
 ) -> tuple[Pose2D, int | None]:
     """The initial pose under ``policy`` and the time [ns] the path starts (None: the first sample).
 
     ``survey`` (the run's configured start; also the starting point of ``se2``, which aligns the
-    finished path afterwards) or ``reference``: the reference's position at the first moment of
-    steady motion, heading along its course there (:func:`reference_start`). ``params`` is the
+    finished path afterwards) or ``reference``: the reference's position at its first motion,
+    heading along its course at the first moment of steady motion carried back to it through the
+    yaw gyro of ``signals`` (:func:`reference_start`; without ``signals``, or with
+    ``navigate.start_at: steady``, the path starts at the steady motion). ``params`` is the
     ``navigate`` section (its ``start_*`` keys; defaults when None).
     """
     if policy in ("survey", "se2"):
@@ -76,19 +79,29 @@ def initial_pose(
         raise ValueError(
             f"navigate.initial_pose=reference, but {reference_path} holds no reference trajectory"
         )
-    pose, t0, _ = reference_start(ref, params or {})
+    pose, t0, _ = reference_start(ref, params or {}, signals)
     return pose, t0
 
 
 def reference_start(
-    ref: dict[str, np.ndarray], params: dict[str, Any]
+    ref: dict[str, np.ndarray],
+    params: dict[str, Any],
+    signals: dict[str, np.ndarray] | None = None,
 ) -> tuple[Pose2D, int, dict[str, Any]]:
-    """Pose and time where a reference trajectory first moves steadily.
+    """Pose and time where a path following a reference trajectory starts.
 
-    The start is the first moment its speed (central difference over ``start_course_window_s``)
-    stays above ``start_speed_mps`` for ``start_hold_s``; the heading is its course over that
-    window, never the yaw of fixes at rest (GNSS course at rest is noise). A reference that
-    never moves steadily is an error: there is no pose to start a path from.
+    The first moment of *steady* motion is where the reference's speed (central difference over
+    ``start_course_window_s``) stays above ``start_speed_mps`` for ``start_hold_s``; its course
+    there is the heading, never the yaw of fixes at rest (GNSS course at rest is noise). A
+    reference that never moves steadily is an error: there is no pose to start a path from.
+
+    A ride that moves briefly, stops and rides on (a push off, a junction) moves before its
+    first steady stretch; starting there would leave that part of the ride out of the path and
+    its score. So, given the ``signals`` (de-biased yaw gyro) and unless ``start_at`` is
+    ``steady``, the path starts at the *first motion* (speed above ``start_speed_mps`` for
+    ``start_motion_min_s``), at the reference's position there; the course there is not yet
+    defined (a metre or two of GNSS track), so the heading is the steady course carried back
+    to it: ψ(t₁) = ψ(t₀) − ∫ ω dt from t₁ to t₀ (eq. 3 with cos φ ≈ 1 at these speeds).
     """
     from pipeline.core.motion import reference_velocity, steady_motion_start
 
@@ -107,15 +120,77 @@ def reference_start(
             "; there is no moment of steady motion to start from"
         )
     t0 = int(grid[i])
-    trf = (tr - tr[0]).astype(np.float64)
-    x0 = float(np.interp(t0 - tr[0], trf, ref["x_m"]))
-    y0 = float(np.interp(t0 - tr[0], trf, ref["y_m"]))
-    info = {
+    psi0 = float(course[i])
+    info: dict[str, Any] = {
         "t_start_ns": t0,
         "speed_mps": float(speed[i]),
         "rule": f"first {hold} s above {v_min} m/s; course over {window} s",
     }
-    return Pose2D(x0, y0, float(course[i])), t0, info
+    j = None
+    min_s = float(params.get("start_motion_min_s", 1.0))
+    if signals is not None and params.get("start_at", "first_motion") != "steady":
+        j = first_live_motion(grid, speed, ok, v_min, min_s, signals)
+    if j is not None and j < i:
+        t1 = int(grid[j])
+        ts, w = signals["t_ns"], np.asarray(signals["gyro_z"], np.float64)
+        inside = (ts >= t1) & (ts <= t0)
+        if inside.sum() >= 2 and ts[0] <= t1:
+            tt = (ts[inside] - t1).astype(np.float64) * 1e-9
+            turned = float(np.sum(0.5 * (w[inside][1:] + w[inside][:-1]) * np.diff(tt)))
+            info.update(
+                steady_start_ns=t0,
+                t_start_ns=t1,
+                speed_mps=float(speed[j]),
+                heading_carried_back_rad=-turned,
+                rule=f"first motion ({min_s} s above {v_min} m/s), heading from the first "
+                f"{hold} s above it (course over {window} s) carried back by the yaw gyro",
+            )
+            t0, psi0 = t1, psi0 - turned
+    trf = (tr - tr[0]).astype(np.float64)
+    x0 = float(np.interp(t0 - tr[0], trf, ref["x_m"]))
+    y0 = float(np.interp(t0 - tr[0], trf, ref["y_m"]))
+    return Pose2D(x0, y0, psi0), t0, info
+
+
+#: A speed signal whose spread over 1 s stays below this [m/s] while it reads motion is frozen
+#: (a logger repeating its last state estimate): real speed circuits jitter by cm/s.
+FROZEN_SPEED_STD_MPS = 1e-3
+
+
+def first_live_motion(
+    grid: np.ndarray,
+    speed: np.ndarray,
+    ok: np.ndarray,
+    v_min: float,
+    min_s: float,
+    signals: dict[str, np.ndarray],
+) -> int | None:
+    """Index on ``grid`` of the first stretch where the reference moves (above ``v_min`` for
+    ``min_s``) and the speed signal is live there: reading motion and not frozen.
+
+    A frozen speed (a real development log holds 2.93 m/s for its first 26 s while the bike is
+    wheeled about and stood) cannot navigate that stretch: the path would run on at the frozen
+    speed through the stop after it. Such a stretch is skipped, not navigated.
+    """
+    from pipeline.core.motion import moving_std
+
+    moving = np.asarray(ok, bool) & (np.asarray(speed) > v_min)
+    m = np.concatenate([[False], moving, [False]])
+    edges = np.flatnonzero(np.diff(m.astype(np.int8)))
+    ts = np.asarray(signals["t_ns"], np.int64)
+    u = np.asarray(signals["speed_mps"], np.float64)
+    if ts.size < 3:
+        return None
+    rate = 1e9 / max(float(np.median(np.diff(ts))), 1.0)
+    spread = moving_std(u, max(int(rate), 3))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if (int(grid[b - 1]) - int(grid[a])) * 1e-9 < min_s:
+            continue
+        inside = (ts >= grid[a]) & (ts <= grid[b - 1])
+        live = inside & (u > 0.5 * v_min) & (spread > FROZEN_SPEED_STD_MPS)
+        if live.any():
+            return int(np.searchsorted(grid, ts[np.argmax(live)]))
+    return None
 
 
 def signal_columns(names: list[str]) -> list[str]:
@@ -267,7 +342,9 @@ def navigate_run(
 ) -> None:
     """Run every variant in ``out`` (variant → output path); ``params`` is the ``navigate`` section."""
     sig, meta = read_columns(signals_path, "signals", signal_columns(list(out)))
-    pose0, t_start = initial_pose(params["initial_pose"], run, survey_cfg, reference_path, params)
+    pose0, t_start = initial_pose(
+        params["initial_pose"], run, survey_cfg, reference_path, params, sig
+    )
     sig = from_start(sig, t_start)
     wheel_ticks = read_table(wheel_ticks_path, "wheel_ticks")[0] if wheel_ticks_path else None
     prov = {

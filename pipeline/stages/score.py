@@ -30,7 +30,7 @@ from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage, pairs
 
 POLICY_TEXT = {
     "survey": "paths start at the run's surveyed start point and heading (config runs.<run>.start)",
-    "reference": "paths start at the reference's position and course at its first moment of steady motion (navigate.start_speed_mps for navigate.start_hold_s)",
+    "reference": "paths start at the reference's position at its first motion, heading along its course at its first moment of steady motion (navigate.start_speed_mps for navigate.start_hold_s) carried back by the yaw gyro (navigate.start_at)",
     "se2": "paths start at the surveyed start pose and are then moved by the rigid motion (SE(2)) that best fits the reference over their first navigate.align_seconds of motion",
 }
 
@@ -125,7 +125,7 @@ def score_path(
 
 def score_window(cols: dict, window: dict[str, Any]) -> dict:
     """The path's rows within ``score.window``: at most ``max_s`` seconds and ``max_m`` metres
-    from its first row (the first moment of steady motion under ``initial_pose: reference``)."""
+    from its first row (the reference's first motion under ``initial_pose: reference``)."""
     t = cols["t_ns"]
     keep = np.ones(t.size, bool)
     if window.get("max_s") is not None:
