@@ -248,3 +248,23 @@ def test_ingest_names_the_problems_in_qa_when_the_config_is_written_by_hand(clea
     qa = json.loads((tmp_path / "hand" / "qa.json").read_text())
     (pr,) = qa["units"]["problems"]
     assert pr["fix"] == {"speed": "km_h"} and re.search(r"= \+3\.[56]", pr["figure"])
+
+
+def test_a_few_repeated_stamps_are_dropped_and_many_are_refused():
+    """A GNSS driver that republishes a fix now and then is a real log's habit, not a broken
+    clock: its repeats are dropped and counted; a stream mostly repeating is refused."""
+    from pipeline.io.mcap.types import ReadStats, TopicData
+    from pipeline.stages.stream_sanity import TimingError, check_stamps_increase
+
+    def stream(t: np.ndarray) -> TopicData:
+        return TopicData({"v": np.arange(t.size, dtype=float)}, t, "x/msg/Y", "/fix", ReadStats())
+
+    t = np.arange(1000, dtype=np.int64) * 100_000_000
+    t[[10, 500, 501]] = t[[9, 499, 499]]  # three republished fixes
+    d = stream(np.sort(t))
+    assert check_stamps_increase("log.mcap", {"reference": d}) == {"reference": 3}
+    assert d.t_ns.size == 997 and np.all(np.diff(d.t_ns) > 0)
+    assert d.columns["v"].size == 997
+    t = np.repeat(np.arange(100, dtype=np.int64), 2)  # every stamp twice: a broken clock
+    with pytest.raises(TimingError, match=r"stream imu \(topic '/fix'\).*message 1 .*100 of 200"):
+        check_stamps_increase("log.mcap", {"imu": stream(t)})

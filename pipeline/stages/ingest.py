@@ -361,7 +361,9 @@ def ingest_mcap(
     # ingest.timing on the stamps as written (a jump or gap refused, or the longest consistent
     # IMU segment kept), before anything uses them; then the sensor flags (sensor frame).
     timing_qa = mcap_timing(src, got, params.get("timing"))
-    check_stamps_increase(src, got)
+    repeats_dropped = check_stamps_increase(src, got)
+    for name, n in repeats_dropped.items():
+        timing_qa[name]["repeated_stamps_dropped"] = n
     # Non-finite samples are dropped and counted here, once, so no later stage spreads them.
     dropped_nf = {"imu": drop_non_finite(imu, list(_IMU_FIELDS))}
     sanity_qa = (

@@ -260,28 +260,44 @@ def mcap_timing(src: str, streams: dict[str, TopicData], limits: dict[str, Any] 
     return qa
 
 
-def check_stamps_increase(src: str, streams: dict[str, TopicData]) -> None:
-    """Refuse, naming the stream, its topic and the message, a stream whose sorted stamps repeat.
+#: Repeated stamps up to this fraction of a stream are dropped (a driver that republishes a
+#: message); more means the clock itself is broken, and the stream is refused.
+MAX_REPEATED_FRACTION = 0.01
+
+
+def check_stamps_increase(src: str, streams: dict[str, TopicData]) -> dict[str, int]:
+    """Make every stream's sorted stamps strictly increase, or refuse it in one line naming the
+    stream, its topic and the message. Returns the repeats dropped per stream (for qa.json).
 
     The reader sorts by time, so a clock that stood still (every IMU message stamped alike, a
     logger that copied one header) reaches the stages as stamps that do not increase: rates
-    divide by a zero spacing, filters get no sample rate. Refused here, in one line, rather
-    than as a ZeroDivisionError three calls later.
+    divide by a zero spacing, filters get no sample rate. A few repeats (a driver republishing
+    a GNSS fix) are dropped, the first of each stamp kept; beyond
+    :data:`MAX_REPEATED_FRACTION` of the stream the stream is refused here, rather than as a
+    ZeroDivisionError three calls later.
     """
     from pipeline.stages.units import first_repeated_stamp
 
+    dropped: dict[str, int] = {}
     for name, d in streams.items():
         bad = first_repeated_stamp(d.t_ns, d.stats.file_order)
         if bad is None:
             continue
+        if bad["repeats"] <= MAX_REPEATED_FRACTION * d.t_ns.size:
+            keep = np.concatenate([[True], np.diff(d.t_ns) > 0])
+            keep_rows(d, keep)
+            dropped[name] = bad["repeats"]
+            continue
         raise TimingError(
             f"{src}: stream {name} (topic {d.topic!r}): time stamps do not increase: message "
             f"{bad['message_index']} (file order) repeats the stamp before it "
-            f"({bad['t_ns']} ns); {bad['repeats']} of {d.t_ns.size} messages do. Check the "
-            "logger's clock (ingest.time_source: log uses the MCAP log time instead)",
+            f"({bad['t_ns']} ns); {bad['repeats']} of {d.t_ns.size} messages do (more than "
+            f"{MAX_REPEATED_FRACTION:.0%}). Check the logger's clock (ingest.time_source: log "
+            "uses the MCAP log time instead)",
             file=src,
             place=f"{name} message {bad['message_index']}",
         )
+    return dropped
 
 
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
