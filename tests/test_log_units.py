@@ -64,6 +64,8 @@ def test_a_clean_log_has_no_unit_problem_and_units_change_nothing(clean_run):
         ("speed_km_h", r"speed in km/h, not m/s: speed / GNSS ground speed = \+3\.[56]", {"speed": "km_h"}),
         ("speed_reversed", r"speed sign reversed: speed / GNSS ground speed = -0\.9", {"speed_sign": -1}),
         ("yaw_gyro_mirrored", r"yaw gyro mirrored \(sensor z", {"gyro_signs": [1, 1, -1]}),
+        ("accel_g", r"accelerometer in g, not m/s²: \|specific force\| at rest = (0\.9|1\.0)", {"accel": "g"}),
+        ("speed_mph", r"speed in mph, not m/s: speed / GNSS ground speed = \+2\.[12]", {"speed": "mph"}),
     ],
 )  # fmt: skip
 def test_each_mistake_is_named_with_its_figure_fixed_and_scores_as_the_clean_log(
@@ -268,3 +270,23 @@ def test_a_few_repeated_stamps_are_dropped_and_many_are_refused():
     t = np.repeat(np.arange(100, dtype=np.int64), 2)  # every stamp twice: a broken clock
     with pytest.raises(TimingError, match=r"stream imu \(topic '/fix'\).*message 1 .*100 of 200"):
         check_stamps_increase("log.mcap", {"imu": stream(t)})
+
+
+def test_mistakes_together_are_each_named_and_fixed_at_once(clean_log, clean_run, tmp_path):
+    log = tmp_path / "ride.mcap"
+    write_with_mistake(clean_log, log, "gyro_deg_s+speed_km_h+speed_reversed+yaw_gyro_mirrored")
+    said: list[str] = []
+    text = init_campaign([str(log)], None, echo=said.append)
+    units_lines = [ln for ln in said if "units:" in ln]
+    assert any("deg/s" in ln for ln in units_lines) and any("km/h" in ln for ln in units_lines)
+    assert any("sign reversed" in ln for ln in units_lines)
+    assert any("mirrored" in ln for ln in units_lines)
+    assert yaml.safe_load(text)["runs"]["ride"]["units"] == {
+        "gyro": "deg_s",
+        "speed_sign": -1,
+        "speed": "km_h",
+        "gyro_signs": [1, 1, -1],
+    }
+    _, qa, _, metrics, _ = _run_stages(log, tmp_path, text)
+    assert problems(qa["units"]["check"], qa["units"]["given"], 2) == []
+    assert _basic_error(metrics) <= 1.10 * _basic_error(clean_run[3]) + 0.05

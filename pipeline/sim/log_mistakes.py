@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 
 MISTAKES = ("gyro_deg_s", "speed_km_h", "speed_reversed", "yaw_gyro_mirrored", "imu_stamps_alike")
+#: Further mistakes a log can carry (not in the issue's five): an accelerometer in g, a speed in mph.
+MORE_MISTAKES = ("accel_g", "speed_mph")
 
 #: The field holding the forward speed in each speed schema (its x column for vectors).
 _SPEED_FIELD = {
@@ -33,6 +35,8 @@ def _apply(mistake: str, role: str, cols: dict[str, np.ndarray], schema: str) ->
             w[:, 2] *= -1.0  # the sensor's z (REP-103 FLU: up), the others as they were
         elif mistake == "imu_stamps_alike":
             cols["stamp_ns"][:] = cols["stamp_ns"][0]
+        elif mistake == "accel_g":
+            cols["linear_acceleration"] /= 9.80665
     elif role == "speed":
         v = cols[_SPEED_FIELD[schema]]
         col = v if v.ndim == 1 else v[:, 0]
@@ -40,17 +44,22 @@ def _apply(mistake: str, role: str, cols: dict[str, np.ndarray], schema: str) ->
             col *= 3.6
         elif mistake == "speed_reversed":
             col *= -1.0
+        elif mistake == "speed_mph":
+            col /= 0.44704
 
 
 def write_with_mistake(src: str | Path, dst: str | Path, mistake: str) -> dict[str, str | None]:
-    """Write ``dst``, a copy of MCAP ``src`` with ``mistake`` (one of :data:`MISTAKES`, or
-    ``none`` for a plain re-encoded copy). Returns the IMU and speed topics it changed."""
+    """Write ``dst``, a copy of MCAP ``src`` with ``mistake`` (one of :data:`MISTAKES` or
+    :data:`MORE_MISTAKES`, several joined by ``+``, or ``none`` for a plain re-encoded copy).
+    Returns the IMU and speed topics it changed."""
     from pipeline.init_campaign import choose_topics
     from pipeline.io.mcap import Channel, inspect, read_topic, write_ros2_mcap
     from pipeline.io.ros2 import cdr
 
-    if mistake not in (*MISTAKES, "none"):
-        raise ValueError(f"unknown mistake {mistake!r}; one of {', '.join(MISTAKES)}")
+    known = (*MISTAKES, *MORE_MISTAKES, "none")
+    mistakes = mistake.split("+")
+    if not set(mistakes) <= set(known):
+        raise ValueError(f"unknown mistake {mistake!r}; one of {', '.join(known)}, joined by +")
     if Path(src).resolve() == Path(dst).resolve():
         raise ValueError(f"{dst}: would overwrite its source")
     rows = inspect(str(src))
@@ -63,7 +72,8 @@ def write_with_mistake(src: str | Path, dst: str | Path, mistake: str) -> dict[s
         cols = {k: np.array(v) for k, v in d.columns.items()}
         log_t = cols.pop("log_time_ns", d.t_ns).astype(np.int64)
         if r["topic"] in roles:
-            _apply(mistake, roles[r["topic"]], cols, r["schema"])
+            for m in mistakes:
+                _apply(m, roles[r["topic"]], cols, r["schema"])
         channels.append(Channel(r["topic"], r["schema"], cdr.encode(r["schema"], **cols), log_t))
     write_ros2_mcap(str(dst), channels)
     return {"imu": topics["imu"], "speed": topics["speed"]}
