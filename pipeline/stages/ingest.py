@@ -431,7 +431,7 @@ def ingest_mcap(
         imu.t_ns,
         imu.columns["angular_velocity"],
         imu.columns["linear_acceleration"],
-        np.asarray(imu.columns["angular_velocity"], np.float64) @ np.asarray(rot)[2] * -1.0,
+        rot,
         t_spd,
         u,
         ref_table,

@@ -180,11 +180,32 @@ def _accel_at_rest(t_imu: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> di
     return {"norm_m_s2": float(np.linalg.norm(f.mean(axis=0))), "samples": int(f.shape[0])}
 
 
+#: The checks look at the IMU at this rate at most: block means (a boxcar against aliasing)
+#: keep a one-hour 1 kHz log's extra memory to a tenth of its columns.
+CHECK_RATE_HZ = 100.0
+
+
+def _decimated(t_ns: np.ndarray, *cols: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``t_ns`` and ``cols`` (rows in time) as means over blocks, to at most CHECK_RATE_HZ."""
+    t = np.asarray(t_ns, np.int64)
+    if t.size < 2 or t[-1] <= t[0]:
+        return (t, *cols)
+    k = int((t.size - 1) / ((int(t[-1]) - int(t[0])) * 1e-9) // CHECK_RATE_HZ)
+    if k < 2:
+        return (t, *cols)
+    n = (t.size // k) * k
+    out = [t[:n:k]]
+    for c in cols:
+        c = np.asarray(c[:n], np.float64)
+        out.append(c.reshape(n // k, k, *c.shape[1:]).mean(axis=1))
+    return tuple(out)
+
+
 def check_units(
     t_imu: np.ndarray,
     gyro_sensor: np.ndarray,
     accel_sensor: np.ndarray,
-    w_frd_z: np.ndarray,
+    rotation: list[list[float]] | np.ndarray,
     t_spd: np.ndarray | None,
     u: np.ndarray | None,
     ref: dict[str, np.ndarray] | None,
@@ -194,12 +215,14 @@ def check_units(
 ) -> dict[str, Any]:
     """The figures that tell a log's units and signs (after the configured ones are applied).
 
-    ``gyro_sensor``/``accel_sensor`` are (n, 3) in the sensor frame, ``w_frd_z`` the body yaw
-    rate the navigation will use, ``ref`` the reference table (or None). The ``qa.json``
-    ``units.check`` entry; :func:`problems` reads it.
+    ``gyro_sensor``/``accel_sensor`` are (n, 3) in the sensor frame, ``rotation`` the mounting
+    (FLU from sensor) the navigation will use, ``ref`` the reference table (or None). The
+    ``qa.json`` ``units.check`` entry; :func:`problems` reads it.
     """
     out: dict[str, Any] = {}
-    g = np.asarray(gyro_sensor, np.float64)
+    t_imu, g, accel_sensor = _decimated(t_imu, gyro_sensor, accel_sensor)
+    g = np.asarray(g, np.float64)
+    w_frd_z = -(g @ np.asarray(rotation, np.float64)[2])  # FLU z is up, FRD z down
     if g.shape[0] >= 10:
         out["gyro_abs_p99_rad_s"] = float(np.nanpercentile(np.abs(g), 99))
     have_ref = ref is not None and ref["t_ns"].size >= 10
