@@ -173,6 +173,12 @@ def sweep_run(
             wheel_radius_m,
             ref if cond.get("use_reference") and ref["t_ns"].size >= 2 else None,
         )
+        if navigate["initial_pose"] == "reference":
+            # The navigate stage's start (the first motion, its heading carried back by this
+            # cutoff's yaw gyro), so the sweep scores the path that stage writes.
+            pose0, t_start = initial_pose(
+                "reference", run, survey_cfg, tables["reference"], navigate, sig
+            )
         sig = from_start(sig, t_start)
         t, u, w = sig["t_ns"], sig["speed_mps"], sig["gyro_z"]
         dist = distance_travelled(t, u)
