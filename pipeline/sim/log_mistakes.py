@@ -26,6 +26,24 @@ _SPEED_FIELD = {
 }
 
 
+#: Speed schemas in the order ``motonav init`` prefers them (pipeline/init_campaign.py).
+_SPEED = (
+    "geometry_msgs/msg/TwistStamped",
+    "geometry_msgs/msg/TwistWithCovarianceStamped",
+    "std_msgs/msg/Float64",
+    "nav_msgs/msg/Odometry",
+)
+
+
+def _busiest(rows: list[dict], schemas: tuple[str, ...]) -> str | None:
+    """The topic ``motonav init`` would take: of the first schema that has one, the busiest."""
+    for sch in schemas:
+        cand = [r for r in rows if r["schema"] == sch]
+        if cand:
+            return max(cand, key=lambda r: (r["message_count"], r["topic"]))["topic"]
+    return None
+
+
 def _apply(mistake: str, role: str, cols: dict[str, np.ndarray], schema: str) -> None:
     if role == "imu":
         w = cols["angular_velocity"]
@@ -52,7 +70,6 @@ def write_with_mistake(src: str | Path, dst: str | Path, mistake: str) -> dict[s
     """Write ``dst``, a copy of MCAP ``src`` with ``mistake`` (one of :data:`MISTAKES` or
     :data:`MORE_MISTAKES`, several joined by ``+``, or ``none`` for a plain re-encoded copy).
     Returns the IMU and speed topics it changed."""
-    from pipeline.init_campaign import choose_topics
     from pipeline.io.mcap import Channel, inspect, read_topic, write_ros2_mcap
     from pipeline.io.ros2 import cdr
 
@@ -63,7 +80,9 @@ def write_with_mistake(src: str | Path, dst: str | Path, mistake: str) -> dict[s
     if Path(src).resolve() == Path(dst).resolve():
         raise ValueError(f"{dst}: would overwrite its source")
     rows = inspect(str(src))
-    topics = choose_topics(rows, str(src))
+    topics = {"imu": _busiest(rows, ("sensor_msgs/msg/Imu",)), "speed": _busiest(rows, _SPEED)}
+    if topics["imu"] is None:
+        raise ValueError(f"{src}: no sensor_msgs/msg/Imu topic")
     roles = {topics["imu"]: "imu", topics["speed"]: "speed"}
     channels = []
     for r in rows:
