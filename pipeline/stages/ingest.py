@@ -33,7 +33,13 @@ from pipeline.io.tables import empty_columns, write_table
 from pipeline.progress import HashProgress, Progress
 from pipeline.stages.registry import Arg, Param, Stage
 from pipeline.stages.stream_sanity import check_stamps_increase, imu_sanity, mcap_timing
-from pipeline.stages.units import apply_units, check_units, merged_units, up_sensor_axis
+from pipeline.stages.units import (
+    apply_units,
+    check_units,
+    is_default,
+    merged_units,
+    up_sensor_axis,
+)
 from pipeline.stages.units import problems as unit_problems
 
 #: Where the forward speed sits in each supported speed message type.
@@ -613,8 +619,6 @@ def ingest_crossbow(
 
     out = Path(out_dir)
     xb = params["crossbow"]
-    from pipeline.stages.units import is_default, merged_units
-
     if not is_default(merged_units(params, run)):
         raise LogError(
             f"{capture}: ingest.units applies to MCAP logs; a Crossbow capture's scales are "
