@@ -290,3 +290,22 @@ def test_mistakes_together_are_each_named_and_fixed_at_once(clean_log, clean_run
     _, qa, _, metrics, _ = _run_stages(log, tmp_path, text)
     assert problems(qa["units"]["check"], qa["units"]["given"], 2) == []
     assert _basic_error(metrics) <= 1.10 * _basic_error(clean_run[3]) + 0.05
+
+
+@pytest.mark.parametrize(
+    ("mistake", "named", "fix"),
+    [
+        ("gyro_deg_s", r"gyro in deg/s, not rad/s: \|ω\| 99th percentile \d+\.\d rad/s", {"gyro": "deg_s"}),
+        ("speed_reversed", r"speed sign reversed: (9\d|100) % of the moving samples are negative", {"speed_sign": -1}),
+    ],
+)  # fmt: skip
+def test_without_gnss_init_fixes_by_plausibility(clean_log, tmp_path, mistake, named, fix):
+    log = tmp_path / "ride.mcap"
+    write_with_mistake(clean_log, log, f"{mistake}+no_gnss")
+    said: list[str] = []
+    text = init_campaign([str(log)], None, echo=said.append)
+    (line,) = [ln for ln in said if "units:" in ln]
+    assert re.search(named, line), line
+    cfg = yaml.safe_load(text)
+    assert cfg["runs"]["ride"]["units"] == fix
+    assert cfg["navigate"]["initial_pose"] == "survey"  # no reference: the plain start

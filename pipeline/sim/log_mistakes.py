@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 
 MISTAKES = ("gyro_deg_s", "speed_km_h", "speed_reversed", "yaw_gyro_mirrored", "imu_stamps_alike")
-#: Further mistakes a log can carry (not in the issue's five): an accelerometer in g, a speed in mph.
-MORE_MISTAKES = ("accel_g", "speed_mph")
+#: Further mistakes a log can carry (not in the issue's five): an accelerometer in g, a speed in
+#: mph; and ``no_gnss``, the log without its NavSatFix topics (the plausibility checks then).
+MORE_MISTAKES = ("accel_g", "speed_mph", "no_gnss")
 
 #: The field holding the forward speed in each speed schema (its x column for vectors).
 _SPEED_FIELD = {
@@ -86,6 +87,8 @@ def write_with_mistake(src: str | Path, dst: str | Path, mistake: str) -> dict[s
     roles = {topics["imu"]: "imu", topics["speed"]: "speed"}
     channels = []
     for r in rows:
+        if "no_gnss" in mistakes and r["schema"] == "sensor_msgs/msg/NavSatFix":
+            continue
         has_header = r["schema"] != "std_msgs/msg/Float64"
         d = read_topic(str(src), r["topic"], time_source="header" if has_header else "log")
         cols = {k: np.array(v) for k, v in d.columns.items()}
