@@ -35,6 +35,17 @@ $defs:
     properties:
       speed: {anyOf: [{type: integer}, {const: estimate}], default: 0}
       reference: {anyOf: [{type: integer}, {const: estimate}], default: 0}
+  units:
+    description: "Units and signs of the log's IMU and speed messages, turned to SI at ingest (pipeline/stages/units.py); qa.json units says what was applied and checks it against the reference. motonav init writes these when a log's figures show a mistake. MCAP logs only."
+    type: object
+    additionalProperties: false
+    properties:
+      gyro: {enum: [rad_s, deg_s], description: "angular_velocity unit (REP-103: rad/s)"}
+      speed: {enum: [m_s, km_h, mph], description: "forward-speed unit"}
+      accel: {enum: [m_s2, g], description: "linear_acceleration unit (REP-103: m/s^2)"}
+      speed_sign: {enum: [1, -1], description: "-1: the logger's speed is positive backwards"}
+      speed_scale: {type: number, exclusiveMinimum: 0, description: "calibration ratio the speed is multiplied by (after its unit), e.g. a wrong rolling radius"}
+      gyro_signs: {type: array, items: {enum: [1, -1]}, minItems: 3, maxItems: 3, description: "signs of the sensor's gyro axes x, y, z (a mirrored axis: -1), before the mounting rotation"}
   lowpass_override:
     description: Per-signal Butterworth settings; a missing key takes the common value.
     type: object
@@ -76,6 +87,9 @@ $defs:
         description: This run's IMU mounting (overrides ingest.imu_mounting_rotation) - a rotation or "estimate".
         anyOf: [{$ref: "#/$defs/rotation"}, {const: estimate}]
       speed_from_reference: {type: boolean, description: "this run's log has no speed stream (overrides ingest.speed_from_reference)"}
+      units:
+        $ref: "#/$defs/units"
+        description: This run's units and signs (override ingest.units key by key).
       stream_clock_offsets:
         $ref: "#/$defs/stream_clock_offsets"
         description: This run's stream clock offsets (overrides ingest.stream_clock_offsets).
@@ -163,6 +177,9 @@ properties:
       stream_clock_offsets:
         $ref: "#/$defs/stream_clock_offsets"
         default: {speed: 0, reference: 0}
+      units:
+        $ref: "#/$defs/units"
+        default: {gyro: rad_s, speed: m_s, accel: m_s2, speed_sign: 1, speed_scale: 1.0, gyro_signs: [1, 1, 1]}
       speed_from_reference: {type: boolean, default: false, description: "the log has no speed stream: use the reference's ground speed (a central difference of its positions) as the forward speed; scores against that reference are then not independent of it"}
       clock_offset_max_s: {type: number, exclusiveMinimum: 0, default: 3.0, description: "largest clock offset an estimate searches"}
       clock_offset_min_quality: {type: number, minimum: 0, maximum: 1, default: 0.6, description: "an estimated clock offset whose peak correlation is lower is refused - an MCAP stream offset falls back to 0 (reported in qa.json); a Crossbow run with clock_offset_ns: estimate stops with the quality in the error (give the offset)"}
@@ -277,8 +294,10 @@ properties:
       initial_pose: {enum: [survey, reference, se2], default: survey, description: "survey: the run's configured start; reference: the reference's position and course at its first moment of steady motion (the path starts there); se2: start at the survey pose, then move the path by the rigid motion that best fits the reference over its first align_seconds of motion"}
       align_seconds: {type: number, exclusiveMinimum: 0, default: 30.0, description: "for initial_pose se2: seconds of motion the fit uses"}
       start_speed_mps: {type: number, exclusiveMinimum: 0, default: 1.5, description: "for initial_pose reference: the reference moves steadily once its speed stays above this ..."}
-      start_hold_s: {type: number, minimum: 0, default: 3.0, description: "... for this long; the path starts there"}
+      start_hold_s: {type: number, minimum: 0, default: 3.0, description: "... for this long: the first steady motion, whose course is the start heading (the path starts there with start_at: steady)"}
       start_course_window_s: {type: number, exclusiveMinimum: 0, default: 1.0, description: "for initial_pose reference: the start heading is the reference's course over this window (central difference)"}
+      start_at: {enum: [first_motion, steady], default: first_motion, description: "for initial_pose reference: first_motion = the path starts where the reference first moves (above start_speed_mps for start_motion_min_s), heading carried back by the yaw gyro from the first steady stretch, so a ride that moves, stops and moves on is navigated whole; steady = it starts at the first steady stretch (start_hold_s)"}
+      start_motion_min_s: {type: number, exclusiveMinimum: 0, default: 1.0, description: "for start_at first_motion: the reference moves once above start_speed_mps for this long (shorter: GNSS jitter at rest)"}
       algorithms:
         description: Algorithms to run on every run (thesis Flowcharts 1-4 and the roll-blind baseline).
         type: array

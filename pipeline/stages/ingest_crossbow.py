@@ -16,11 +16,13 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.errors import LogError
 from pipeline.frames import sensor_to_body_frd_columns
 from pipeline.io.digest import source_hash_file
 from pipeline.io.tables import empty_columns
 from pipeline.stages.ingest_common import RunTables, stream_qa
 from pipeline.stages.stream_sanity import imu_sanity
+from pipeline.stages.units import is_default, merged_units
 
 
 def companion_reader(log: Any) -> Callable[..., Any]:
@@ -107,6 +109,13 @@ def open_crossbow(capture: str | Path, params: dict[str, Any], run: dict[str, An
     from pipeline.io.companion_csv import read_any_companion
     from pipeline.io.crossbow import check_timer_direction, read_crossbow
 
+    if not is_default(merged_units(params, run)):
+        raise LogError(
+            f"{capture}: ingest.units applies to MCAP logs; a Crossbow capture's scales are "
+            "ingest.crossbow.* and its companion log's runs.<run>.companion_csv.speed_unit",
+            file=str(capture),
+            place="ingest.units",
+        )
     xb = params["crossbow"]
     cap = read_crossbow(
         capture,

@@ -30,7 +30,9 @@ from pipeline.io.mcap import (
 from pipeline.io.tables import empty_columns, write_table
 from pipeline.progress import HashProgress, Progress
 from pipeline.stages.ingest_common import RunTables, stream_qa
-from pipeline.stages.stream_sanity import imu_sanity, mcap_timing
+from pipeline.stages.stream_sanity import check_stamps_increase, imu_sanity, mcap_timing
+from pipeline.stages.units import apply_units, check_units, merged_units, up_sensor_axis
+from pipeline.stages.units import problems as unit_problems
 
 #: Where the forward speed sits in each supported speed message type.
 _SPEED_FIELDS = {
@@ -260,7 +262,11 @@ class McapRun:
     spd: TopicData | None = None  # the stream the speed came from (the reference's, if so)
     t_spd: np.ndarray | None = None
     u: np.ndarray | None = None
+    units: dict[str, Any] = field(default_factory=dict)  # ingest.units with the run's
+    units_qa: dict[str, Any] = field(default_factory=dict)
     # align
+    units_check: dict[str, Any] = field(default_factory=dict)
+    rot_used: Any = None  # the mounting rotation applied (given or estimated)
     mounting_qa: dict[str, Any] = field(default_factory=dict)
     imu_table: tuple[dict[str, np.ndarray], dict[str, Any]] | None = None
     offsets: dict[str, int] = field(default_factory=dict)
@@ -360,6 +366,8 @@ def read_mcap(s: McapRun) -> None:
     # ingest.timing on the stamps as written (a jump or gap refused, or the longest consistent
     # IMU segment kept), before anything uses them; then the sensor flags (sensor frame).
     s.timing_qa = mcap_timing(src, got, params.get("timing"))
+    for name, n in check_stamps_increase(src, got).items():
+        s.timing_qa[name]["repeated_stamps_dropped"] = n
     # Non-finite samples are dropped and counted here, once, so no later stage spreads them.
     s.dropped_nf = {"imu": drop_non_finite(imu, list(_IMU_FIELDS))}
     s.sanity_qa = (
@@ -373,6 +381,12 @@ def read_mcap(s: McapRun) -> None:
         s.dropped_nf["reference"] = drop_non_finite(
             got["reference"], [f for f in s.ref_fields if f not in ("status", "altitude")]
         )
+    # The log's units and signs (ingest.units, runs.<run>.units) to SI, before anything uses
+    # the values (the mounting estimate levels on g, the rest detection thresholds in rad/s).
+    s.units = merged_units(params, s.run)
+    s.units_qa = apply_units(
+        imu.columns.get("angular_velocity"), imu.columns.get("linear_acceleration"), None, s.units
+    )
     if "reference" in got and s.ref_schema == "sensor_msgs/msg/NavSatFix":
         s.ref_table = gnss_reference(got["reference"], params.get("gnss_origin"))
     elif "reference" in got:
@@ -385,6 +399,8 @@ def read_mcap(s: McapRun) -> None:
         s.t_spd = s.spd.t_ns
         col = s.spd.columns[s.speed_key]
         s.u = col if s.speed_col is None else col[:, s.speed_col]
+        factor = s.units_qa["speed_factor"]
+        s.u = s.u * factor if factor != 1.0 else s.u
 
 
 def align_mcap(s: McapRun) -> None:
@@ -395,6 +411,18 @@ def align_mcap(s: McapRun) -> None:
     s.mounting_qa = {"method": "given", "rotation_flu_from_sensor": rot}
     if rot == "estimate":
         rot = _estimate_mounting(s, imu)
+    s.rot_used = rot
+    s.units_check = check_units(
+        imu.t_ns,
+        imu.columns["angular_velocity"],
+        imu.columns["linear_acceleration"],
+        rot,
+        s.t_spd,
+        s.u,
+        s.ref_table,
+        max_lag_s=params["clock_offset_max_s"],
+        speed_from_reference=s.speed_from_ref,
+    )
     cols, prov, frd = imu_table(s.src, s.src_hash, imu, rot)
     s.imu_table = (cols, prov)
     s.offsets = {"speed": 0, "reference": 0}
@@ -526,6 +554,15 @@ def _mcap_qa(s: McapRun, spd_t: np.ndarray) -> dict[str, Any]:
         else stream_qa(spd_t, source="reference"),
         "clock_offset": s.offsets_qa,
         "mounting": s.mounting_qa,
+        "units": {
+            **s.units_qa,
+            "speed_units": "not applied: the speed is the reference's (SI)"
+            if s.speed_from_ref
+            else "applied",
+            "check": s.units_check,
+            # Named here too, so a config written by hand shows them (motonav init fixes them).
+            "problems": unit_problems(s.units_check, s.units, up_sensor_axis(s.rot_used)),
+        },
     }
     if s.topics.get("reference"):
         qa["reference"] = _topic_qa(got["reference"]) | s.dropped_nf["reference"]

@@ -192,6 +192,26 @@ class _Sweep:
         return algo, model, lam, self.scores(nav), nav.info.get("crossover_hz", float("nan"))
 
 
+def _fused_rows(
+    sw: _Sweep,
+    sig: dict[str, np.ndarray],
+    fused: list[str],
+    crossovers: list[float],
+    lambdas: np.ndarray,
+    cutoff: float,
+    duration: float,
+    max_roll: float,
+    progress: Progress,
+) -> None:
+    """The fused roll's crossover beside λ (its pendulum uses λ): one path per pair."""
+    for model in fused:
+        for fc in crossovers:
+            for lam in lambdas:
+                sc = sw.fused_path_scores(sig, model, fc, lam, max_roll)
+                sw.add("basic", model, np.array([lam]), cutoff, duration, sc, fc)
+                progress.update()
+
+
 def sweep_run(
     tables: dict[str, str | Path],
     out_path: str | Path,
@@ -253,6 +273,12 @@ def sweep_run(
             wheel_radius_m,
             ref if cond.get("use_reference") and ref["t_ns"].size >= 2 else None,
         )
+        if navigate["initial_pose"] == "reference":
+            # The navigate stage's start (the first motion, its heading carried back by this
+            # cutoff's yaw gyro), so the sweep scores the path that stage writes.
+            pose0, t_start = initial_pose(
+                "reference", run, survey_cfg, tables["reference"], navigate, sig
+            )
         sig = from_start(sig, t_start)
         duration = (int(sig["t_ns"][-1]) - int(sig["t_ns"][0])) * 1e-9
         sw.add(
@@ -264,13 +290,7 @@ def sweep_run(
             sw.pendulum_lambdas(sig, lambdas, max_roll),
         )
         progress.update()
-        # The fused roll's crossover beside λ (its pendulum uses λ): one path per pair.
-        for model in fused:
-            for fc in crossovers:
-                for lam in lambdas:
-                    sc = sw.fused_path_scores(sig, model, fc, lam, max_roll)
-                    sw.add("basic", model, np.array([lam]), cutoff, duration, sc, fc)
-                    progress.update()
+        _fused_rows(sw, sig, fused, crossovers, lambdas, cutoff, duration, max_roll, progress)
         for name in others:
             row = sw.variant_row(name, sig)
             if row is not None:
