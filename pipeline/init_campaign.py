@@ -165,9 +165,21 @@ def _fmt_mounting(m: dict[str, Any]) -> str:
         if m.get("yaw_sigma_deg") is not None
         else "yaw not observable (0)"
     )
+
+    def pm(key: str) -> str:
+        return f" ± {m[key]:.2f}°" if m.get(key) is not None else " (± unknown: one stretch)"
+
+    tilt = (
+        f"from {m['stretches']} straight, steady stretches"
+        if m.get("tilt_from") == "straight_stretches"
+        else f"FALLBACK from {m.get('stretches', 0)} rest(s): {m.get('warning', '')}"
+        if m.get("fallback")
+        else ""
+    )
     return (
-        f"roll {m['roll_deg']:.1f}°, pitch {m['pitch_deg']:.1f}° "
-        f"(± {m['roll_pitch_sigma_deg']:.2f}°), {yaw}"
+        f"roll {m['roll_deg']:.1f}°{pm('roll_sigma_deg')}, "
+        f"pitch {m['pitch_deg']:.1f}°{pm('pitch_sigma_deg')}, {yaw}"
+        + (f"; tilt {tilt}" if tilt else "")
     )
 
 
@@ -286,7 +298,8 @@ def render(
         "  reference), for at most score.window.max_s seconds. A surveyed road can be added",
         "  per run (runs.<run>.survey) or for the campaign (survey).",
         "- ingest.imu_mounting_rotation: estimate - roll/pitch of the mount from the mean",
-        "  specific force, yaw from forward acceleration vs d(speed)/dt (qa.json says which held).",
+        "  specific force over straight, steady stretches while moving (rest only as a flagged",
+        "  fallback), yaw from forward acceleration vs d(speed)/dt (qa.json says which held).",
         "- ingest.stream_clock_offsets: estimate - cross-correlation of the yaw gyro with the",
         "  reference's course rate (and of accelerations for the speed), refused below",
         "  ingest.clock_offset_min_quality.",

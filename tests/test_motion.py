@@ -113,7 +113,8 @@ def test_mounting_of_a_phone_tilted_20_degrees():
     f_flu = np.column_stack([dv, lat, np.full(n, G)]) + rng.normal(0, 0.05, (n, 3))
     r_sensor_from_flu = _rot_z(np.deg2rad(30)) @ _rot_x(np.deg2rad(20))
     f_sensor = f_flu @ r_sensor_from_flu.T
-    m = mounting_from_specific_force(f_sensor, np.ones(n, bool), dv, np.ones(n, bool))
+    five = [(k * n // 5, (k + 1) * n // 5) for k in range(5)]
+    m = mounting_from_specific_force(f_sensor, five, dv, np.ones(n, bool))
     assert m is not None and m.yaw_sigma_deg is not None
     np.testing.assert_allclose(m.rotation @ r_sensor_from_flu, np.eye(3), atol=0.02)
 
@@ -122,7 +123,8 @@ def test_mounting_yaw_not_observable_without_forward_acceleration():
     n = 5000
     f = np.tile([0.0, 0.0, G], (n, 1)) + np.random.default_rng(2).normal(0, 0.05, (n, 3))
     dv = np.random.default_rng(9).normal(0, 0.5, n)  # speed changes the accelerometer never saw
-    m = mounting_from_specific_force(f, np.ones(n, bool), dv, np.ones(n, bool))
+    five = [(k * n // 5, (k + 1) * n // 5) for k in range(5)]
+    m = mounting_from_specific_force(f, five, dv, np.ones(n, bool))
     assert m is not None
     assert m.yaw_sigma_deg is None and m.yaw_deg == 0.0
     assert abs(m.roll_deg) < 0.5 and abs(m.pitch_deg) < 0.5

@@ -16,8 +16,10 @@ streams on clocks of their own. These functions supply what the thesis took for 
   moving samples, with a MAD-based standard error.
 * :func:`clock_offset_xcorr` — the offset between two streams' clocks from the peak of the
   normalised cross-correlation of two signals that must agree, with the peak as quality.
+* :func:`straight_stretches` — where the frame is upright on any tyre: straight, steady motion.
 * :func:`mounting_from_specific_force` — the IMU's mounting (roll, pitch) from the mean specific
-  force, and its yaw from forward acceleration against d(speed)/dt.
+  force over such stretches (± from their scatter), and its yaw from forward acceleration
+  against d(speed)/dt.
 """
 
 from __future__ import annotations
@@ -227,17 +229,100 @@ def clock_offset_xcorr(
     return ClockOffset(round(lag), float(rho[k]), int(cnt[k]))
 
 
+# Straight, steady stretches: where the frame is upright on any tyre (issue #26 item 2).
+#
+# With knife-edge tyres a steady turn keeps gravity plus the centripetal acceleration in the
+# frame's plane of symmetry (eq. 2's balance), so the mean specific force over a ride would be the
+# frame's up axis. Toroidal tyres make the frame lean past that balance angle (Appendix A, Fig. 18;
+# eq. C.10: sin φ = (uω/g)(1 + r/(l cos φ)) > uω/g), so every turn adds a lateral specific force
+# of about g·(φ − φ₀) in the frame, and a ride that turns more one way than the other does not
+# average it out. Only where the machine runs straight at a steady speed is the specific force
+# gravity along the frame's up axis (plus the road's grade, which no accelerometer can tell from a
+# mounting pitch). The defaults below are what ``estimate_mounting`` uses; each is a named
+# keyword of :func:`straight_stretches`.
+
+#: Yaw rate [rad/s] below which the machine runs straight: 0.05 rad/s (≈ 3 °/s) at 10 m/s is a
+#: balance lean of atan(uψ̇/g) ≈ 2.9° at most, and its toroidal excess ~15 % of that, with signs
+#: that alternate along a straight. It sits above a consumer MEMS gyro's turn-on bias (a few
+#: 0.01 rad/s), which is not removed before the stretches are found.
+STRAIGHT_MAX_YAW_RATE_RAD_S = 0.05
+#: |d(speed)/dt| [m/s²] below which the speed is steady: a forward acceleration a tilts the
+#: specific force by atan(a/g) (0.3 m/s² ≈ 1.75°) about the pitch axis; inside a stretch the
+#: speed changes far less on average.
+STRAIGHT_MAX_ACCEL_MPS2 = 0.3
+#: Speed floor [m/s]: below it a two-wheeler is balanced by its rider's feet or wobbles at
+#: walking pace, and a speed signal's noise dominates d(speed)/dt.
+STRAIGHT_MIN_SPEED_MPS = 2.0
+#: Shortest stretch [s] kept: each stretch gives one independent tilt for the scatter (a second
+#: of samples through a 1 Hz low-pass is one independent value, not a hundred).
+STRAIGHT_MIN_DURATION_S = 3.0
+#: Fewest stretches for an estimate: the ± is the scatter between stretches, which needs more
+#: than one or two to mean anything.
+MIN_STRETCHES = 3
+
+
+def stretches_of(
+    mask: NDArray[np.bool_], t_ns: NDArray[np.int64], min_s: float
+) -> list[tuple[int, int]]:
+    """Contiguous runs of ``mask`` lasting at least ``min_s`` [s], as [start, stop) index pairs."""
+    m = np.asarray(mask, bool)
+    if m.size == 0:
+        return []
+    edges = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    t = np.asarray(t_ns, dtype=np.int64)
+    return [
+        (int(a), int(b))
+        for a, b in zip(starts, stops, strict=True)
+        if (t[b - 1] - t[a]) * 1e-9 >= min_s
+    ]
+
+
+def straight_stretches(
+    t_ns: NDArray[np.int64],
+    yaw_rate: NDArray,
+    speed: NDArray,
+    dv_dt: NDArray,
+    *,
+    max_yaw_rate_rad_s: float = STRAIGHT_MAX_YAW_RATE_RAD_S,
+    max_accel_mps2: float = STRAIGHT_MAX_ACCEL_MPS2,
+    min_speed_mps: float = STRAIGHT_MIN_SPEED_MPS,
+    min_duration_s: float = STRAIGHT_MIN_DURATION_S,
+) -> list[tuple[int, int]]:
+    """Straight, steady stretches while moving, as [start, stop) index pairs on ``t_ns``.
+
+    A sample qualifies when |yaw rate| (about the up axis, smoothed) is below
+    ``max_yaw_rate_rad_s``, |d(speed)/dt| below ``max_accel_mps2`` and the speed above
+    ``min_speed_mps``; a stretch is a run of such samples lasting ``min_duration_s`` or more.
+    """
+    ok = (
+        (np.abs(np.asarray(yaw_rate)) < max_yaw_rate_rad_s)
+        & (np.abs(np.asarray(dv_dt)) < max_accel_mps2)
+        & (np.asarray(speed) > min_speed_mps)
+    )
+    ok &= np.isfinite(yaw_rate) & np.isfinite(dv_dt) & np.isfinite(speed)
+    return stretches_of(ok, t_ns, min_duration_s)
+
+
 @dataclass(frozen=True)
 class Mounting:
-    """Mounting of an IMU: the rotation sensor → vehicle FLU and its angles with 1σ errors."""
+    """Mounting of an IMU: the rotation sensor → vehicle FLU and its angles with 1σ errors.
+
+    ``roll_sigma_deg`` / ``pitch_sigma_deg`` are the weighted standard errors over the stretches
+    the tilt was measured on (None from a single stretch: no scatter to measure);
+    ``roll_pitch_sigma_deg`` is the larger of the two (None likewise).
+    """
 
     rotation: NDArray  # 3x3, FLU from sensor
     roll_deg: float
     pitch_deg: float
     yaw_deg: float
-    roll_pitch_sigma_deg: float
+    roll_sigma_deg: float | None
+    pitch_sigma_deg: float | None
+    roll_pitch_sigma_deg: float | None
     yaw_sigma_deg: float | None  # None: yaw not observable, kept at 0
     samples: int
+    stretches: int
     yaw_samples: int
 
 
@@ -255,35 +340,64 @@ def _rot_taking(a: NDArray, b: NDArray) -> NDArray:
     return np.eye(3) + vx + vx @ vx / (1 + c)
 
 
+def _roll_pitch_deg(rot: NDArray) -> tuple[float, float]:
+    """Roll and pitch [deg] of the sensor relative to the vehicle (ZYX of ``rot``'s transpose)."""
+    rt = rot.T
+    pitch = float(np.degrees(np.arcsin(np.clip(-rt[2, 0], -1, 1))))
+    roll = float(np.degrees(np.arctan2(rt[2, 1], rt[2, 2])))
+    return roll, pitch
+
+
+def weighted_standard_error(x: NDArray, w: NDArray, centre: float) -> float | None:
+    """Standard error of the ``w``-weighted mean of ``x`` from the scatter of ``x`` about it.
+
+    var(Σwₖxₖ/Σwₖ) = Σwₖ²σₖ²/(Σwₖ)², each σₖ² estimated by (xₖ − x̄)² and the sum scaled by
+    N/(N − 1) (the sandwich estimator): no assumption that a longer stretch is less noisy, which
+    does not hold where the scatter is the road (grade, camber) rather than sensor noise.
+    """
+    x, w = np.asarray(x, np.float64), np.asarray(w, np.float64)
+    n = x.size
+    if n < 2:
+        return None
+    return float(np.sqrt(n / (n - 1) * np.sum(w**2 * (x - centre) ** 2)) / np.sum(w))
+
+
 def mounting_from_specific_force(
     accel_sensor: NDArray,
-    use: NDArray[np.bool_],
+    stretches: list[tuple[int, int]],
     dv_dt: NDArray | None = None,
     use_yaw: NDArray[np.bool_] | None = None,
+    *,
+    min_stretches: int = MIN_STRETCHES,
 ) -> Mounting | None:
-    """Mounting rotation (sensor → FLU) from the IMU's specific force.
+    """Mounting rotation (sensor → FLU) from the IMU's specific force over ``stretches``.
 
-    Roll and pitch: the mean specific force over ``use`` is the vehicle's up axis. At rest that
-    is gravity; in a steady turn a single-track vehicle leans so that gravity plus centripetal
-    acceleration lie in its plane of symmetry (eq. 2's balance), so over a ride the mean is still
-    the frame's up axis (to the mean forward acceleration over g, a fraction of a degree).
+    Roll and pitch: over each stretch (an [start, stop) index pair of samples where the frame is
+    upright and unaccelerated: straight and steady while moving, see :func:`straight_stretches`,
+    or at rest) the mean specific force is the vehicle's up axis. Their mean weighted by length
+    levels the IMU; the ± of roll and pitch is the weighted standard error of the stretches' own
+    roll and pitch about it (:func:`weighted_standard_error`), so it measures what differs from
+    stretch to stretch (road grade, rider, noise), not a per-sample formula. Fewer than
+    ``min_stretches`` stretches, or a mean far from g: None.
 
     Yaw: with the frame levelled, forward acceleration must equal d(speed)/dt; the horizontal
     axis whose acceleration regresses on d(speed)/dt with slope near 1 and correlation above 0.5
-    is forward. Otherwise (a placeholder accelerometer, no speed changes) yaw is not observable
-    and is kept at 0, said by ``yaw_sigma_deg = None``.
+    is forward, over ``use_yaw`` (any motion: turns do not bias a regression on d(speed)/dt).
+    Otherwise (a placeholder accelerometer, no speed changes) yaw is not observable and is kept
+    at 0, said by ``yaw_sigma_deg = None``.
     """
     f = np.asarray(accel_sensor, dtype=np.float64)
-    use = np.asarray(use, bool)
-    if use.sum() < 50:
+    st = [(a, b) for a, b in stretches if b > a]
+    if len(st) < max(min_stretches, 1):
         return None
-    m = f[use].mean(axis=0)
-    if not np.isfinite(m).all() or not 0.5 * G < np.linalg.norm(m) < 1.5 * G:
+    means = np.array([f[a:b].mean(axis=0) for a, b in st])
+    w = np.array([b - a for a, b in st], dtype=np.float64)  # length in samples (one rate)
+    if not np.isfinite(means).all():
+        return None
+    m = (w[:, None] * means).sum(axis=0) / w.sum()
+    if not 0.5 * G < np.linalg.norm(m) < 1.5 * G:
         return None
     r_level = _rot_taking(m / np.linalg.norm(m), np.array([0.0, 0.0, 1.0]))
-    sig = f[use].std(axis=0)
-    n_eff = max(use.sum() / 100.0, 1.0)  # about one independent sample per second
-    rp_sigma = float(np.rad2deg(np.linalg.norm(sig[:2]) / G / np.sqrt(n_eff)))
     yaw, yaw_sigma, n_yaw = 0.0, None, 0
     if dv_dt is not None and use_yaw is not None and use_yaw.sum() >= 200:
         fl = f[use_yaw] @ r_level.T
@@ -307,17 +421,26 @@ def mounting_from_specific_force(
     c, s = np.cos(-yaw), np.sin(-yaw)
     r_yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     rot = r_yaw @ r_level
-    # Angles of the sensor relative to the vehicle, for the report (ZYX of rot's transpose).
-    rt = rot.T
-    pitch = float(np.degrees(np.arcsin(np.clip(-rt[2, 0], -1, 1))))
-    roll = float(np.degrees(np.arctan2(rt[2, 1], rt[2, 2])))
+    roll, pitch = _roll_pitch_deg(rot)
+    # Each stretch's own roll and pitch, under the same yaw: their scatter is the ±.
+    per = np.array(
+        [
+            _roll_pitch_deg(r_yaw @ _rot_taking(mk / np.linalg.norm(mk), np.array([0.0, 0.0, 1.0])))
+            for mk in means
+        ]
+    )
+    roll_sigma = weighted_standard_error(per[:, 0], w, roll)
+    pitch_sigma = weighted_standard_error(per[:, 1], w, pitch)
     return Mounting(
         rotation=rot,
         roll_deg=roll,
         pitch_deg=pitch,
         yaw_deg=float(np.degrees(yaw)),
-        roll_pitch_sigma_deg=rp_sigma,
+        roll_sigma_deg=roll_sigma,
+        pitch_sigma_deg=pitch_sigma,
+        roll_pitch_sigma_deg=None if roll_sigma is None else max(roll_sigma, pitch_sigma),
         yaw_sigma_deg=yaw_sigma,
-        samples=int(use.sum()),
+        samples=int(w.sum()),
+        stretches=len(st),
         yaw_samples=n_yaw,
     )

@@ -898,6 +898,7 @@ def qa_table(qas: list[dict[str, Any]]) -> list[str]:
             if m.get("method") == "estimate":
                 clock_txt += "; mounting " + (
                     f"roll {m['roll_deg']:.1f}°, pitch {m['pitch_deg']:.1f}°"
+                    + (" (fallback: from rest)" if m.get("fallback") else "")
                     if m.get("applied")
                     else "not estimated"
                 )

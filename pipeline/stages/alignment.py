@@ -5,7 +5,8 @@ Called by :func:`pipeline.stages.ingest.ingest_mcap` when the config asks for an
 estimate}``, per run or for the campaign). Every estimate, applied or refused, is reported in
 ``qa.json`` with its quality, so a reader sees what was done to the log and why.
 
-* Mounting: :func:`pipeline.core.motion.mounting_from_specific_force` on the raw sensor axes.
+* Mounting: :func:`pipeline.core.motion.mounting_from_specific_force` on the raw sensor axes,
+  over straight, steady stretches while moving (rest only as a flagged fallback).
 * Reference clock: the yaw gyro (body FRD z) against the reference's course rate: in a turn
   both must agree (eq. 1), so the lag of the correlation peak is the clock offset.
 * Speed clock: the forward accelerometer against d(speed)/dt; when the accelerometer cannot tell
@@ -21,10 +22,18 @@ import numpy as np
 
 from pipeline.core.conditioning import butter_lowpass
 from pipeline.core.motion import (
+    MIN_STRETCHES,
+    STRAIGHT_MAX_ACCEL_MPS2,
+    STRAIGHT_MAX_YAW_RATE_RAD_S,
+    STRAIGHT_MIN_DURATION_S,
+    STRAIGHT_MIN_SPEED_MPS,
     clock_offset_xcorr,
     mounting_from_specific_force,
     reference_velocity,
+    straight_stretches,
+    stretches_of,
 )
+from pipeline.frames import G
 
 
 def _smooth(t_ns: np.ndarray, x: np.ndarray, cutoff_hz: float) -> np.ndarray:
@@ -40,10 +49,44 @@ def _smooth(t_ns: np.ndarray, x: np.ndarray, cutoff_hz: float) -> np.ndarray:
     return butter_lowpass(np.nan_to_num(np.asarray(x, np.float64)), fs, cutoff_hz, 2)
 
 
+#: Rest, for the fallback tilt: speed below this [m/s] (where a speed stream exists) ...
+REST_MAX_SPEED_MPS = 0.2
+#: ... and the gyro's smoothed rate within this [rad/s] of its median (the idle level).
+REST_MAX_GYRO_RAD_S = 0.05
+#: A rest interval shorter than this [s] is not used.
+REST_MIN_DURATION_S = 2.0
+
+
+def _criteria() -> dict[str, float]:
+    """The straight-stretch thresholds used, for qa.json (defaults in pipeline.core.motion)."""
+    return {
+        "max_yaw_rate_rad_s": STRAIGHT_MAX_YAW_RATE_RAD_S,
+        "max_accel_mps2": STRAIGHT_MAX_ACCEL_MPS2,
+        "min_speed_mps": STRAIGHT_MIN_SPEED_MPS,
+        "min_duration_s": STRAIGHT_MIN_DURATION_S,
+        "min_stretches": MIN_STRETCHES,
+    }
+
+
 def estimate_mounting(
-    t_imu: np.ndarray, accel_sensor: np.ndarray, gyro_sensor: np.ndarray, t_spd, speed
+    t_imu: np.ndarray,
+    accel_sensor: np.ndarray,
+    gyro_sensor: np.ndarray,
+    t_spd: np.ndarray,
+    speed: np.ndarray,
 ) -> tuple[list[list[float]] | None, dict[str, Any]]:
-    """The mounting rotation sensor → FLU from the log itself, and its QA entry."""
+    """The mounting rotation sensor → FLU from the log itself, and its QA entry.
+
+    Roll and pitch come from the specific force over straight, steady stretches while moving
+    (:func:`pipeline.core.motion.straight_stretches`): only there is the frame upright on any
+    tyre (in a turn toroidal tyres lean it past eq. 2's balance, Appendix A, so a ride that
+    turns more one way than the other biases a mean over all motion). With fewer than
+    ``MIN_STRETCHES`` of them, rest is the fallback, flagged in the QA (``fallback: true``): a
+    machine on its side stand leans 10-15° and a rider's foot holds it at any angle, so a tilt
+    from rest is the stand's, not the mount's, unless the machine stood upright. With neither,
+    the identity is kept and the QA says why. Yaw from forward acceleration against
+    d(speed)/dt over all motion, as :func:`mounting_from_specific_force` says.
+    """
     a = np.asarray(accel_sensor, dtype=np.float64)
     flat = [ax for i, ax in enumerate("xyz") if a.shape[0] > 1 and np.nanstd(a[:, i]) < 1e-9]
     if flat:
@@ -55,38 +98,104 @@ def estimate_mounting(
             "reason": f"accelerometer axis {', '.join(flat)} is constant (a placeholder): the "
             "mounting is not observable; the identity rotation is used",
         }
-    u = np.interp(t_imu.astype(np.float64), t_spd.astype(np.float64), speed) if t_spd.size else None
+    t_imu = np.asarray(t_imu, dtype=np.int64)
+    have_speed = t_spd is not None and np.asarray(t_spd).size > 1
+    u = (
+        np.interp(t_imu.astype(np.float64), np.asarray(t_spd, np.float64), speed)
+        if have_speed
+        else None
+    )
     f = _smooth(t_imu, accel_sensor, 1.0)
+    w = _smooth(t_imu, gyro_sensor, 1.0)
+    finite = np.isfinite(f).all(axis=1) & np.isfinite(w).all(axis=1)
     moving = (u > 1.0) if u is not None else np.zeros(t_imu.size, bool)
-    use = moving & np.isfinite(f).all(axis=1)
-    basis = "mean specific force while moving (the frame's up axis; eq. 2 balance)"
-    if use.sum() < 500:  # under ~5 s of motion at 100 Hz: use the quiet samples instead
-        w = _smooth(t_imu, gyro_sensor, 1.0)
-        use = (np.linalg.norm(w - np.median(w, axis=0), axis=1) < 0.05) & np.isfinite(f).all(axis=1)
-        basis = "mean specific force at rest (gravity)"
     dv = None
     if u is not None and t_imu.size > 10:
         us = _smooth(t_imu, u, 0.5)
         dv = np.gradient(us, t_imu.astype(np.float64) * 1e-9)
-    m = mounting_from_specific_force(f, use, dv, moving if dv is not None else None)
-    if m is None:
-        return None, {
-            "method": "estimate",
-            "applied": False,
-            "reason": "too few usable samples (or specific force far from g) to level the IMU",
+    # The yaw rate needs an up axis before the mounting is known: the mean specific force over
+    # the motion is within a few degrees of it (the bias this module removes is ~1°), and a
+    # few degrees leak only sin(few°) of the roll rate into the yaw rate.
+    base = moving & finite if (moving & finite).sum() >= 100 else finite
+    up0 = f[base].mean(axis=0) if base.any() else np.full(3, np.nan)
+    n_up0 = float(np.linalg.norm(up0))
+    straights: list[tuple[int, int]] = []
+    if dv is not None and np.isfinite(up0).all() and 0.5 * G < n_up0 < 1.5 * G:
+        yaw_rate = np.where(finite, np.nan_to_num(w) @ (up0 / n_up0), np.nan)
+        straights = straight_stretches(t_imu, yaw_rate, u, np.where(finite, dv, np.nan))
+    entry: dict[str, Any] = {
+        "method": "estimate",
+        "straight_stretches": len(straights),
+        "stretch_criteria": _criteria(),
+    }
+    m = None
+    if len(straights) >= MIN_STRETCHES:
+        m = mounting_from_specific_force(f, straights, dv, moving if dv is not None else None)
+        entry |= {
+            "tilt_from": "straight_stretches",
+            "fallback": False,
+            "basis": "mean specific force over straight, steady stretches while moving "
+            "(the frame upright on any tyre), weighted by length",
+        }
+        if m is None:
+            return None, {
+                **entry,
+                "applied": False,
+                "reason": "the mean specific force over the straight stretches is far from g: "
+                "the identity rotation is used",
+            }
+    else:
+        quiet = np.linalg.norm(np.nan_to_num(w) - np.nanmedian(w, axis=0), axis=1)
+        rest = finite & (quiet < REST_MAX_GYRO_RAD_S)
+        if u is not None:
+            rest &= np.abs(u) < REST_MAX_SPEED_MPS
+        rests = stretches_of(rest, t_imu, REST_MIN_DURATION_S)
+        few = (
+            f"{len(straights)} straight, steady stretch(es) while moving, fewer than the "
+            f"{MIN_STRETCHES} the tilt needs" + ("" if have_speed else " (no speed stream)")
+        )
+        if rests:
+            m = mounting_from_specific_force(
+                f, rests, dv, moving if dv is not None else None, min_stretches=1
+            )
+        if m is None:
+            return None, {
+                **entry,
+                "applied": False,
+                "tilt_from": None,
+                "fallback": False,
+                "rest_intervals": len(rests),
+                "reason": few
+                + (
+                    f", and no rest of {REST_MIN_DURATION_S:g} s or more to fall back on"
+                    if not rests
+                    else ", and the specific force at rest is far from g"
+                )
+                + ": the identity rotation is used",
+            }
+        entry |= {
+            "tilt_from": "rest",
+            "fallback": True,
+            "rest_intervals": len(rests),
+            "basis": "mean specific force at rest (gravity)",
+            "warning": few + ": roll and pitch from the rests instead, which hold only if the "
+            "machine stood upright (a side stand leans it 10-15°, a rider's foot at any angle)",
         }
     return m.rotation.tolist(), {
-        "method": "estimate",
+        **entry,
         "applied": True,
-        "basis": basis,
         "roll_deg": m.roll_deg,
         "pitch_deg": m.pitch_deg,
         "yaw_deg": m.yaw_deg,
+        "roll_sigma_deg": m.roll_sigma_deg,
+        "pitch_sigma_deg": m.pitch_sigma_deg,
         "roll_pitch_sigma_deg": m.roll_pitch_sigma_deg,
+        "sigma": "weighted standard error over the stretches (None: a single one)",
         "yaw_sigma_deg": m.yaw_sigma_deg,
         "yaw": "from forward acceleration against d(speed)/dt"
         if m.yaw_sigma_deg is not None
         else "not observable (accelerometer does not follow d(speed)/dt); kept at 0",
+        "stretches": m.stretches,
         "samples": m.samples,
         "rotation_flu_from_sensor": m.rotation.tolist(),
     }
