@@ -340,11 +340,18 @@ def _rot_taking(a: NDArray, b: NDArray) -> NDArray:
     return np.eye(3) + vx + vx @ vx / (1 + c)
 
 
-def _roll_pitch_deg(rot: NDArray) -> tuple[float, float]:
-    """Roll and pitch [deg] of the sensor relative to the vehicle (ZYX of ``rot``'s transpose)."""
-    rt = rot.T
-    pitch = float(np.degrees(np.arcsin(np.clip(-rt[2, 0], -1, 1))))
-    roll = float(np.degrees(np.arctan2(rt[2, 1], rt[2, 2])))
+def tilt_deg(up_sensor: NDArray) -> tuple[float, float]:
+    """Roll and pitch [deg] of a mounting from the vehicle's up axis in the sensor frame.
+
+    ``up_sensor`` (any length) = (sin θ cos φ, −sin φ, cos θ cos φ): the ZYX angles of the
+    sensor-from-vehicle rotation at zero yaw. Defined by the up axis alone, they are what the
+    specific force measures and do not move with the yaw estimate (a yaw error δψ would otherwise
+    mix roll and pitch by tilt·δψ).
+    """
+    u = np.asarray(up_sensor, dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    roll = float(np.degrees(np.arcsin(np.clip(-u[1], -1.0, 1.0))))
+    pitch = float(np.degrees(np.arctan2(u[0], u[2])))
     return roll, pitch
 
 
@@ -421,14 +428,10 @@ def mounting_from_specific_force(
     c, s = np.cos(-yaw), np.sin(-yaw)
     r_yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     rot = r_yaw @ r_level
-    roll, pitch = _roll_pitch_deg(rot)
-    # Each stretch's own roll and pitch, under the same yaw: their scatter is the ±.
-    per = np.array(
-        [
-            _roll_pitch_deg(r_yaw @ _rot_taking(mk / np.linalg.norm(mk), np.array([0.0, 0.0, 1.0])))
-            for mk in means
-        ]
-    )
+    # The up axis in the sensor frame is the mean specific force's direction (rot maps it to z).
+    roll, pitch = tilt_deg(m)
+    # Each stretch's own roll and pitch: their scatter is the ±.
+    per = np.array([tilt_deg(mk) for mk in means])
     roll_sigma = weighted_standard_error(per[:, 0], w, roll)
     pitch_sigma = weighted_standard_error(per[:, 1], w, pitch)
     return Mounting(
