@@ -69,7 +69,9 @@ def oval(default_config):
         "r_true": r_true,
         # Roll and pitch as the estimator defines them: the up axis in the sensor frame.
         "tilt_true": tilt_deg(r_true.T @ np.array([0.0, 0.0, 1.0])),
-        "psi_true": tt.psi,
+        "pose_true": (tt.x, tt.y, tt.psi),
+        "direction": run["direction"],
+        "survey": cfg["survey"],
     }
 
 
@@ -176,3 +178,57 @@ def test_straight_stretches_need_steady_speed_above_the_floor():
     v[2500:] = 1.0  # walking pace
     st = straight_stretches(t, yaw, v, dv)
     assert st == [(0, 1000)]
+
+
+def _best_lambda(o, rot, lambdas):
+    """The Basic Algorithm's best λ (XTE RMS against the block) on the log levelled by ``rot``:
+    the yaw gyro is FRD z of the rotated rate, its bias the initial rest's mean (Fig. 15), both
+    signals low-passed at 3 Hz (the condition stage's default), from the first motion at the true
+    pose there."""
+    from pipeline.campaign import survey_from_config
+    from pipeline.core.conditioning import butter_lowpass
+    from pipeline.core.metrics import distance_travelled, first_lap_index
+    from pipeline.core.navigate import Pose2D
+    from pipeline.core.sweep import sweep_lambda
+
+    t = o["t"]
+    go = int(np.flatnonzero(o["v_true"] > 0.5)[0])
+    w = -(o["gyro"] @ np.asarray(rot).T)[:, 2]  # FLU z up → FRD z down
+    w = butter_lowpass(w - w[: go - 50].mean(), 100.0, 3.0, 4)
+    u = butter_lowpass(np.interp(t, o["t_spd"], o["speed"]), 100.0, 3.0, 4)
+    x, y, psi = o["pose_true"]
+    survey = survey_from_config(o["survey"])
+    sl = slice(go, None)
+    dist = distance_travelled(t[sl], u[sl])
+    m = sweep_lambda(
+        t[sl],
+        u[sl],
+        w[sl],
+        Pose2D(x[go], y[go], psi[go]),
+        lambdas,
+        survey,
+        o["direction"],
+        dist,
+        first_lap_index(dist, survey.perimeter_m),
+        max_roll=np.deg2rad(60.0),
+    )
+    return float(lambdas[int(np.nanargmin(m["xte_rms_m"]))])
+
+
+def test_best_lambda_with_the_estimated_mounting_is_the_true_mountings(oval):
+    """Issue #26 acceptance: the sweep's best λ with the estimated mounting within 0.01 of the
+    one with the true mounting, where the mean-while-moving mounting moves it further."""
+    lambdas = np.round(np.arange(0.8, 1.6001, 0.005), 3)
+    rot, qa = _est(oval)
+    assert qa["applied"]
+    u = np.interp(oval["t"], oval["t_spd"], oval["speed"])
+    old = mounting_from_specific_force(
+        oval["accel"], stretches_of(u > 1.0, oval["t"], 0.0), min_stretches=1
+    )
+    lam_true = _best_lambda(oval, oval["r_true"], lambdas)
+    lam_est = _best_lambda(oval, rot, lambdas)
+    lam_old = _best_lambda(oval, old.rotation, lambdas)
+    assert 0.9 < lam_true < 1.5  # an interior optimum, not the grid's edge
+    assert abs(lam_est - lam_true) <= 0.01
+    print(f"best λ: true {lam_true}, estimated {lam_est}, mean while moving {lam_old}")
+    assert abs(lam_old - lam_true) > abs(lam_est - lam_true)
