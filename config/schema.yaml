@@ -171,7 +171,7 @@ properties:
           wheel_ticks: {type: [string, "null"], default: null, description: "motonav_msgs/msg/WheelTicks topic (rear-wheel tick times, for the Refined Algorithm), or null"}
       time_source: {enum: [header, log], default: header, description: "Time stamp to use: the message header stamp or the MCAP log time."}
       imu_mounting_rotation:
-        description: IMU-message frame -> vehicle FLU, or "estimate" (roll and pitch from the mean specific force, yaw from forward acceleration against d(speed)/dt; reported in qa.json).
+        description: IMU-message frame -> vehicle FLU, or "estimate" (roll and pitch from the mean specific force over straight, steady stretches while moving, rest only as a flagged fallback, identity with the reason when neither; yaw from forward acceleration against d(speed)/dt; reported in qa.json).
         anyOf: [{$ref: "#/$defs/rotation"}, {const: estimate}]
         default: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
       stream_clock_offsets:
