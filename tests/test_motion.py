@@ -139,3 +139,24 @@ def test_quiet_threshold_follows_an_idle_floor():
     thr = quiet_gyro_threshold(idle, 0.05)
     assert 0.05 < thr <= 0.2
     assert np.mean(idle <= thr) > 0.9  # the idle stop is found as rest
+
+
+def test_weighted_standard_error_covers_the_truth_at_its_stated_rate():
+    """Eight stretches of random lengths, each a tilt with the same scatter about the truth: the
+    weighted mean lies within 2 SE of the truth as often as Student's t with 7 degrees of
+    freedom says (91 %), and the SE is not a per-sample figure (it does not shrink with length)."""
+    from pipeline.core.motion import weighted_standard_error
+
+    rng = np.random.default_rng(3)
+    hits, ses = 0, []
+    for _ in range(4000):
+        w = rng.uniform(300, 1500, 8)  # samples per stretch
+        x = 0.7 + rng.normal(0, 0.2, 8)  # the road differs by stretch, not by sample
+        xm = float(w @ x / w.sum())
+        se = weighted_standard_error(x, w, xm)
+        ses.append(se)
+        hits += abs(xm - 0.7) < 2 * se
+    assert 0.88 < hits / 4000 < 0.94
+    # About 0.2/√8 · (weights' inflation), whatever the sample counts.
+    assert 0.06 < np.median(ses) < 0.08
+    assert weighted_standard_error(np.array([1.0]), np.array([5.0]), 1.0) is None
