@@ -244,7 +244,7 @@ def clock_offset_xcorr(
 #: Yaw rate [rad/s] below which the machine runs straight: 0.05 rad/s (≈ 3 °/s) at 10 m/s is a
 #: balance lean of atan(uψ̇/g) ≈ 2.9° at most, and its toroidal excess ~15 % of that, with signs
 #: that alternate along a straight. It sits above a consumer MEMS gyro's turn-on bias (a few
-#: 0.01 rad/s), which is not removed before the stretches are found.
+#: 0.01 rad/s), which ``estimate_mounting`` removes first where the log has a rest.
 STRAIGHT_MAX_YAW_RATE_RAD_S = 0.05
 #: |d(speed)/dt| [m/s²] below which the speed is steady: a forward acceleration a tilts the
 #: specific force by atan(a/g) (0.3 m/s² ≈ 1.75°) about the pitch axis; inside a stretch the

@@ -119,13 +119,26 @@ def estimate_mounting(
     base = moving & finite if (moving & finite).sum() >= 100 else finite
     up0 = f[base].mean(axis=0) if base.any() else np.full(3, np.nan)
     n_up0 = float(np.linalg.norm(up0))
+    # Rests: the fallback's tilt, and the gyro's bias, taken out of the yaw rate before the
+    # straights are sought (a consumer gyro's bias of a few 0.01 rad/s is most of the threshold).
+    quiet = np.linalg.norm(np.nan_to_num(w) - np.nanmedian(w, axis=0), axis=1)
+    rest = finite & (quiet < REST_MAX_GYRO_RAD_S)
+    if u is not None:
+        rest &= np.abs(u) < REST_MAX_SPEED_MPS
+    rests = stretches_of(rest, t_imu, REST_MIN_DURATION_S)
+    at_rest = np.zeros(t_imu.size, bool)
+    for i0, i1 in rests:
+        at_rest[i0:i1] = True
     straights: list[tuple[int, int]] = []
     if dv is not None and np.isfinite(up0).all() and 0.5 * G < n_up0 < 1.5 * G:
         yaw_rate = np.where(finite, np.nan_to_num(w) @ (up0 / n_up0), np.nan)
+        if at_rest.any():
+            yaw_rate = yaw_rate - float(np.mean(yaw_rate[at_rest]))
         straights = straight_stretches(t_imu, yaw_rate, u, np.where(finite, dv, np.nan))
     entry: dict[str, Any] = {
         "method": "estimate",
         "straight_stretches": len(straights),
+        "rest_intervals": len(rests),
         "stretch_criteria": _criteria(),
     }
     m = None
@@ -145,11 +158,6 @@ def estimate_mounting(
                 "the identity rotation is used",
             }
     else:
-        quiet = np.linalg.norm(np.nan_to_num(w) - np.nanmedian(w, axis=0), axis=1)
-        rest = finite & (quiet < REST_MAX_GYRO_RAD_S)
-        if u is not None:
-            rest &= np.abs(u) < REST_MAX_SPEED_MPS
-        rests = stretches_of(rest, t_imu, REST_MIN_DURATION_S)
         few = (
             f"{len(straights)} straight, steady stretch(es) while moving, fewer than the "
             f"{MIN_STRETCHES} the tilt needs" + ("" if have_speed else " (no speed stream)")
@@ -164,7 +172,6 @@ def estimate_mounting(
                 "applied": False,
                 "tilt_from": None,
                 "fallback": False,
-                "rest_intervals": len(rests),
                 "reason": few
                 + (
                     f", and no rest of {REST_MIN_DURATION_S:g} s or more to fall back on"
@@ -176,7 +183,6 @@ def estimate_mounting(
         entry |= {
             "tilt_from": "rest",
             "fallback": True,
-            "rest_intervals": len(rests),
             "basis": "mean specific force at rest (gravity)",
             "warning": few + ": roll and pitch from the rests instead, which hold only if the "
             "machine stood upright (a side stand leans it 10-15°, a rider's foot at any angle)",
