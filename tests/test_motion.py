@@ -113,7 +113,8 @@ def test_mounting_of_a_phone_tilted_20_degrees():
     f_flu = np.column_stack([dv, lat, np.full(n, G)]) + rng.normal(0, 0.05, (n, 3))
     r_sensor_from_flu = _rot_z(np.deg2rad(30)) @ _rot_x(np.deg2rad(20))
     f_sensor = f_flu @ r_sensor_from_flu.T
-    m = mounting_from_specific_force(f_sensor, np.ones(n, bool), dv, np.ones(n, bool))
+    five = [(k * n // 5, (k + 1) * n // 5) for k in range(5)]
+    m = mounting_from_specific_force(f_sensor, five, dv, np.ones(n, bool))
     assert m is not None and m.yaw_sigma_deg is not None
     np.testing.assert_allclose(m.rotation @ r_sensor_from_flu, np.eye(3), atol=0.02)
 
@@ -122,7 +123,8 @@ def test_mounting_yaw_not_observable_without_forward_acceleration():
     n = 5000
     f = np.tile([0.0, 0.0, G], (n, 1)) + np.random.default_rng(2).normal(0, 0.05, (n, 3))
     dv = np.random.default_rng(9).normal(0, 0.5, n)  # speed changes the accelerometer never saw
-    m = mounting_from_specific_force(f, np.ones(n, bool), dv, np.ones(n, bool))
+    five = [(k * n // 5, (k + 1) * n // 5) for k in range(5)]
+    m = mounting_from_specific_force(f, five, dv, np.ones(n, bool))
     assert m is not None
     assert m.yaw_sigma_deg is None and m.yaw_deg == 0.0
     assert abs(m.roll_deg) < 0.5 and abs(m.pitch_deg) < 0.5
@@ -137,3 +139,24 @@ def test_quiet_threshold_follows_an_idle_floor():
     thr = quiet_gyro_threshold(idle, 0.05)
     assert 0.05 < thr <= 0.2
     assert np.mean(idle <= thr) > 0.9  # the idle stop is found as rest
+
+
+def test_weighted_standard_error_covers_the_truth_at_its_stated_rate():
+    """Eight stretches of random lengths, each a tilt with the same scatter about the truth: the
+    weighted mean lies within 2 SE of the truth as often as Student's t with 7 degrees of
+    freedom says (91 %), and the SE is not a per-sample figure (it does not shrink with length)."""
+    from pipeline.core.motion import weighted_standard_error
+
+    rng = np.random.default_rng(3)
+    hits, ses = 0, []
+    for _ in range(4000):
+        w = rng.uniform(300, 1500, 8)  # samples per stretch
+        x = 0.7 + rng.normal(0, 0.2, 8)  # the road differs by stretch, not by sample
+        xm = float(w @ x / w.sum())
+        se = weighted_standard_error(x, w, xm)
+        ses.append(se)
+        hits += abs(xm - 0.7) < 2 * se
+    assert 0.88 < hits / 4000 < 0.94
+    # About 0.2/√8 · (weights' inflation), whatever the sample counts.
+    assert 0.06 < np.median(ses) < 0.08
+    assert weighted_standard_error(np.array([1.0]), np.array([5.0]), 1.0) is None

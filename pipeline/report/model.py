@@ -599,6 +599,7 @@ def _clock_text(q: dict[str, Any]) -> str:
         if m.get("method") == "estimate":
             txt += "; mounting " + (
                 f"roll {m['roll_deg']:.1f}°, pitch {m['pitch_deg']:.1f}°"
+                + (" (fallback: from rest)" if m.get("fallback") else "")
                 if m.get("applied")
                 else "not estimated"
             )
