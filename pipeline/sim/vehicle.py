@@ -101,7 +101,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
 from pipeline.frames import G, rot_nb
 from pipeline.sim.effects import Effects
@@ -326,12 +325,16 @@ def speed_profile(route: RoutePath, rider: RiderParams) -> NDArray:
 
 def _second_order(x: NDArray, fs: float, wn: float, zeta: float) -> NDArray:
     """Causal second-order low-pass with unit DC gain, starting at rest."""
+    from scipy import signal  # here: ~1 s to import, and the Snakefile imports this module
+
     b, a = signal.bilinear([wn**2], [1.0, 2 * zeta * wn, wn**2], fs=fs)
     return signal.lfilter(b, a, x)
 
 
 def _first_order(x: NDArray, fs: float, tau: float) -> NDArray:
     a = math.exp(-1.0 / (fs * tau))
+    from scipy import signal
+
     return signal.lfilter([1 - a], [1.0, -a], x)
 
 

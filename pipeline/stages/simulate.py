@@ -21,21 +21,17 @@ import numpy as np
 
 from pipeline import __version__
 from pipeline.campaign import imu_model, speed_circuit_model
-from pipeline.campaign_sim import (
-    TRUTH_RATE_HZ,
-    draw_run,
-    imu_indices,
-    imu_sampler_input,
-    simulate_run_in_memory,
-    simulate_run_truth,
-)
 from pipeline.frames import FLU_TO_FRD, euler_ned_to_quat_enu_flu
 from pipeline.io.mcap import CdrColumns, Channel, write_ros2_mcap
 from pipeline.progress import Progress
 from pipeline.sim.effects import Effects
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 
-__all__ = ["TRUTH_RATE_HZ", "simulate_crossbow", "simulate_run", "simulate_run_truth"]
+__all__ = ["simulate_crossbow", "simulate_run"]
+
+# pipeline.campaign_sim (the simulator: scipy.signal, numba, ~1.5 s to import) is imported where a
+# run is simulated, not here: the Snakefile reads every stage's parameters through this module
+# (pipeline.stages.registry), and a no-op rerun should not pay for the simulator.
 
 
 #: Truth fields the MCAP does not carry, released once the IMU's input is built (memory).
@@ -131,6 +127,8 @@ def simulate_run(
         raise ValueError(f"runs.{run_id}.start.along_m is needed to place a simulated run")
     # Steps: truth, IMU, speed and ticks, messages encoded, then the MCAP written (1 step).
     progress = Progress(f"simulate {run_id}", 5)
+    from pipeline.campaign_sim import simulate_run_in_memory
+
     sim_run = simulate_run_in_memory(
         run,
         survey_cfg,
@@ -200,6 +198,13 @@ def simulate_crossbow(
     # The drawn machine and road as in simulate_run, and the same IMU input conditioning (the
     # IMU's anti-alias filter over truth plus vibration, per ``simulation.effects``); only the
     # IMU's own error draw comes from the Crossbow stream [seed, 3].
+    from pipeline.campaign_sim import (
+        draw_run,
+        imu_indices,
+        imu_sampler_input,
+        simulate_run_truth,
+    )
+
     drawn = draw_run(run, sim)
     truth = simulate_run_truth(run, survey_cfg, sim, t0_ns, drawn)
     imu_in = imu_sampler_input(truth, sim, drawn, spec["seed"], imu_indices(truth, sim))
