@@ -335,7 +335,8 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "model_tracking": (1500, 227.0, 0.0, 0.0),
     "error_analysis": (1000, 245.0, 0.0, 0.0),
     "lambda_table": (2000, 285.0, 230.0, 0.0),
-    # in memory, one run of at most lambda_study.max_laps laps at a time; not measured yet
+    # in memory, one run of at most lambda_study.max_laps laps at a time: the default
+    # campaign's 30 cases peaked at 390-417 MB (Snakemake's sampled max_rss), under the floor
     "lambda_study_case": (1500, 0.0, 0.0, 0.0),
     # the gather reads the cases' small tables
     "lambda_study": (1000, 0.0, 0.0, 0.0),
