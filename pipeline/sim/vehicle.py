@@ -375,7 +375,7 @@ def _ride(
     """Integrate the rider + lean EOM + Frenet path (semi-implicit Euler at the truth rate, the
     compiled loop of :mod:`pipeline.sim.rider_loop`); ``progress(fraction done)`` every 2¹⁶
     steps (the loop is most of a long run's cost)."""
-    from pipeline.sim.rider_loop import loop_constants, ride_block
+    from pipeline.sim.rider_loop import loop_constants, ride_block, steady_roll
 
     n = t.size
     dt = float(t[1] - t[0]) if n > 1 else 1e-3
@@ -407,12 +407,10 @@ def _ride(
         tau_s=rider.steer_lag_s,
         v_feet=rider.feet_down_speed_mps,
     )
-    # Start at the balance lean of a = 0 on the start's camber (roll_steady_balance's inverse).
+    # Start at the balance lean of a = 0 on the start's camber: the loop's own inverse of (1)'s
+    # equilibrium, run by CPython (py_func) for this one value.
     c0 = float(cam_g[0])
-    nn, aa = G * math.cos(c0), -G * math.sin(c0)
-    phi0 = math.atan2(aa * (l_ + e), nn * l_) + math.asin(
-        aa * tc / math.hypot(nn * l_, aa * (l_ + e))
-    )
+    phi0 = steady_roll.py_func(0.0, c0, G, l_, e, tc)
     # s, e_y, e_ψ, φ, φ̇, κ, x_cmd (rider_loop.STATE)
     state = np.array([0.0, 0.0, float(rider.heading_error_rad), phi0 + c0, 0.0, 0.0, 0.0])
     out = {k: np.empty(n) for k in ("s", "ey", "epsi", "lean", "kappa")}

@@ -233,7 +233,10 @@ def case_ids(p: dict[str, Any]) -> list[str]:
     calibration's in ``base``), ``seeds-<direction>-<k>`` (the direction comparison,
     :data:`SEEDS_PER_CASE` seed runs each).
     """
-    c = Campaign(p)
+    return _case_ids(Campaign(p))
+
+
+def _case_ids(c: Campaign) -> list[str]:
     if len(c.runs) == 0 or survey_from_config(c.survey_cfg) is None:
         return []
     ids = ["base", *(f"off-{e}" for e in MODELLED_EFFECTS), "off-all"]
@@ -304,8 +307,9 @@ def _seed(c: Campaign, direction: str, k: int) -> int:
     return int(c.study["seed_base"]) + 1000 * (direction == "ccw") + k
 
 
-def _objectives(case: dict[str, Any]) -> dict[str, np.ndarray]:
-    return {r: np.asarray(o, dtype=np.float64) for r, o in case["objectives"].items()}
+def _arrays(per: dict[str, list[float]]) -> dict[str, np.ndarray]:
+    """A case file's per-run objectives (JSON lists) as arrays: :func:`_listed` undone."""
+    return {r: np.asarray(o, dtype=np.float64) for r, o in per.items()}
 
 
 def decomposition(c: Campaign, cases: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -313,7 +317,7 @@ def decomposition(c: Campaign, cases: dict[str, dict[str, Any]]) -> dict[str, An
     base = c.lambda_star(_base_objectives(cases, 1.0))
     rows = [{"switched_off": "none (all on)", **base, "delta_lambda_star": 0.0}]
     for eff in (*MODELLED_EFFECTS, "all"):
-        r = c.lambda_star(_objectives(cases[f"off-{eff}"]))
+        r = c.lambda_star(_arrays(cases[f"off-{eff}"]["objectives"]))
         label = eff if eff != "all" else "all of them"
         rows.append(
             {
@@ -340,8 +344,7 @@ def decomposition(c: Campaign, cases: dict[str, dict[str, Any]]) -> dict[str, An
 
 
 def _base_objectives(cases: dict[str, dict[str, Any]], scale: float) -> dict[str, np.ndarray]:
-    per = cases["base"]["speed_scales"][f"{scale!r}"]
-    return {r: np.asarray(o, dtype=np.float64) for r, o in per.items()}
+    return _arrays(cases["base"]["speed_scales"][f"{scale!r}"])
 
 
 def sensitivity(c: Campaign, cases: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
@@ -355,7 +358,7 @@ def sensitivity(c: Campaign, cases: dict[str, dict[str, Any]]) -> list[dict[str,
                 row[f"value_{name}"] = 1.0 + sign * rel
             else:
                 case = cases[f"sens-{key}-{name}"]
-                r = c.lambda_star(_objectives(case))
+                r = c.lambda_star(_arrays(case["objectives"]))
                 row[f"value_{name}"] = case["value"]
             row[f"lambda_star_{name}"] = r["lambda_star"]
         row["dlambda_star_per_unit_change"] = (
@@ -483,7 +486,7 @@ def lambda_study(
     cut = [r for r, v in c.runs.items() if v["simulate"] != p["runs"][r]["simulate"]]
     if cut:
         out["laps_cut_to"] = {"max_laps": c.study["max_laps"], "runs": cut}
-    ids = case_ids(p)
+    ids = _case_ids(c)
     if not ids:
         out["note"] = "no simulated block run with a survey: no λ study"
         Path(out_json).write_text(json.dumps(out, indent=1) + "\n")
