@@ -11,9 +11,14 @@ import shlex
 from pipeline import paths as P
 from pipeline.runs import SIMULATED_DIR
 from pipeline.workflow import (
+    calibrated,
+    calibration_args,
+    calibration_inputs,
+    calibration_runs,
     check_runs,
     ingest_inputs,
     lambda_study_cases,
+    optional_arg,
     params_json,
     path_variants,
     resources,
@@ -56,6 +61,10 @@ SIM_INPUTS = (
 )
 LAMBDA_CASES = lambda_study_cases(config) if SIM_SECTIONS else []
 VARIANTS = path_variants(config)
+# Issue #27: the GNSS-outage score of every run (an empty table where a run has no reference),
+# and the calibration from the reference when calibration.fit asks for one.
+OUTAGES = config["outages"]["enabled"]
+CALIBRATED = calibrated(config)
 # The map figures show the thesis's contrast: Basic against the roll-blind path (Figs. 1, 15).
 MAP_VARIANTS = [v for v in ("noroll", "basic") if v in VARIANTS] or VARIANTS[:1]
 
@@ -159,8 +168,29 @@ rule condition:
         " --summary {output.summary} 2> {log}"
 
 
+rule calibrate:
+    input:
+        unpack(calibration_inputs(config)),
+    output:
+        P.CALIBRATION,
+    params:
+        p=params_json(config, "calibrate"),
+        tables=lambda wc, input: calibration_args(
+            calibration_runs(config, wc.run), input.signals, input.reference
+        ),
+    log:
+        P.log("calibrate"),
+    resources:
+        **resources(config, "calibrate"),
+    benchmark:
+        P.benchmark("calibrate")
+    shell:
+        "motonav calibrate --params {params.p:q} {params.tables} --out {output} 2> {log}"
+
+
 rule navigate:
     input:
+        unpack(lambda wc: CALIBRATED),
         signals=P.SIGNALS,
         reference=P.REFERENCE,
         wheel_ticks=P.WHEEL_TICKS,
@@ -169,6 +199,7 @@ rule navigate:
     params:
         p=params_json(config, "navigate"),
         out=lambda wc, output: variant_args("--out", output, VARIANTS),
+        cal=lambda wc, input: optional_arg("--calibration", input, "calibration"),
     log:
         P.log("navigate"),
     resources:
@@ -177,11 +208,53 @@ rule navigate:
         P.benchmark("navigate")
     shell:
         "motonav navigate --params {params.p:q} --signals {input.signals} --reference {input.reference}"
-        " --wheel-ticks {input.wheel_ticks} {params.out} 2> {log}"
+        " --wheel-ticks {input.wheel_ticks} {params.cal} {params.out} 2> {log}"
+
+
+rule outages:
+    input:
+        unpack(lambda wc: CALIBRATED),
+        imu=P.IMU,
+        speed=P.SPEED,
+        signals=P.SIGNALS,
+        reference=P.REFERENCE,
+    output:
+        P.OUTAGES,
+    params:
+        p=params_json(config, "outages"),
+        cal=lambda wc, input: optional_arg("--calibration", input, "calibration"),
+    log:
+        P.log("outages"),
+    resources:
+        **resources(config, "outages"),
+    benchmark:
+        P.benchmark("outages")
+    shell:
+        "motonav outages --params {params.p:q} --imu {input.imu} --speed {input.speed}"
+        " --signals {input.signals} --reference {input.reference} {params.cal} --out {output} 2> {log}"
+
+
+rule report_outages:
+    input:
+        expand(P.OUTAGES, run=RUNS),
+    output:
+        report(P.OUTAGES_FIGURE, category="Campaign", labels={"figure": "GNSS outages"}),
+    params:
+        p=params_json(config, "report-outages"),
+        tables=lambda wc, input: " ".join(f"--outages {f}" for f in input),
+    log:
+        P.log("report_outages", per_run=False),
+    resources:
+        **resources(config, "report_outages"),
+    benchmark:
+        P.benchmark("report_outages", per_run=False)
+    shell:
+        "motonav report-outages --params {params.p:q} {params.tables} --out {output} 2> {log}"
 
 
 rule score:
     input:
+        unpack(lambda wc: CALIBRATED | ({"outages": P.OUTAGES} if OUTAGES else {})),
         paths=P.variant_paths(VARIANTS),
         reference=P.REFERENCE,
     output:
@@ -189,6 +262,9 @@ rule score:
     params:
         p=params_json(config, "score"),
         paths=lambda wc, input: variant_args("--path", input.paths, VARIANTS),
+        extra=lambda wc, input: " ".join(
+            [optional_arg("--calibration", input, "calibration"), optional_arg("--outages", input, "outages")]
+        ),
     log:
         P.log("score"),
     resources:
@@ -196,7 +272,8 @@ rule score:
     benchmark:
         P.benchmark("score")
     shell:
-        "motonav score --params {params.p:q} {params.paths} --reference {input.reference} --out {output} 2> {log}"
+        "motonav score --params {params.p:q} {params.paths} --reference {input.reference} {params.extra}"
+        " --out {output} 2> {log}"
 
 
 rule export_gis:
@@ -491,6 +568,7 @@ rule report_campaign:
         figures=expand(P.RUN_PATHS_FIGURE, run=RUNS),
         sweep_table=P.SWEEP_TABLE,
         sweep_figure=P.SWEEP_FIGURE,
+        outages_figure=[P.OUTAGES_FIGURE] if OUTAGES else [],
     output:
         html=report(P.INDEX, category="Campaign", labels={"figure": "campaign report"}),
         table=P.METRICS_TABLE,
@@ -507,7 +585,7 @@ rule report_campaign:
             input[k] for k in ("tracking", "errors", "lambda_table", "lambda_study") if k in SIM_INPUTS
         ),
         extra_figures=lambda wc, input: " ".join(
-            [*input.signals_figures, *input.algorithm_figures]
+            [*input.signals_figures, *input.algorithm_figures, *input.outages_figure]
             + [
                 input[k]
                 for k in ("tracking_figure", "errors_figure", "lambda_figure", "lambda_study_figure")

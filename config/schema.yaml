@@ -73,6 +73,9 @@ $defs:
       direction:
         description: Direction the block is driven, seen from above (sets the sign of the cross-track error).
         enum: [cw, ccw]
+      vehicle:
+        description: "The machine the run was logged on: calibration.split other_runs fits a run on its vehicle's other runs (leave-one-run-out). A run without one is its own vehicle."
+        type: string
       input:
         description: Path of the run's raw log (relative to the working directory) - an MCAP file, or a Crossbow serial capture when format is crossbow. Omit when `simulate` is given.
         type: string
@@ -408,14 +411,54 @@ properties:
         items: {type: number, exclusiveMinimum: 0}
         default: [0.01, 0.02, 0.03, 0.05, 0.1, 0.2]
       objective:
-        description: "What the best lambda minimises: xte = XTE RMS against the survey; position = mean position error against the reference (in score.window); auto = xte where the runs have a survey, else position."
-        enum: [auto, xte, position]
+        description: "What the best lambda minimises: xte = XTE RMS against the survey; position = mean position error against the reference (in score.window); outage = the p95 end error of outages of outages.objective_length_s (issue #27; for logs with a reference and no survey); auto = xte where the runs have a survey, else position."
+        enum: [auto, xte, position, outage]
         default: auto
       algorithms:
         description: Algorithms scored beside the lambda grid (every roll model of navigate.roll_models for basic); empty = navigate.algorithms.
         type: array
         items: {enum: [basic, noroll, simplified, complete, refined]}
         default: []
+  calibration:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: "Issue #27: what to fit from the reference (rule calibrate, pipeline/stages/calibrate.py), and on what; a score never uses the samples its calibration used."
+    properties:
+      fit:
+        description: "What to fit: speed_scale (reference ground distance over the logged speed's), gyro_bias (residual yaw-gyro bias, eq. 1), gyro_scale (with the bias, a line), lambda (the Basic yaw rate against the course rate, eqs. 2, 3). Empty: no calibration (the rule is not run)."
+        type: array
+        items: {enum: [speed_scale, gyro_bias, gyro_scale, lambda]}
+        default: []
+      split:
+        description: "window: the run's first `seconds` of motion calibrate, the rest is scored; blocks: alternating `block_s` blocks; other_runs: the other runs of the same vehicle (runs.<run>.vehicle), leave-one-run-out (a vehicle with one run falls back to window)."
+        enum: [window, blocks, other_runs]
+        default: window
+      seconds: {type: number, exclusiveMinimum: 0, default: 60.0, description: "for split window: seconds of motion that calibrate"}
+      block_s: {type: number, exclusiveMinimum: 0, default: 120.0, description: "for split blocks: block length [s] (an outage longer than this always overlaps a calibration block)"}
+      jackknife_block_s: {type: number, exclusiveMinimum: 0, default: 5.0, description: "block length [s] of the delete-one-block jackknife that gives each value's ±"}
+      min_speed_mps: {type: number, minimum: 0, default: 1.5, description: "calibration samples: the reference moves faster than this (and the logged speed faster than 1 m/s)"}
+  outages:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: "Issue #27: the GNSS-outage score (rule outages, pipeline/stages/outages.py) of every run with a reference."
+    properties:
+      enabled: {type: boolean, default: true, description: "score simulated outages where a run has a reference"}
+      lengths_s:
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        minItems: 1
+        default: [10.0, 30.0, 60.0, 100.0]
+        description: outage lengths [s]
+      every_s: {type: number, exclusiveMinimum: 0, default: 10.0, description: "an outage starts every this many seconds of the reference's motion"}
+      min_speed_mps: {type: number, minimum: 0, default: 1.5, description: "the reference moves above this speed (the naive bar's 1.5 m/s)"}
+      variants:
+        type: array
+        items: {enum: [basic, basic-fused, basic-fused_kf, basic-toroidal, basic-avery, basic-slab, basic-arctan]}
+        default: [basic, basic-fused]
+        description: "path variants dead-reckoned through each outage (each also uncalibrated when a calibration is applied), beside the constant-velocity and naive baselines"
+      objective_length_s: {type: number, exclusiveMinimum: 0, default: 30.0, description: "for sweep.objective outage: the outage length whose p95 end error the sweep minimises"}
   report:
     type: object
     additionalProperties: false

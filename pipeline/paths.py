@@ -23,6 +23,10 @@ METRICS = f"{RUN_DIR}/metrics.json"
 GIS = f"{RUN_DIR}/paths.{{ext}}"
 FOXGLOVE = f"{RUN_DIR}/navigation.mcap"
 RUN_SWEEP = f"{RUN_DIR}/sweep_lambda.parquet"
+#: The run's calibration from its reference (rule calibrate, when calibration.fit is not empty).
+CALIBRATION = f"{RUN_DIR}/calibration.json"
+#: The run's GNSS-outage score (rule outages).
+OUTAGES = f"{RUN_DIR}/outages.parquet"
 
 SWEEP_TABLE = "results/sweep_lambda.parquet"
 METRICS_TABLE = "results/metrics.csv"
@@ -42,6 +46,7 @@ ERROR_FIGURE = "reports/error_growth.png"
 LAMBDA_FIGURE = "reports/lambda_table.png"
 LAMBDA_STUDY_FIGURE = "reports/lambda_study.png"
 MONTAGE = "reports/campaign_paths.png"
+OUTAGES_FIGURE = "reports/outages.png"
 INDEX = "reports/index.html"
 ARCHIVE = "reports/campaign.tar.gz"
 

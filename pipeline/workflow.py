@@ -13,6 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from pipeline import paths as P
 from pipeline.config import stage_params
 from pipeline.errors import ConfigError
 from pipeline.runs import SIMULATED_DIR, run_format, run_inputs, run_survey
@@ -286,6 +287,48 @@ def ingest_inputs(config: dict[str, Any]) -> Callable[[Any], dict[str, str]]:
     return f
 
 
+def calibration_runs(config: dict[str, Any], run_id: str) -> list[str]:
+    """The runs whose tables ``run_id``'s calibration reads: itself first, then (for split
+    other_runs) its vehicle's other runs."""
+    cal = config.get("calibration") or {}
+    runs = config["runs"]
+    vehicle = runs[run_id].get("vehicle")
+    if cal.get("split") != "other_runs" or vehicle is None:
+        return [run_id]
+    return [run_id] + [r for r in runs if r != run_id and runs[r].get("vehicle") == vehicle]
+
+
+def calibration_inputs(config: dict[str, Any]) -> Callable[[Any], dict[str, list[str]]]:
+    """Input function of the calibrate rule: the signals and reference of each run it reads."""
+
+    def f(wildcards: Any) -> dict[str, list[str]]:
+        rr = calibration_runs(config, wildcards.run)
+        return {
+            "signals": [P.SIGNALS.format(run=r) for r in rr],
+            "reference": [P.REFERENCE.format(run=r) for r in rr],
+        }
+
+    return f
+
+
+def calibration_args(run_ids: list[str], signals: Any, reference: Any) -> str:
+    """The calibrate command's ``--run-tables RUN:SIGNALS:REFERENCE`` options."""
+    return " ".join(
+        f"--run-tables {r}:{s}:{t}" for r, s, t in zip(run_ids, signals, reference, strict=True)
+    )
+
+
+def calibrated(config: dict[str, Any]) -> dict[str, str]:
+    """``{"calibration": <the run's calibration.json>}`` for the rules that apply it, when
+    ``calibration.fit`` asks for a fit; else nothing (the rule calibrate is not in the DAG)."""
+    return {"calibration": P.CALIBRATION} if (config.get("calibration") or {}).get("fit") else {}
+
+
+def optional_arg(flag: str, inputs: Any, key: str) -> str:
+    """``FLAG PATH`` when the rule's input ``key`` exists, else nothing."""
+    return f"{flag} {inputs[key]}" if key in inputs.keys() else ""
+
+
 def params_json(config: dict[str, Any], stage: str) -> Callable[[Any], str]:
     """A params function for ``stage``: the JSON the CLI's ``--params`` takes, for the job's run."""
 
@@ -340,6 +383,13 @@ MEM_MODEL: dict[str, tuple[int, float, float, float]] = {
     "lambda_study_case": (1500, 0.0, 0.0, 0.0),
     # the gather reads the cases' small tables
     "lambda_study": (1000, 0.0, 0.0, 0.0),
+    # Issue #27's rules, estimated, not yet measured: calibrate holds five float columns of
+    # each run it reads (its vehicle's, stacked); outages one full path at a time (five
+    # columns) beside the signals' and the IMU's columns it reads (~600 B per IMU sample);
+    # report_outages the outage tables (a few hundred rows per run).
+    "calibrate": (1000, 250.0, 300.0, 0.0),
+    "outages": (1500, 300.0, 600.0, 0.0),
+    "report_outages": (1000, 231.0, 0.0, 0.0),
     "report_montage": (1000, 231.0, 170.0, 0.0),
     "report_campaign": (1000, 139.0, 50.0, 0.0),
     "archive": (1000, 0.0, 0.0, 0.0),

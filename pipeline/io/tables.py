@@ -125,6 +125,45 @@ SCHEMAS: dict[str, pa.Schema] = {
             _f("speed_mps", pa.float64(), "m/s", "body x", "forward speed u used"),
         ]
     ),
+    # One row per (variant, outage window): issue #27's GNSS-outage score (stage outages).
+    "outages": pa.schema(
+        [
+            _f("run", pa.string(), "-", "-", "run id"),
+            _f("variant", pa.string(), "-", "-", "path variant or baseline"),
+            _f("outage_s", pa.float64(), "s", "-", "outage length"),
+            _f(
+                "t_start_ns",
+                pa.int64(),
+                "ns",
+                "-",
+                "outage start: the path takes the reference's pose",
+            ),
+            _f("t_end_ns", pa.int64(), "ns", "-", "outage end: where the error is taken"),
+            _f("error_m", pa.float64(), "m", _NED, "horizontal position error at the end"),
+            _f(
+                "along_track_m",
+                pa.float64(),
+                "m",
+                "reference track",
+                "error along the reference's direction of travel at the end, positive ahead",
+            ),
+            _f(
+                "cross_track_m",
+                pa.float64(),
+                "m",
+                "reference track",
+                "error across the reference's direction of travel, positive to the right",
+            ),
+            _f("calibrated", pa.bool_(), "-", "-", "the variant's calibration was applied"),
+            _f(
+                "scored",
+                pa.bool_(),
+                "-",
+                "-",
+                "the window uses no sample its calibration used and the reference is valid at both ends",
+            ),
+        ]
+    ),
 }
 
 
@@ -145,7 +184,10 @@ def _jsonable(obj: Any) -> Any:
 
 def empty_columns(name: str) -> dict[str, np.ndarray]:
     """Zero-row columns of the canonical table ``name`` (a stream the log does not have)."""
-    return {f.name: np.zeros(0, dtype=f.type.to_pandas_dtype()) for f in SCHEMAS[name]}
+    return {
+        f.name: np.zeros(0, dtype=object if f.type == pa.string() else f.type.to_pandas_dtype())
+        for f in SCHEMAS[name]
+    }
 
 
 def write_table(

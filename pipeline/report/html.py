@@ -64,9 +64,18 @@ def lambda_study_section(ls: dict[str, Any]) -> list[str]:
 
 
 def write_metrics_csv(rows: list[dict[str, Any]], out_table: str) -> None:
-    """Every metric of every path, one row each, the page's columns (empty where missing)."""
+    """Every metric of every path, one row each, the page's columns (empty where missing), then
+    the outage score's columns (issue #27) in order of outage length."""
     Path(out_table).parent.mkdir(parents=True, exist_ok=True)
     keys = [k for k, _, _ in METRIC_COLUMNS]
+    outage = {k for r in rows for k in r if k.startswith("outage_")}
+
+    def by_length(k: str) -> tuple[float, int]:
+        head, _, tail = k.rpartition("_")
+        n = float((tail if tail.endswith("s") else head.rpartition("_")[2]).rstrip("s"))
+        return n, ["windows", "median", "p95"].index(k.split("_")[1])
+
+    keys += sorted(outage, key=by_length)
     with open(out_table, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore", lineterminator="\n")
         w.writeheader()
@@ -95,7 +104,8 @@ def campaign_report(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if out_table:
-        rows = [r for m in metrics for r in json.loads(Path(m).read_text())["metrics"]]
+        docs = [json.loads(Path(m).read_text()) for m in metrics]
+        rows = [r for d in docs for r in d["metrics"] + d.get("outage_rows", [])]
         write_metrics_csv(rows, out_table)
     page = campaign_page(
         metrics,

@@ -8,12 +8,14 @@ Variants (names used for files and tables): ``basic`` (pendulum roll, eq. 2, wit
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pipeline.campaign import start_pose, survey_from_config
+from pipeline.core.calibration import apply_calibration
 from pipeline.core.navigate import NavPath, Pose2D, navigate_basic, navigate_noroll
 from pipeline.core.refined import navigate_refined
 from pipeline.core.strapdown import navigate_complete, navigate_simplified
@@ -343,9 +345,18 @@ def navigate_run(
     survey_cfg: dict[str, Any],
     params: dict[str, Any],
     wheel_ticks_path: str | Path | None = None,
+    calibration_path: str | Path | None = None,
 ) -> None:
-    """Run every variant in ``out`` (variant → output path); ``params`` is the ``navigate`` section."""
+    """Run every variant in ``out`` (variant → output path); ``params`` is the ``navigate`` section.
+
+    With ``calibration_path`` (stage calibrate's JSON, issue #27), its speed scale and yaw-gyro
+    scale and bias are applied to the signals and its λ replaces ``navigate.lambda``."""
     sig, meta = read_columns(signals_path, "signals", signal_columns(list(out)))
+    cal = _calibration(calibration_path)
+    if cal:
+        sig["speed_mps"], sig["gyro_z"] = apply_calibration(sig["speed_mps"], sig["gyro_z"], cal)
+        if cal.get("lambda"):
+            params = {**params, "lambda": cal["lambda"]["value"]}
     pose0, t_start = initial_pose(
         params["initial_pose"], run, survey_cfg, reference_path, params, sig
     )
@@ -357,6 +368,7 @@ def navigate_run(
         "initial_pose": {"x_m": pose0.x, "y_m": pose0.y, "yaw_rad": pose0.psi},
         "path_start_ns": t_start,
         "signals_provenance": meta["provenance"],
+        **({"calibration": cal} if cal else {}),
     }
     ref = read_table(reference_path, "reference")[0] if params["initial_pose"] == "se2" else None
     # One step per variant (a 1-hour 1 kHz variant takes seconds): a line at most every 10 s.
@@ -381,6 +393,14 @@ def navigate_run(
         del nav
         progress.update()
     progress.done()
+
+
+def _calibration(path: str | Path | None) -> dict[str, Any] | None:
+    """The applied calibration of stage calibrate's JSON, or None (none given, or not applied)."""
+    if not path:
+        return None
+    cal = json.loads(Path(path).read_text())
+    return cal if cal.get("applied") else None
 
 
 def align_to_reference(nav: NavPath, ref: dict[str, np.ndarray], seconds: float) -> dict[str, Any]:
@@ -416,7 +436,12 @@ STAGES = (
     Stage(
         name="navigate",
         help="signals -> path tables (Basic, No-roll, Simplified, Complete, Refined)",
-        inputs=(Arg("--signals"), Arg("--reference"), Arg("--wheel-ticks", required=False)),
+        inputs=(
+            Arg("--signals"),
+            Arg("--reference"),
+            Arg("--wheel-ticks", required=False),
+            Arg("--calibration", required=False, help="stage calibrate's JSON, applied"),
+        ),
         outputs=(Arg("--out", many="append", metavar="ALGO=PATH"),),
         params=RUN_PARAMS,
         call=lambda a, p: navigate_run(
@@ -427,6 +452,7 @@ STAGES = (
             p["survey"],
             p["navigate"],
             a.wheel_ticks,
+            a.calibration,
         ),
     ),
 )

@@ -69,6 +69,12 @@ def _sweep(a: argparse.Namespace, p: dict[str, Any]) -> None:
     sweep_table_and_figure(a.sweep, a.out_table, a.out_figure, p)
 
 
+def _outages(a: argparse.Namespace, p: dict[str, Any]) -> None:
+    from pipeline.report.outage_figure import outage_figure
+
+    outage_figure(a.outages, a.out)
+
+
 def _campaign(a: argparse.Namespace, p: dict[str, Any]) -> None:
     from pipeline.report.html import campaign_report
 
@@ -98,6 +104,14 @@ STAGES = (
         outputs=(Arg("--out"),),
         params=RUN_PARAMS,
         call=_run_paths,
+    ),
+    Stage(
+        name="report-outages",
+        help="GNSS-outage score against outage length, per run and for the campaign",
+        inputs=(Arg("--outages", many="append", metavar="TABLE"),),
+        outputs=(Arg("--out"),),
+        params=(),
+        call=_outages,
     ),
     Stage(
         name="report-montage",

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.campaign import survey_from_config
+from pipeline.core.calibration import in_spans
 from pipeline.core.metrics import (
     along_track_error_at_distance_laps,
     along_track_error_at_laps,
@@ -23,6 +24,7 @@ from pipeline.core.metrics import (
     first_lap_index,
     xte_scores,
 )
+from pipeline.core.outages import summarise
 from pipeline.core.trajectory_metrics import ate, drift_percent, roll_rms_error
 from pipeline.io.tables import read_table
 from pipeline.progress import Progress
@@ -160,6 +162,45 @@ def _score_reference(
     return score_path(ref_cols, empty, survey, direction, score)
 
 
+def _score_variant(
+    algo: str,
+    path: str | Path,
+    ref: dict,
+    survey: Any,
+    run_id: str,
+    direction: str,
+    score: dict[str, Any],
+    spans: list[list[int]],
+) -> tuple[dict, list] | str:
+    """One variant's metrics row and corner rows, or why it is skipped. Path samples inside
+    ``spans`` (its calibration's) are left out."""
+    cols, meta = read_table(path, "path")
+    if spans:
+        keep = ~in_spans(cols["t_ns"], spans)
+        cols = {k: v[keep] for k, v in cols.items()}
+    prov = meta["provenance"]
+    if prov.get("skipped"):
+        return str(prov["skipped"])
+    try:
+        row, corners = score_path(cols, ref, survey, direction, score)
+    except ValueError as e:
+        return str(e)
+    if algo in ("noroll", "complete", "simplified") or not np.isfinite(
+        prov.get("lambda") or np.nan
+    ):
+        lam = None
+    else:
+        lam = prov.get("lambda")
+    base = {"run": run_id, "direction": direction, "algorithm": algo}
+    return {
+        **base,
+        "lambda": lam,
+        "roll_model": prov.get("roll_model"),
+        "roll_clipped_samples": prov.get("roll_clipped", 0),
+        **row,
+    }, corners
+
+
 def score_paths(
     paths: dict[str, str | Path],
     reference_path: str | Path,
@@ -169,11 +210,20 @@ def score_paths(
     survey_cfg: dict[str, Any],
     params: dict[str, Any],
     score: dict[str, Any],
+    calibration_path: str | Path | None = None,
+    outages_path: str | Path | None = None,
 ) -> None:
-    """Write per-variant metrics for one run. ``params`` is the ``navigate`` section."""
+    """Write per-variant metrics for one run. ``params`` is the ``navigate`` section.
+
+    With a calibration (issue #27), the path samples its calibration used are left out of
+    every metric, and metrics.json says which were used for what; with an outage table, each
+    variant's row carries its outage medians and p95s, and the baselines get rows of their own
+    (``outage_rows``)."""
     survey = survey_from_config(survey_cfg)
     rows, corner_rows = [], []
     ref, _ = read_table(reference_path, "reference")
+    cal = json.loads(Path(calibration_path).read_text()) if calibration_path else None
+    spans = (cal or {}).get("calibration_spans_ns", []) if (cal or {}).get("applied") else []
     # What the paths are scored against: with neither a survey nor a reference only distance
     # and duration are written (no error metrics, never a score of zero error).
     against = [
@@ -184,32 +234,12 @@ def score_paths(
     progress = Progress(f"score {run_id}", len(paths) + 1)
     for algo, p in paths.items():
         progress.update()
-        cols, meta = read_table(p, "path")
-        prov = meta["provenance"]
-        base = {"run": run_id, "direction": run["direction"], "algorithm": algo}
-        if prov.get("skipped"):
-            skipped[algo] = prov["skipped"]
+        got = _score_variant(algo, p, ref, survey, run_id, run["direction"], score, spans)
+        if isinstance(got, str):
+            skipped[algo] = got
             continue
-        try:
-            row, corners = score_path(cols, ref, survey, run["direction"], score)
-        except ValueError as e:
-            skipped[algo] = str(e)
-            continue
-        if algo in ("noroll", "complete", "simplified") or not np.isfinite(
-            prov.get("lambda") or np.nan
-        ):
-            lam = None
-        else:
-            lam = prov.get("lambda")
-        rows.append(
-            {
-                **base,
-                "lambda": lam,
-                "roll_model": prov.get("roll_model"),
-                "roll_clipped_samples": prov.get("roll_clipped", 0),
-                **row,
-            }
-        )
+        row, corners = got
+        rows.append(row)
         corner_rows += [{"algorithm": algo, **c} for c in corners]
     if not rows:
         raise ValueError(
@@ -229,6 +259,7 @@ def score_paths(
         )
         corner_rows += [{"algorithm": "reference", **c} for c in corners]
     progress.done()
+    outage_rows = _outage_rows(outages_path, rows, run_id, run["direction"])
     out = {
         "run": run_id,
         "initial_pose_policy": params["initial_pose"],
@@ -246,8 +277,54 @@ def score_paths(
         or "nothing: no survey and no reference (distance and duration only)",
         "score_window": score.get("window") or {},
         "corners": corner_rows,
+        "calibration": cal
+        if cal
+        else "none (calibration.fit is empty): every metric uses every path sample",
+        "scored_samples": "path samples outside calibration_spans_ns"
+        if spans
+        else "every path sample (in score.window)",
+        "outage_rows": outage_rows,
     }
     Path(out_json).write_text(json.dumps(_clean(out), indent=1, sort_keys=True) + "\n")
+
+
+def outage_summary(cols: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+    """Per variant, the scored windows' count, median and p95 end error [m] per outage length,
+    as metric columns ``outage_windows_<L>s``, ``outage_median_<L>s_m``, ``outage_p95_<L>s_m``."""
+    out: dict[str, dict[str, Any]] = {}
+    sc = np.asarray(cols["scored"], bool)
+    lengths = sorted(set(np.asarray(cols["outage_s"]).tolist()))
+    for v in sorted(set(np.asarray(cols["variant"]).tolist())):
+        sel = sc & (np.asarray(cols["variant"]) == v)
+        summ = summarise(cols["error_m"][sel], cols["outage_s"][sel], lengths)
+        row: dict[str, Any] = {}
+        for L, d in summ.items():
+            row[f"outage_windows_{L:g}s"] = d["windows"]
+            row[f"outage_median_{L:g}s_m"] = d["median_m"]
+            row[f"outage_p95_{L:g}s_m"] = d["p95_m"]
+        out[v] = row
+    return out
+
+
+def _outage_rows(
+    outages_path: str | Path | None, rows: list[dict], run_id: str, direction: str
+) -> list[dict]:
+    """Add each path variant's outage columns to its row; the rest (baselines, uncalibrated
+    variants) become rows of their own."""
+    if not outages_path:
+        return []
+    cols, _ = read_table(outages_path, "outages")
+    if not cols["variant"].size:
+        return []
+    summ = outage_summary(cols)
+    by_algo = {r["algorithm"]: r for r in rows}
+    extra = []
+    for v, cells in summ.items():
+        if v in by_algo:
+            by_algo[v].update(cells)
+        else:
+            extra.append({"run": run_id, "direction": direction, "algorithm": v, **cells})
+    return extra
 
 
 def _clean(o: Any) -> Any:
@@ -266,7 +343,12 @@ STAGES = (
     Stage(
         name="score",
         help="paths -> metrics against the survey",
-        inputs=(Arg("--path", many="append", metavar="ALGO=PATH"), Arg("--reference")),
+        inputs=(
+            Arg("--path", many="append", metavar="ALGO=PATH"),
+            Arg("--reference"),
+            Arg("--calibration", required=False, help="stage calibrate's JSON"),
+            Arg("--outages", required=False, help="stage outages' table"),
+        ),
         outputs=(Arg("--out"),),
         params=(*RUN_PARAMS, Param("score", dict, "score")),
         call=lambda a, p: score_paths(
@@ -278,6 +360,8 @@ STAGES = (
             p["survey"],
             p["navigate"],
             p["score"],
+            a.calibration,
+            a.outages,
         ),
     ),
 )

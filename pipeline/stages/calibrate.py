@@ -1,0 +1,212 @@
+"""Stage ``calibrate``: fit a run's speed scale, yaw gyro and λ on the reference, never on what is scored.
+
+Config section ``calibration`` (``config/schema.yaml``): ``fit`` lists what to fit
+(``speed_scale``, ``gyro_bias``, ``gyro_scale``, ``lambda``; empty: the stage is not run);
+``split`` says on what:
+
+* ``window``: the run's first ``seconds`` of motion; its scores use only what follows;
+* ``blocks``: alternating ``block_s`` blocks of the run; its scores use the others;
+* ``other_runs``: the other runs of the same vehicle (``runs.<run>.vehicle``), leave-one-run-out;
+  all of this run is scored. A vehicle with no other run falls back to ``window`` and says so.
+
+The fits and their ± are in :mod:`pipeline.core.calibration`; this stage reads the conditioned
+signals and the reference, puts the reference's ground speed and course rate on the IMU
+clock, and writes ``results/<run>/calibration.json``: every value with its ±, its source runs
+and samples, and the split, so the score stages know which samples they may use.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.core.calibration import (
+    Fit,
+    apply_calibration,
+    block_labels,
+    fit_lambda,
+    fit_speed_scale,
+    fit_yaw_gyro,
+    split_masks,
+)
+from pipeline.core.motion import reference_velocity, stretches_of
+from pipeline.frames import G
+from pipeline.io.tables import read_columns, read_table
+from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
+
+#: The course rate is a central difference over this window [s] of the reference's positions
+#: (``reference_velocity``); the gyro and speed are averaged over the same window so the fits
+#: compare like with like (a 1 s box average of ω against the course's 1 s chord).
+WINDOW_S = 1.0
+
+
+def _box(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving average over ``n`` samples (edges averaged over what exists)."""
+    if n <= 1:
+        return np.asarray(x, np.float64)
+    k = np.ones(n)
+    num = np.convolve(np.nan_to_num(x), k, mode="same")
+    den = np.convolve(np.ones(len(x)), k, mode="same")
+    return num / den
+
+
+def reference_on_imu(sig: dict[str, np.ndarray], ref: dict[str, np.ndarray], min_speed: float):
+    """Reference ground speed, course rate and validity on the signals' clock, with the speed and
+    yaw gyro averaged over the same window; and the samples where both move."""
+    t = sig["t_ns"]
+    if ref["t_ns"].size < 10 or t.size < 10:
+        z = np.zeros(t.size)
+        return z, z, z, z, np.zeros(t.size, bool)
+    v, course, ok = reference_velocity(ref["t_ns"], ref["x_m"], ref["y_m"], t, WINDOW_S)
+    rate = np.gradient(np.unwrap(course), t.astype(np.float64) * 1e-9)
+    fs = 1e9 / float(np.median(np.diff(t)))
+    n = max(round(WINDOW_S * fs), 1)
+    u, w = _box(sig["speed_mps"], n), _box(sig["gyro_z"], n)
+    both = ok & (v > min_speed) & (sig["speed_mps"] > 1.0) & np.isfinite(rate)
+    return v, rate, u, w, both
+
+
+def _fit_dict(f: Fit | None, source: str, unit: str) -> dict[str, Any] | None:
+    if f is None:
+        return None
+    return {
+        "value": f.value,
+        "sigma": f.sigma,
+        "unit": unit,
+        "samples": f.samples,
+        "blocks": f.blocks,
+        "source": source,
+    }
+
+
+def _load(sig_path: str, ref_path: str) -> tuple[dict, dict]:
+    sig, _ = read_columns(sig_path, "signals", ["t_ns", "speed_mps", "gyro_z"])
+    ref, _ = read_table(ref_path, "reference")
+    return sig, ref
+
+
+def _calibration_samples(
+    run_id: str, tables: dict[str, tuple[str, str]], cal: dict[str, Any], vehicle_runs: list[str]
+) -> tuple[dict[str, Any], list[str], str, str | None]:
+    """The calibration samples stacked (reference speed and course rate, averaged u and ω,
+    jackknife labels), the runs they come from, the split used and a fallback note."""
+    split = cal["split"]
+    others = [r for r in vehicle_runs if r != run_id and r in tables]
+    note = None
+    if split == "other_runs" and not others:
+        note = (
+            f"split other_runs: run {run_id} has no other run of its vehicle; fell back to "
+            f"window (its first {cal['seconds']:g} s of motion)"
+        )
+        split = "window"
+    sources = others if split == "other_runs" else [run_id]
+    cols: dict[str, list] = {k: [] for k in ("v", "rate", "u", "w", "labels")}
+    first = 0
+    spans: list[list[int]] = []
+    for rid in sources:
+        sig, ref = _load(*tables[rid])
+        v, rate, u, w, both = reference_on_imu(sig, ref, cal["min_speed_mps"])
+        if rid == run_id:
+            own = split_masks(sig["t_ns"], both, split, cal["seconds"], cal["block_s"])[0]
+            both &= own
+            t = sig["t_ns"]
+            spans = [[int(t[a]), int(t[b - 1])] for a, b in stretches_of(own, t, 0.0)]
+        lab = block_labels(sig["t_ns"], both, cal["jackknife_block_s"], first)
+        first = int(lab.max()) + 1 if (lab >= 0).any() else first
+        for k, x in zip(cols, (v, rate, u, w, lab), strict=True):
+            cols[k].append(x)
+    stacked = {k: np.concatenate(x) if x else np.zeros(0) for k, x in cols.items()}
+    stacked["labels"] = stacked["labels"].astype(np.int64)
+    stacked["spans"] = spans
+    return stacked, sources, split, note
+
+
+def calibrate(
+    run_id: str,
+    tables: dict[str, tuple[str, str]],
+    cal: dict[str, Any],
+    navigate: dict[str, Any],
+    vehicle_runs: list[str],
+    lambda_grid: np.ndarray,
+) -> dict[str, Any]:
+    """The calibration of ``run_id`` (see the module's docstring); ``tables`` maps each run to
+    its (signals, reference) paths."""
+    s, sources, split, note = _calibration_samples(run_id, tables, cal, vehicle_runs)
+    lab = s["labels"]
+    src = f"{split}: " + ", ".join(sources)
+    out: dict[str, Any] = {
+        "run": run_id,
+        "fit": list(cal["fit"]),
+        "split": split,
+        "split_requested": cal["split"],
+        "source_runs": sources,
+        "calibration_samples": int((lab >= 0).sum()),
+        # This run's own stamps the calibration may use: no score may use them.
+        "calibration_spans_ns": s["spans"],
+        "window_s": cal["seconds"] if split == "window" else None,
+        "block_s": cal["block_s"] if split == "blocks" else None,
+        "sigma": "delete-one-block jackknife over blocks of "
+        f"{cal['jackknife_block_s']:g} s of calibration samples",
+    }
+    if note:
+        out["note"] = note
+    if (lab >= 0).sum() < 20:
+        out["applied"] = False
+        out["reason"] = (
+            f"fewer than 20 calibration samples where the reference and the speed both move "
+            f"(reference faster than {cal['min_speed_mps']:g} m/s) in {src}"
+        )
+        return out
+    fits: dict[str, Any] = {}
+    if "speed_scale" in cal["fit"]:
+        fits["speed_scale"] = _fit_dict(fit_speed_scale(s["v"], s["u"], lab), src, "-")
+    u, w = apply_calibration(s["u"], s["w"], fits)
+    if "gyro_bias" in cal["fit"] or "gyro_scale" in cal["fit"]:
+        roll = np.arcsin(np.clip(navigate["lambda"] * u * w / G, -0.9, 0.9))  # eq. 2
+        k, b = fit_yaw_gyro(w, s["rate"], roll, lab, "gyro_scale" in cal["fit"])
+        fits["gyro_scale"] = _fit_dict(k, src, "-")
+        fits["gyro_bias_rad_s"] = _fit_dict(b, src, "rad/s")
+        u, w = apply_calibration(u, w, {k2: v for k2, v in fits.items() if k2 != "speed_scale"})
+    if "lambda" in cal["fit"]:
+        lam = fit_lambda(u, w, s["rate"], lab, lambda_grid, np.deg2rad(navigate["max_roll_deg"]))
+        fits["lambda"] = _fit_dict(lam, src, "-")
+    out["applied"] = True
+    out |= {k: v for k, v in fits.items() if v is not None}
+    out["not_fitted"] = sorted(k for k, v in fits.items() if v is None)
+    return out
+
+
+def calibrate_run(
+    run_tables: list[str], out_json: str | Path, run_id: str, runs: dict, params: dict
+) -> None:
+    """``run_tables``: ``RUN:SIGNALS:REFERENCE`` items, this run's and its vehicle's others."""
+    tables = {}
+    for item in run_tables:
+        rid, sig, ref = item.split(":")
+        tables[rid] = (sig, ref)
+    vehicle = runs[run_id].get("vehicle")
+    vehicle_runs = [r for r in runs if runs[r].get("vehicle") == vehicle] if vehicle else [run_id]
+    lg = params["sweep_lambda"]
+    grid = np.round(np.arange(lg["start"], lg["stop"] + 1e-9, lg["step"]), 10)
+    res = calibrate(run_id, tables, params["calibration"], params["navigate"], vehicle_runs, grid)
+    Path(out_json).write_text(json.dumps(res, indent=1, sort_keys=True) + "\n")
+
+
+STAGES = (
+    Stage(
+        name="calibrate",
+        help="fit speed scale, yaw gyro and λ on the reference (split from what is scored)",
+        inputs=(Arg("--run-tables", many="append", metavar="RUN:SIGNALS:REFERENCE"),),
+        outputs=(Arg("--out"),),
+        params=(
+            *RUN_PARAMS,
+            Param("runs", dict, "runs"),
+            Param("calibration", dict, "calibration"),
+            Param("sweep_lambda", dict, "sweep.lambda"),
+        ),
+        call=lambda a, p: calibrate_run(a.run_tables, a.out, p["run_id"], p["runs"], p),
+    ),
+)

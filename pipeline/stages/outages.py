@@ -1,0 +1,219 @@
+"""Stage ``outages``: the GNSS-outage score of one run (issue #27; numerics in
+:mod:`pipeline.core.outages`).
+
+For each outage length of ``outages.lengths_s`` and each start every ``outages.every_s``
+seconds of the reference's motion, every variant takes the reference's position and course at
+the start and dead-reckons through the outage; the table holds the error at its end against
+the reference, split along and across the reference's track. The variants:
+
+* ``basic`` and the roll models of ``outages.variants`` (``basic-fused`` ...), from the
+  conditioned signals, with the run's calibration applied when there is one (speed scale, yaw
+  gyro, λ), and each again as ``<variant>-uncalibrated`` on the same windows;
+* ``constant_velocity``: the reference's last velocity held (what a receiver reports);
+* ``naive``: the plain Basic Algorithm, no filtering, no bias removal, speed as logged, at
+  ``navigate.lambda`` (the development logs' naive bar).
+
+An outage that overlaps a sample its calibration used is kept with ``scored = false`` and left
+out of every summary. Writes ``results/<run>/outages.parquet`` (schema ``outages`` in
+:mod:`pipeline.io.tables`).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.core.calibration import apply_calibration, overlaps_spans
+from pipeline.core.motion import reference_velocity
+from pipeline.core.navigate import Pose2D, navigate_basic
+from pipeline.core.outages import (
+    Windows,
+    constant_velocity_end,
+    dead_reckoned_end,
+    end_errors,
+    outage_starts,
+    outage_windows,
+)
+from pipeline.io.tables import read_columns, read_table, write_table
+from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
+
+#: The reference's course and speed at a start: a central difference over this window [s]
+#: (the naive bar's 1 s), and the speed above which the reference counts as moving [m/s].
+COURSE_WINDOW_S = 1.0
+
+
+def _free_path(t, u, w, wx, navigate: dict[str, Any], variant: str, lam: float):
+    model = "pendulum" if variant == "basic" else variant.split("-", 1)[1]
+    nav = navigate_basic(
+        t,
+        u,
+        w,
+        Pose2D(0.0, 0.0, 0.0),
+        lam=lam,
+        max_roll=np.deg2rad(navigate["max_roll_deg"]),
+        roll=model,
+        roll_params=navigate["roll_params"].get(model, {}),
+        roll_rate=wx,
+    )
+    return nav.x, nav.y, nav.psi
+
+
+def _naive_inputs(imu_path: str, speed_path: str) -> tuple[np.ndarray, ...]:
+    imu, _ = read_columns(imu_path, "imu", ["t_ns", "gyro_x", "gyro_z"])
+    spd, _ = read_table(speed_path, "speed")
+    t = imu["t_ns"]
+    ts = spd["t_ns"]
+    u = (
+        np.interp((t - t[0]) * 1e-9, (ts - t[0]) * 1e-9, spd["speed_mps"])
+        if ts.size
+        else np.zeros(t.size)
+    )
+    return t, np.maximum(u, 0.0), imu["gyro_z"], imu["gyro_x"]
+
+
+def _rows(name: str, win: Windows, xe, ye, ref_end, scored, calibrated: bool) -> dict:
+    err, along, cross = end_errors(xe, ye, *ref_end)
+    n = win.length_s.size
+    return {
+        "variant": np.full(n, name, dtype=object),
+        "outage_s": win.length_s,
+        "t_start_ns": win.t_start_ns,
+        "t_end_ns": win.t_end_ns,
+        "error_m": err,
+        "along_track_m": along,
+        "cross_track_m": cross,
+        "calibrated": np.full(n, calibrated),
+        "scored": scored,
+    }
+
+
+def outage_table(
+    sig: dict[str, np.ndarray],
+    ref: dict[str, np.ndarray],
+    naive: tuple[np.ndarray, ...],
+    cal: dict[str, Any] | None,
+    params: dict[str, Any],
+    navigate: dict[str, Any],
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Every variant's end error over every outage window, and what the table used."""
+    t = sig["t_ns"]
+    v, _course, ok = reference_velocity(ref["t_ns"], ref["x_m"], ref["y_m"], t, COURSE_WINDOW_S)
+    moving = ok & (v > params["min_speed_mps"])
+    starts = outage_starts(t, moving, params["every_s"])
+    last = int(min(t[-1], ref["t_ns"][-1]))
+    win = outage_windows(starts, list(params["lengths_s"]), last)
+    # The reference at both ends of every window (its course from the same central difference).
+    v0, c0, ok0 = reference_velocity(ref["t_ns"], ref["x_m"], ref["y_m"], win.t_start_ns)
+    _, c1, ok1 = reference_velocity(ref["t_ns"], ref["x_m"], ref["y_m"], win.t_end_ns)
+    tr = ref["t_ns"]
+    x0, y0 = (
+        np.interp((win.t_start_ns - tr[0]) * 1e-9, (tr - tr[0]) * 1e-9, ref[k])
+        for k in ("x_m", "y_m")
+    )
+    x1, y1 = (
+        np.interp((win.t_end_ns - tr[0]) * 1e-9, (tr - tr[0]) * 1e-9, ref[k])
+        for k in ("x_m", "y_m")
+    )
+    spans = (cal or {}).get("calibration_spans_ns", [])
+    scored = ok0 & ok1 & ~overlaps_spans(win.t_start_ns, win.t_end_ns, spans)
+    ref_end = (x1, y1, c1)
+    parts = []
+    applied = bool(cal and cal.get("applied"))
+    u_cal, w_cal = apply_calibration(sig["speed_mps"], sig["gyro_z"], cal or {})
+    lam_cal = cal["lambda"]["value"] if applied and cal.get("lambda") else navigate["lambda"]
+    for variant in params["variants"]:
+        runs = [(variant, u_cal, w_cal, lam_cal, applied)]
+        if applied:
+            runs.append(
+                (
+                    f"{variant}-uncalibrated",
+                    sig["speed_mps"],
+                    sig["gyro_z"],
+                    navigate["lambda"],
+                    False,
+                )
+            )
+        for name, u, w, lam, is_cal in runs:
+            x, y, psi = _free_path(t, u, w, sig["gyro_x"], navigate, variant, lam)
+            xe, ye = dead_reckoned_end(t, x, y, psi, win, x0, y0, c0)
+            parts.append(_rows(name, win, xe, ye, ref_end, scored, is_cal))
+    tn, un, wn, wxn = naive
+    x, y, psi = _free_path(tn, un, wn, wxn, navigate, "basic", navigate["lambda"])
+    xe, ye = dead_reckoned_end(tn, x, y, psi, win, x0, y0, c0)
+    parts.append(_rows("naive", win, xe, ye, ref_end, scored, False))
+    xe, ye = constant_velocity_end(win, x0, y0, v0, c0)
+    parts.append(_rows("constant_velocity", win, xe, ye, ref_end, scored, False))
+    cols = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    info = {
+        "windows": int(win.length_s.size),
+        "scored_windows": int(scored.sum()),
+        "calibration_overlap_windows": int(
+            overlaps_spans(win.t_start_ns, win.t_end_ns, spans).sum()
+        ),
+        "starts": int(starts.size),
+        "calibration_applied": applied,
+    }
+    return cols, info
+
+
+def outages_run(
+    imu_path: str,
+    speed_path: str,
+    signals_path: str,
+    reference_path: str,
+    calibration_path: str | None,
+    out: str | Path,
+    run_id: str,
+    params: dict[str, Any],
+    navigate: dict[str, Any],
+) -> None:
+    """Write the run's outage table; a run without a reference gets an empty one, with why."""
+    ref, _ = read_table(reference_path, "reference")
+    cal = json.loads(Path(calibration_path).read_text()) if calibration_path else None
+    prov: dict[str, Any] = {"stage": "outages", "run": run_id, "params": params}
+    if ref["t_ns"].size < 10:
+        prov["skipped"] = "the run has no reference trajectory"
+        write_table(out, "outages", _empty(), prov)
+        return
+    sig, _ = read_columns(signals_path, "signals", ["t_ns", "speed_mps", "gyro_x", "gyro_z"])
+    naive = _naive_inputs(imu_path, speed_path)
+    cols, info = outage_table(sig, ref, naive, cal, params, navigate)
+    cols["run"] = np.full(cols["outage_s"].size, run_id, dtype=object)
+    write_table(out, "outages", cols, {**prov, **info, "calibration": cal})
+
+
+def _empty() -> dict[str, np.ndarray]:
+    from pipeline.io.tables import empty_columns
+
+    return empty_columns("outages")
+
+
+STAGES = (
+    Stage(
+        name="outages",
+        help="GNSS-outage score: dead-reckoned error after 10-100 s without the reference",
+        inputs=(
+            Arg("--imu"),
+            Arg("--speed"),
+            Arg("--signals"),
+            Arg("--reference"),
+            Arg("--calibration", required=False),
+        ),
+        outputs=(Arg("--out"),),
+        params=(*RUN_PARAMS, Param("outages", dict, "outages")),
+        call=lambda a, p: outages_run(
+            a.imu,
+            a.speed,
+            a.signals,
+            a.reference,
+            a.calibration,
+            a.out,
+            p["run_id"],
+            p["outages"],
+            p["navigate"],
+        ),
+    ),
+)
