@@ -51,6 +51,12 @@ def main(argv: list[str] | None = None) -> int:
         "--companion", action="append", default=[], help="companion log of a Crossbow capture"
     )
     sp.add_argument("--name", help="campaign name (default: the first log's folder)")
+    sp.add_argument(
+        "--vehicle-per-log",
+        action="store_true",
+        help="each log is its own vehicle (default: the logs of one call are one vehicle, and "
+        "each run is calibrated on the others)",
+    )
 
     from pipeline.stages.registry import add_subcommands
 
@@ -155,6 +161,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             args.out,
             args.companion,
             args.name,
+            vehicle_per_log=args.vehicle_per_log,
             echo=lambda line: print(line, file=sys.stderr if not args.out else sys.stdout),
         )
         if not args.out:

@@ -72,7 +72,10 @@ def choose_topics(rows: list[dict[str, Any]], src: str) -> dict[str, str | None]
 
 
 def campaign_config(
-    runs: dict[str, dict[str, Any]], topics: dict[str, dict[str, Any]], name: str
+    runs: dict[str, dict[str, Any]],
+    topics: dict[str, dict[str, Any]],
+    name: str,
+    vehicle_per_log: bool = False,
 ) -> dict[str, Any]:
     """The config ``init`` writes (before validation fills the schema's defaults)."""
     common = next(iter(topics.values()))
@@ -81,6 +84,8 @@ def campaign_config(
     cfg_runs = {}
     for rid, run in runs.items():
         r = dict(run)
+        # The logs of one init call are one vehicle (calibrated on each other), unless asked.
+        r["vehicle"] = rid if vehicle_per_log else name
         if not same:
             r["topics"] = topics[rid]
         if topics[rid]["speed"] is None and topics[rid]["reference"]:
@@ -108,10 +113,35 @@ def campaign_config(
         },
         "score": {"window": {"max_s": 100.0}},
     }
+    if have_ref:
+        cfg["calibration"] = calibration_section(cfg_runs)
     if not have_ref:
         for r in cfg_runs.values():
             r["start"] = {"east_m": 0.0, "north_m": 0.0, "heading_deg": 0.0}
     return cfg
+
+
+#: What ``init`` calibrates where the logs have GNSS (issue #27): the speed scale (each percent
+#: is 1 m along-track per 100 m) and, fitted on the run itself only, the yaw gyro's residual
+#: bias (another run's bias is not this run's: it changes at every power-on). The gyro scale
+#: and λ are left to the user: on short logs their fits are noisier than what they correct.
+INIT_CALIBRATION_FIT = ["speed_scale"]
+
+
+def calibration_section(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """``calibration`` for ``init``'s config: each run fitted on its vehicle's other runs where
+    the vehicle has more than one (leave-one-run-out: every sample of a run is scored), else on
+    its own first 30 s of motion (window; the development logs are 40-150 s long), where the
+    gyro's residual bias is fitted too."""
+    by_vehicle: dict[str, int] = {}
+    for r in runs.values():
+        by_vehicle[r.get("vehicle", "")] = by_vehicle.get(r.get("vehicle", ""), 0) + 1
+    shared = any(v and n > 1 for v, n in by_vehicle.items())
+    return {
+        "fit": list(INIT_CALIBRATION_FIT) + ([] if shared else ["gyro_bias"]),
+        "split": "other_runs" if shared else "window",
+        "seconds": 30.0,
+    }
 
 
 def analyse(src: str, run_id: str, cfg: dict[str, Any]) -> dict[str, Any]:
@@ -311,13 +341,21 @@ def render(
         "- runs.<run>.units: written only where a log's figures show a unit or sign mistake (yaw",
         "  gyro against the GNSS course rate, speed against the GNSS ground speed, the specific",
         "  force at rest); the run's comment names the figure.",
+        "- calibration (with GNSS): the speed scale fitted on the reference, with its ±, never on",
+        "  what is scored: split other_runs fits each run on its vehicle's other runs",
+        "  (runs.<run>.vehicle; --vehicle-per-log makes each log its own vehicle); split window",
+        "  on the run's first calibration.seconds of motion (with the yaw gyro's residual bias),",
+        "  whose samples are then left out of its scores. Results: results/<run>/calibration.json.",
+        "- outages (with GNSS): results/<run>/outages.parquet and reports/outages.png give the",
+        "  error after 10-100 s of dead reckoning from the GNSS pose, against constant-velocity",
+        "  extrapolation and the naive Basic path.",
     ]
     if left_out:
         head += ["", "Logs left out (the stages could not take them):", *left_out]
     out = _comment(head) + "\n"
     body = copy.deepcopy(cfg)
     runs = body.pop("runs")
-    order = ["campaign", "runs", "ingest", "condition", "navigate", "score"]
+    order = ["campaign", "runs", "ingest", "condition", "navigate", "score", "calibration"]
     for key in order:
         if key == "runs":
             out += "runs:\n"
@@ -370,6 +408,7 @@ def init_campaign(
     companions: list[str] | None = None,
     name: str | None = None,
     echo: Any = print,
+    vehicle_per_log: bool = False,
 ) -> str:
     """Write (or return) the config for ``logs``; prints the per-log summary through ``echo``."""
     from snakemake.utils import validate
@@ -414,7 +453,9 @@ def init_campaign(
         raise ValueError("motonav init: no log could be used: " + "; ".join(pre_left))
     # A Crossbow run has no topics: the MCAP runs' topics decide the campaign's.
     mcap_topics = {r: t for r, t in topics.items() if r not in crossbow} or topics
-    cfg = campaign_config(runs, mcap_topics, name or Path(logs[0]).resolve().parent.name)
+    cfg = campaign_config(
+        runs, mcap_topics, name or Path(logs[0]).resolve().parent.name, vehicle_per_log
+    )
     for rid in crossbow:
         cfg["runs"][rid].pop("topics", None)
     full = copy.deepcopy(cfg)
@@ -452,6 +493,8 @@ def init_campaign(
         del cfg["runs"][rid]
     if not cfg["runs"]:
         raise ValueError("motonav init: no log could be used: " + "; ".join(left_out))
+    if "calibration" in cfg:  # the runs left out may have left a vehicle alone
+        cfg["calibration"] = calibration_section(cfg["runs"])
     text = render(cfg, notes, left_out)
     if out:
         Path(out).write_text(text)

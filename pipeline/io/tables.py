@@ -347,6 +347,8 @@ SWEEP_SCHEMA = pa.schema(
         ("position_error_mean_m", pa.float64()),
         ("position_error_rms_m", pa.float64()),
         ("position_error_final_m", pa.float64()),
+        # p95 end error of simulated GNSS outages (issue #27; NaN unless sweep.objective: outage)
+        ("outage_p95_m", pa.float64()),
     ]
 )
 

@@ -73,6 +73,7 @@ QA_COLUMNS = [
 OBJECTIVES = {
     "xte": ("xte_rms_m", "XTE RMS [m]"),
     "position": ("position_error_mean_m", "mean position error [m]"),
+    "outage": ("outage_p95_m", "p95 GNSS-outage end error [m]"),
 }
 
 #: The roll estimates compared side by side: variant -> label.

@@ -161,21 +161,35 @@ def calibrate(
         )
         return out
     fits: dict[str, Any] = {}
-    if "speed_scale" in cal["fit"]:
+    refused = {}
+    fit = list(cal["fit"])
+    if split == "other_runs" and "gyro_bias" in fit:
+        # A gyro's bias changes at every power-on and drifts with temperature: another run's
+        # residual bias is not this run's (the development logs: 0.001-0.003 rad/s apart).
+        fit.remove("gyro_bias")
+        refused["gyro_bias_rad_s"] = (
+            "not fitted on other runs: a gyro's bias changes at every power-on; use split "
+            "window or blocks to fit it on the run itself"
+        )
+    if "speed_scale" in fit:
         fits["speed_scale"] = _fit_dict(fit_speed_scale(s["v"], s["u"], lab), src, "-")
     u, w = apply_calibration(s["u"], s["w"], fits)
-    if "gyro_bias" in cal["fit"] or "gyro_scale" in cal["fit"]:
+    if "gyro_bias" in fit or "gyro_scale" in fit:
         roll = np.arcsin(np.clip(navigate["lambda"] * u * w / G, -0.9, 0.9))  # eq. 2
-        k, b = fit_yaw_gyro(w, s["rate"], roll, lab, "gyro_scale" in cal["fit"])
-        fits["gyro_scale"] = _fit_dict(k, src, "-")
-        fits["gyro_bias_rad_s"] = _fit_dict(b, src, "rad/s")
+        k, b = fit_yaw_gyro(w, s["rate"], roll, lab, "gyro_scale" in fit)
+        if "gyro_scale" in fit:
+            fits["gyro_scale"] = _fit_dict(k, src, "-")
+        if "gyro_bias" in fit:
+            fits["gyro_bias_rad_s"] = _fit_dict(b, src, "rad/s")
         u, w = apply_calibration(u, w, {k2: v for k2, v in fits.items() if k2 != "speed_scale"})
-    if "lambda" in cal["fit"]:
+    if "lambda" in fit:
         lam = fit_lambda(u, w, s["rate"], lab, lambda_grid, np.deg2rad(navigate["max_roll_deg"]))
         fits["lambda"] = _fit_dict(lam, src, "-")
     out["applied"] = True
     out |= {k: v for k, v in fits.items() if v is not None}
-    out["not_fitted"] = sorted(k for k, v in fits.items() if v is None)
+    out["not_fitted"] = sorted(k for k, v in fits.items() if v is None) + sorted(refused)
+    if refused:
+        out["refused"] = refused
     return out
 
 

@@ -21,6 +21,7 @@ out of every summary. Writes ``results/<run>/outages.parquet`` (schema ``outages
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -90,6 +91,60 @@ def _rows(name: str, win: Windows, xe, ye, ref_end, scored, calibrated: bool) ->
     }
 
 
+@dataclass(frozen=True)
+class RefWindows:
+    """The outage windows of a run and the reference at both ends of each: the start pose the
+    path takes (position, course, speed for the constant-velocity baseline), the end position
+    and course the error is taken against, and whether both ends are valid."""
+
+    win: Windows
+    x0: np.ndarray
+    y0: np.ndarray
+    c0: np.ndarray
+    v0: np.ndarray
+    end: tuple[np.ndarray, np.ndarray, np.ndarray]
+    valid: np.ndarray
+    starts: int
+
+
+def reference_windows(
+    t_ns: np.ndarray, ref: dict[str, np.ndarray], params: dict[str, Any], lengths_s: list[float]
+) -> RefWindows:
+    """Outages of ``lengths_s`` starting every ``params["every_s"]`` s of the reference's motion
+    within ``t_ns`` (the path's stamps), with the reference at both ends."""
+    tr = ref["t_ns"]
+    v, _, ok = reference_velocity(tr, ref["x_m"], ref["y_m"], t_ns, COURSE_WINDOW_S)
+    starts = outage_starts(t_ns, ok & (v > params["min_speed_mps"]), params["every_s"])
+    win = outage_windows(starts, lengths_s, int(min(t_ns[-1], tr[-1])))
+    v0, c0, ok0 = reference_velocity(tr, ref["x_m"], ref["y_m"], win.t_start_ns, COURSE_WINDOW_S)
+    _, c1, ok1 = reference_velocity(tr, ref["x_m"], ref["y_m"], win.t_end_ns, COURSE_WINDOW_S)
+
+    def at(t: np.ndarray, k: str) -> np.ndarray:
+        return np.interp((t - tr[0]) * 1e-9, (tr - tr[0]) * 1e-9, ref[k])
+
+    x1, y1 = at(win.t_end_ns, "x_m"), at(win.t_end_ns, "y_m")
+    return RefWindows(
+        win,
+        at(win.t_start_ns, "x_m"),
+        at(win.t_start_ns, "y_m"),
+        c0,
+        v0,
+        (x1, y1, c1),
+        ok0 & ok1,
+        int(starts.size),
+    )
+
+
+def p95_end_error(t_ns, x, y, psi, rw: RefWindows) -> float:
+    """The 95th percentile of a path's end errors over the valid windows (NaN without any): the
+    sweep's ``outage`` objective."""
+    if not rw.valid.any():
+        return float("nan")
+    xe, ye = dead_reckoned_end(t_ns, x, y, psi, rw.win, rw.x0, rw.y0, rw.c0)
+    err = end_errors(xe, ye, *rw.end)[0][rw.valid]
+    return float(np.percentile(err, 95))
+
+
 def outage_table(
     sig: dict[str, np.ndarray],
     ref: dict[str, np.ndarray],
@@ -100,60 +155,36 @@ def outage_table(
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Every variant's end error over every outage window, and what the table used."""
     t = sig["t_ns"]
-    v, _course, ok = reference_velocity(ref["t_ns"], ref["x_m"], ref["y_m"], t, COURSE_WINDOW_S)
-    moving = ok & (v > params["min_speed_mps"])
-    starts = outage_starts(t, moving, params["every_s"])
-    last = int(min(t[-1], ref["t_ns"][-1]))
-    win = outage_windows(starts, list(params["lengths_s"]), last)
-    # The reference at both ends of every window (its course from the same central difference).
-    v0, c0, ok0 = reference_velocity(ref["t_ns"], ref["x_m"], ref["y_m"], win.t_start_ns)
-    _, c1, ok1 = reference_velocity(ref["t_ns"], ref["x_m"], ref["y_m"], win.t_end_ns)
-    tr = ref["t_ns"]
-    x0, y0 = (
-        np.interp((win.t_start_ns - tr[0]) * 1e-9, (tr - tr[0]) * 1e-9, ref[k])
-        for k in ("x_m", "y_m")
-    )
-    x1, y1 = (
-        np.interp((win.t_end_ns - tr[0]) * 1e-9, (tr - tr[0]) * 1e-9, ref[k])
-        for k in ("x_m", "y_m")
-    )
+    rw = reference_windows(t, ref, params, list(params["lengths_s"]))
+    win = rw.win
     spans = (cal or {}).get("calibration_spans_ns", [])
-    scored = ok0 & ok1 & ~overlaps_spans(win.t_start_ns, win.t_end_ns, spans)
-    ref_end = (x1, y1, c1)
+    overlap = overlaps_spans(win.t_start_ns, win.t_end_ns, spans)
+    scored = rw.valid & ~overlap
     parts = []
     applied = bool(cal and cal.get("applied"))
     u_cal, w_cal = apply_calibration(sig["speed_mps"], sig["gyro_z"], cal or {})
     lam_cal = cal["lambda"]["value"] if applied and cal.get("lambda") else navigate["lambda"]
+    u0, w0, lam0 = sig["speed_mps"], sig["gyro_z"], navigate["lambda"]
     for variant in params["variants"]:
         runs = [(variant, u_cal, w_cal, lam_cal, applied)]
         if applied:
-            runs.append(
-                (
-                    f"{variant}-uncalibrated",
-                    sig["speed_mps"],
-                    sig["gyro_z"],
-                    navigate["lambda"],
-                    False,
-                )
-            )
+            runs.append((f"{variant}-uncalibrated", u0, w0, lam0, False))
         for name, u, w, lam, is_cal in runs:
             x, y, psi = _free_path(t, u, w, sig["gyro_x"], navigate, variant, lam)
-            xe, ye = dead_reckoned_end(t, x, y, psi, win, x0, y0, c0)
-            parts.append(_rows(name, win, xe, ye, ref_end, scored, is_cal))
+            xe, ye = dead_reckoned_end(t, x, y, psi, win, rw.x0, rw.y0, rw.c0)
+            parts.append(_rows(name, win, xe, ye, rw.end, scored, is_cal))
     tn, un, wn, wxn = naive
     x, y, psi = _free_path(tn, un, wn, wxn, navigate, "basic", navigate["lambda"])
-    xe, ye = dead_reckoned_end(tn, x, y, psi, win, x0, y0, c0)
-    parts.append(_rows("naive", win, xe, ye, ref_end, scored, False))
-    xe, ye = constant_velocity_end(win, x0, y0, v0, c0)
-    parts.append(_rows("constant_velocity", win, xe, ye, ref_end, scored, False))
+    xe, ye = dead_reckoned_end(tn, x, y, psi, win, rw.x0, rw.y0, rw.c0)
+    parts.append(_rows("naive", win, xe, ye, rw.end, scored, False))
+    xe, ye = constant_velocity_end(win, rw.x0, rw.y0, rw.v0, rw.c0)
+    parts.append(_rows("constant_velocity", win, xe, ye, rw.end, scored, False))
     cols = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     info = {
         "windows": int(win.length_s.size),
         "scored_windows": int(scored.sum()),
-        "calibration_overlap_windows": int(
-            overlaps_spans(win.t_start_ns, win.t_end_ns, spans).sum()
-        ),
-        "starts": int(starts.size),
+        "calibration_overlap_windows": int(overlap.sum()),
+        "starts": rw.starts,
         "calibration_applied": applied,
     }
     return cols, info

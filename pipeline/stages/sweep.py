@@ -26,7 +26,12 @@ from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 
 METRICS = (*METRIC_KEYS, "on_road_first_lap")
 #: Scores against the reference trajectory (NaN where the run has none), per λ and variant.
-REFERENCE_METRICS = ("position_error_mean_m", "position_error_rms_m", "position_error_final_m")
+REFERENCE_METRICS = (
+    "position_error_mean_m",
+    "position_error_rms_m",
+    "position_error_final_m",
+    "outage_p95_m",
+)
 #: What the sweep uses of the reference: its track (the position errors, and the conditioning's
 #: reference aid: rest detection, the speed check).
 _REFERENCE_TRACK = ("t_ns", "x_m", "y_m")
@@ -40,7 +45,7 @@ def _reference_scores(
     from pipeline.core.trajectory_metrics import ate
     from pipeline.stages.score import score_window
 
-    nan = dict.fromkeys(REFERENCE_METRICS, float("nan"))
+    nan = dict.fromkeys(REFERENCE_METRICS[:3], float("nan"))  # outage_p95_m: _Sweep.outage_p95
     if not ref["t_ns"].size:
         return nan
     c = score_window({"t_ns": nav_t, "x_m": x, "y_m": y, "speed_mps": u}, score.get("window") or {})
@@ -76,6 +81,9 @@ class _Sweep:
     pose0: Any
     wt: dict[str, np.ndarray]
     cols: dict[str, list] = field(default_factory=lambda: {k: [] for k in SWEEP_SCHEMA.names})
+    #: The outage windows of sweep.objective outage (issue #27), built on the first path.
+    outages: dict[str, Any] | None = None
+    _windows: Any = None
 
     def add(
         self,
@@ -112,7 +120,21 @@ class _Sweep:
                 nav.t_ns, xte, d, survey.half_width_m, first_lap_index(d, survey.perimeter_m)
             )
         sc.update(_reference_scores(nav.t_ns, nav.x, nav.y, nav.u, self.ref, self.score))
+        sc["outage_p95_m"] = self.outage_p95(nav)
         return sc
+
+    def outage_p95(self, nav: Any) -> float:
+        """p95 end error of outages of ``outages.objective_length_s`` (NaN without them)."""
+        if self.outages is None or self.ref["t_ns"].size < 10 or nav.t_ns.size < 2:
+            return float("nan")
+        from pipeline.stages.outages import p95_end_error, reference_windows
+
+        if self._windows is None or self._windows[0] != (int(nav.t_ns[0]), int(nav.t_ns[-1])):
+            rw = reference_windows(
+                nav.t_ns, self.ref, self.outages, [self.outages["objective_length_s"]]
+            )
+            self._windows = ((int(nav.t_ns[0]), int(nav.t_ns[-1])), rw)
+        return p95_end_error(nav.t_ns, nav.x, nav.y, nav.psi, self._windows[1])
 
     def pendulum_lambdas(
         self, sig: dict[str, np.ndarray], lambdas: np.ndarray, max_roll: float
@@ -147,7 +169,8 @@ class _Sweep:
             per = []
             for lam in lambdas:
                 nav = navigate_basic(t, u, w, self.pose0, lam=float(lam), max_roll=max_roll)
-                per.append(_reference_scores(t, nav.x, nav.y, nav.u, self.ref, self.score))
+                sc = _reference_scores(t, nav.x, nav.y, nav.u, self.ref, self.score)
+                per.append(sc | {"outage_p95_m": self.outage_p95(nav)})
                 del nav
             for key in REFERENCE_METRICS:
                 m[key] = np.array([p[key] for p in per])
@@ -223,6 +246,7 @@ def sweep_run(
     condition: dict[str, Any],
     wheel_radius_m: float,
     score: dict[str, Any] | None = None,
+    outages: dict[str, Any] | None = None,
 ) -> None:
     """``tables``: paths of the run's ``imu``, ``speed``, ``wheel_ticks`` and ``reference`` tables.
 
@@ -248,6 +272,7 @@ def sweep_run(
         score or {"window": {}, "alignment": "none", "align_seconds": None},
         pose0,
         wt,
+        outages=outages if sweep.get("objective") == "outage" else None,
     )
     lambdas = lambda_grid(sweep["lambda"])
     cutoffs = sweep["cutoff_hz"] or [condition["lowpass"]["cutoff_hz"]]
@@ -321,6 +346,7 @@ STAGES = (
             Param("condition", dict, "condition"),
             Param("wheel_radius_m", float, "ingest.wheel_radius_m"),
             Param("score", dict, "score"),
+            Param("outages", dict, "outages"),
         ),
         call=lambda a, p: sweep_run(
             {
@@ -338,6 +364,7 @@ STAGES = (
             p["condition"],
             p["wheel_radius_m"],
             p.get("score"),
+            p.get("outages"),
         ),
     ),
 )
