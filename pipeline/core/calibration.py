@@ -204,11 +204,33 @@ def fit_lambda(
     return Fit(full, sigma, int(on.sum()), int(k))
 
 
+#: A correction is applied only where it differs from "no correction" by more than this many σ.
+SIGNIFICANT_SIGMAS = 2.0
+#: What each correction leaves unchanged.
+NO_CORRECTION = {"speed_scale": 1.0, "gyro_scale": 1.0, "gyro_bias_rad_s": 0.0}
+
+
+def significant(fit: dict, null: float) -> bool:
+    """Whether a fitted correction is told apart from ``null`` by its ±.
+
+    A correction within 2σ of no correction is mostly its own noise: applied, it adds that noise
+    (a residual gyro bias of 0.8 ± 1.5 mrad/s turns a 60 s outage's end 10 m sideways). Without
+    a ± (too few blocks) there is nothing to test against, and the fit is applied."""
+    s = fit.get("sigma")
+    return s is None or abs(fit["value"] - null) > SIGNIFICANT_SIGMAS * s
+
+
+def _correction(cal: dict, key: str) -> float:
+    f = cal.get(key)
+    return f["value"] if f and f.get("applied", True) else NO_CORRECTION[key]
+
+
 def apply_calibration(u: NDArray, omega: NDArray, cal: dict) -> tuple[NDArray, NDArray]:
-    """The speed and yaw gyro with a calibration applied: u·k_u and (ω₃ − b)/k_ω."""
-    k_u = cal["speed_scale"]["value"] if cal.get("speed_scale") else 1.0
-    b = cal["gyro_bias_rad_s"]["value"] if cal.get("gyro_bias_rad_s") else 0.0
-    k_w = cal["gyro_scale"]["value"] if cal.get("gyro_scale") else 1.0
+    """The speed and yaw gyro with a calibration applied: u·k_u and (ω₃ − b)/k_ω (only the
+    corrections marked applied, or without the mark)."""
+    k_u = _correction(cal, "speed_scale")
+    b = _correction(cal, "gyro_bias_rad_s")
+    k_w = _correction(cal, "gyro_scale")
     return np.asarray(u) * k_u, (np.asarray(omega) - b) / k_w
 
 

@@ -48,10 +48,10 @@ def outage_starts(
     m = np.asarray(moving, bool)
     if t.size < 2 or not m.any():
         return np.zeros(0, np.int64)
-    dt = np.diff(t, prepend=t[0]).astype(np.float64) * 1e-9
-    moving_time = np.cumsum(np.where(m, dt, 0.0))  # grows only on moving samples
+    dt = np.diff(t, prepend=t[0])
+    moving_ns = np.cumsum(np.where(m, dt, 0))  # grows only on moving samples; exact in ns
     i0 = int(np.argmax(m))
-    k = np.floor((moving_time - moving_time[i0]) / every_s)
+    k = (moving_ns - moving_ns[i0]) // round(every_s * 1e9)
     new = np.zeros(t.size, bool)
     new[i0] = True
     new[i0 + 1 :] = k[i0 + 1 :] > k[i0:-1]

@@ -24,15 +24,18 @@ from typing import Any
 import numpy as np
 
 from pipeline.core.calibration import (
+    NO_CORRECTION,
+    SIGNIFICANT_SIGMAS,
     Fit,
     apply_calibration,
     block_labels,
     fit_lambda,
     fit_speed_scale,
     fit_yaw_gyro,
+    significant,
     split_masks,
 )
-from pipeline.core.motion import reference_velocity, stretches_of
+from pipeline.core.motion import STRAIGHT_MAX_ACCEL_MPS2, reference_velocity, stretches_of
 from pipeline.frames import G
 from pipeline.io.tables import read_columns, read_table
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
@@ -65,21 +68,34 @@ def reference_on_imu(sig: dict[str, np.ndarray], ref: dict[str, np.ndarray], min
     fs = 1e9 / float(np.median(np.diff(t)))
     n = max(round(WINDOW_S * fs), 1)
     u, w = _box(sig["speed_mps"], n), _box(sig["gyro_z"], n)
-    both = ok & (v > min_speed) & (sig["speed_mps"] > 1.0) & np.isfinite(rate)
+    # Steady speed only: where the speed changes, a clock offset between the speed log and the
+    # reference of a few tens of ms (or the reference's own lag) biases the ratio V/u by
+    # (du/dt)·δt/u, and a ride's starts outnumber its stops in the first seconds of motion.
+    accel = np.gradient(u, t.astype(np.float64) * 1e-9)
+    steady = np.abs(accel) < STRAIGHT_MAX_ACCEL_MPS2
+    both = ok & (v > min_speed) & (sig["speed_mps"] > 1.0) & np.isfinite(rate) & steady
     return v, rate, u, w, both
 
 
-def _fit_dict(f: Fit | None, source: str, unit: str) -> dict[str, Any] | None:
+def _fit_dict(f: Fit | None, source: str, unit: str, key: str = "") -> dict[str, Any] | None:
     if f is None:
         return None
-    return {
+    d = {
         "value": f.value,
         "sigma": f.sigma,
         "unit": unit,
         "samples": f.samples,
         "blocks": f.blocks,
         "source": source,
+        "applied": True,
     }
+    if key in NO_CORRECTION and not significant(d, NO_CORRECTION[key]):
+        d["applied"] = False
+        d["reason"] = (
+            f"within {SIGNIFICANT_SIGMAS:g}σ of no correction ({NO_CORRECTION[key]:g}): "
+            "not told apart from its own noise, which applying it would add"
+        )
+    return d
 
 
 def _load(sig_path: str, ref_path: str) -> tuple[dict, dict]:
@@ -172,15 +188,17 @@ def calibrate(
             "window or blocks to fit it on the run itself"
         )
     if "speed_scale" in fit:
-        fits["speed_scale"] = _fit_dict(fit_speed_scale(s["v"], s["u"], lab), src, "-")
+        fits["speed_scale"] = _fit_dict(
+            fit_speed_scale(s["v"], s["u"], lab), src, "-", "speed_scale"
+        )
     u, w = apply_calibration(s["u"], s["w"], fits)
     if "gyro_bias" in fit or "gyro_scale" in fit:
         roll = np.arcsin(np.clip(navigate["lambda"] * u * w / G, -0.9, 0.9))  # eq. 2
         k, b = fit_yaw_gyro(w, s["rate"], roll, lab, "gyro_scale" in fit)
         if "gyro_scale" in fit:
-            fits["gyro_scale"] = _fit_dict(k, src, "-")
+            fits["gyro_scale"] = _fit_dict(k, src, "-", "gyro_scale")
         if "gyro_bias" in fit:
-            fits["gyro_bias_rad_s"] = _fit_dict(b, src, "rad/s")
+            fits["gyro_bias_rad_s"] = _fit_dict(b, src, "rad/s", "gyro_bias_rad_s")
         u, w = apply_calibration(u, w, {k2: v for k2, v in fits.items() if k2 != "speed_scale"})
     if "lambda" in fit:
         lam = fit_lambda(u, w, s["rate"], lab, lambda_grid, np.deg2rad(navigate["max_roll_deg"]))
