@@ -80,9 +80,14 @@ def print_table(tables: dict[str, dict], lengths: list[float]) -> None:
 
 
 def verdicts(tables: dict[str, dict], length: float) -> None:
-    beat, cal_better, have_cal = 0, 0, 0
+    """Per log, the p95 at ``length``; a log with no outage window of that length is not counted."""
+    beat, windowed, cal_better, have_cal = 0, 0, 0, 0
     for rid, cols in tables.items():
         p = {v: stats(cols, v, length)[1] for v in VARIANTS}
+        if not np.isfinite(p["basic"]):
+            print(f"{rid:<22} p95 at {length:g} s: no window of {length:g} s")
+            continue
+        windowed += 1
         beat += p["basic"] < min(p["constant_velocity"], p["naive"])
         if np.isfinite(p["basic-uncalibrated"]):
             have_cal += 1
@@ -93,8 +98,8 @@ def verdicts(tables: dict[str, dict], length: float) -> None:
             f"uncalibrated {p['basic-uncalibrated']:.2f} m"
         )
     print(
-        f"\nBasic beats both baselines (p95 at {length:g} s) on {beat} of {len(tables)} logs; "
-        f"calibrated beats uncalibrated on {cal_better} of {have_cal}"
+        f"Basic beats both baselines (p95 at {length:g} s) on {beat} of {windowed} logs with such a "
+        f"window ({len(tables)} logs); calibrated beats uncalibrated on {cal_better} of {have_cal}\n"
     )
 
 
@@ -124,7 +129,8 @@ def main() -> int:
     }
     print_table({**tables, "all logs": pooled}, a.lengths)
     print()
-    verdicts(tables, 30.0)
+    for length in (10.0, 30.0):
+        verdicts(tables, length)
     print("\ncalibration (value ± σ, source):")
     for rid in tables:
         cp = work / "results" / rid / "calibration.json"
