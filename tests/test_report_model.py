@@ -216,3 +216,31 @@ def test_every_section_template_is_included_by_the_page() -> None:
     page = (templates / "page.html.j2").read_text()
     sections = {p.name for p in templates.glob("*.html.j2")} - {"page.html.j2", "_macros.html.j2"}
     assert sections and all(f'include "{s}"' in page for s in sections)
+
+
+def test_calibration_rows_give_value_sigma_applied_and_source_and_skip_runs_without() -> None:
+    fit = {
+        "value": 0.978,
+        "sigma": 0.0043,
+        "applied": True,
+        "source": "other_runs: b",
+        "samples": 9,
+    }
+    bias = {"value": -7.6e-4, "sigma": 1.5e-3, "applied": False, "reason": "within 2σ of 0"}
+    runs = [
+        {"run": "a", "calibration": {"applied": True, "speed_scale": fit, "gyro_bias_rad_s": bias}},
+        {"run": "b", "calibration": "none (calibration.fit is empty)"},
+        {"run": "c", "calibration": {"applied": False, "speed_scale": fit}},  # stage refused
+    ]
+    rows = model.calibration_rows(runs)
+    assert rows[0] == ["a", "speed scale", "0.9780 ± 0.0043", "yes", "other_runs: b; 9 samples"]
+    assert rows[1][:4] == [
+        "a",
+        "yaw-gyro bias [rad/s]",
+        "-0.00076 ± 0.00150",
+        "no (within 2σ of 0)",
+    ]
+    # A run whose calibration as a whole was not applied applies none of its values.
+    assert [r[0] for r in rows] == ["a", "a", "c"] and rows[2][3] == "no"
+    html = render_section("calibration", rows=rows)
+    assert html.count("<tr>") == 4 and "0.9780 ± 0.0043" in html

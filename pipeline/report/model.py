@@ -203,6 +203,7 @@ class Page:
     summary: Summary
     metrics: Metrics
     conditions: list[list[str]]
+    calibration: list[list[str]]  # run, quantity, value ± σ, applied, source (calibration_rows)
     figures: Figures
     best_lambda: BestLambda
     roll: Roll | None
@@ -313,6 +314,41 @@ def condition_rows(conds: list[dict[str, Any]]) -> list[list[str]]:
             fmt(chk.get("scale_reference_over_speed"), "{:.3f}"),
         )
         out.append([str(v) for v in values])
+    return out
+
+
+#: Calibrated quantities (issue #27) in the order the table lists them, with their print format.
+CALIBRATED = (
+    ("speed_scale", "speed scale", "{:.4f}"),
+    ("gyro_bias_rad_s", "yaw-gyro bias [rad/s]", "{:.5f}"),
+    ("gyro_scale", "yaw-gyro scale", "{:.4f}"),
+    ("lambda", "λ", "{:.3f}"),
+)
+
+
+def calibration_rows(runs: list[dict[str, Any]]) -> list[list[str]]:
+    """Per run and calibrated quantity: value ± σ, whether it was applied (a correction within
+    2σ of none is recorded, not applied) and its source (split and runs). Runs without a
+    calibration have no rows; no run with one, no section."""
+    out = []
+    for r in runs:
+        cal = r.get("calibration")
+        if not isinstance(cal, dict):
+            continue
+        run = r.get("run") or cal.get("run", "")
+        for key, name, f in CALIBRATED:
+            fit = cal.get(key)
+            if not isinstance(fit, dict):
+                continue
+            sigma = fit.get("sigma")
+            value = fmt(fit.get("value"), f) + ("" if sigma is None else " ± " + fmt(sigma, f))
+            applied = "yes" if fit.get("applied", True) and cal.get("applied") else "no"
+            if fit.get("reason") and applied == "no":
+                applied += f" ({fit['reason']})"
+            source = f"{fit.get('source', cal.get('split', ''))}; {fit.get('samples', '')} samples"
+            out.append([str(run), name, value, applied, source])
+        if cal.get("not_fitted"):
+            out.append([str(run), "not fitted", ", ".join(map(str, cal["not_fitted"])), "", ""])
     return out
 
 
@@ -691,6 +727,7 @@ def campaign_page(
         conditions=condition_rows(
             [_read_json(c) | {"run": Path(c).parent.name} for c in conditions]
         ),
+        calibration=calibration_rows(runs),
         figures=figures_model(
             figures,
             out,
