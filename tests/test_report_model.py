@@ -244,3 +244,9 @@ def test_calibration_rows_give_value_sigma_applied_and_source_and_skip_runs_with
     assert [r[0] for r in rows] == ["a", "a", "c"] and rows[2][3] == "no"
     html = render_section("calibration", rows=rows)
     assert html.count("<tr>") == 4 and "0.9780 ± 0.0043" in html
+
+
+def test_outage_section_shows_its_figure_relative_to_the_page(tmp_path: Path) -> None:
+    fig = model._figure(str(tmp_path / "reports" / "outages.png"), tmp_path / "reports", "o")
+    html = render_section("outages", fig=fig)
+    assert "<h2>GNSS outages</h2>" in html and "src='outages.png'" in html

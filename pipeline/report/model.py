@@ -204,6 +204,7 @@ class Page:
     metrics: Metrics
     conditions: list[list[str]]
     calibration: list[list[str]]  # run, quantity, value ± σ, applied, source (calibration_rows)
+    outages: Figure | None  # reports/outages.png, where the runs have a reference (issue #27)
     figures: Figures
     best_lambda: BestLambda
     roll: Roll | None
@@ -728,6 +729,9 @@ def campaign_page(
             [_read_json(c) | {"run": Path(c).parent.name} for c in conditions]
         ),
         calibration=calibration_rows(runs),
+        outages=next(
+            iter(figs("outages.png", "GNSS-outage end error against outage length")), None
+        ),
         figures=figures_model(
             figures,
             out,

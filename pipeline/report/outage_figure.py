@@ -25,7 +25,7 @@ STYLE = {
 }
 
 
-def _panel(ax: plt.Axes, cols: dict[str, np.ndarray], title: str) -> None:
+def _panel(ax: plt.Axes, cols: dict[str, np.ndarray], title: str, ticks: list[float]) -> None:
     sc = np.asarray(cols["scored"], bool)
     var = np.asarray(cols["variant"])
     lengths = sorted(set(np.asarray(cols["outage_s"])[sc].tolist()))
@@ -40,6 +40,9 @@ def _panel(ax: plt.Axes, cols: dict[str, np.ndarray], title: str) -> None:
     n = len(set(np.asarray(cols["t_start_ns"])[sc].tolist()))
     ax.set_title(f"{title}  ({n} outage starts)", fontsize=9)
     ax.set_xlabel("outage length [s]")
+    # Every panel on the campaign's lengths: a short run's single point sits where it belongs.
+    ax.set_xticks(ticks)
+    ax.set_xlim(0.0, 1.05 * max(ticks))
     ax.set_ylabel("position error at the end [m]")
     ax.set_yscale("log")
     ax.grid(True, which="both", alpha=0.3)
@@ -59,12 +62,12 @@ def outage_figure(tables: list[str], out: str | Path) -> None:
     flat = axes.ravel()
     if have:
         pooled = {k: np.concatenate([c[k] for _, c in have]) for k in have[0][1]}
-        _panel(flat[0], pooled, "campaign: all runs")
-        flat[0].legend(fontsize=7, loc="upper left")
+        ticks = sorted(set(np.asarray(pooled["outage_s"]).tolist()))
+        _panel(flat[0], pooled, "campaign: all runs", ticks)
     else:
         flat[0].text(0.5, 0.5, "no run has a reference: no outage score", ha="center")
     for ax, (rid, c) in zip(flat[1:], have, strict=False):
-        _panel(ax, c, rid)
+        _panel(ax, c, rid, ticks)
     for ax in flat[n:]:
         ax.set_visible(False)
     fig.suptitle(
@@ -72,5 +75,10 @@ def outage_figure(tables: list[str], out: str | Path) -> None:
         "(solid: median, dashed: p95)",
         fontsize=10,
     )
-    fig.tight_layout()
+    if have:  # one legend for every panel, below them, where it hides no line
+        handles, labels = flat[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
+        fig.tight_layout(rect=(0, 0.06 if nrow > 1 else 0.12, 1, 1))
+    else:
+        fig.tight_layout()
     _save(fig, out)
