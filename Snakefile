@@ -320,6 +320,7 @@ rule export_foxglove:
 
 rule sweep_run:
     input:
+        unpack(lambda wc: CALIBRATED),
         imu=P.IMU,
         speed=P.SPEED,
         wheel_ticks=P.WHEEL_TICKS,
@@ -328,6 +329,7 @@ rule sweep_run:
         P.RUN_SWEEP,
     params:
         p=params_json(config, "sweep"),
+        cal=lambda wc, input: optional_arg("--calibration", input, "calibration"),
     log:
         P.log("sweep"),
     resources:
@@ -336,7 +338,7 @@ rule sweep_run:
         P.benchmark("sweep_run")
     shell:
         "motonav sweep --params {params.p:q} --imu {input.imu} --speed {input.speed}"
-        " --wheel-ticks {input.wheel_ticks} --reference {input.reference} --out {output} 2> {log}"
+        " --wheel-ticks {input.wheel_ticks} --reference {input.reference} {params.cal} --out {output} 2> {log}"
 
 
 rule sweep_campaign:

@@ -14,6 +14,7 @@ import copy
 import json
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 import yaml
 
@@ -92,6 +93,8 @@ def ride(default_config, tmp_path_factory):
     )
     return {
         "cfg": cfg,
+        "rid": rid,
+        "out": out,
         "log": log,
         "cal": json.loads((out / "calibration.json").read_text()),
         "outages": read_table(out / "outages.parquet", "outages")[0],
@@ -179,3 +182,71 @@ def test_the_baselines_are_in_the_table_and_basic_beats_them_at_30_s(ride):
 
     assert p95("basic") < p95("constant_velocity")
     assert p95("basic") < p95("naive")
+
+
+def test_the_sweep_scores_the_calibrated_path_on_the_scored_samples_only(ride, tmp_path):
+    """The sweep's Basic row at navigate's λ is the path the navigate stage writes, scored as the
+    score stage scores it: calibrated, with the calibration's samples left out. Uncalibrated,
+    the same row scores worse (the 3 % speed error)."""
+    from pipeline.stages.navigate import navigate_run
+    from pipeline.stages.score import score_paths
+    from pipeline.stages.sweep import sweep_run
+
+    cfg, rid, out = ride["cfg"], ride["rid"], ride["out"]
+    n = stage_params(cfg, "navigate", rid)
+    nav = {**n["navigate"], "algorithms": ["basic"], "roll_models": []}
+    lam = float(nav["lambda"])
+    navigate_run(
+        out / "signals.parquet",
+        out / "reference.parquet",
+        {"basic": tmp_path / "path_basic.parquet"},
+        n["run"],
+        n["survey"],
+        nav,
+        out / "wheel_ticks.parquet",
+        out / "calibration.json",
+    )
+    sc = stage_params(cfg, "score", rid)
+    score_paths(
+        {"basic": tmp_path / "path_basic.parquet"},
+        out / "reference.parquet",
+        tmp_path / "metrics.json",
+        rid,
+        sc["run"],
+        sc["survey"],
+        nav,
+        sc["score"],
+        out / "calibration.json",
+        None,
+    )
+    scored = next(
+        r
+        for r in json.loads((tmp_path / "metrics.json").read_text())["metrics"]
+        if r["algorithm"] == "basic"
+    )
+    s = stage_params(cfg, "sweep", rid)
+    sweep = {**s["sweep"], "lambda": {"start": lam, "stop": lam, "step": 0.01}, "cutoff_hz": []}
+    sweep |= {"algorithms": ["basic"], "fused_crossover_hz": [0.1]}
+    tables = {k: out / f"{k}.parquet" for k in ("imu", "speed", "wheel_ticks", "reference")}
+    errors = {}
+    for name, cal in (("calibrated", out / "calibration.json"), ("uncalibrated", None)):
+        sweep_run(
+            tables,
+            tmp_path / f"sweep_{name}.parquet",
+            rid,
+            s["run"],
+            s["survey"],
+            nav,
+            sweep,
+            s["condition"],
+            s["wheel_radius_m"],
+            s["score"],
+            s["outages"],
+            cal,
+        )
+        t = pq.read_table(tmp_path / f"sweep_{name}.parquet").to_pydict()
+        t = {k: np.asarray(v) for k, v in t.items()}
+        row = (t["algorithm"] == "basic") & (t["roll_model"] == "pendulum")
+        errors[name] = float(t["position_error_mean_m"][row][0])
+    assert errors["calibrated"] == pytest.approx(scored["position_error_mean_m"], rel=1e-9)
+    assert errors["uncalibrated"] > errors["calibrated"] + 1.0

@@ -352,7 +352,7 @@ def navigate_run(
     With ``calibration_path`` (stage calibrate's JSON, issue #27), its speed scale and yaw-gyro
     scale and bias are applied to the signals and its λ replaces ``navigate.lambda``."""
     sig, meta = read_columns(signals_path, "signals", signal_columns(list(out)))
-    cal = _calibration(calibration_path)
+    cal = applied_calibration(calibration_path)
     if cal:
         sig["speed_mps"], sig["gyro_z"] = apply_calibration(sig["speed_mps"], sig["gyro_z"], cal)
         if cal.get("lambda"):
@@ -395,7 +395,7 @@ def navigate_run(
     progress.done()
 
 
-def _calibration(path: str | Path | None) -> dict[str, Any] | None:
+def applied_calibration(path: str | Path | None) -> dict[str, Any] | None:
     """The applied calibration of stage calibrate's JSON, or None (none given, or not applied)."""
     if not path:
         return None

@@ -15,13 +15,20 @@ from typing import Any
 import numpy as np
 
 from pipeline.campaign import lambda_grid, survey_from_config
+from pipeline.core.calibration import apply_calibration, in_spans, overlaps_spans
 from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
 from pipeline.core.roll import FUSED_ROLL_MODELS
 from pipeline.core.sweep import METRIC_KEYS, sweep_lambda
 from pipeline.io.tables import SCHEMAS, SWEEP_SCHEMA, read_columns, write_sweep_table
 from pipeline.progress import Progress
 from pipeline.stages.condition import condition_signals
-from pipeline.stages.navigate import from_start, initial_pose, navigate_variant, variants
+from pipeline.stages.navigate import (
+    applied_calibration,
+    from_start,
+    initial_pose,
+    navigate_variant,
+    variants,
+)
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 
 METRICS = (*METRIC_KEYS, "on_road_first_lap")
@@ -38,17 +45,30 @@ _REFERENCE_TRACK = ("t_ns", "x_m", "y_m")
 
 
 def _reference_scores(
-    nav_t: np.ndarray, x: np.ndarray, y: np.ndarray, u: np.ndarray, ref: dict, score: dict
+    nav_t: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    u: np.ndarray,
+    ref: dict,
+    score: dict,
+    spans: list[list[int]] = (),
 ) -> dict[str, float]:
     """Mean, RMS and final position error against the reference, in the score stage's window
-    and alignment (:func:`pipeline.stages.score.score_window`, :func:`ate`)."""
+    and alignment (:func:`pipeline.stages.score.score_window`, :func:`ate`); path samples in
+    ``spans`` (what the calibration used) are left out, as the score stage leaves them out."""
     from pipeline.core.trajectory_metrics import ate
     from pipeline.stages.score import score_window
 
     nan = dict.fromkeys(REFERENCE_METRICS[:3], float("nan"))  # outage_p95_m: _Sweep.outage_p95
     if not ref["t_ns"].size:
         return nan
-    c = score_window({"t_ns": nav_t, "x_m": x, "y_m": y, "speed_mps": u}, score.get("window") or {})
+    cols = {"t_ns": nav_t, "x_m": x, "y_m": y, "speed_mps": u}
+    if len(spans):
+        keep = ~in_spans(nav_t, spans)
+        cols = {k: v[keep] for k, v in cols.items()}
+        if cols["t_ns"].size < 2:
+            return nan
+    c = score_window(cols, score.get("window") or {})
     try:
         a = ate(
             c["t_ns"],
@@ -83,6 +103,8 @@ class _Sweep:
     cols: dict[str, list] = field(default_factory=lambda: {k: [] for k in SWEEP_SCHEMA.names})
     #: The outage windows of sweep.objective outage (issue #27), built on the first path.
     outages: dict[str, Any] | None = None
+    #: [start, stop] ns spans the run's calibration fitted on: never scored (issue #27).
+    spans: list[list[int]] = field(default_factory=list)
     _windows: Any = None
 
     def add(
@@ -119,7 +141,9 @@ class _Sweep:
             sc = xte_scores(
                 nav.t_ns, xte, d, survey.half_width_m, first_lap_index(d, survey.perimeter_m)
             )
-        sc.update(_reference_scores(nav.t_ns, nav.x, nav.y, nav.u, self.ref, self.score))
+        sc.update(
+            _reference_scores(nav.t_ns, nav.x, nav.y, nav.u, self.ref, self.score, self.spans)
+        )
         sc["outage_p95_m"] = self.outage_p95(nav)
         return sc
 
@@ -133,6 +157,8 @@ class _Sweep:
             rw = reference_windows(
                 nav.t_ns, self.ref, self.outages, [self.outages["objective_length_s"]]
             )
+            if self.spans:  # an outage over calibration samples is not scored (stage outages)
+                rw.valid &= ~overlaps_spans(rw.win.t_start_ns, rw.win.t_end_ns, self.spans)
             self._windows = ((int(nav.t_ns[0]), int(nav.t_ns[-1])), rw)
         return p95_end_error(nav.t_ns, nav.x, nav.y, nav.psi, self._windows[1])
 
@@ -169,7 +195,7 @@ class _Sweep:
             per = []
             for lam in lambdas:
                 nav = navigate_basic(t, u, w, self.pose0, lam=float(lam), max_roll=max_roll)
-                sc = _reference_scores(t, nav.x, nav.y, nav.u, self.ref, self.score)
+                sc = _reference_scores(t, nav.x, nav.y, nav.u, self.ref, self.score, self.spans)
                 per.append(sc | {"outage_p95_m": self.outage_p95(nav)})
                 del nav
             for key in REFERENCE_METRICS:
@@ -247,8 +273,13 @@ def sweep_run(
     wheel_radius_m: float,
     score: dict[str, Any] | None = None,
     outages: dict[str, Any] | None = None,
+    calibration_path: str | Path | None = None,
 ) -> None:
     """``tables``: paths of the run's ``imu``, ``speed``, ``wheel_ticks`` and ``reference`` tables.
+
+    With ``calibration_path`` (stage calibrate's JSON, issue #27) every path is navigated on the
+    calibrated speed and yaw gyro, as the navigate stage's, and the samples the calibration used
+    are left out of every reference score: the sweep's best λ is not graded on its own homework.
 
     Survey metrics (the compiled pass) where the run has a survey; reference metrics (position
     error, per λ by :func:`navigate_basic`) where it has a reference; NaN columns otherwise.
@@ -274,6 +305,8 @@ def sweep_run(
         wt,
         outages=outages if sweep.get("objective") == "outage" else None,
     )
+    cal = applied_calibration(calibration_path)
+    sw.spans = list((cal or {}).get("calibration_spans_ns") or [])
     lambdas = lambda_grid(sweep["lambda"])
     cutoffs = sweep["cutoff_hz"] or [condition["lowpass"]["cutoff_hz"]]
     others = [
@@ -305,6 +338,10 @@ def sweep_run(
                 "reference", run, survey_cfg, tables["reference"], navigate, sig
             )
         sig = from_start(sig, t_start)
+        if cal:
+            sig["speed_mps"], sig["gyro_z"] = apply_calibration(
+                sig["speed_mps"], sig["gyro_z"], cal
+            )
         duration = (int(sig["t_ns"][-1]) - int(sig["t_ns"][0])) * 1e-9
         sw.add(
             "basic",
@@ -338,7 +375,13 @@ STAGES = (
     Stage(
         name="sweep",
         help="the λ grid, roll models, algorithms and cutoffs of one run, scored",
-        inputs=(Arg("--imu"), Arg("--speed"), Arg("--wheel-ticks"), Arg("--reference")),
+        inputs=(
+            Arg("--imu"),
+            Arg("--speed"),
+            Arg("--wheel-ticks"),
+            Arg("--reference"),
+            Arg("--calibration", required=False, help="stage calibrate's JSON, applied"),
+        ),
         outputs=(Arg("--out"),),
         params=(
             *RUN_PARAMS,
@@ -365,6 +408,7 @@ STAGES = (
             p["wheel_radius_m"],
             p.get("score"),
             p.get("outages"),
+            a.calibration,
         ),
     ),
 )
