@@ -1,7 +1,7 @@
 """Issue #27 acceptance on a simulated field log: a speed that reads 3 % high and a 1 Hz GNSS,
 through ``motonav init`` and the stages ingest → condition → calibrate → outages → score.
 
-The log comes from :mod:`pipeline.sim.field_log` (no truth topic in it; the simulator draws its
+The log comes from :mod:`pipeline.field_log` (no truth topic in it; the simulator draws its
 wheel radii, mounting and sensor errors; its own speed-calibration draw is off, so the speed's
 error is the 3 % put on). ``init`` on one log calibrates
 on the first 30 s of motion (split window) and scores only what follows. The truth of the
@@ -19,8 +19,8 @@ import pytest
 import yaml
 
 from pipeline.config import stage_params
+from pipeline.field_log import FieldLogDraws, field_log, write_field_log
 from pipeline.io.tables import read_table
-from pipeline.sim.field_log import FieldLogDraws, field_log, write_field_log
 
 SCALE_ERROR = 0.03
 

@@ -1,4 +1,4 @@
-"""The field-log generator's own truths (pipeline.sim.field_log), on a synthetic noise-free run.
+"""The field-log generator's own truths (pipeline.field_log), on a synthetic noise-free run.
 
 A hand-made SimRun (at rest 5 s, then 10 s accelerating straight ahead, then 5 s at a steady
 speed) with ideal sensors: every truth the generator states can then be checked exactly against
@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 
 from pipeline.core.motion import mounting_from_specific_force
-from pipeline.frames import FLU_TO_FRD, G
-from pipeline.sim.field_log import (
+from pipeline.field_log import (
     FieldLogDraws,
     field_log_from_sim,
     mounting_truth_deg,
@@ -22,6 +21,7 @@ from pipeline.sim.field_log import (
     sensor_latencies_s,
     write_field_log,
 )
+from pipeline.frames import FLU_TO_FRD, G
 
 BIAS = 0.01  # rad/s on the IMU's FRD z
 

@@ -34,6 +34,7 @@ LAYERS = {
     "paths": 4,
     "input_checks": 4,
     "campaign_sim": 4,
+    "field_log": 4,  # real-like logs from campaign_sim's in-memory runs
     "report": 5,
     "stages": 6,
     "workflow": 7,

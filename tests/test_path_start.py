@@ -66,3 +66,29 @@ def test_without_signals_the_path_starts_at_the_steady_motion_as_before():
     ref, _, _ = _ride()
     _, t0, info = reference_start(ref, {})
     assert t0 * 1e-9 == pytest.approx(17.0, abs=0.3) and "steady_start_ns" not in info
+
+
+def test_the_sweep_starts_its_paths_where_navigate_does(tmp_path, monkeypatch):
+    """Under initial_pose reference the sweep's paths start at the first motion with the heading
+    carried back, as the navigate stage's do (the sweep once kept the steady start's pose while
+    starting the path at the first motion)."""
+    from pipeline.io.tables import SCHEMAS, write_table
+    from pipeline.stages import sweep as sweep_stage
+
+    ref, sig, _ = _ride()
+    n = ref["t_ns"].size
+    cols = {
+        **ref,
+        **{f.name: np.full(n, np.nan) for f in SCHEMAS["reference"] if f.name not in ref},
+    }
+    write_table(tmp_path / "reference.parquet", "reference", cols, {})
+    # The conditioning itself is the condition stage's (its own tests): here it hands back the ride.
+    monkeypatch.setattr(sweep_stage, "condition_signals", lambda *a, **k: (dict(sig), {}))
+    monkeypatch.setattr(sweep_stage, "read_columns", lambda *a, **k: ({}, {}))
+    nav = {"initial_pose": "reference"}
+    sw = sweep_stage._Sweep("r", {"direction": "cw"}, nav, None, ref, {}, None, {})
+    tables = {"imu": "-", "reference": tmp_path / "reference.parquet"}
+    out = sweep_stage._conditioned(sw, tables, {}, {}, 0.3, {}, None, None)
+    pose, t0, _ = reference_start(ref, nav, sig)
+    assert sw.pose0 == pose and out["t_ns"][0] >= t0 and out["t_ns"][0] - t0 < 10_000_000
+    assert 5.0 < t0 * 1e-9 < 5.8 and pose.psi == pytest.approx(0.0, abs=0.02)

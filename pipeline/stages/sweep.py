@@ -261,6 +261,40 @@ def _fused_rows(
                 progress.update()
 
 
+def _conditioned(
+    sw: _Sweep,
+    tables: dict[str, str | Path],
+    spd: dict[str, np.ndarray],
+    cond: dict[str, Any],
+    wheel_radius_m: float,
+    survey_cfg: dict[str, Any],
+    t_start: int | None,
+    cal: dict[str, Any] | None,
+) -> dict[str, np.ndarray]:
+    """The run conditioned at one cutoff, from the path's start, calibrated as navigate's.
+
+    Under ``initial_pose: reference`` the start is the navigate stage's (the first motion, its
+    heading carried back by this cutoff's yaw gyro), and ``sw.pose0`` is set to it, so the sweep
+    scores the path that stage writes."""
+    ref = sw.ref
+    sig, _ = condition_signals(
+        read_columns(tables["imu"], "imu", SCHEMAS["imu"].names)[0],
+        spd,
+        sw.wt,
+        cond,
+        wheel_radius_m,
+        ref if cond.get("use_reference") and ref["t_ns"].size >= 2 else None,
+    )
+    if sw.navigate["initial_pose"] == "reference":
+        sw.pose0, t_start = initial_pose(
+            "reference", sw.run, survey_cfg, tables["reference"], sw.navigate, sig
+        )
+    sig = from_start(sig, t_start)
+    if cal:
+        sig["speed_mps"], sig["gyro_z"] = apply_calibration(sig["speed_mps"], sig["gyro_z"], cal)
+    return sig
+
+
 def sweep_run(
     tables: dict[str, str | Path],
     out_path: str | Path,
@@ -323,25 +357,7 @@ def sweep_run(
     )
     for cutoff in cutoffs:
         cond = {**condition, "lowpass": {**condition["lowpass"], "cutoff_hz": float(cutoff)}}
-        sig, _ = condition_signals(
-            read_columns(tables["imu"], "imu", SCHEMAS["imu"].names)[0],
-            spd,
-            wt,
-            cond,
-            wheel_radius_m,
-            ref if cond.get("use_reference") and ref["t_ns"].size >= 2 else None,
-        )
-        if navigate["initial_pose"] == "reference":
-            # The navigate stage's start (the first motion, its heading carried back by this
-            # cutoff's yaw gyro), so the sweep scores the path that stage writes.
-            pose0, t_start = initial_pose(
-                "reference", run, survey_cfg, tables["reference"], navigate, sig
-            )
-        sig = from_start(sig, t_start)
-        if cal:
-            sig["speed_mps"], sig["gyro_z"] = apply_calibration(
-                sig["speed_mps"], sig["gyro_z"], cal
-            )
+        sig = _conditioned(sw, tables, spd, cond, wheel_radius_m, survey_cfg, t_start, cal)
         duration = (int(sig["t_ns"][-1]) - int(sig["t_ns"][0])) * 1e-9
         sw.add(
             "basic",
