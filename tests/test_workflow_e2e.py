@@ -172,6 +172,10 @@ def test_bad_config_stops_before_any_job(tmp_path: Path, patch: dict, expected: 
 # 2.5 s ahead of the IMU's (speed for one run, wheel ticks for the other).
 XBOW = tiny_config("tiny-crossbow", format="crossbow")
 XBOW["runs"]["b"]["simulate"]["companion"] = "wheel_ticks"
+# What is asserted is per run (ingest, QA, scores) and the report's QA: the simulation-only jobs
+# (the λ study's re-simulations, model tracking, the error-analysis Monte Carlo) are the tiny
+# MCAP campaign's to test, not run a second time here (issue #28: a suite in ten minutes).
+XBOW["report"] = {"simulation_sections": "off"}
 
 
 def test_crossbow_campaign_runs_like_mcap(tmp_path: Path):
