@@ -19,6 +19,19 @@ settings.load_profile("repeatable")
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
+    """``-n auto``: one worker per core, and one more where the SLURM test will run.
+
+    That test's worker spends its 6-7 minutes waiting on the one-node cluster's queue and status
+    polls (about 2.5 CPU minutes in all), so with a worker per core the other tests would have
+    one core for that long. The extra worker keeps both busy (issue #28)."""
+    import os
+    import shutil
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return (cores or 1) + (1 if shutil.which("sbatch") else 0)
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption(
         "--fuzz-examples",

@@ -32,8 +32,9 @@ PROFILE_SLURM = ROOT / "config" / "profiles" / "slurm"
 
 pytestmark = pytest.mark.e2e
 
-# Two short simulated runs, as in tests/test_workflow_e2e.py.
-TINY = tiny_config("tiny-slurm")
+# Two short simulated runs (half laps, as tests/test_archive.py's): what is compared is where
+# the jobs ran and that the bytes are the local run's, not what a longer run scores (#28).
+TINY = tiny_config("tiny-slurm", laps=0.5)
 # Each λ-study case its own job, as in the default campaign: the profile groups them for SLURM.
 TINY["lambda_study"] = {**TINY["lambda_study"], "cases_per_job": 1}
 

@@ -48,6 +48,10 @@ groups:
   ingest: run
   condition: run
   navigate: run
+  # Issue #27. calibrate with split other_runs reads the vehicle's other runs, which joins their
+  # chains into one group job (one connected component): still one submission per vehicle.
+  calibrate: run
+  outages: run
   score: run
   export_gis: run
   export_foxglove: run
