@@ -179,7 +179,14 @@ def _fmt_offsets(qa: dict[str, Any]) -> str:
     parts = []
     for k, v in sorted(off.items()):
         if v.get("applied") and "quality" in v:
-            parts.append(f"{k} {v['offset_s']:+.3f} s (quality {v['quality']:.2f})")
+            pm = (
+                f" ± {v['offset_sigma_s']:.3f} s"
+                if v.get("offset_sigma_s") is not None
+                else " (± unknown: too few blocks)"
+                if "offset_sigma_s" in v
+                else ""
+            )
+            parts.append(f"{k} {v['offset_s']:+.3f} s{pm} (quality {v['quality']:.2f})")
         elif v.get("applied"):
             parts.append(f"{k} {v['offset_s']:+.3f} s (given)")
         else:
@@ -197,7 +204,9 @@ def _fmt_mounting(m: dict[str, Any]) -> str:
     )
 
     def pm(key: str) -> str:
-        return f" ± {m[key]:.2f}°" if m.get(key) is not None else " (± unknown: one stretch)"
+        if m.get(key) is not None:
+            return f" ± {m[key]:.2f}°"
+        return " (± unknown: one stretch)" if m.get("stretches", 0) < 2 else " (± unknown: rest)"
 
     tilt = (
         f"from {m['stretches']} straight, steady stretches"
@@ -246,10 +255,12 @@ def summary_lines(run_id: str, src: str, found: dict[str, Any]) -> list[str]:
     )
     chk = cond.get("speed_check")
     if chk:
-        sc = chk.get("scale_reference_over_speed")
+        sc, sc_s = chk.get("scale_reference_over_speed"), chk.get("scale_sigma")
         lines.append(
             "  speed vs reference: "
-            + (f"reference/speed = {sc:.3f}; " if sc is not None else "")
+            + (f"reference/speed = {sc:.3f}" if sc is not None else "")
+            + (f" ± {sc_s:.3f}" if sc is not None and sc_s is not None else "")
+            + ("; " if sc is not None else "")
             + f"{chk['speed_while_reference_and_imu_stand_s']:.1f} s of speed while the "
             f"reference and the gyro stand (set to 0), "
             f"{chk['speed_zero_while_reference_moves_s']:.1f} s of zero speed while it moves"

@@ -447,3 +447,38 @@ def mounting_from_specific_force(
         stretches=len(st),
         yaw_samples=n_yaw,
     )
+
+
+# A standard error from K blocks (or stretches) is itself uncertain: (x̄ − μ)/SE follows Student's
+# t with K − 1 degrees of freedom, whose ±2 covers only 82 % (K = 3) to 91 % (K = 8) of the cases
+# the normal ±2σ covers (95.45 %). Each ± below is the standard error times t_{K−1}(0.97725)/2
+# (Student 1908; any statistics text's t table), so that ±2σ is the interval a reader expects.
+_T_OVER_2 = (
+    6.9839, 2.2633, 1.6534, 1.4347, 1.3243, 1.2583, 1.2144, 1.1832, 1.1599, 1.1418,
+    1.1274, 1.1157, 1.1059, 1.0976, 1.0906, 1.0845, 1.0791, 1.0744, 1.0702, 1.0665,
+    1.0632, 1.0601, 1.0574, 1.0548, 1.0525, 1.0504, 1.0485, 1.0467, 1.0450, 1.0434,
+)  # fmt: skip
+
+
+def coverage_factor(dof: int) -> float:
+    """t_dof(0.97725)/2: the factor that makes ±2·(factor·SE) hold 95.45 % with ``dof`` degrees
+    of freedom in the standard error (1 for dof > 30, where t is within 4 % of normal)."""
+    if dof < 1:
+        raise ValueError("a standard error needs at least one degree of freedom")
+    return _T_OVER_2[dof - 1] if dof <= len(_T_OVER_2) else 1.0
+
+
+def block_sigma(values: NDArray) -> float | None:
+    """The ± of a whole-log estimate from the same estimate on K disjoint blocks of the log:
+    std(block values)/√K (the whole log's estimate is close to the blocks' mean), times
+    :func:`coverage_factor` (K − 1). None below 3 blocks: two values are no scatter to speak of.
+
+    It covers what differs from block to block (noise, the road, the manoeuvres), not what every
+    block shares (a sensor's latency, a scale error common to the whole log).
+    """
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    k = v.size
+    if k < 3:
+        return None
+    return float(coverage_factor(k - 1) * np.std(v, ddof=1) / np.sqrt(k))

@@ -27,7 +27,9 @@ from pipeline.core.motion import (
     STRAIGHT_MAX_YAW_RATE_RAD_S,
     STRAIGHT_MIN_DURATION_S,
     STRAIGHT_MIN_SPEED_MPS,
+    block_sigma,
     clock_offset_xcorr,
+    coverage_factor,
     mounting_from_specific_force,
     reference_velocity,
     straight_stretches,
@@ -55,6 +57,36 @@ REST_MAX_SPEED_MPS = 0.2
 REST_MAX_GYRO_RAD_S = 0.05
 #: A rest interval shorter than this [s] is not used.
 REST_MIN_DURATION_S = 2.0
+
+
+#: The accelerometer's turn-on bias [mg, 1σ per axis] the tilt's ± carries as a floor. A bias b
+#: along a horizontal axis tilts the measured up axis by b/g (10 mg ≈ 0.57°), the same on every
+#: stretch, so no scatter shows it and no accelerometer-only estimate can tell it from a mount's
+#: tilt. 10 mg is the turn-on bias of the thesis's Crossbow IMU300CC class as the simulator
+#: models it (``simulation.imu.accel_turn_on_bias_mg``); a phone's MEMS accelerometer is worse
+#: (Bosch BMI160 datasheet: zero-g offset ±40 mg typical; ST LSM6DSO: ±20 mg), so a phone log's
+#: tilt ± is optimistic by up to that ratio unless the phone was calibrated.
+MOUNTING_ACCEL_BIAS_MG = 10.0
+#: The road's crossfall [deg, 1σ] the roll's ± carries as a floor: on a cambered straight a
+#: toroidal tyre leans the balanced frame by part of the crossfall (Appendix A: the contact
+#: point moves up the crown), the same way on every straight of a one-way ride. ~0.2° on the
+#: simulator's 2-2.5 % crossfall (a common design cross slope), measured as the default one-way
+#: block laps' roll bias with the accelerometer's errors off (tests/test_mounting_straights.py).
+MOUNTING_CROSSFALL_ROLL_DEG = 0.2
+
+
+def tilt_sigma_deg(
+    scatter_deg: float | None,
+    stretches: int,
+    floor_deg: float,
+) -> float | None:
+    """The ± of a roll or pitch from the stretches: their weighted standard error times
+    :func:`pipeline.core.motion.coverage_factor` (``stretches`` − 1), and ``floor_deg`` (what
+    every stretch shares: the accelerometer's bias, the crossfall) in quadrature. None without a
+    scatter (one stretch): a floor alone would hide that nothing was measured."""
+    if scatter_deg is None or stretches < 2:
+        return None
+    return float(np.hypot(coverage_factor(stretches - 1) * scatter_deg, floor_deg))
 
 
 def _criteria() -> dict[str, float]:
@@ -137,6 +169,7 @@ def estimate_mounting(
     gyro_sensor: np.ndarray,
     t_spd: np.ndarray,
     speed: np.ndarray,
+    accel_bias_mg: float = MOUNTING_ACCEL_BIAS_MG,
 ) -> tuple[list[list[float]] | None, dict[str, Any]]:
     """The mounting rotation sensor → FLU from the log itself, and its QA entry.
 
@@ -149,6 +182,12 @@ def estimate_mounting(
     from rest is the stand's, not the mount's, unless the machine stood upright. With neither,
     the identity is kept and the QA says why. Yaw from forward acceleration against
     d(speed)/dt over all motion, as :func:`mounting_from_specific_force` says.
+
+    The ± of roll and pitch (:func:`tilt_sigma_deg`) is the stretches' scatter and a floor for
+    what no scatter shows: the accelerometer's turn-on bias ``accel_bias_mg`` (b/g of tilt,
+    :data:`MOUNTING_ACCEL_BIAS_MG`) and, for roll, the road's crossfall
+    (:data:`MOUNTING_CROSSFALL_ROLL_DEG`). It does not cover a side stand's lean in a fallback
+    from one rest (None there) nor an accelerometer worse than ``accel_bias_mg``.
     """
     placeholder = _placeholder_axes(accel_sensor)
     if placeholder:
@@ -208,16 +247,33 @@ def estimate_mounting(
             "warning": few + ": roll and pitch from the rests instead, which hold only if the "
             "machine stood upright (a side stand leans it 10-15°, a rider's foot at any angle)",
         }
-    return m.rotation.tolist(), {
-        **entry,
+    return m.rotation.tolist(), {**entry, **_mounting_entry(m, accel_bias_mg, entry["fallback"])}
+
+
+def _mounting_entry(m: Any, accel_bias_mg: float, fallback: bool) -> dict[str, Any]:
+    """The QA entry of an applied mounting: angles, their ± (:func:`tilt_sigma_deg`) and why.
+    A tilt from rest (``fallback``) has no ±: a stand's lean (10-15°) or a rider's foot is in
+    it by an amount no scatter between rests measures (each stop leans the same way)."""
+    bias_deg = float(np.degrees(accel_bias_mg * 1e-3))  # b/g [rad] for b in units of g
+    roll_floor = float(np.hypot(bias_deg, MOUNTING_CROSSFALL_ROLL_DEG))
+    roll_s = None if fallback else tilt_sigma_deg(m.roll_sigma_deg, m.stretches, roll_floor)
+    pitch_s = None if fallback else tilt_sigma_deg(m.pitch_sigma_deg, m.stretches, bias_deg)
+    return {
         "applied": True,
         "roll_deg": m.roll_deg,
         "pitch_deg": m.pitch_deg,
         "yaw_deg": m.yaw_deg,
-        "roll_sigma_deg": m.roll_sigma_deg,
-        "pitch_sigma_deg": m.pitch_sigma_deg,
-        "roll_pitch_sigma_deg": m.roll_pitch_sigma_deg,
-        "sigma": "weighted standard error over the stretches (None: a single one)",
+        "roll_sigma_deg": roll_s,
+        "pitch_sigma_deg": pitch_s,
+        "roll_pitch_sigma_deg": None if roll_s is None else max(roll_s, pitch_s),
+        "roll_scatter_sigma_deg": m.roll_sigma_deg,
+        "pitch_scatter_sigma_deg": m.pitch_sigma_deg,
+        "accel_bias_floor_deg": bias_deg,
+        "crossfall_roll_floor_deg": MOUNTING_CROSSFALL_ROLL_DEG,
+        "sigma": "weighted standard error over the stretches times Student's t/2 for their "
+        "number, and in quadrature the accelerometer's turn-on bias (accel_bias_floor_deg) and, "
+        "for roll, the road's crossfall (crossfall_roll_floor_deg), which every stretch shares "
+        "(None: a single stretch, or a tilt from rest)",
         "yaw_sigma_deg": m.yaw_sigma_deg,
         "yaw": "from forward acceleration against d(speed)/dt"
         if m.yaw_sigma_deg is not None
@@ -282,6 +338,55 @@ def check_up_axis(
     return rot, {**entry, "up_axis_check": "consistent with the reference's turns"}
 
 
+#: Block length [s] for the clock offsets' ±: long enough for a turn or a speed change in most
+#: blocks of a ride, short enough for several blocks in a minute's log.
+OFFSET_BLOCK_S = 12.0
+#: Lag searched [s] around the whole log's offset in each block: the blocks refine it, a block
+#: with nothing to correlate must not find a peak seconds away.
+OFFSET_BLOCK_SEARCH_S = 0.5
+
+
+def offset_sigma_ns(
+    t_a: np.ndarray,
+    a: np.ndarray,
+    t_b: np.ndarray,
+    b: np.ndarray,
+    offset_ns: int,
+    min_quality: float,
+    valid_b: np.ndarray | None = None,
+) -> tuple[float | None, int]:
+    """The ± [ns] of a clock offset from the same correlation on disjoint blocks of the log.
+
+    The log (``a``'s span) is cut into :data:`OFFSET_BLOCK_S` blocks; in each, ``b`` with the
+    whole log's ``offset_ns`` applied is correlated with ``a`` within ±
+    :data:`OFFSET_BLOCK_SEARCH_S`; blocks whose peak reaches ``min_quality`` count, and the ±
+    is :func:`pipeline.core.motion.block_sigma` of their offsets. It covers the noise of the
+    peak and what the manoeuvres do to it; it does not cover a latency that every block shares
+    (a filter's delay in one stream that the other lacks is part of the offset measured, and
+    reported as such). Returns (±, blocks used); (None, n) below 3 usable blocks.
+    """
+    ta = np.asarray(t_a, dtype=np.int64)
+    tb = np.asarray(t_b, dtype=np.int64) + np.int64(offset_ns)
+    lo, hi = max(int(ta[0]), int(tb[0])), min(int(ta[-1]), int(tb[-1]))
+    n = int((hi - lo) // int(OFFSET_BLOCK_S * 1e9))
+    found = []
+    for k in range(n):
+        sel = (ta >= lo + k * int(OFFSET_BLOCK_S * 1e9)) & (
+            ta < lo + (k + 1) * int(OFFSET_BLOCK_S * 1e9)
+        )
+        if sel.sum() < 10:
+            continue
+        est = clock_offset_xcorr(
+            ta[sel], a[sel], tb, b, max_lag_s=OFFSET_BLOCK_SEARCH_S, valid_b=valid_b
+        )
+        # A peak on the search's edge is no peak: the block did not see the offset.
+        edge = est is not None and abs(est.offset_ns) >= 0.98 * OFFSET_BLOCK_SEARCH_S * 1e9
+        if est is not None and est.quality >= min_quality and not edge:
+            found.append(offset_ns + est.offset_ns)
+    sig = block_sigma(np.asarray(found, dtype=np.float64))
+    return sig, len(found)
+
+
 def estimate_clock_offsets(
     want: dict[str, Any],
     imu: dict[str, np.ndarray],
@@ -310,7 +415,7 @@ def estimate_clock_offsets(
         qa[name] = {"method": "given", "offset_s": int(v) * 1e-9, "applied": True}
         return True
 
-    def verdict(name: str, est: Any, method: str, base_ns: int = 0) -> None:
+    def verdict(name: str, est: Any, method: str, base_ns: int = 0, sig: tuple = ()) -> None:
         if est is None:
             out[name] = 0
             qa[name] = {
@@ -326,6 +431,14 @@ def estimate_clock_offsets(
             "samples": est.samples,
             "min_quality": min_quality,
         }
+        if sig and est.quality >= min_quality:
+            sigma, blocks = offset_sigma_ns(*sig[:4], est.offset_ns, min_quality, *sig[4:])
+            entry["offset_sigma_s"] = None if sigma is None else sigma * 1e-9
+            entry["offset_sigma_blocks"] = blocks
+            entry["offset_sigma"] = (
+                f"scatter of the offset over {OFFSET_BLOCK_S:g} s blocks (Student's t/2 for "
+                "their number); None below 3 blocks whose peak reaches min_quality"
+            )
         if est.quality >= min_quality:
             out[name] = est.offset_ns + base_ns
             qa[name] = {**entry, "applied": True}
@@ -349,16 +462,23 @@ def estimate_clock_offsets(
         else:
             grid, _, rate, ok = reference_track(ref)
             est = clock_offset_xcorr(t, w, grid, rate, max_lag_s=max_lag_s, valid_b=ok)
-            verdict("reference", est, "yaw gyro against the reference's course rate")
+            verdict(
+                "reference",
+                est,
+                "yaw gyro against the reference's course rate",
+                sig=(t, w, grid, rate, ok),
+            )
     if not given("speed"):
         u = np.asarray(spd["speed_mps"], np.float64)
         ts = spd["t_ns"]
         est = None
         method = "forward accelerometer against d(speed)/dt"
+        sig: tuple = ()
         if ts.size >= 30:
             dv = np.gradient(_smooth(ts, u, 0.5), ts.astype(np.float64) * 1e-9)
             ax = _smooth(t, imu["accel_x"], 0.5)
             est = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s)
+            sig = (t, ax, ts, dv)
         if (est is None or est.quality < min_quality) and have_ref and ts.size >= 30:
             # The reference on the IMU clock (its offset applied), against d(speed)/dt above.
             # Accelerations, not speeds: a stale reading (a constant) then does not correlate.
@@ -369,5 +489,6 @@ def estimate_clock_offsets(
             if est2 is not None and (est is None or est2.quality > est.quality):
                 est = est2
                 method = "d(speed)/dt against the reference's (on the IMU clock)"
-        verdict("speed", est, method)
+                sig = (grid, d_ref, ts, dv)
+        verdict("speed", est, method, sig=sig)
     return out, qa

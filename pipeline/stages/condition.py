@@ -29,6 +29,7 @@ from pipeline.core.conditioning import (
     sample_rate_hz,
 )
 from pipeline.core.motion import (
+    block_sigma,
     gyro_bias_from_course,
     quiet_gyro_threshold,
     reference_velocity,
@@ -284,7 +285,8 @@ def remove_gyro_bias(
                 "condition.bias: auto, interpolated, course or fixed"
             ) from None
         bias = bias_from_interval(gyro, first, st["trim_s"], fs)
-        return Bias(gyro_f - bias, method, requested, bias.tolist(), first)
+        extra = rest_bias_sigma(t, gyro[:, 2], gyro_f[:, 2] - bias[2], [first], st["trim_s"], fs)
+        return Bias(gyro_f - bias, method, requested, bias.tolist(), first, extra)
     if method == "interpolated":
         if not intervals:
             raise ValueError(
@@ -295,10 +297,77 @@ def remove_gyro_bias(
             )
         bias_t = bias_from_rest_intervals(t, gyro, intervals, st["trim_s"])
         per_rest = [bias_from_interval(gyro, iv, st["trim_s"], fs).tolist() for iv in intervals]
-        return Bias(gyro_f - bias_t, method, requested, per_rest, intervals[0])
+        extra = rest_bias_sigma(
+            t, gyro[:, 2], gyro_f[:, 2] - bias_t[:, 2], intervals, st["trim_s"], fs, bias_t[:, 2]
+        )
+        return Bias(gyro_f - bias_t, method, requested, per_rest, intervals[0], extra)
     ref_speed, ref_course, ref_ok = ref_v if ref_v is not None else (None, None, None)
     bias, extra = _bias_from_motion(method, opts, t, gyro_f, u_f, ref_course, ref_ok, ref_speed, fs)
     return Bias(gyro_f - bias, method, requested, bias.tolist(), None, extra)
+
+
+#: Gyro bias instability [rad/s, 1σ] and its correlation time [s] (a first-order Gauss-Markov
+#: drift) for the drift of a rest-based bias away from its rests: 18 °/h over 300 s, the
+#: simulator's model of the thesis's Crossbow IMU300CC (``simulation.imu.gyro_bias_*``).
+GYRO_BIAS_INSTABILITY_RAD_S = float(np.deg2rad(18.0 / 3600.0))
+GYRO_BIAS_TAU_S = 300.0
+#: Gyro scale-factor error [1σ]: a rest sees none of it, but over a ride that turns one way it
+#: adds s·(mean turn rate) to the mean of logged minus true rate; 0.2 %, the same model's.
+GYRO_SCALE_SIGMA = 0.002
+
+
+def rest_bias_sigma(
+    t: np.ndarray,
+    gyro_z: np.ndarray,
+    rate_z: np.ndarray,
+    intervals: list,
+    trim_s: float,
+    fs: float,
+    bias_t: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """The ± of a yaw-gyro bias from rests, as the mean over the log of the bias removed.
+
+    Three terms in quadrature: (1) each rest's mean has the standard error of its samples
+    (std/√n_eff, n_eff from the lag-1 autocorrelation ρ: n(1 − ρ)/(1 + ρ)), weighted by how much
+    of the log each rest's value stands for; (2) the drift away from the rests, a Gauss-Markov
+    bias (:data:`GYRO_BIAS_INSTABILITY_RAD_S`, :data:`GYRO_BIAS_TAU_S`) at the mean distance in
+    time from the nearest rest; (3) the scale-factor error (:data:`GYRO_SCALE_SIGMA`) times the
+    mean bias-free yaw rate ``rate_z`` over the log, which a rest cannot see. It does not cover a
+    gyro worse than these constants, nor a rest that was not one (a slow roll past the
+    thresholds). ``bias_t``: the interpolated bias per sample (None: one constant rest).
+    """
+    k = round(trim_s * fs)
+    t_mid, se = [], []
+    for iv in intervals:
+        a, b = iv.start + k, iv.stop - k
+        if b - a < 10:
+            a, b = iv.start, iv.stop
+        x = np.asarray(gyro_z[a:b], dtype=np.float64)
+        d = x - x.mean()
+        rho = float(np.clip((d[1:] @ d[:-1]) / max(d @ d, 1e-300), 0.0, 0.99))
+        n_eff = max(x.size * (1 - rho) / (1 + rho), 1.0)
+        se.append(float(x.std(ddof=1)) / np.sqrt(n_eff) if x.size > 1 else np.inf)
+        t_mid.append(0.5 * (iv.t_start_ns + iv.t_stop_ns))
+    tq = np.asarray(t, dtype=np.float64)
+    mids = np.asarray(t_mid)
+    # How much of the log each rest's value stands for (linear interpolation's weights).
+    w = np.zeros(mids.size)
+    for j in range(mids.size):
+        e = np.zeros(mids.size)
+        e[j] = 1.0
+        w[j] = float(np.mean(np.interp(tq, mids, e))) if mids.size > 1 else 1.0
+    noise = float(np.sqrt(np.sum((w * np.asarray(se)) ** 2)))
+    dist = float(np.mean(np.min(np.abs(tq[:, None] - mids[None, :]), axis=1))) * 1e-9
+    drift = GYRO_BIAS_INSTABILITY_RAD_S * np.sqrt(2 * (1 - np.exp(-dist / GYRO_BIAS_TAU_S)))
+    scale = GYRO_SCALE_SIGMA * abs(float(np.mean(rate_z)))
+    mean_bias = float(np.mean(bias_t)) if bias_t is not None else None
+    return {
+        "bias_sigma_rad_s": float(np.sqrt(noise**2 + drift**2 + scale**2)),
+        "bias_sigma_terms_rad_s": {"rest_noise": noise, "drift": drift, "scale_factor": scale},
+        "bias_sigma_basis": "yaw axis; the rests' standard errors, a Gauss-Markov drift away "
+        "from them and the gyro's scale-factor error times the mean yaw rate, in quadrature",
+        **({"bias_mean_rad_s": mean_bias} if mean_bias is not None else {}),
+    }
 
 
 def speed_signals(
@@ -377,13 +446,39 @@ def _speed_checks(
     dropout = ref_ok & (ref_speed > 1.5) & (u < 0.2)
     both = ref_ok & (ref_speed > 1.5) & (u > 1.0)
     scale = float(np.median(ref_speed[both] / u[both])) if both.sum() > 100 else None
+    scale_sigma, blocks = _scale_sigma(t, ref_speed, u, both) if scale is not None else (None, 0)
     return moving_at_rest, {
         "reference": "reference speed from a central difference of its positions",
         "speed_while_reference_and_imu_stand_s": float(dt[moving_at_rest].sum()),
         "speed_while_reference_and_imu_stand_samples": int(moving_at_rest.sum()),
         "speed_zero_while_reference_moves_s": float(dt[dropout].sum()),
         "scale_reference_over_speed": scale,
+        "scale_sigma": scale_sigma,
+        "scale_sigma_blocks": blocks,
     }
+
+
+#: Block length [s] for the speed scale's ±.
+SCALE_BLOCK_S = 12.0
+
+
+def _scale_sigma(
+    t: np.ndarray, ref_speed: np.ndarray, u: np.ndarray, both: np.ndarray
+) -> tuple[float | None, int]:
+    """The ± of ``scale_reference_over_speed``: :func:`pipeline.core.motion.block_sigma` of
+    the same median on :data:`SCALE_BLOCK_S` blocks of the log (those with 5 s of motion).
+
+    It covers the reference's noise and what the route does to a ratio of speeds (a central
+    difference cuts the corners: the chord is shorter than the arc); it does not cover an error
+    every block shares (a GNSS antenna's lever arm, a reference that is itself scaled).
+    Returns (±, blocks used)."""
+    blk = ((t - t[0]) // int(SCALE_BLOCK_S * 1e9)).astype(np.int64)
+    per = []
+    for k in np.unique(blk[both]):
+        sel = both & (blk == k)
+        if (t[sel][-1] - t[sel][0]) * 1e-9 >= 5.0 if sel.any() else False:
+            per.append(float(np.median(ref_speed[sel] / u[sel])))
+    return block_sigma(np.asarray(per)), len(per)
 
 
 def _bias_from_motion(
