@@ -84,7 +84,7 @@ class FieldLog:
     a ROS Imu carries them; ``speed``: ``t_ns``, ``speed_mps``; ``gnss``: ``t_ns``, ``north_m``,
     ``east_m`` (local tangent plane of the simulated site). ``truth`` holds the true estimates
     and ``trajectory`` the true track on the IMU clock (``t_ns``, ``x`` north, ``y`` east,
-    ``yaw`` [rad], ``speed`` [m/s]) for scoring.
+    ``yaw`` [rad], ``speed`` [m/s], ``body_rate_frd`` [rad/s]) for scoring.
     """
 
     imu: dict[str, NDArray]
@@ -204,8 +204,21 @@ def field_log_from_sim(r: Any, sim: dict[str, Any], draws: FieldLogDraws) -> Fie
             "y": tr.y[r.imu_idx][ki],
             "yaw": tr.psi[r.imu_idx][ki],
             "speed": v_imu[ki],
+            "body_rate_frd": tr.gyro[r.imu_idx][ki],
         },
     )
+
+
+def gyro_bias_in_channel(log: FieldLog, r_flu_from_sensor: Any) -> float:
+    """The yaw-gyro bias of the channel a mounting ``r_flu_from_sensor`` makes: the mean over
+    the log of the logged rate minus the true body rate, both in sensor axes, projected on that
+    mounting's FRD z. With the true mounting it is ``truth["gyro_bias_frd_z_rad_s"]``; with an
+    estimated one it is what the condition stage can see and remove from the channel it works
+    on (a mounting's own error is the mounting's ±, not the bias's)."""
+    r_true = np.asarray(log.truth["r_flu_from_sensor"], dtype=np.float64)
+    w_true_s = (log.trajectory["body_rate_frd"] @ FLU_TO_FRD.T) @ r_true  # (R_trueᵀ ω_flu)ᵀ
+    err = (log.imu["gyro"] - w_true_s) @ np.asarray(r_flu_from_sensor, np.float64).T
+    return float(-np.mean(err[:, 2]))
 
 
 def _gnss(tr: Any, a: int, b: int, draws: FieldLogDraws) -> dict[str, NDArray]:

@@ -16,6 +16,7 @@ from pipeline.core.motion import mounting_from_specific_force
 from pipeline.field_log import (
     FieldLogDraws,
     field_log_from_sim,
+    gyro_bias_in_channel,
     mounting_truth_deg,
     rot_zyx,
     sensor_latencies_s,
@@ -134,6 +135,10 @@ def test_speed_scale_rests_lean_and_bias_truths(fake_run, sim_cfg):
     assert tr["speed_scale"] < 1 / 0.97
     # The yaw-gyro bias through the mounting: FRD z of the sensor's bias.
     assert tr["gyro_bias_frd_z_rad_s"] == pytest.approx(BIAS, abs=1e-12)
+    # ... and of the channel the true mounting makes; a mounting 90° off sees none of it.
+    assert gyro_bias_in_channel(log, tr["r_flu_from_sensor"]) == pytest.approx(BIAS, abs=1e-12)
+    r_off = np.asarray(tr["r_flu_from_sensor"]) @ rot_zyx((90.0, 0.0, 0.0))
+    assert abs(gyro_bias_in_channel(log, r_off)) < 1e-3 * BIAS
     # Standing, the machine leans 12° about its forward axis (vehicle axes); moving, upright.
     r = np.asarray(tr["r_flu_from_sensor"])
     f_veh = log.imu["accel"] @ r.T

@@ -141,16 +141,26 @@ def gyro_bias_from_course(
     """Yaw-gyro bias from a reference's course rate: median of ω − ψ̇_ref cos φ over ``use``.
 
     eq. 1: ω₃ = ψ̇ cos φ (level road, small pitch); a bias b adds to ω₃, so ω₃ − ψ̇_ref cos φ = b +
-    noise. The median is robust to the GNSS course's outliers; the standard error is
+    noise. The median is robust to the GNSS course's outliers; its standard error is
     1.4826·MAD/√n, n counted at one sample per second (neighbouring samples are not independent).
+    A channel that does not follow the turns one for one (a wrong mounting mixes the roll axis
+    in, a scale-factor error) leaves (k − 1)·ψ̇ cos φ in every residual, k the slope of ω₃ on
+    ψ̇_ref cos φ, which the median takes in as bias on a ride that turns one way: the ± holds
+    (k − 1)·median(ψ̇ cos φ) in quadrature, k fitted by least squares over the same samples.
     """
     use = np.asarray(use, bool)
     if use.sum() < 20:
         return None
-    r = (np.asarray(omega) - np.asarray(course_rate) * np.cos(roll))[use]
+    x = (np.asarray(course_rate) * np.cos(roll))[use]
+    r = np.asarray(omega)[use] - x
     b = float(np.median(r))
     mad = float(np.median(np.abs(r - b)))
-    return BiasEstimate(b, 1.4826 * mad / np.sqrt(max(use.sum() / 100.0, 1.0)), int(use.sum()))
+    se = 1.4826 * mad / np.sqrt(max(use.sum() / 100.0, 1.0))
+    xc = x - x.mean()
+    den = float(xc @ xc)
+    k_excess = float(xc @ (r - r.mean())) / den if den > 0 else 0.0
+    leak = abs(k_excess * float(np.median(x)))
+    return BiasEstimate(b, float(np.hypot(se, leak)), int(use.sum()))
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.frames import FLU_TO_FRD
-from pipeline.sim.field_log import FieldLog, FieldLogDraws, field_log
+from pipeline.sim.field_log import FieldLog, FieldLogDraws, field_log, gyro_bias_in_channel
 
 #: (name, unit, scale from the estimator's unit to the table's)
 ESTIMATES = (
@@ -157,6 +157,7 @@ def estimate_case(log: FieldLog, cfg: dict[str, Any]) -> dict[str, Any]:
             )
         else:
             out[f"mounting_{key}"] = (mq[key], mq[sk])
+    out["_rotation"] = r
     gyro = im["gyro"] @ r.T @ FLU_TO_FRD
     accel = im["accel"] @ r.T @ FLU_TO_FRD
     offs, oq = estimate_clock_offsets(
@@ -213,16 +214,18 @@ def _bias_entries(summ: dict[str, Any]) -> dict[str, Any]:
     return {here: entry, there: f"not used: {method}"}
 
 
-def _truth(log: FieldLog, name: str) -> float | None:
+def _truth(log: FieldLog, name: str, rot: Any) -> float | None:
+    """The truth of estimate ``name``; the gyro bias's in the channel the estimated mounting
+    ``rot`` makes (:func:`pipeline.sim.field_log.gyro_bias_in_channel`)."""
     t = log.truth
+    if name.startswith("gyro_bias"):
+        return gyro_bias_in_channel(log, rot)
     return {
         "mounting_roll_deg": t["mounting_roll_deg"],
         "mounting_pitch_deg": t["mounting_pitch_deg"],
         "mounting_yaw_deg": t["mounting_yaw_deg"],
         "speed_offset_s": t["speed_offset_ns"] * 1e-9,
         "reference_offset_s": t["reference_offset_ns"] * 1e-9,
-        "gyro_bias_rest_rad_s": t["gyro_bias_frd_z_rad_s"],
-        "gyro_bias_motion_rad_s": t["gyro_bias_frd_z_rad_s"],
         "speed_scale": t["speed_scale"],
     }[name]
 
@@ -233,7 +236,7 @@ def run_case(cfg: dict[str, Any], case: Case) -> dict[str, Any]:
     est = estimate_case(log, cfg)
     res: dict[str, Any] = {"label": case.label}
     for name, _, _ in ESTIMATES:
-        e, truth = est.get(name, "not produced"), _truth(log, name)
+        e, truth = est.get(name, "not produced"), _truth(log, name, est["_rotation"])
         if isinstance(e, str) or truth is None:
             res[name] = e if isinstance(e, str) else "no truth"
             continue

@@ -55,6 +55,10 @@ def _smooth(t_ns: np.ndarray, x: np.ndarray, cutoff_hz: float) -> np.ndarray:
 REST_MAX_SPEED_MPS = 0.2
 #: ... and the gyro's smoothed rate within this [rad/s] of its median (the idle level).
 REST_MAX_GYRO_RAD_S = 0.05
+#: The yaw's fit uses samples turning slower than this [rad/s] (the straight stretches' limit)
+#: ... where there are at least this many; otherwise all motion.
+YAW_FIT_MAX_RATE = STRAIGHT_MAX_YAW_RATE_RAD_S
+YAW_FIT_MIN_SAMPLES = 500
 #: A rest interval shorter than this [s] is not used.
 REST_MIN_DURATION_S = 2.0
 
@@ -121,7 +125,8 @@ def _rests_and_straights(
     speed: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, list, list, bool]:
     """What :func:`estimate_mounting` levels on: the smoothed specific force, d(speed)/dt on
-    the IMU clock (None without speed), the moving mask, the rests and the straight, steady
+    the IMU clock (None without speed), the samples the yaw is fitted over (moving and nearly
+    straight, or all motion where too few run straight), the rests and the straight, steady
     stretches, and whether there was a speed stream."""
     t_imu = np.asarray(t_imu, dtype=np.int64)
     have_speed = t_spd is not None and np.asarray(t_spd).size > 1
@@ -160,6 +165,13 @@ def _rests_and_straights(
         if at_rest.any():
             yaw_rate = yaw_rate - float(np.mean(yaw_rate[at_rest]))
         straights = straight_stretches(t_imu, yaw_rate, u, np.where(finite, dv, np.nan))
+        # The yaw is fitted where the machine runs nearly straight: in a turn the frame leans
+        # past balance on toroidal tyres (Appendix A), a lateral specific force that on a ride
+        # turning one way correlates with the braking before and the drive out of every corner
+        # and turns the fitted forward axis by degrees.
+        near_straight = moving & (np.abs(np.nan_to_num(yaw_rate, nan=np.inf)) < YAW_FIT_MAX_RATE)
+        if near_straight.sum() >= YAW_FIT_MIN_SAMPLES:
+            moving = near_straight
     return f, dv, moving, rests, straights, have_speed
 
 
@@ -387,6 +399,41 @@ def offset_sigma_ns(
     return sig, len(found)
 
 
+def _offset_verdict(
+    est: Any, method: str, min_quality: float, base_ns: int, sig: tuple
+) -> tuple[int, dict[str, Any]]:
+    """The offset applied [ns] and the QA entry of one estimate: refused below ``min_quality``;
+    with its ± (:func:`offset_sigma_ns` on the signals ``sig``) where accepted."""
+    if est is None:
+        return 0, {
+            "method": method,
+            "applied": False,
+            "reason": "streams too short or do not overlap",
+        }
+    entry = {
+        "method": method,
+        "offset_s": (est.offset_ns + base_ns) * 1e-9,
+        "quality": est.quality,
+        "samples": est.samples,
+        "min_quality": min_quality,
+    }
+    if est.quality < min_quality:
+        return 0, {
+            **entry,
+            "applied": False,
+            "reason": f"estimate refused: quality {est.quality:.2f} < {min_quality:.2f}",
+        }
+    if sig:
+        sigma, blocks = offset_sigma_ns(*sig[:4], est.offset_ns, min_quality, *sig[4:])
+        entry["offset_sigma_s"] = None if sigma is None else sigma * 1e-9
+        entry["offset_sigma_blocks"] = blocks
+        entry["offset_sigma"] = (
+            f"scatter of the offset over {OFFSET_BLOCK_S:g} s blocks (Student's t/2 for "
+            "their number); None below 3 blocks whose peak reaches min_quality"
+        )
+    return est.offset_ns + base_ns, {**entry, "applied": True}
+
+
 def estimate_clock_offsets(
     want: dict[str, Any],
     imu: dict[str, np.ndarray],
@@ -416,39 +463,7 @@ def estimate_clock_offsets(
         return True
 
     def verdict(name: str, est: Any, method: str, base_ns: int = 0, sig: tuple = ()) -> None:
-        if est is None:
-            out[name] = 0
-            qa[name] = {
-                "method": method,
-                "applied": False,
-                "reason": "streams too short or do not overlap",
-            }
-            return
-        entry = {
-            "method": method,
-            "offset_s": (est.offset_ns + base_ns) * 1e-9,
-            "quality": est.quality,
-            "samples": est.samples,
-            "min_quality": min_quality,
-        }
-        if sig and est.quality >= min_quality:
-            sigma, blocks = offset_sigma_ns(*sig[:4], est.offset_ns, min_quality, *sig[4:])
-            entry["offset_sigma_s"] = None if sigma is None else sigma * 1e-9
-            entry["offset_sigma_blocks"] = blocks
-            entry["offset_sigma"] = (
-                f"scatter of the offset over {OFFSET_BLOCK_S:g} s blocks (Student's t/2 for "
-                "their number); None below 3 blocks whose peak reaches min_quality"
-            )
-        if est.quality >= min_quality:
-            out[name] = est.offset_ns + base_ns
-            qa[name] = {**entry, "applied": True}
-        else:
-            out[name] = 0
-            qa[name] = {
-                **entry,
-                "applied": False,
-                "reason": f"estimate refused: quality {est.quality:.2f} < {min_quality:.2f}",
-            }
+        out[name], qa[name] = _offset_verdict(est, method, min_quality, base_ns, sig)
 
     w = _smooth(t, imu["gyro_z"], 1.0)
     if not given("reference"):
