@@ -135,9 +135,10 @@ def test_speed_scale_rests_lean_and_bias_truths(fake_run, sim_cfg):
     assert tr["speed_scale"] < 1 / 0.97
     # The yaw-gyro bias through the mounting: FRD z of the sensor's bias.
     assert tr["gyro_bias_frd_z_rad_s"] == pytest.approx(BIAS, abs=1e-12)
-    # ... and of the channel the true mounting makes; a mounting 90° off sees none of it.
+    # ... and of the channel the true mounting makes; a mounting tipped 90° about the vehicle's
+    # forward axis (left factor: vehicle axes) has its z on the vehicle's y and sees none of it.
     assert gyro_bias_in_channel(log, tr["r_flu_from_sensor"]) == pytest.approx(BIAS, abs=1e-12)
-    r_off = np.asarray(tr["r_flu_from_sensor"]) @ rot_zyx((90.0, 0.0, 0.0))
+    r_off = rot_zyx((90.0, 0.0, 0.0)) @ np.asarray(tr["r_flu_from_sensor"])
     assert abs(gyro_bias_in_channel(log, r_off)) < 1e-3 * BIAS
     # Standing, the machine leans 12° about its forward axis (vehicle axes); moving, upright.
     r = np.asarray(tr["r_flu_from_sensor"])
