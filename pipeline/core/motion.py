@@ -132,6 +132,30 @@ class BiasEstimate:
     samples: int
 
 
+#: Body sideslip per g of lateral acceleration [rad]: the rear tyre's slip angle a_y/(g·C),
+#: with C ≈ 11 /rad the load-normalised cornering stiffness (Sharp 1971, "The stability and
+#: control of motorcycles", J. Mech. Eng. Sci. 13(5)). The nose points into the turn by it.
+SIDESLIP_PER_G_RAD = 0.09
+
+
+def heading_rate_from_course(grid_ns: NDArray, speed: NDArray, course_rate: NDArray) -> NDArray:
+    """The body's yaw rate the reference's course rate implies: the course follows the path,
+    the body yaws with the path plus the sideslip β = k·u·χ̇/g (SIDESLIP_PER_G_RAD), so
+    ψ̇ = χ̇ + β̇. Without it the yaw gyro leads the course by k·u/g (70 ms at 8 m/s), and the
+    reference's offset came out that much early on every simulated log."""
+    from pipeline.core.conditioning import butter_lowpass
+
+    t = np.asarray(grid_ns, np.float64) * 1e-9
+    lat = np.asarray(speed, np.float64) * np.asarray(course_rate, np.float64)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    if t.size >= 30 and dt > 0 and 1.0 < 0.45 / dt:
+        lat = butter_lowpass(lat, 1.0 / dt, 1.0, 2)  # the course rate's own noise, not β̇
+    b = SIDESLIP_PER_G_RAD * lat / G
+    if t.size < 2:
+        return np.asarray(course_rate, np.float64)
+    return course_rate + np.gradient(b, t)
+
+
 def gyro_bias_from_course(
     omega: NDArray,
     course_rate: NDArray,
@@ -145,8 +169,10 @@ def gyro_bias_from_course(
     1.4826·MAD/√n, n counted at one sample per second (neighbouring samples are not independent).
     A channel that does not follow the turns one for one (a wrong mounting mixes the roll axis
     in, a scale-factor error) leaves (k − 1)·ψ̇ cos φ in every residual, k the slope of ω₃ on
-    ψ̇_ref cos φ, which the median takes in as bias on a ride that turns one way: the ± holds
-    (k − 1)·median(ψ̇ cos φ) in quadrature, k fitted by least squares over the same samples.
+    ψ̇_ref cos φ. The channel's bias as a constant taken out of ω₃ holds (k − 1)·mean(ψ̇ cos φ)
+    of it; the median takes in (k − 1)·median(ψ̇ cos φ): the ± holds their difference in
+    quadrature, k fitted by least squares over the same samples (those within 5 robust σ of
+    the median).
     """
     use = np.asarray(use, bool)
     if use.sum() < 20:
@@ -156,10 +182,15 @@ def gyro_bias_from_course(
     b = float(np.median(r))
     mad = float(np.median(np.abs(r - b)))
     se = 1.4826 * mad / np.sqrt(max(use.sum() / 100.0, 1.0))
-    xc = x - x.mean()
+    # The slope on the samples the median trusts: a GNSS course jump (an outlier of rad/s)
+    # would otherwise make it, and the leak, whatever the jumps say.
+    inl = np.abs(r - b) <= 5 * 1.4826 * mad if mad > 0 else np.ones(r.size, bool)
+    xc = x[inl] - x[inl].mean()
     den = float(xc @ xc)
-    k_excess = float(xc @ (r - r.mean())) / den if den > 0 else 0.0
-    leak = abs(k_excess * float(np.median(x)))
+    k_excess = float(xc @ (r[inl] - r[inl].mean())) / den if den > 0 else 0.0
+    # The bias of the channel as it is used (a constant taken out of ω₃) holds (k − 1) times
+    # the mean turn rate; the median residual takes in (k − 1) times the median one instead.
+    leak = abs(k_excess * (float(np.median(x)) - float(np.mean(x))))
     return BiasEstimate(b, float(np.hypot(se, leak)), int(use.sum()))
 
 
@@ -435,6 +466,13 @@ def mounting_from_specific_force(
             yaw_sigma = float(
                 np.rad2deg(lat.std() / (np.sqrt(den / a.size) * np.sqrt(max(n_yaw / 100, 1))))
             )
+            # The formula takes the samples as independent after 100 of them (1 s at 100 Hz);
+            # the lateral specific force of the corners, the lean and the road are not, over
+            # many seconds. The same fit on consecutive blocks of the samples shows what they
+            # do; the ± is the larger of the two.
+            blk = _yaw_block_sigma_deg(h, a, yaw_c)
+            if blk is not None:
+                yaw_sigma = max(yaw_sigma, blk)
     c, s = np.cos(-yaw), np.sin(-yaw)
     r_yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     rot = r_yaw @ r_level
@@ -476,6 +514,37 @@ def coverage_factor(dof: int) -> float:
     if dof < 1:
         raise ValueError("a standard error needs at least one degree of freedom")
     return _T_OVER_2[dof - 1] if dof <= len(_T_OVER_2) else 1.0
+
+
+#: Samples per block of the yaw's block scatter (12 s at 100 Hz, the clock offsets' block),
+#: and the most blocks (a long log's blocks would each be short of turns and speed changes).
+YAW_BLOCK_SAMPLES = 1200
+YAW_MAX_BLOCKS = 12
+
+
+def _yaw_block_sigma_deg(h: NDArray, a: NDArray, yaw_c: float) -> float | None:
+    """The ± [deg] of the forward axis from its fit on consecutive blocks of the yaw's samples
+    (``h`` the levelled horizontal specific force, ``a`` d(speed)/dt, both centred), each
+    block's angle taken about ``yaw_c``. The whole log's fit sums the blocks' cross products,
+    so it weighs each block by its Σa² (a block without speed changes says next to nothing):
+    :func:`weighted_standard_error` with those weights, times :func:`coverage_factor` (K − 1).
+    None below 3 blocks."""
+    k = min(a.size // YAW_BLOCK_SAMPLES, YAW_MAX_BLOCKS)
+    if k < 3:
+        return None
+    per, wts = [], []
+    for hb, ab in zip(np.array_split(h, k), np.array_split(a, k), strict=True):
+        hb = hb - hb.mean(axis=0)
+        ab = ab - ab.mean()
+        if float(ab @ ab) <= 0:
+            continue
+        d = float(np.arctan2(float(hb[:, 1] @ ab), float(hb[:, 0] @ ab))) - yaw_c
+        per.append((d + np.pi) % (2 * np.pi) - np.pi)
+        wts.append(float(ab @ ab))
+    if len(per) < 3:
+        return None
+    se = weighted_standard_error(np.asarray(per), np.asarray(wts), 0.0)
+    return None if se is None else float(np.rad2deg(coverage_factor(len(per) - 1) * se))
 
 
 def block_sigma(values: NDArray) -> float | None:

@@ -21,6 +21,7 @@ cases it was refused or had no ± (counted, with the reasons), the coverage (the
 from __future__ import annotations
 
 import copy
+import re
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any
@@ -131,6 +132,14 @@ def _condition_params(cfg: dict[str, Any]) -> dict[str, Any]:
     return c
 
 
+def _reason(text: str) -> str:
+    """A refusal's reason with its figures as # (so that the table counts alike reasons
+    together), cut at its first clause."""
+    text = text.split(", and")[0].split(": the identity")[0].removeprefix("estimate refused: ")
+    text = re.sub(r"-?\d+(\.\d+)?", "#", text)
+    return text[:80]
+
+
 def estimate_case(log: FieldLog, cfg: dict[str, Any]) -> dict[str, Any]:
     """The estimators on ``log`` as ingest and condition run them; (estimate, σ) per estimate,
     or a string saying why there is none."""
@@ -150,10 +159,14 @@ def estimate_case(log: FieldLog, cfg: dict[str, Any]) -> dict[str, Any]:
     for ax in ("roll", "pitch", "yaw"):
         key, sk = f"{ax}_deg", f"{ax}_sigma_deg"
         if not mq.get("applied"):
-            out[f"mounting_{key}"] = "refused: " + mq.get("reason", "")[:60]
+            out[f"mounting_{key}"] = "refused: " + _reason(mq.get("reason", ""))
         elif mq.get(sk) is None:
             out[f"mounting_{key}"] = "no ±: " + (
-                "fallback to rest" if mq.get("fallback") else "unobservable"
+                "tilt from rest (fallback)"
+                if mq.get("fallback") and ax != "yaw"
+                else "yaw fitted through turns"
+                if "through the turns" in str(mq.get("yaw", ""))
+                else "yaw unobservable"
             )
         else:
             out[f"mounting_{key}"] = (mq[key], mq[sk])
@@ -171,7 +184,7 @@ def estimate_case(log: FieldLog, cfg: dict[str, Any]) -> dict[str, Any]:
     for k in ("speed", "reference"):
         q = oq[k]
         if not q.get("applied"):
-            out[f"{k}_offset_s"] = "refused: " + q.get("reason", "")[:60]
+            out[f"{k}_offset_s"] = "refused: " + _reason(q.get("reason", ""))
         elif q.get("offset_sigma_s") is None:
             out[f"{k}_offset_s"] = "no ±: too few blocks"
         else:
@@ -184,7 +197,7 @@ def estimate_case(log: FieldLog, cfg: dict[str, Any]) -> dict[str, Any]:
     try:
         _, summ = condition_signals(imu_cols, spd, None, _condition_params(cfg), 0.32, ref_c)
     except ValueError as e:
-        out["gyro_bias_rest_rad_s"] = out["gyro_bias_motion_rad_s"] = f"refused: {e}"[:70]
+        out["gyro_bias_rest_rad_s"] = out["gyro_bias_motion_rad_s"] = "refused: " + _reason(str(e))
         out["speed_scale"] = "refused: condition failed"
         return out
     out |= _bias_entries(summ)
@@ -193,9 +206,11 @@ def estimate_case(log: FieldLog, cfg: dict[str, Any]) -> dict[str, Any]:
     out["speed_scale"] = (
         (sc, ss)
         if sc is not None and ss is not None
+        else "refused: too little motion beside the reference"
+        if sc is None
+        else "no ±: no straights (a chord is shorter than the arc)"
+        if chk.get("scale_basis") != "straights"
         else "no ±: too few blocks"
-        if sc
-        else "refused"
     )
     return out
 

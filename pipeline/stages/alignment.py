@@ -30,6 +30,7 @@ from pipeline.core.motion import (
     block_sigma,
     clock_offset_xcorr,
     coverage_factor,
+    heading_rate_from_course,
     mounting_from_specific_force,
     reference_velocity,
     straight_stretches,
@@ -123,11 +124,12 @@ def _rests_and_straights(
     gyro_sensor: np.ndarray,
     t_spd: np.ndarray,
     speed: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, list, list, bool]:
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, list, list, bool, bool]:
     """What :func:`estimate_mounting` levels on: the smoothed specific force, d(speed)/dt on
     the IMU clock (None without speed), the samples the yaw is fitted over (moving and nearly
     straight, or all motion where too few run straight), the rests and the straight, steady
-    stretches, and whether there was a speed stream."""
+    stretches, whether there was a speed stream, and whether the yaw's samples are the nearly
+    straight ones."""
     t_imu = np.asarray(t_imu, dtype=np.int64)
     have_speed = t_spd is not None and np.asarray(t_spd).size > 1
     u = (
@@ -160,6 +162,7 @@ def _rests_and_straights(
     for i0, i1 in rests:
         at_rest[i0:i1] = True
     straights: list[tuple[int, int]] = []
+    yaw_on_straights = False
     if dv is not None and np.isfinite(up0).all() and 0.5 * G < n_up0 < 1.5 * G:
         yaw_rate = np.where(finite, np.nan_to_num(w) @ (up0 / n_up0), np.nan)
         if at_rest.any():
@@ -171,8 +174,8 @@ def _rests_and_straights(
         # and turns the fitted forward axis by degrees.
         near_straight = moving & (np.abs(np.nan_to_num(yaw_rate, nan=np.inf)) < YAW_FIT_MAX_RATE)
         if near_straight.sum() >= YAW_FIT_MIN_SAMPLES:
-            moving = near_straight
-    return f, dv, moving, rests, straights, have_speed
+            moving, yaw_on_straights = near_straight, True
+    return f, dv, moving, rests, straights, have_speed, yaw_on_straights
 
 
 def estimate_mounting(
@@ -204,7 +207,7 @@ def estimate_mounting(
     placeholder = _placeholder_axes(accel_sensor)
     if placeholder:
         return None, {"method": "estimate", "applied": False, "reason": placeholder}
-    f, dv, moving, rests, straights, have_speed = _rests_and_straights(
+    f, dv, moving, rests, straights, have_speed, yaw_on_straights = _rests_and_straights(
         t_imu, accel_sensor, gyro_sensor, t_spd, speed
     )
     entry: dict[str, Any] = {
@@ -259,7 +262,19 @@ def estimate_mounting(
             "warning": few + ": roll and pitch from the rests instead, which hold only if the "
             "machine stood upright (a side stand leans it 10-15°, a rider's foot at any angle)",
         }
-    return m.rotation.tolist(), {**entry, **_mounting_entry(m, accel_bias_mg, entry["fallback"])}
+    out = {**entry, **_mounting_entry(m, accel_bias_mg, entry["fallback"])}
+    if out["yaw_sigma_deg"] is not None and not yaw_on_straights:
+        # Fitted through the turns, the forward axis is turned by the toroidal tyres' lateral
+        # specific force (see _rests_and_straights), the same way in every block of a ride
+        # that brakes into and drives out of its corners alike: +4-6° on simulated figures of
+        # eight, where no scatter showed it. The yaw is kept, without a ±.
+        out["yaw_sigma_deg"] = None
+        out["yaw"] = (
+            f"from forward acceleration against d(speed)/dt through the turns (fewer than "
+            f"{YAW_FIT_MIN_SAMPLES} samples nearly straight): no ±, the tyres' lateral force "
+            "biases it"
+        )
+    return m.rotation.tolist(), out
 
 
 def _mounting_entry(m: Any, accel_bias_mg: float, fallback: bool) -> dict[str, Any]:
@@ -356,6 +371,40 @@ OFFSET_BLOCK_S = 12.0
 #: Lag searched [s] around the whole log's offset in each block: the blocks refine it, a block
 #: with nothing to correlate must not find a peak seconds away.
 OFFSET_BLOCK_SEARCH_S = 0.5
+
+
+#: The clock offsets' correlations leave out this much [s] at each end of a stream: the
+#: zero-phase low-pass (0.5-1 Hz, forward and backward) settles over about one period of its
+#: cut-off, and a log that starts or stops while moving (no rest) has a ramp there that the
+#: two streams' filters distort differently (tens of ms of bias on simulated logs).
+OFFSET_EDGE_S = 2.0
+#: The speed's offset is refitted on straights (|yaw rate| below STRAIGHT_MAX_YAW_RATE_RAD_S)
+#: where they hold at least this share of the samples. In a turn the forward accelerometer
+#: sees more than d(speed)/dt: the sideslip turns the body's x into the turn, by k·a_y/g, so
+#: it picks up k·a_y²/g of the centripetal acceleration, and the lean carries the IMU inside
+#: the wheels' path, whose speed it then does not share. Both come and go with the corners,
+#: where the rider also brakes and accelerates, and shifted the peak by +20-40 ms.
+OFFSET_STRAIGHT_MIN_SHARE = 0.3
+#: ... and this far [s] from a turn: the lean builds up before the yaw rate does.
+OFFSET_STRAIGHT_MARGIN_S = 1.0
+
+
+def _inside(t_ns: np.ndarray, edge_s: float) -> np.ndarray:
+    """Samples more than ``edge_s`` from either end of the stream (see OFFSET_EDGE_S)."""
+    t = np.asarray(t_ns, dtype=np.int64)
+    e = int(edge_s * 1e9)
+    return (t >= t[0] + e) & (t <= t[-1] - e)
+
+
+def _dilate(t_ns: np.ndarray, mask: np.ndarray, margin_s: float) -> np.ndarray:
+    """``mask`` widened by ``margin_s`` on both sides (one stream's median rate)."""
+    if not mask.any() or t_ns.size < 2:
+        return mask
+    dt = float(np.median(np.diff(t_ns))) * 1e-9
+    k = max(round(margin_s / dt), 0)
+    if k == 0:
+        return mask
+    return np.convolve(mask.astype(np.float64), np.ones(2 * k + 1), mode="same") > 0.5
 
 
 def offset_sigma_ns(
@@ -475,12 +524,14 @@ def estimate_clock_offsets(
                 "reason": "no reference stream",
             }
         else:
-            grid, _, rate, ok = reference_track(ref)
+            grid, sp_ref, rate, ok = reference_track(ref)
+            rate = heading_rate_from_course(grid, sp_ref, rate)
+            ok = ok & _inside(grid, OFFSET_EDGE_S)
             est = clock_offset_xcorr(t, w, grid, rate, max_lag_s=max_lag_s, valid_b=ok)
             verdict(
                 "reference",
                 est,
-                "yaw gyro against the reference's course rate",
+                "yaw gyro against the reference's course rate (sideslip's lead removed)",
                 sig=(t, w, grid, rate, ok),
             )
     if not given("speed"):
@@ -492,11 +543,33 @@ def estimate_clock_offsets(
         if ts.size >= 30:
             dv = np.gradient(_smooth(ts, u, 0.5), ts.astype(np.float64) * 1e-9)
             ax = _smooth(t, imu["accel_x"], 0.5)
-            est = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s)
-            sig = (t, ax, ts, dv)
-        if (est is None or est.quality < min_quality) and have_ref and ts.size >= 30:
+            inside = _inside(ts, OFFSET_EDGE_S)
+            est = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s, valid_b=inside)
+            sig = (t, ax, ts, dv, inside)
+            if est is not None:
+                # Straight on the speed's clock: the yaw rate at the stamps the first pass
+                # puts on the IMU's.
+                wz = np.interp((ts + est.offset_ns).astype(np.float64), t.astype(np.float64), w)
+                straight = inside & ~_dilate(
+                    ts, np.abs(wz) >= STRAIGHT_MAX_YAW_RATE_RAD_S, OFFSET_STRAIGHT_MARGIN_S
+                )
+                if straight.sum() >= OFFSET_STRAIGHT_MIN_SHARE * inside.sum():
+                    est2 = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s, valid_b=straight)
+                    if est2 is not None and est2.quality >= min_quality:
+                        est, sig = est2, (t, ax, ts, dv, straight)
+                        method = "forward accelerometer against d(speed)/dt, on straights"
+        ref_on_imu_clock = bool(qa.get("reference", {}).get("applied"))
+        if (
+            (est is None or est.quality < min_quality)
+            and have_ref
+            and ref_on_imu_clock
+            and ts.size >= 30
+        ):
             # The reference on the IMU clock (its offset applied), against d(speed)/dt above.
             # Accelerations, not speeds: a stale reading (a constant) then does not correlate.
+            # Only with the reference's own offset accepted: a refused one leaves the
+            # reference seconds off, and the speed would inherit all of it (1.3 s on a
+            # simulated figure of eight whose course rate correlated at 0.55).
             grid, sp, _, _ = reference_track(ref)
             grid = grid + out.get("reference", 0)
             d_ref = np.gradient(_smooth(grid, sp, 0.5), grid * 1e-9)
@@ -506,4 +579,12 @@ def estimate_clock_offsets(
                 method = "d(speed)/dt against the reference's (on the IMU clock)"
                 sig = (grid, d_ref, ts, dv)
         verdict("speed", est, method, sig=sig)
+        if method.startswith("d(speed)/dt against the reference") and qa["speed"].get("applied"):
+            # Through the reference, the speed's offset carries the reference's error too.
+            given_ref = qa["reference"].get("method") == "given"  # the user's word: exact
+            s_ref = 0.0 if given_ref else qa["reference"].get("offset_sigma_s")
+            s_spd = qa["speed"].get("offset_sigma_s")
+            qa["speed"]["offset_sigma_s"] = (
+                None if s_ref is None or s_spd is None else float(np.hypot(s_ref, s_spd))
+            )
     return out, qa

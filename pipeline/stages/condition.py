@@ -29,8 +29,10 @@ from pipeline.core.conditioning import (
     sample_rate_hz,
 )
 from pipeline.core.motion import (
+    STRAIGHT_MAX_YAW_RATE_RAD_S,
     block_sigma,
     gyro_bias_from_course,
+    heading_rate_from_course,
     quiet_gyro_threshold,
     reference_velocity,
 )
@@ -137,7 +139,7 @@ def condition_signals(
     if ref_v is not None:
         at_rest = params.get("speed_check", {}).get("at_rest", "zero")
         moving_at_rest, checks = _speed_checks(
-            t, u_raw, rest.stationary, ref_v[0], ref_v[2], params["stationary"]
+            t, u_raw, rest.stationary, ref_v[0], ref_v[2], params["stationary"], ref_v[1]
         )
         if at_rest == "zero":
             u_raw = np.where(moving_at_rest, 0.0, u_raw)
@@ -438,16 +440,34 @@ def _speed_checks(
     ref_speed: np.ndarray,
     ref_ok: np.ndarray,
     st: dict[str, Any],
+    ref_course: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """The speed signal against the reference: the samples that read motion at rest, and the
-    QA entry (scale, seconds of motion at rest, dropouts)."""
+    QA entry (scale, seconds of motion at rest, dropouts).
+
+    The scale is fitted where the reference runs straight (course rate below
+    STRAIGHT_MAX_YAW_RATE_RAD_S), where there are enough such samples: the reference's speed is
+    a chord over its window (and, at 1 Hz, between fixes joined by straight lines), shorter than
+    the arc by θ²/24 to θ²/6 of the course change θ across it. In the turns of a figure of
+    eight that was -0.8 % on simulated logs, against a ± of 0.5 %; on a straight it is nil.
+    Without straights the scale stays, with no ± (the shortening is shared by every block)."""
     dt = np.diff(t, append=t[-1]) * 1e-9
     moving_at_rest = stationary & (u > st["speed_threshold_mps"])
     dropout = ref_ok & (ref_speed > 1.5) & (u < 0.2)
     both = ref_ok & (ref_speed > 1.5) & (u > 1.0)
+    basis = "all motion"
+    straight = both
+    if ref_course is not None:
+        rate = np.gradient(np.unwrap(ref_course), t.astype(np.float64) * 1e-9)
+        straight = both & (np.abs(rate) < STRAIGHT_MAX_YAW_RATE_RAD_S)
+    if straight.sum() > SCALE_MIN_STRAIGHT_SAMPLES:
+        both, basis = straight, "straights"
     scale = float(np.median(ref_speed[both] / u[both])) if both.sum() > 100 else None
     scale_sigma, blocks = _scale_sigma(t, ref_speed, u, both) if scale is not None else (None, 0)
+    if basis != "straights" and ref_course is not None:
+        scale_sigma = None  # the chord's shortening is in every block: no scatter shows it
     return moving_at_rest, {
+        "scale_basis": basis,
         "reference": "reference speed from a central difference of its positions",
         "speed_while_reference_and_imu_stand_s": float(dt[moving_at_rest].sum()),
         "speed_while_reference_and_imu_stand_samples": int(moving_at_rest.sum()),
@@ -460,6 +480,9 @@ def _speed_checks(
 
 #: Block length [s] for the speed scale's ±.
 SCALE_BLOCK_S = 12.0
+#: Straight samples (IMU rate) the speed scale needs to be fitted on straights only: 3 blocks'
+#: worth of 5 s at 100 Hz.
+SCALE_MIN_STRAIGHT_SAMPLES = 1500
 
 
 def _scale_sigma(
@@ -518,6 +541,9 @@ def _bias_from_motion(
                 "condition.use_reference: true"
             )
         rate = np.gradient(np.unwrap(ref_course), t.astype(np.float64) * 1e-9)
+        # The body's yaw rate leads the course's by the sideslip's change (at the corners'
+        # ends): without it the residual's scatter, and with it the ±, was twice the error.
+        rate = heading_rate_from_course(t, np.where(ref_ok, ref_speed, 0.0), rate)
         # eq. 2 with λ = 1 gives the roll for ψ̇ = ω / cos φ; its effect on the bias is second order.
         roll = np.arcsin(np.clip(u * gyro_f[:, 2] / G, -0.9, 0.9))
         use = ref_ok & (ref_speed > 2.0) & moving
