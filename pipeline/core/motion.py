@@ -171,8 +171,8 @@ def gyro_bias_from_course(
     in, a scale-factor error) leaves (k − 1)·ψ̇ cos φ in every residual, k the slope of ω₃ on
     ψ̇_ref cos φ. The channel's bias as a constant taken out of ω₃ holds (k − 1)·mean(ψ̇ cos φ)
     of it; the median takes in (k − 1)·median(ψ̇ cos φ): the ± holds their difference in
-    quadrature, k fitted by least squares over the same samples (those within 5 robust σ of
-    the median).
+    quadrature, k − 1 fitted by least squares of the residual on ω₃ over the same samples
+    (those within 5 robust σ of the median).
     """
     use = np.asarray(use, bool)
     if use.sum() < 20:
@@ -185,9 +185,13 @@ def gyro_bias_from_course(
     # The slope on the samples the median trusts: a GNSS course jump (an outlier of rad/s)
     # would otherwise make it, and the leak, whatever the jumps say.
     inl = np.abs(r - b) <= 5 * 1.4826 * mad if mad > 0 else np.ones(r.size, bool)
-    xc = x[inl] - x[inl].mean()
-    den = float(xc @ xc)
-    k_excess = float(xc @ (r[inl] - r[inl].mean())) / den if den > 0 else 0.0
+    # Regressed on the gyro's own rate, not on the course's: the course rate's noise is in r
+    # with the opposite sign, and on it would pull the slope below 1 by var(noise)/var(rate)
+    # (errors in the regressor), a scale error the gyro does not have.
+    om = np.asarray(omega)[use][inl]
+    oc = om - om.mean()
+    den = float(oc @ oc)
+    k_excess = float(oc @ (r[inl] - r[inl].mean())) / den if den > 0 else 0.0
     # The bias of the channel as it is used (a constant taken out of ω₃) holds (k − 1) times
     # the mean turn rate; the median residual takes in (k − 1) times the median one instead.
     leak = abs(k_excess * (float(np.median(x)) - float(np.mean(x))))

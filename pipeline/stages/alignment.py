@@ -387,6 +387,8 @@ OFFSET_EDGE_S = 2.0
 OFFSET_STRAIGHT_MIN_SHARE = 0.3
 #: ... and this far [s] from a turn: the lean builds up before the yaw rate does.
 OFFSET_STRAIGHT_MARGIN_S = 1.0
+#: The speed's offset leaves out speeds below this [m/s] (and 1 s around them).
+OFFSET_MIN_SPEED_MPS = 2.0
 
 
 def _inside(t_ns: np.ndarray, edge_s: float) -> np.ndarray:
@@ -543,7 +545,12 @@ def estimate_clock_offsets(
         if ts.size >= 30:
             dv = np.gradient(_smooth(ts, u, 0.5), ts.astype(np.float64) * 1e-9)
             ax = _smooth(t, imu["accel_x"], 0.5)
-            inside = _inside(ts, OFFSET_EDGE_S)
+            # Below a walking pace the circuit's content is not the wheel's: pulses seconds
+            # apart, and at a stop the residual it sometimes shows (a decay over seconds while
+            # the wheel stands, see pipeline.sim.wheel_sensor). Both lag the deceleration.
+            inside = _inside(ts, OFFSET_EDGE_S) & ~_dilate(
+                ts, u < OFFSET_MIN_SPEED_MPS, OFFSET_STRAIGHT_MARGIN_S
+            )
             est = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s, valid_b=inside)
             sig = (t, ax, ts, dv, inside)
             if est is not None:
