@@ -180,13 +180,16 @@ def estimate_case(log: FieldLog, cfg: dict[str, Any]) -> dict[str, Any]:
         ref,
         max_lag_s=max_lag,
         min_quality=min_q,
+        forward_known=bool(mq.get("applied")),
     )
     for k in ("speed", "reference"):
         q = oq[k]
         if not q.get("applied"):
             out[f"{k}_offset_s"] = "refused: " + _reason(q.get("reason", ""))
         elif q.get("offset_sigma_s") is None:
-            out[f"{k}_offset_s"] = "no ±: too few blocks"
+            out[f"{k}_offset_s"] = "no ±: " + (
+                "through the reference" if "reference's (on" in q["method"] else "too few blocks"
+            )
         else:
             out[f"{k}_offset_s"] = (q["offset_s"], q["offset_sigma_s"])
     imu_cols = {"t_ns": im["t_ns"]}

@@ -493,8 +493,14 @@ def estimate_clock_offsets(
     *,
     max_lag_s: float,
     min_quality: float,
+    forward_known: bool = True,
 ) -> tuple[dict[str, int], dict[str, Any]]:
     """Offsets [ns] to add to the speed and reference streams' times, and their QA entries.
+
+    ``forward_known`` False (a mounting estimate that was refused, the identity kept): the
+    IMU's x is not known to point forward, so the speed's offset is not sought in it (a phone
+    flat at any yaw reads turns there; on simulated figures of eight that put the offset
+    hundreds of ms off with a ± that did not hold it) but only through the reference.
 
     ``want`` maps ``speed`` / ``reference`` to an int (given, applied as is) or ``"estimate"``.
     ``imu`` holds FRD ``t_ns``, ``gyro_z``, ``accel_x``; ``spd`` ``t_ns``, ``speed_mps``; ``ref``
@@ -542,15 +548,22 @@ def estimate_clock_offsets(
         est = None
         method = "forward accelerometer against d(speed)/dt"
         sig: tuple = ()
-        if ts.size >= 30:
-            dv = np.gradient(_smooth(ts, u, 0.5), ts.astype(np.float64) * 1e-9)
+        dv = (
+            np.gradient(_smooth(ts, u, 0.5), ts.astype(np.float64) * 1e-9)
+            if ts.size >= 30
+            else None
+        )
+        # Below a walking pace the circuit's content is not the wheel's: pulses seconds
+        # apart, and at a stop the residual it sometimes shows (a decay over seconds while
+        # the wheel stands, see pipeline.sim.wheel_sensor). Both lag the deceleration.
+        inside = (
+            _inside(ts, OFFSET_EDGE_S)
+            & ~_dilate(ts, u < OFFSET_MIN_SPEED_MPS, OFFSET_STRAIGHT_MARGIN_S)
+            if dv is not None
+            else None
+        )
+        if dv is not None and forward_known:
             ax = _smooth(t, imu["accel_x"], 0.5)
-            # Below a walking pace the circuit's content is not the wheel's: pulses seconds
-            # apart, and at a stop the residual it sometimes shows (a decay over seconds while
-            # the wheel stands, see pipeline.sim.wheel_sensor). Both lag the deceleration.
-            inside = _inside(ts, OFFSET_EDGE_S) & ~_dilate(
-                ts, u < OFFSET_MIN_SPEED_MPS, OFFSET_STRAIGHT_MARGIN_S
-            )
             est = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s, valid_b=inside)
             sig = (t, ax, ts, dv, inside)
             if est is not None:
@@ -570,7 +583,7 @@ def estimate_clock_offsets(
             (est is None or est.quality < min_quality)
             and have_ref
             and ref_on_imu_clock
-            and ts.size >= 30
+            and dv is not None
         ):
             # The reference on the IMU clock (its offset applied), against d(speed)/dt above.
             # Accelerations, not speeds: a stale reading (a constant) then does not correlate.
@@ -580,18 +593,27 @@ def estimate_clock_offsets(
             grid, sp, _, _ = reference_track(ref)
             grid = grid + out.get("reference", 0)
             d_ref = np.gradient(_smooth(grid, sp, 0.5), grid * 1e-9)
-            est2 = clock_offset_xcorr(grid, d_ref, ts, dv, max_lag_s=max_lag_s)
+            est2 = clock_offset_xcorr(grid, d_ref, ts, dv, max_lag_s=max_lag_s, valid_b=inside)
             if est2 is not None and (est is None or est2.quality > est.quality):
                 est = est2
                 method = "d(speed)/dt against the reference's (on the IMU clock)"
-                sig = (grid, d_ref, ts, dv)
+                sig = (grid, d_ref, ts, dv, inside)
         verdict("speed", est, method, sig=sig)
-        if method.startswith("d(speed)/dt against the reference") and qa["speed"].get("applied"):
-            # Through the reference, the speed's offset carries the reference's error too.
-            given_ref = qa["reference"].get("method") == "given"  # the user's word: exact
-            s_ref = 0.0 if given_ref else qa["reference"].get("offset_sigma_s")
-            s_spd = qa["speed"].get("offset_sigma_s")
-            qa["speed"]["offset_sigma_s"] = (
-                None if s_ref is None or s_spd is None else float(np.hypot(s_ref, s_spd))
+        if est is None and not forward_known:
+            qa["speed"]["reason"] = (
+                "the mounting is unknown (its estimate was refused), and so is the "
+                "accelerometer's forward axis; no accepted reference offset to go through"
             )
+        if method.startswith("d(speed)/dt against the reference") and qa["speed"].get("applied"):
+            # Through the reference the speed's offset carries the reference's error too, and
+            # the GNSS's d(speed)/dt (positions differentiated twice) finds wrong peaks: on
+            # simulated logs, hundreds of ms off with a ± (blocks' scatter and the reference's
+            # in quadrature) of tens. No ± rather than one that does not hold; a given
+            # reference offset (the user's word) leaves only the blocks' scatter.
+            if qa["reference"].get("method") != "given":
+                qa["speed"]["offset_sigma_s"] = None
+                qa["speed"]["offset_sigma"] = (
+                    "none through the reference: two correlations in series, whose scatter "
+                    "did not hold the truth on simulated logs"
+                )
     return out, qa

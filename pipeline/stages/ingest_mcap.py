@@ -440,6 +440,7 @@ def align_mcap(s: McapRun) -> None:
             s.ref_table,
             max_lag_s=params["clock_offset_max_s"],
             min_quality=params["clock_offset_min_quality"],
+            forward_known=s.rot != "estimate" or bool(s.mounting_qa.get("applied")),
         )
 
 
