@@ -389,6 +389,13 @@ OFFSET_STRAIGHT_MIN_SHARE = 0.3
 OFFSET_STRAIGHT_MARGIN_S = 1.0
 #: The speed's offset leaves out speeds below this [m/s] (and 1 s around them).
 OFFSET_MIN_SPEED_MPS = 2.0
+#: A floor [s, 1σ] in quadrature on the ± of the speed's offset from the accelerometer, for a
+#: lag every block shares and no scatter shows: the forward accelerometer reads a + g·θ, θ the
+#: suspension's pitch under braking and drive (about 0.004 rad per m/s² through a pitch mode
+#: near 1.4 Hz, damping 0.5; Cossalter, "Motorcycle Dynamics", ch. 4), which adds a copy of
+#: the acceleration 4 % strong and 0.11 s late: 4-5 ms (measured on simulated logs with the
+#: effect on and off).
+OFFSET_SPEED_PITCH_FLOOR_S = 0.005
 
 
 def _inside(t_ns: np.ndarray, edge_s: float) -> np.ndarray:
@@ -599,6 +606,11 @@ def estimate_clock_offsets(
                 method = "d(speed)/dt against the reference's (on the IMU clock)"
                 sig = (grid, d_ref, ts, dv, inside)
         verdict("speed", est, method, sig=sig)
+        if method.startswith("forward accelerometer") and qa["speed"].get("offset_sigma_s"):
+            qa["speed"]["offset_sigma_s"] = float(
+                np.hypot(qa["speed"]["offset_sigma_s"], OFFSET_SPEED_PITCH_FLOOR_S)
+            )
+            qa["speed"]["offset_sigma_floor_s"] = OFFSET_SPEED_PITCH_FLOOR_S
         if est is None and not forward_known:
             qa["speed"]["reason"] = (
                 "the mounting is unknown (its estimate was refused), and so is the "
