@@ -2,7 +2,7 @@
 
     python benchmarks/bench_coverage.py [--cases 300] [--seed 0] [--write-readme]
 
-Every case is a short simulated ride with drawn truths (:mod:`pipeline.sim.coverage`: route one
+Every case is a short simulated ride with drawn truths (:mod:`pipeline.coverage`: route one
 way or two ways on toroidal tyres, mounting incl. a phone flat at any yaw, a side-stand lean at
 the rests, speed and GNSS clock offsets of 0-1.5 s, 1 or 10 Hz GNSS, gyro bias with and without
 rest, speed scale). The estimators run on it as ``motonav init`` runs them. Printed: the table
@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.config import load_config
-from pipeline.sim.coverage import COVERAGE_RANGE, coverage_table, monte_carlo
+from pipeline.coverage import COVERAGE_RANGE, coverage_table, monte_carlo
 
 ROOT = Path(__file__).resolve().parent.parent
 BEGIN, END = "<!-- coverage:begin -->", "<!-- coverage:end -->"

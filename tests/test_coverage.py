@@ -1,6 +1,6 @@
 """Do the ± hold? The Monte-Carlo check of issue #26 (item 3) over 100 simulated short logs.
 
-Each case (:func:`pipeline.sim.coverage.draw_case`) draws its route (one-way block laps either
+Each case (:func:`pipeline.coverage.draw_case`) draws its route (one-way block laps either
 way, a figure of eight, a weave, on toroidal tyres), mounting (a phone flat at any yaw among
 them), side-stand lean, clock offsets of 0-1.5 s, a 1 or 10 Hz GNSS, gyro bias with and without
 rest, and a speed scale; the estimators run as ``motonav init`` runs them. For every estimate
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import pytest
 
-from pipeline.sim.coverage import (
+from pipeline.coverage import (
     COVERAGE_RANGE,
     ESTIMATES,
     coverage_table,

@@ -39,6 +39,7 @@ LAYERS = {
     "stages": 6,
     "workflow": 7,
     "config": 7,
+    "coverage": 7,  # the ±'s Monte-Carlo check: field_log's logs through the stages' estimators
     "cli": 8,
     "archive": 8,
     "init_campaign": 8,

@@ -550,82 +550,110 @@ def estimate_clock_offsets(
                 sig=(t, w, grid, rate, ok),
             )
     if not given("speed"):
-        u = np.asarray(spd["speed_mps"], np.float64)
-        ts = spd["t_ns"]
-        est = None
-        method = "forward accelerometer against d(speed)/dt"
-        sig: tuple = ()
-        dv = (
-            np.gradient(_smooth(ts, u, 0.5), ts.astype(np.float64) * 1e-9)
-            if ts.size >= 30
-            else None
+        est, method, sig = _speed_offset_estimate(
+            t,
+            w,
+            imu["accel_x"],
+            spd,
+            ref if have_ref else None,
+            qa,
+            out,
+            max_lag_s=max_lag_s,
+            min_quality=min_quality,
+            forward_known=forward_known,
         )
-        # Below a walking pace the circuit's content is not the wheel's: pulses seconds
-        # apart, and at a stop the residual it sometimes shows (a decay over seconds while
-        # the wheel stands, see pipeline.sim.wheel_sensor). Both lag the deceleration.
-        inside = (
-            _inside(ts, OFFSET_EDGE_S)
-            & ~_dilate(ts, u < OFFSET_MIN_SPEED_MPS, OFFSET_STRAIGHT_MARGIN_S)
-            if dv is not None
-            else None
-        )
-        if dv is not None and forward_known:
-            ax = _smooth(t, imu["accel_x"], 0.5)
-            est = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s, valid_b=inside)
-            sig = (t, ax, ts, dv, inside)
-            if est is not None:
-                # Straight on the speed's clock: the yaw rate at the stamps the first pass
-                # puts on the IMU's.
-                wz = np.interp((ts + est.offset_ns).astype(np.float64), t.astype(np.float64), w)
-                straight = inside & ~_dilate(
-                    ts, np.abs(wz) >= STRAIGHT_MAX_YAW_RATE_RAD_S, OFFSET_STRAIGHT_MARGIN_S
-                )
-                if straight.sum() >= OFFSET_STRAIGHT_MIN_SHARE * inside.sum():
-                    est2 = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s, valid_b=straight)
-                    if est2 is not None and est2.quality >= min_quality:
-                        est, sig = est2, (t, ax, ts, dv, straight)
-                        method = "forward accelerometer against d(speed)/dt, on straights"
-        ref_on_imu_clock = bool(qa.get("reference", {}).get("applied"))
-        if (
-            (est is None or est.quality < min_quality)
-            and have_ref
-            and ref_on_imu_clock
-            and dv is not None
-        ):
-            # The reference on the IMU clock (its offset applied), against d(speed)/dt above.
-            # Accelerations, not speeds: a stale reading (a constant) then does not correlate.
-            # Only with the reference's own offset accepted: a refused one leaves the
-            # reference seconds off, and the speed would inherit all of it (1.3 s on a
-            # simulated figure of eight whose course rate correlated at 0.55).
-            grid, sp, _, _ = reference_track(ref)
-            grid = grid + out.get("reference", 0)
-            d_ref = np.gradient(_smooth(grid, sp, 0.5), grid * 1e-9)
-            est2 = clock_offset_xcorr(grid, d_ref, ts, dv, max_lag_s=max_lag_s, valid_b=inside)
-            if est2 is not None and (est is None or est2.quality > est.quality):
-                est = est2
-                method = "d(speed)/dt against the reference's (on the IMU clock)"
-                sig = (grid, d_ref, ts, dv, inside)
         verdict("speed", est, method, sig=sig)
-        if method.startswith("forward accelerometer") and qa["speed"].get("offset_sigma_s"):
-            qa["speed"]["offset_sigma_s"] = float(
-                np.hypot(qa["speed"]["offset_sigma_s"], OFFSET_SPEED_PITCH_FLOOR_S)
-            )
-            qa["speed"]["offset_sigma_floor_s"] = OFFSET_SPEED_PITCH_FLOOR_S
-        if est is None and not forward_known:
-            qa["speed"]["reason"] = (
-                "the mounting is unknown (its estimate was refused), and so is the "
-                "accelerometer's forward axis; no accepted reference offset to go through"
-            )
-        if method.startswith("d(speed)/dt against the reference") and qa["speed"].get("applied"):
-            # Through the reference the speed's offset carries the reference's error too, and
-            # the GNSS's d(speed)/dt (positions differentiated twice) finds wrong peaks: on
-            # simulated logs, hundreds of ms off with a ± (blocks' scatter and the reference's
-            # in quadrature) of tens. No ± rather than one that does not hold; a given
-            # reference offset (the user's word) leaves only the blocks' scatter.
-            if qa["reference"].get("method") != "given":
-                qa["speed"]["offset_sigma_s"] = None
-                qa["speed"]["offset_sigma"] = (
-                    "none through the reference: two correlations in series, whose scatter "
-                    "did not hold the truth on simulated logs"
-                )
+        _speed_offset_qa(qa, est, method, forward_known)
     return out, qa
+
+
+def _speed_offset_estimate(
+    t: np.ndarray,
+    w: np.ndarray,
+    accel_x: np.ndarray,
+    spd: dict[str, np.ndarray],
+    ref: dict[str, np.ndarray] | None,
+    qa: dict[str, Any],
+    out: dict[str, int],
+    *,
+    max_lag_s: float,
+    min_quality: float,
+    forward_known: bool,
+) -> tuple[Any, str, tuple]:
+    """The speed's clock offset (see :func:`estimate_clock_offsets`): the forward
+    accelerometer against d(speed)/dt (on straights where there are enough), else through the
+    reference when its own offset was accepted. Returns (estimate or None, method, the
+    signals for its ±)."""
+    u = np.asarray(spd["speed_mps"], np.float64)
+    ts = spd["t_ns"]
+    est = None
+    method = "forward accelerometer against d(speed)/dt"
+    sig: tuple = ()
+    if ts.size < 30:
+        return est, method, sig
+    dv = np.gradient(_smooth(ts, u, 0.5), ts.astype(np.float64) * 1e-9)
+    # Below a walking pace the circuit's content is not the wheel's: pulses seconds
+    # apart, and at a stop the residual it sometimes shows (a decay over seconds while
+    # the wheel stands, see pipeline.sim.wheel_sensor). Both lag the deceleration.
+    inside = _inside(ts, OFFSET_EDGE_S) & ~_dilate(
+        ts, u < OFFSET_MIN_SPEED_MPS, OFFSET_STRAIGHT_MARGIN_S
+    )
+    if forward_known:
+        ax = _smooth(t, accel_x, 0.5)
+        est = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s, valid_b=inside)
+        sig = (t, ax, ts, dv, inside)
+        if est is not None:
+            # Straight on the speed's clock: the yaw rate at the stamps the first pass
+            # puts on the IMU's.
+            wz = np.interp((ts + est.offset_ns).astype(np.float64), t.astype(np.float64), w)
+            straight = inside & ~_dilate(
+                ts, np.abs(wz) >= STRAIGHT_MAX_YAW_RATE_RAD_S, OFFSET_STRAIGHT_MARGIN_S
+            )
+            if straight.sum() >= OFFSET_STRAIGHT_MIN_SHARE * inside.sum():
+                est2 = clock_offset_xcorr(t, ax, ts, dv, max_lag_s=max_lag_s, valid_b=straight)
+                if est2 is not None and est2.quality >= min_quality:
+                    est, sig = est2, (t, ax, ts, dv, straight)
+                    method = "forward accelerometer against d(speed)/dt, on straights"
+    ref_on_imu_clock = bool(qa.get("reference", {}).get("applied"))
+    if (est is None or est.quality < min_quality) and ref is not None and ref_on_imu_clock:
+        # The reference on the IMU clock (its offset applied), against d(speed)/dt above.
+        # Accelerations, not speeds: a stale reading (a constant) then does not correlate.
+        # Only with the reference's own offset accepted: a refused one leaves the
+        # reference seconds off, and the speed would inherit all of it (1.3 s on a
+        # simulated figure of eight whose course rate correlated at 0.55).
+        grid, sp, _, _ = reference_track(ref)
+        grid = grid + out.get("reference", 0)
+        d_ref = np.gradient(_smooth(grid, sp, 0.5), grid * 1e-9)
+        est2 = clock_offset_xcorr(grid, d_ref, ts, dv, max_lag_s=max_lag_s, valid_b=inside)
+        if est2 is not None and (est is None or est2.quality > est.quality):
+            est = est2
+            method = "d(speed)/dt against the reference's (on the IMU clock)"
+            sig = (grid, d_ref, ts, dv, inside)
+    return est, method, sig
+
+
+def _speed_offset_qa(qa: dict[str, Any], est: Any, method: str, forward_known: bool) -> None:
+    """The speed offset's QA entry completed: why none without a forward axis, the pitch
+    floor on the accelerometer's ±, none through the reference."""
+    if est is None and not forward_known:
+        qa["speed"]["reason"] = (
+            "the mounting is unknown (its estimate was refused), and so is the "
+            "accelerometer's forward axis; no accepted reference offset to go through"
+        )
+    if method.startswith("forward accelerometer") and qa["speed"].get("offset_sigma_s"):
+        qa["speed"]["offset_sigma_s"] = float(
+            np.hypot(qa["speed"]["offset_sigma_s"], OFFSET_SPEED_PITCH_FLOOR_S)
+        )
+        qa["speed"]["offset_sigma_floor_s"] = OFFSET_SPEED_PITCH_FLOOR_S
+    if method.startswith("d(speed)/dt against the reference") and qa["speed"].get("applied"):
+        # Through the reference the speed's offset carries the reference's error too, and
+        # the GNSS's d(speed)/dt (positions differentiated twice) finds wrong peaks: on
+        # simulated logs, hundreds of ms off with a ± (blocks' scatter and the reference's
+        # in quadrature) of tens. No ± rather than one that does not hold; a given
+        # reference offset (the user's word) leaves only the blocks' scatter.
+        if qa["reference"].get("method") != "given":
+            qa["speed"]["offset_sigma_s"] = None
+            qa["speed"]["offset_sigma"] = (
+                "none through the reference: two correlations in series, whose scatter "
+                "did not hold the truth on simulated logs"
+            )

@@ -1,6 +1,6 @@
 """Do the ± that motonav prints hold? A Monte-Carlo check on simulated field logs (issue #26).
 
-Every case is one short simulated ride (:mod:`pipeline.sim.field_log`) with its own drawn truths:
+Every case is one short simulated ride (:mod:`pipeline.field_log`) with its own drawn truths:
 route (one-way block laps either way, or two-way: a figure of eight, a weave), the simulator's
 own machine and sensor draws (a seed of its own), a mounting (upright at a few degrees, a phone
 lying flat at any yaw, or upright in a bar holder), a side-stand lean at the rests, the speed's
@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.field_log import FieldLog, FieldLogDraws, field_log, gyro_bias_in_channel
 from pipeline.frames import FLU_TO_FRD
-from pipeline.sim.field_log import FieldLog, FieldLogDraws, field_log, gyro_bias_in_channel
 
 #: (name, unit, scale from the estimator's unit to the table's)
 ESTIMATES = (
@@ -234,7 +234,7 @@ def _bias_entries(summ: dict[str, Any]) -> dict[str, Any]:
 
 def _truth(log: FieldLog, name: str, rot: Any) -> float | None:
     """The truth of estimate ``name``; the gyro bias's in the channel the estimated mounting
-    ``rot`` makes (:func:`pipeline.sim.field_log.gyro_bias_in_channel`)."""
+    ``rot`` makes (:func:`pipeline.field_log.gyro_bias_in_channel`)."""
     t = log.truth
     if name.startswith("gyro_bias"):
         return gyro_bias_in_channel(log, rot)
