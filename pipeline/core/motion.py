@@ -132,6 +132,30 @@ class BiasEstimate:
     samples: int
 
 
+#: Body sideslip per g of lateral acceleration [rad]: the rear tyre's slip angle a_y/(g·C),
+#: with C ≈ 11 /rad the load-normalised cornering stiffness (Sharp 1971, "The stability and
+#: control of motorcycles", J. Mech. Eng. Sci. 13(5)). The nose points into the turn by it.
+SIDESLIP_PER_G_RAD = 0.09
+
+
+def heading_rate_from_course(grid_ns: NDArray, speed: NDArray, course_rate: NDArray) -> NDArray:
+    """The body's yaw rate the reference's course rate implies: the course follows the path,
+    the body yaws with the path plus the sideslip β = k·u·χ̇/g (SIDESLIP_PER_G_RAD), so
+    ψ̇ = χ̇ + β̇. Without it the yaw gyro leads the course by k·u/g (70 ms at 8 m/s), and the
+    reference's offset came out that much early on every simulated log."""
+    from pipeline.core.conditioning import butter_lowpass
+
+    t = np.asarray(grid_ns, np.float64) * 1e-9
+    lat = np.asarray(speed, np.float64) * np.asarray(course_rate, np.float64)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    if t.size >= 30 and dt > 0 and 1.0 < 0.45 / dt:
+        lat = butter_lowpass(lat, 1.0 / dt, 1.0, 2)  # the course rate's own noise, not β̇
+    b = SIDESLIP_PER_G_RAD * lat / G
+    if t.size < 2:
+        return np.asarray(course_rate, np.float64)
+    return course_rate + np.gradient(b, t)
+
+
 def gyro_bias_from_course(
     omega: NDArray,
     course_rate: NDArray,
@@ -141,16 +165,37 @@ def gyro_bias_from_course(
     """Yaw-gyro bias from a reference's course rate: median of ω − ψ̇_ref cos φ over ``use``.
 
     eq. 1: ω₃ = ψ̇ cos φ (level road, small pitch); a bias b adds to ω₃, so ω₃ − ψ̇_ref cos φ = b +
-    noise. The median is robust to the GNSS course's outliers; the standard error is
+    noise. The median is robust to the GNSS course's outliers; its standard error is
     1.4826·MAD/√n, n counted at one sample per second (neighbouring samples are not independent).
+    A channel that does not follow the turns one for one (a wrong mounting mixes the roll axis
+    in, a scale-factor error) leaves (k − 1)·ψ̇ cos φ in every residual, k the slope of ω₃ on
+    ψ̇_ref cos φ. The channel's bias as a constant taken out of ω₃ holds (k − 1)·mean(ψ̇ cos φ)
+    of it; the median takes in (k − 1)·median(ψ̇ cos φ): the ± holds their difference in
+    quadrature, k − 1 fitted by least squares of the residual on ω₃ over the same samples
+    (those within 5 robust σ of the median).
     """
     use = np.asarray(use, bool)
     if use.sum() < 20:
         return None
-    r = (np.asarray(omega) - np.asarray(course_rate) * np.cos(roll))[use]
+    x = (np.asarray(course_rate) * np.cos(roll))[use]
+    r = np.asarray(omega)[use] - x
     b = float(np.median(r))
     mad = float(np.median(np.abs(r - b)))
-    return BiasEstimate(b, 1.4826 * mad / np.sqrt(max(use.sum() / 100.0, 1.0)), int(use.sum()))
+    se = 1.4826 * mad / np.sqrt(max(use.sum() / 100.0, 1.0))
+    # The slope on the samples the median trusts: a GNSS course jump (an outlier of rad/s)
+    # would otherwise make it, and the leak, whatever the jumps say.
+    inl = np.abs(r - b) <= 5 * 1.4826 * mad if mad > 0 else np.ones(r.size, bool)
+    # Regressed on the gyro's own rate, not on the course's: the course rate's noise is in r
+    # with the opposite sign, and on it would pull the slope below 1 by var(noise)/var(rate)
+    # (errors in the regressor), a scale error the gyro does not have.
+    om = np.asarray(omega)[use][inl]
+    oc = om - om.mean()
+    den = float(oc @ oc)
+    k_excess = float(oc @ (r[inl] - r[inl].mean())) / den if den > 0 else 0.0
+    # The bias of the channel as it is used (a constant taken out of ω₃) holds (k − 1) times
+    # the mean turn rate; the median residual takes in (k − 1) times the median one instead.
+    leak = abs(k_excess * (float(np.median(x)) - float(np.mean(x))))
+    return BiasEstimate(b, float(np.hypot(se, leak)), int(use.sum()))
 
 
 @dataclass(frozen=True)
@@ -425,6 +470,13 @@ def mounting_from_specific_force(
             yaw_sigma = float(
                 np.rad2deg(lat.std() / (np.sqrt(den / a.size) * np.sqrt(max(n_yaw / 100, 1))))
             )
+            # The formula takes the samples as independent after 100 of them (1 s at 100 Hz);
+            # the lateral specific force of the corners, the lean and the road are not, over
+            # many seconds. The same fit on consecutive blocks of the samples shows what they
+            # do; the ± is the larger of the two.
+            blk = _yaw_block_sigma_deg(h, a, yaw_c)
+            if blk is not None:
+                yaw_sigma = max(yaw_sigma, blk)
     c, s = np.cos(-yaw), np.sin(-yaw)
     r_yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     rot = r_yaw @ r_level
@@ -447,3 +499,69 @@ def mounting_from_specific_force(
         stretches=len(st),
         yaw_samples=n_yaw,
     )
+
+
+# A standard error from K blocks (or stretches) is itself uncertain: (x̄ − μ)/SE follows Student's
+# t with K − 1 degrees of freedom, whose ±2 covers only 82 % (K = 3) to 91 % (K = 8) of the cases
+# the normal ±2σ covers (95.45 %). Each ± below is the standard error times t_{K−1}(0.97725)/2
+# (Student 1908; any statistics text's t table), so that ±2σ is the interval a reader expects.
+_T_OVER_2 = (
+    6.9839, 2.2633, 1.6534, 1.4347, 1.3243, 1.2583, 1.2144, 1.1832, 1.1599, 1.1418,
+    1.1274, 1.1157, 1.1059, 1.0976, 1.0906, 1.0845, 1.0791, 1.0744, 1.0702, 1.0665,
+    1.0632, 1.0601, 1.0574, 1.0548, 1.0525, 1.0504, 1.0485, 1.0467, 1.0450, 1.0434,
+)  # fmt: skip
+
+
+def coverage_factor(dof: int) -> float:
+    """t_dof(0.97725)/2: the factor that makes ±2·(factor·SE) hold 95.45 % with ``dof`` degrees
+    of freedom in the standard error (1 for dof > 30, where t is within 4 % of normal)."""
+    if dof < 1:
+        raise ValueError("a standard error needs at least one degree of freedom")
+    return _T_OVER_2[dof - 1] if dof <= len(_T_OVER_2) else 1.0
+
+
+#: Samples per block of the yaw's block scatter (12 s at 100 Hz, the clock offsets' block),
+#: and the most blocks (a long log's blocks would each be short of turns and speed changes).
+YAW_BLOCK_SAMPLES = 1200
+YAW_MAX_BLOCKS = 12
+
+
+def _yaw_block_sigma_deg(h: NDArray, a: NDArray, yaw_c: float) -> float | None:
+    """The ± [deg] of the forward axis from its fit on consecutive blocks of the yaw's samples
+    (``h`` the levelled horizontal specific force, ``a`` d(speed)/dt, both centred), each
+    block's angle taken about ``yaw_c``. The whole log's fit sums the blocks' cross products,
+    so it weighs each block by its Σa² (a block without speed changes says next to nothing):
+    :func:`weighted_standard_error` with those weights, times :func:`coverage_factor` (K − 1).
+    None below 3 blocks."""
+    k = min(a.size // YAW_BLOCK_SAMPLES, YAW_MAX_BLOCKS)
+    if k < 3:
+        return None
+    per, wts = [], []
+    for hb, ab in zip(np.array_split(h, k), np.array_split(a, k), strict=True):
+        hb = hb - hb.mean(axis=0)
+        ab = ab - ab.mean()
+        if float(ab @ ab) <= 0:
+            continue
+        d = float(np.arctan2(float(hb[:, 1] @ ab), float(hb[:, 0] @ ab))) - yaw_c
+        per.append((d + np.pi) % (2 * np.pi) - np.pi)
+        wts.append(float(ab @ ab))
+    if len(per) < 3:
+        return None
+    se = weighted_standard_error(np.asarray(per), np.asarray(wts), 0.0)
+    return None if se is None else float(np.rad2deg(coverage_factor(len(per) - 1) * se))
+
+
+def block_sigma(values: NDArray) -> float | None:
+    """The ± of a whole-log estimate from the same estimate on K disjoint blocks of the log:
+    std(block values)/√K (the whole log's estimate is close to the blocks' mean), times
+    :func:`coverage_factor` (K − 1). None below 3 blocks: two values are no scatter to speak of.
+
+    It covers what differs from block to block (noise, the road, the manoeuvres), not what every
+    block shares (a sensor's latency, a scale error common to the whole log).
+    """
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    k = v.size
+    if k < 3:
+        return None
+    return float(coverage_factor(k - 1) * np.std(v, ddof=1) / np.sqrt(k))
