@@ -564,6 +564,8 @@ def estimate_clock_offsets(
         )
         verdict("speed", est, method, sig=sig)
         _speed_offset_qa(qa, est, method, forward_known)
+        if not qa["speed"].get("applied"):
+            out["speed"] = 0
     return out, qa
 
 
@@ -634,7 +636,7 @@ def _speed_offset_estimate(
 
 def _speed_offset_qa(qa: dict[str, Any], est: Any, method: str, forward_known: bool) -> None:
     """The speed offset's QA entry completed: why none without a forward axis, the pitch
-    floor on the accelerometer's ±, none through the reference."""
+    floor on the accelerometer's ±; through the reference, not applied."""
     if est is None and not forward_known:
         qa["speed"]["reason"] = (
             "the mounting is unknown (its estimate was refused), and so is the "
@@ -649,11 +651,14 @@ def _speed_offset_qa(qa: dict[str, Any], est: Any, method: str, forward_known: b
         # Through the reference the speed's offset carries the reference's error too, and
         # the GNSS's d(speed)/dt (positions differentiated twice) finds wrong peaks: on
         # simulated logs, hundreds of ms off with a ± (blocks' scatter and the reference's
-        # in quadrature) of tens. No ± rather than one that does not hold; a given
-        # reference offset (the user's word) leaves only the blocks' scatter.
+        # in quadrature) of tens, and on real e-bike logs applied it raised the position
+        # error against that same GNSS on every log it passed. So it is reported as a
+        # figure, not applied; a given reference offset (the user's word) leaves only the
+        # blocks' scatter, and the estimate is applied with it.
         if qa["reference"].get("method") != "given":
-            qa["speed"]["offset_sigma_s"] = None
-            qa["speed"]["offset_sigma"] = (
-                "none through the reference: two correlations in series, whose scatter "
-                "did not hold the truth on simulated logs"
+            qa["speed"].update(
+                applied=False,
+                offset_sigma_s=None,
+                reason="estimated only through the reference (two correlations in series, "
+                "not trusted): reported, not applied",
             )
