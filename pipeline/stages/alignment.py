@@ -659,6 +659,5 @@ def _speed_offset_qa(qa: dict[str, Any], est: Any, method: str, forward_known: b
             qa["speed"].update(
                 applied=False,
                 offset_sigma_s=None,
-                reason="estimated only through the reference (two correlations in series, "
-                "not trusted): reported, not applied",
+                reason="found only through the reference, not trusted (two correlations in series)",
             )
