@@ -121,13 +121,23 @@ def main() -> int:
     if init.returncode != 0:
         print(init.stdout + init.stderr)
         return 1
-    if a.unfixed:
-        import yaml
+    import yaml
 
-        cfg = yaml.safe_load((work / "campaign.yaml").read_text())
-        for r in cfg["runs"].values():
+    cfg = yaml.safe_load((work / "campaign.yaml").read_text())
+    mistake_of = {rid: m for _, m, rid in cases}
+    for rid, r in cfg["runs"].items():
+        # init counts every log of one call as one vehicle, so the clean log's speed scale
+        # would be fitted on its own copies (and, unfixed, on their broken units). Each
+        # mistake's copies are a vehicle of their own: every run is calibrated on the other
+        # logs with the same mistake, never on a copy of itself.
+        r["vehicle"] = mistake_of.get(rid, rid)
+        if a.unfixed:
             r.pop("units", None)
-        (work / "campaign.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    if a.unfixed:
+        # Without the fixes, also without the speed scale fitted on the reference (which
+        # would absorb a km/h speed): what each mistake costs as logged.
+        cfg.pop("calibration", None)
+    (work / "campaign.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     snakefile = Path(__file__).resolve().parent.parent / "Snakefile"
     targets = [f"results/{rid}/metrics.json" for *_, rid in cases if not _left_out(said[rid])]
     run = subprocess.run(
