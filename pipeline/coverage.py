@@ -52,6 +52,9 @@ class Case:
     run: dict[str, Any]
     draws: FieldLogDraws
     label: str
+    #: The simulated machine's sideslip per g [rad]: drawn per case, so the estimators' nominal
+    #: value (pipeline.core.motion.SIDESLIP_PER_G_RAD) is never the simulated tyre's exactly.
+    sideslip_per_g_rad: float = 0.09
 
 
 def _route(rng: np.random.Generator, run: dict[str, Any]) -> str:
@@ -113,7 +116,10 @@ def draw_case(cfg: dict[str, Any], seed: int, i: int) -> Case:
         seed=int(rng.integers(0, 2**31)),
     )
     label = f"{route}, {mount}, {gnss_hz:g} Hz GNSS" + (", no rest" if trim else "")
-    return Case(run, draws, label)
+    # Tyres differ: a sideslip per g 0.06-0.13 rad about the nominal 0.09 (drawn last, so the
+    # draws above are those of the same seed without it).
+    sideslip = float(0.09 * np.exp(rng.normal(0.0, 0.2)))
+    return Case(run, draws, label, sideslip)
 
 
 def _ingest_params(cfg: dict[str, Any]) -> tuple[float, float]:
@@ -250,7 +256,8 @@ def _truth(log: FieldLog, name: str, rot: Any) -> float | None:
 
 def run_case(cfg: dict[str, Any], case: Case) -> dict[str, Any]:
     """One case: its log simulated, the estimates, and (error, σ) or the reason per estimate."""
-    log = field_log(case.run, cfg["survey"], cfg["simulation"], case.draws)
+    sim = {**cfg["simulation"], "sideslip_per_g_rad": case.sideslip_per_g_rad}
+    log = field_log(case.run, cfg["survey"], sim, case.draws)
     est = estimate_case(log, cfg)
     res: dict[str, Any] = {"label": case.label}
     for name, _, _ in ESTIMATES:
