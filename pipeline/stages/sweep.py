@@ -8,6 +8,7 @@ cutoff and every metric.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,7 +52,7 @@ def _reference_scores(
     u: np.ndarray,
     ref: dict,
     score: dict,
-    spans: list[list[int]] = (),
+    spans: Sequence[Sequence[int]] = (),
 ) -> dict[str, float]:
     """Mean, RMS and final position error against the reference, in the score stage's window
     and alignment (:func:`pipeline.stages.score.score_window`, :func:`ate`); path samples in
