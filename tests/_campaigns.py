@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from pipeline.core.geometry import RoundedRectangle
@@ -27,6 +28,28 @@ def tiny_config(name: str = "tiny", laps: float = 1.1, **simulate: Any) -> dict[
         # job's start-up.
         "lambda_study": {"seeds_per_direction": 2, "cases_per_job": 7},
     }
+
+
+def ingest_and_condition(cfg: dict[str, Any], rid: str, log: Path, out: Path) -> None:
+    """Run ``rid`` of ``cfg`` (an ``init``-written config) through ingest and condition in this
+    process, writing the stage tables into ``out`` as the Snakefile names them."""
+    from pipeline.config import stage_params
+    from pipeline.stages.condition import condition_run
+    from pipeline.stages.ingest import ingest
+
+    p = stage_params(cfg, "ingest", rid)
+    ingest(str(log), out, p["ingest"], p["run"])
+    c = stage_params(cfg, "condition", rid)
+    condition_run(
+        out / "imu.parquet",
+        out / "speed.parquet",
+        out / "signals.parquet",
+        out / "condition.json",
+        c["condition"],
+        out / "wheel_ticks.parquet",
+        c["wheel_radius_m"],
+        out / "reference.parquet",
+    )
 
 
 #: A machine whose signals are mutually consistent: θ ≡ 0 (no suspension pitch, equal crown

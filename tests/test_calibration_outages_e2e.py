@@ -17,6 +17,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import yaml
+from _campaigns import ingest_and_condition
 
 from pipeline.config import stage_params
 from pipeline.field_log import FieldLogDraws, field_log, write_field_log
@@ -32,8 +33,6 @@ def ride(default_config, tmp_path_factory):
     from pipeline.config import schema_path
     from pipeline.init_campaign import init_campaign
     from pipeline.stages.calibrate import calibrate_run
-    from pipeline.stages.condition import condition_run
-    from pipeline.stages.ingest import ingest
     from pipeline.stages.outages import outages_run
 
     cfg0 = default_config
@@ -58,19 +57,7 @@ def ride(default_config, tmp_path_factory):
     validate(cfg, str(schema_path()))
     rid = next(iter(cfg["runs"]))
     out = tmp / "r"
-    p = stage_params(cfg, "ingest", rid)
-    ingest(str(src), out, p["ingest"], p["run"])
-    c = stage_params(cfg, "condition", rid)
-    condition_run(
-        out / "imu.parquet",
-        out / "speed.parquet",
-        out / "signals.parquet",
-        out / "condition.json",
-        c["condition"],
-        out / "wheel_ticks.parquet",
-        c["wheel_radius_m"],
-        out / "reference.parquet",
-    )
+    ingest_and_condition(cfg, rid, src, out)
     k = stage_params(cfg, "calibrate", rid)
     calibrate_run(
         [f"{rid}:{out / 'signals.parquet'}:{out / 'reference.parquet'}"],

@@ -12,6 +12,7 @@ import json
 
 import numpy as np
 import pytest
+from _campaigns import ingest_and_condition
 
 from pipeline.config import stage_params
 from pipeline.io.geodesy import enu_to_geodetic
@@ -126,8 +127,6 @@ def _run_stages(log, tmp_path, cfg_text: str | None = None):
 
     from pipeline.config import schema_path
     from pipeline.init_campaign import init_campaign
-    from pipeline.stages.condition import condition_run
-    from pipeline.stages.ingest import ingest
     from pipeline.stages.navigate import navigate_run, variants
     from pipeline.stages.score import score_paths
 
@@ -136,19 +135,7 @@ def _run_stages(log, tmp_path, cfg_text: str | None = None):
     validate(cfg, str(schema_path()))
     rid = next(iter(cfg["runs"]))
     out = tmp_path / "r"
-    p = stage_params(cfg, "ingest", rid)
-    ingest(str(log), out, p["ingest"], p["run"])
-    c = stage_params(cfg, "condition", rid)
-    condition_run(
-        out / "imu.parquet",
-        out / "speed.parquet",
-        out / "signals.parquet",
-        out / "condition.json",
-        c["condition"],
-        out / "wheel_ticks.parquet",
-        c["wheel_radius_m"],
-        out / "reference.parquet",
-    )
+    ingest_and_condition(cfg, rid, log, out)
     n = stage_params(cfg, "navigate", rid)
     names = variants(cfg["navigate"])
     paths = {v: out / f"path_{v}.parquet" for v in names}
