@@ -426,9 +426,9 @@ properties:
     description: "Issue #27: what to fit from the reference (rule calibrate, pipeline/stages/calibrate.py), and on what; a score never uses the samples its calibration used."
     properties:
       fit:
-        description: "What to fit: speed_scale (reference ground distance over the logged speed's), gyro_bias (residual yaw-gyro bias, eq. 1), gyro_scale (with the bias, a line), lambda (the Basic yaw rate against the course rate, eqs. 2, 3). Empty: no calibration (the rule is not run)."
+        description: "What to fit: speed_scale (reference ground distance over the logged speed's), gyro_bias (residual yaw-gyro bias, eq. 1), gyro_scale (with the bias, a line), lambda (the Basic yaw rate against the course rate, eqs. 2, 3), fused_crossover (the crossover of each fused roll model in navigate.roll_models, on sweep.fused_crossover_hz when it has 3 or more values, by the same yaw-rate fit). Empty: no calibration (the rule is not run)."
         type: array
-        items: {enum: [speed_scale, gyro_bias, gyro_scale, lambda]}
+        items: {enum: [speed_scale, gyro_bias, gyro_scale, lambda, fused_crossover]}
         default: []
       split:
         description: "window: the run's first `seconds` of motion calibrate, the rest is scored; blocks: alternating `block_s` blocks; other_runs: the other runs of the same vehicle (runs.<run>.vehicle), leave-one-run-out (a vehicle with one run falls back to window)."

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -186,23 +187,64 @@ def fit_lambda(
         e = w[on] / np.sqrt(1 - np.clip(lam * s0, -lim, lim) ** 2) - r[on]
         cost[i] = np.bincount(col, weights=e * e, minlength=blocks.size)
 
+    return grid_fit(cost, grid, int(on.sum()))
+
+
+def _vertex(x: NDArray, c: NDArray) -> float:
+    """The grid point of least cost, refined by the parabola through it and its neighbours
+    (the grid may be uneven: a crossover grid is spaced in log f)."""
+    i = int(np.argmin(c))
+    if 0 < i < x.size - 1:
+        x0, x1, x2 = x[i - 1], x[i], x[i + 1]
+        c0, c1, c2 = c[i - 1], c[i], c[i + 1]
+        num = (x1 - x0) ** 2 * (c1 - c2) - (x1 - x2) ** 2 * (c1 - c0)
+        den = (x1 - x0) * (c1 - c2) - (x1 - x2) * (c1 - c0)
+        if den != 0:
+            v = x1 - 0.5 * num / den
+            if x0 <= v <= x2:
+                return float(v)
+    return float(x[i])
+
+
+def grid_fit(cost: NDArray, grid: NDArray, samples: int, log: bool = False) -> Fit:
+    """The grid value of least total cost (``cost``: grid × jackknife blocks, each block's
+    summed squared residual), refined by a parabola (in log of the value with ``log``), and
+    its delete-one-block jackknife σ (leaving a block out is subtracting its column)."""
+    x = np.log(grid) if log else np.asarray(grid, np.float64)
+
     def best(c: NDArray) -> float:
-        i = int(np.argmin(c))
-        if 0 < i < grid.size - 1:
-            den = c[i - 1] - 2 * c[i] + c[i + 1]
-            if den > 0:
-                return float(grid[i] + 0.5 * (c[i - 1] - c[i + 1]) / den * (grid[1] - grid[0]))
-        return float(grid[i])
+        v = _vertex(x, c)
+        return float(np.exp(v)) if log else v
 
     total = cost.sum(axis=1)
     full = best(total)
-    k = blocks.size
+    k = cost.shape[1]
     if k < MIN_BLOCKS:
-        return Fit(full, None, int(on.sum()), int(k))
+        return Fit(full, None, samples, int(k))
     loo = np.array([best(total - cost[:, j]) for j in range(k)])
     sigma = float(np.sqrt((k - 1) / k * np.sum((loo - loo.mean()) ** 2)))
-    return Fit(full, sigma, int(on.sum()), int(k))
+    return Fit(full, sigma, samples, int(k))
 
+
+def fit_crossover(
+    yaw_rate: NDArray, course_rate: NDArray, labels: NDArray[np.int64], grid: NDArray
+) -> Fit | None:
+    """The fused roll's crossover [Hz]: the grid value whose Basic yaw rate ψ̇ = ω/cos φ (eq. 3,
+    φ the fused roll at that crossover; ``yaw_rate``: grid × samples) best follows the
+    reference's course rate over the labelled samples, by least squares, refined in log f (a
+    crossover is a time constant: 0.05 and 0.1 Hz are as far apart as 0.1 and 0.2)."""
+    on = labels >= 0
+    if on.sum() < 20:
+        return None
+    _, col = np.unique(labels[on], return_inverse=True)
+    k = int(col.max()) + 1
+    e = np.asarray(yaw_rate, np.float64)[:, on] - np.asarray(course_rate, np.float64)[on]
+    cost = np.stack([np.bincount(col, weights=r * r, minlength=k) for r in e])
+    return grid_fit(cost, np.asarray(grid, np.float64), int(on.sum()), log=True)
+
+
+#: A fused roll model's fitted crossover is in the calibration under ``<model>_crossover_hz``.
+CROSSOVER_SUFFIX = "_crossover_hz"
 
 #: A correction is applied only where it differs from "no correction" by more than this many σ.
 SIGNIFICANT_SIGMAS = 2.0
@@ -232,6 +274,23 @@ def apply_calibration(u: NDArray, omega: NDArray, cal: dict) -> tuple[NDArray, N
     b = _correction(cal, "gyro_bias_rad_s")
     k_w = _correction(cal, "gyro_scale")
     return np.asarray(u) * k_u, (np.asarray(omega) - b) / k_w
+
+
+def calibrated_navigate(navigate: dict[str, Any], cal: dict | None) -> dict[str, Any]:
+    """The ``navigate`` section with an applied calibration's λ and fused crossovers
+    (``<model>_crossover_hz``) in place of the configured ones; unchanged without one."""
+    if not cal or not cal.get("applied"):
+        return navigate
+    out = dict(navigate)
+    if cal.get("lambda"):
+        out["lambda"] = cal["lambda"]["value"]
+    rp = dict(navigate.get("roll_params", {}))
+    for key, fit in cal.items():
+        if key.endswith(CROSSOVER_SUFFIX) and isinstance(fit, dict):
+            model = key.removesuffix(CROSSOVER_SUFFIX)
+            rp[model] = {**rp.get(model, {}), "crossover_hz": fit["value"]}
+    out["roll_params"] = rp
+    return out
 
 
 def in_spans(t_ns: NDArray[np.int64], spans: list[list[int]]) -> NDArray[np.bool_]:

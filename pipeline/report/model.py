@@ -324,6 +324,8 @@ CALIBRATED = (
     ("gyro_bias_rad_s", "yaw-gyro bias [rad/s]", "{:.5f}"),
     ("gyro_scale", "yaw-gyro scale", "{:.4f}"),
     ("lambda", "λ", "{:.3f}"),
+    ("fused_crossover_hz", "fused roll crossover [Hz]", "{:.3g}"),
+    ("fused_kf_crossover_hz", "fused (Kalman) roll crossover [Hz]", "{:.3g}"),
 )
 
 

@@ -24,11 +24,13 @@ from typing import Any
 import numpy as np
 
 from pipeline.core.calibration import (
+    CROSSOVER_SUFFIX,
     NO_CORRECTION,
     SIGNIFICANT_SIGMAS,
     Fit,
     apply_calibration,
     block_labels,
+    fit_crossover,
     fit_lambda,
     fit_speed_scale,
     fit_yaw_gyro,
@@ -36,6 +38,7 @@ from pipeline.core.calibration import (
     split_masks,
 )
 from pipeline.core.motion import STRAIGHT_MAX_ACCEL_MPS2, reference_velocity, stretches_of
+from pipeline.core.roll import FUSED_ROLL_MODELS, roll_fused
 from pipeline.frames import G
 from pipeline.io.tables import read_columns, read_table
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
@@ -99,7 +102,7 @@ def _fit_dict(f: Fit | None, source: str, unit: str, key: str = "") -> dict[str,
 
 
 def _load(sig_path: str, ref_path: str) -> tuple[dict, dict]:
-    sig, _ = read_columns(sig_path, "signals", ["t_ns", "speed_mps", "gyro_z"])
+    sig, _ = read_columns(sig_path, "signals", ["t_ns", "speed_mps", "gyro_z", "gyro_x"])
     ref, _ = read_table(ref_path, "reference")
     return sig, ref
 
@@ -122,6 +125,9 @@ def _calibration_samples(
     cols: dict[str, list] = {k: [] for k in ("v", "rate", "u", "w", "labels")}
     first = 0
     spans: list[list[int]] = []
+    # Each source's signals and calibration samples, for the fits that need a whole series (a
+    # fused roll is a zero-phase filter over the run, not a function of one sample).
+    series: list[tuple[dict[str, np.ndarray], np.ndarray]] = []
     for rid in sources:
         sig, ref = _load(*tables[rid])
         v, rate, u, w, both = reference_on_imu(sig, ref, cal["min_speed_mps"])
@@ -132,12 +138,73 @@ def _calibration_samples(
             spans = [[int(t[a]), int(t[b - 1])] for a, b in stretches_of(own, t, 0.0)]
         lab = block_labels(sig["t_ns"], both, cal["jackknife_block_s"], first)
         first = int(lab.max()) + 1 if (lab >= 0).any() else first
+        series.append((sig, both))
         for k, x in zip(cols, (v, rate, u, w, lab), strict=True):
             cols[k].append(x)
     stacked = {k: np.concatenate(x) if x else np.zeros(0) for k, x in cols.items()}
     stacked["labels"] = stacked["labels"].astype(np.int64)
     stacked["spans"] = spans
+    stacked["series"] = series
     return stacked, sources, split, note
+
+
+#: The crossover fit's range [Hz] where ``sweep.fused_crossover_hz`` does not give one (fewer
+#: than two values): the band where a pendulum roll (good below the rider's weave, ~0.5 Hz) and
+#: an integrated roll-rate gyro (good above its bias's drift) meet.
+CROSSOVER_RANGE_HZ = (0.01, 0.5)
+#: Ratio of neighbouring crossovers on the fit's grid: the yaw-rate cost is not a parabola in
+#: log f over a factor of 1.7 (0.03 to 0.05: a fit 15 % off on a noise-free case), over 1.1 it is.
+CROSSOVER_GRID_RATIO = 1.1
+
+
+def crossover_grid(sweep_fc: list[float] | None) -> np.ndarray:
+    """The crossovers the fit tries: log-spaced at :data:`CROSSOVER_GRID_RATIO` over the
+    sweep's range (its smallest to largest), or :data:`CROSSOVER_RANGE_HZ`."""
+    fc = sorted(set(sweep_fc or []))
+    lo, hi = (fc[0], fc[-1]) if len(fc) >= 2 else CROSSOVER_RANGE_HZ
+    n = int(np.ceil(np.log(hi / lo) / np.log(CROSSOVER_GRID_RATIO))) + 1
+    return np.geomspace(lo, hi, max(n, 3))
+
+
+def fused_models(navigate: dict[str, Any]) -> list[str]:
+    """The fused roll models the run uses (navigate.roll_models), whose crossover is fitted."""
+    return [m for m in FUSED_ROLL_MODELS if m in navigate.get("roll_models", [])]
+
+
+def _fit_crossover(
+    s: dict[str, Any],
+    fits: dict[str, Any],
+    model: str,
+    lam: float,
+    navigate: dict[str, Any],
+    grid: np.ndarray,
+) -> Fit | None:
+    """The crossover of ``model`` on the calibration samples: per source run and grid value, the
+    fused roll over the whole run (calibrated speed and gyro, λ as fitted), its yaw rate ω/cos φ
+    (eq. 3) averaged over the course rate's window, compared at the calibration samples."""
+    max_roll = np.deg2rad(navigate["max_roll_deg"])
+    base = navigate["roll_params"].get(model, {})
+    rates = []
+    for sig, both in s["series"]:
+        t = sig["t_ns"]
+        u, w = apply_calibration(sig["speed_mps"], sig["gyro_z"], fits)
+        if t.size < 10:
+            rates.append(np.zeros((grid.size, int(both.sum()))))
+            continue
+        n = max(round(WINDOW_S * 1e9 / float(np.median(np.diff(t)))), 1)
+        per = []
+        for fc in grid:
+            prm = {**base, "lam": lam, "crossover_hz": float(fc)}
+            try:
+                phi, _ = roll_fused(model, t, u, w, sig["gyro_x"], prm, max_roll=max_roll)
+            except ValueError:  # a crossover above the run's Nyquist frequency
+                return None
+            per.append(_box(w / np.cos(phi), n)[both])
+        rates.append(np.array(per))
+    # ``both`` of each source is where its labels are set, in the stacked order.
+    on = s["labels"] >= 0
+    yaw = np.concatenate(rates, axis=1)
+    return fit_crossover(yaw, s["rate"][on], s["labels"][on], grid)
 
 
 def calibrate(
@@ -147,6 +214,7 @@ def calibrate(
     navigate: dict[str, Any],
     vehicle_runs: list[str],
     lambda_grid: np.ndarray,
+    sweep_fc: list[float] | None = None,
 ) -> dict[str, Any]:
     """The calibration of ``run_id`` (see the module's docstring); ``tables`` maps each run to
     its (signals, reference) paths."""
@@ -203,6 +271,11 @@ def calibrate(
     if "lambda" in fit:
         lam = fit_lambda(u, w, s["rate"], lab, lambda_grid, np.deg2rad(navigate["max_roll_deg"]))
         fits["lambda"] = _fit_dict(lam, src, "-")
+    if "fused_crossover" in fit:
+        lam = fits["lambda"]["value"] if fits.get("lambda") else navigate["lambda"]
+        for model in fused_models(navigate):
+            f = _fit_crossover(s, fits, model, lam, navigate, crossover_grid(sweep_fc))
+            fits[model + CROSSOVER_SUFFIX] = _fit_dict(f, src, "Hz")
     out["applied"] = True
     out |= {k: v for k, v in fits.items() if v is not None}
     out["not_fitted"] = sorted(k for k, v in fits.items() if v is None) + sorted(refused)
@@ -223,7 +296,15 @@ def calibrate_run(
     vehicle_runs = [r for r in runs if runs[r].get("vehicle") == vehicle] if vehicle else [run_id]
     lg = params["sweep_lambda"]
     grid = np.round(np.arange(lg["start"], lg["stop"] + 1e-9, lg["step"]), 10)
-    res = calibrate(run_id, tables, params["calibration"], params["navigate"], vehicle_runs, grid)
+    res = calibrate(
+        run_id,
+        tables,
+        params["calibration"],
+        params["navigate"],
+        vehicle_runs,
+        grid,
+        params.get("sweep_crossovers"),
+    )
     Path(out_json).write_text(json.dumps(res, indent=1, sort_keys=True) + "\n")
 
 
@@ -238,6 +319,7 @@ STAGES = (
             Param("runs", dict, "runs"),
             Param("calibration", dict, "calibration"),
             Param("sweep_lambda", dict, "sweep.lambda"),
+            Param("sweep_crossovers", list, "sweep.fused_crossover_hz"),
         ),
         call=lambda a, p: calibrate_run(a.run_tables, a.out, p["run_id"], p["runs"], p),
     ),

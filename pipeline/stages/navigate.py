@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.campaign import start_pose, survey_from_config
-from pipeline.core.calibration import apply_calibration
+from pipeline.core.calibration import apply_calibration, calibrated_navigate
 from pipeline.core.navigate import NavPath, Pose2D, navigate_basic, navigate_noroll
 from pipeline.core.refined import navigate_refined
 from pipeline.core.strapdown import navigate_complete, navigate_simplified
@@ -350,13 +350,13 @@ def navigate_run(
     """Run every variant in ``out`` (variant → output path); ``params`` is the ``navigate`` section.
 
     With ``calibration_path`` (stage calibrate's JSON, issue #27), its speed scale and yaw-gyro
-    scale and bias are applied to the signals and its λ replaces ``navigate.lambda``."""
+    scale and bias are applied to the signals, and its λ and fused crossovers replace the
+    configured ones."""
     sig, meta = read_columns(signals_path, "signals", signal_columns(list(out)))
     cal = applied_calibration(calibration_path)
     if cal:
         sig["speed_mps"], sig["gyro_z"] = apply_calibration(sig["speed_mps"], sig["gyro_z"], cal)
-        if cal.get("lambda"):
-            params = {**params, "lambda": cal["lambda"]["value"]}
+        params = calibrated_navigate(params, cal)
     pose0, t_start = initial_pose(
         params["initial_pose"], run, survey_cfg, reference_path, params, sig
     )

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.core.calibration import apply_calibration, overlaps_spans
+from pipeline.core.calibration import apply_calibration, calibrated_navigate, overlaps_spans
 from pipeline.core.motion import reference_velocity
 from pipeline.core.navigate import Pose2D, navigate_basic
 from pipeline.core.outages import (
@@ -163,14 +163,14 @@ def outage_table(
     parts = []
     applied = bool(cal and cal.get("applied"))
     u_cal, w_cal = apply_calibration(sig["speed_mps"], sig["gyro_z"], cal or {})
-    lam_cal = cal["lambda"]["value"] if applied and cal.get("lambda") else navigate["lambda"]
-    u0, w0, lam0 = sig["speed_mps"], sig["gyro_z"], navigate["lambda"]
+    nav_cal = calibrated_navigate(navigate, cal)  # λ and fused crossovers, when fitted
+    u0, w0 = sig["speed_mps"], sig["gyro_z"]
     for variant in params["variants"]:
-        runs = [(variant, u_cal, w_cal, lam_cal, applied)]
+        runs = [(variant, u_cal, w_cal, nav_cal, applied)]
         if applied:
-            runs.append((f"{variant}-uncalibrated", u0, w0, lam0, False))
-        for name, u, w, lam, is_cal in runs:
-            x, y, psi = _free_path(t, u, w, sig["gyro_x"], navigate, variant, lam)
+            runs.append((f"{variant}-uncalibrated", u0, w0, navigate, False))
+        for name, u, w, nav, is_cal in runs:
+            x, y, psi = _free_path(t, u, w, sig["gyro_x"], nav, variant, nav["lambda"])
             xe, ye = dead_reckoned_end(t, x, y, psi, win, rw.x0, rw.y0, rw.c0)
             parts.append(_rows(name, win, xe, ye, rw.end, scored, is_cal))
     tn, un, wn, wxn = naive

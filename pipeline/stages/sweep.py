@@ -16,7 +16,12 @@ from typing import Any
 import numpy as np
 
 from pipeline.campaign import lambda_grid, survey_from_config
-from pipeline.core.calibration import apply_calibration, in_spans, overlaps_spans
+from pipeline.core.calibration import (
+    apply_calibration,
+    calibrated_navigate,
+    in_spans,
+    overlaps_spans,
+)
 from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
 from pipeline.core.roll import FUSED_ROLL_MODELS
 from pipeline.core.sweep import METRIC_KEYS, sweep_lambda
@@ -329,6 +334,9 @@ def sweep_run(
     pose0, t_start = initial_pose(
         navigate["initial_pose"], run, survey_cfg, tables["reference"], navigate
     )
+    cal = applied_calibration(calibration_path)
+    # The variants outside the swept grids run at the calibrated λ and crossovers, as navigate's.
+    navigate = calibrated_navigate(navigate, cal)
     sw = _Sweep(
         run_id,
         run,
@@ -340,7 +348,6 @@ def sweep_run(
         wt,
         outages=outages if sweep.get("objective") == "outage" else None,
     )
-    cal = applied_calibration(calibration_path)
     sw.spans = list((cal or {}).get("calibration_spans_ns") or [])
     lambdas = lambda_grid(sweep["lambda"])
     cutoffs = sweep["cutoff_hz"] or [condition["lowpass"]["cutoff_hz"]]
