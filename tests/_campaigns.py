@@ -2,8 +2,15 @@
 
 from __future__ import annotations
 
+import fcntl
+import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
+
+import pytest
+import yaml
 
 from pipeline.core.geometry import RoundedRectangle
 from pipeline.sim.effects import Effects
@@ -28,6 +35,43 @@ def tiny_config(name: str = "tiny", laps: float = 1.1, **simulate: Any) -> dict[
         # job's start-up.
         "lambda_study": {"seeds_per_direction": 2, "cases_per_job": 7},
     }
+
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The one small campaign that several modules only read (the archive's, the browser's): two
+#: runs of half a lap, built once per test session (:func:`shared_campaign`).
+SHARED_TINY = tiny_config(laps=0.5)
+
+
+#: What the shared campaign builds: the archive, whose inputs are every default target too.
+SHARED_TARGETS = ("archive",)
+
+
+def shared_campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """:data:`SHARED_TINY` run through ``snakemake --cores 2 archive`` once per test session,
+    whichever xdist worker asks first (the others wait on a file lock, then read the same
+    folder). Tests must not write into it. A failed build fails every test that asks for it,
+    with the build's error, without building again."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent  # the workers' common temporary folder
+    wd = base / "shared-tiny"
+    with open(base / "shared-tiny.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        ok, failed = wd / ".built", wd / ".failed"
+        if not ok.exists() and not failed.exists():
+            wd.mkdir(exist_ok=True)
+            (wd / "tiny.yaml").write_text(yaml.safe_dump(SHARED_TINY))
+            cmd = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile")]
+            cmd += [*SHARED_TARGETS, "--directory", str(wd), "--cores", "2"]
+            res = subprocess.run([*cmd, "--configfile", "tiny.yaml"], capture_output=True, text=True, cwd=wd)
+            if res.returncode:
+                failed.write_text(res.stderr[-3000:])
+            else:
+                ok.write_text("built\n")
+        if failed.exists():
+            pytest.fail(f"the shared tiny campaign did not build: {failed.read_text()}")
+    return wd
 
 
 def ingest_and_condition(cfg: dict[str, Any], rid: str, log: Path, out: Path) -> None:

@@ -26,8 +26,7 @@ from types import SimpleNamespace
 
 import blake3
 import pytest
-import yaml
-from _campaigns import tiny_config
+from _campaigns import SHARED_TINY, shared_campaign
 
 from pipeline.archive import EXCLUDED_RESULTS, MANIFEST, PACKAGES, _load_configfiles, build
 from pipeline.io.tables import read_table
@@ -35,7 +34,7 @@ from pipeline.io.tables import read_table
 ROOT = Path(__file__).resolve().parents[1]
 HAS_RULE = re.search(r"^rule archive:", (ROOT / "Snakefile").read_text(), re.M) is not None
 RUNS = ("a", "b")
-TINY = tiny_config(laps=0.5)
+TINY = SHARED_TINY
 OUT = "reports/campaign.tar.gz"
 
 
@@ -87,16 +86,9 @@ def campaign_files(folder: Path) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def archived(tmp_path_factory) -> SimpleNamespace:
-    wd = tmp_path_factory.mktemp("campaign")
-    (wd / "tiny.yaml").write_text(yaml.safe_dump(TINY))
-    if HAS_RULE:  # the documented target
-        res = snakemake(ROOT / "Snakefile", wd, "archive", "--configfile", "tiny.yaml")
-        assert res.returncode == 0, res.stderr[-3000:]
-    else:  # the Snakefile has no archive rule yet: the same command by hand after the run
-        res = snakemake(ROOT / "Snakefile", wd, "--configfile", "tiny.yaml")
-        assert res.returncode == 0, res.stderr[-3000:]
-        res = archive_cli(wd, "--configfile", "tiny.yaml", "--out", OUT)
-        assert res.returncode == 0, res.stderr[-3000:]
+    # The documented target (`snakemake archive`) on the session's shared tiny campaign.
+    assert HAS_RULE, "the Snakefile has no archive rule"
+    wd = shared_campaign(tmp_path_factory)
     path = wd / OUT
     with tarfile.open(path, "r:gz") as tar:
         top = tar.getmembers()[0].name.split("/", 1)[0]

@@ -19,26 +19,15 @@ import signal
 import socket
 import struct
 import subprocess
-import sys
 import time
 import urllib.parse
 import urllib.request
 from pathlib import Path
 
 import pytest
-import yaml
+from _campaigns import SHARED_TINY, shared_campaign
 
 ROOT = Path(__file__).resolve().parents[1]
-SIM = {"laps": 0.5, "rest_start_s": 10.0, "rest_end_s": 8.0}
-TINY = {
-    "campaign": {"name": "tiny browser"},
-    "survey": {"corner_radius_m": 10.0},
-    "runs": {
-        "a": {"direction": "cw", "start": {"along_m": 40.0}, "simulate": {"seed": 7, **SIM}},
-        "b": {"direction": "ccw", "start": {"along_m": 50.0}, "simulate": {"seed": 8, **SIM}},
-    },
-    "sweep": {"lambda": {"start": 0.9, "stop": 1.3, "step": 0.1}},
-}
 # The flags a CI container needs (root, no GPU, closed network)
 CHROMIUM_FLAGS = [
     "--headless",
@@ -187,13 +176,8 @@ def chromium() -> str:
 
 @pytest.fixture(scope="module")
 def campaign(chromium, tmp_path_factory) -> Path:
-    wd = tmp_path_factory.mktemp("browser")
-    (wd / "tiny.yaml").write_text(yaml.safe_dump(TINY))
-    cmd = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile")]
-    cmd += ["--directory", str(wd), "--cores", "2", "--configfile", "tiny.yaml"]
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=wd)
-    assert res.returncode == 0, res.stderr[-3000:]
-    return wd
+    # The session's shared tiny campaign (tests/_campaigns.py), which the archive test reads too.
+    return shared_campaign(tmp_path_factory)
 
 
 def load(client: DevTools, path: Path) -> str:
@@ -273,7 +257,7 @@ def broken_links(state: dict) -> list[str]:
 def test_every_figure_loads(browser, campaign):
     url = load(browser, campaign / "reports" / "index.html")
     state = page_state(browser)
-    assert state["href"] == url and "tiny browser" in state["title"]
+    assert state["href"] == url and SHARED_TINY["campaign"]["name"] in state["title"]
     assert state["tables"] >= 2  # metrics and best λ
     srcs = {i["src"] for i in state["images"]}
     assert {"a/paths.png", "b/paths.png", "sweep_lambda.png"} <= srcs, srcs

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize_scalar
 
 from pipeline.frames import G
 
@@ -86,6 +85,8 @@ def fit_lambda_yaw(
     grid = np.linspace(*bounds, 55)
     k = int(np.argmin([sse(g) for g in grid]))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    from scipy.optimize import minimize_scalar  # here: scipy.optimize costs ~0.5 s to import
+
     res = minimize_scalar(sse, bounds=(lo, hi), method="bounded", options={"xatol": 1e-7})
     return float(res.x)
 

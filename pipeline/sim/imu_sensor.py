@@ -53,7 +53,6 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
 
 from pipeline.frames import G
 
@@ -304,6 +303,8 @@ def gauss_markov(
     w = rng.standard_normal((n, *shape)) * q
     if n:
         w[0] = rng.standard_normal(shape) * sigma
+    from scipy import signal  # here, not at import: scipy.signal costs a job ~1 s to import
+
     return signal.lfilter([1.0], [1.0, -phi], w, axis=0)
 
 

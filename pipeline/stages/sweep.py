@@ -24,7 +24,6 @@ from pipeline.core.calibration import (
 )
 from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
 from pipeline.core.roll import FUSED_ROLL_MODELS
-from pipeline.core.sweep import METRIC_KEYS, sweep_lambda
 from pipeline.io.tables import SCHEMAS, SWEEP_SCHEMA, read_columns, write_sweep_table
 from pipeline.progress import Progress
 from pipeline.stages.condition import condition_signals
@@ -37,6 +36,16 @@ from pipeline.stages.navigate import (
 )
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 
+#: The compiled pass's metrics (:data:`pipeline.core.sweep.METRIC_KEYS`, checked equal in
+#: tests/test_sweep.py); that module is imported where it runs, not at start-up (numba, 0.3 s).
+METRIC_KEYS = (
+    "xte_rms_m",
+    "xte_p95_m",
+    "xte_max_m",
+    "on_road_fraction",
+    "time_to_leave_road_s",
+    "distance_to_leave_road_m",
+)
 METRICS = (*METRIC_KEYS, "on_road_first_lap")
 #: Scores against the reference trajectory (NaN where the run has none), per λ and variant.
 REFERENCE_METRICS = (
@@ -181,6 +190,8 @@ class _Sweep:
             dist = distance_travelled(t, u)
             lap = first_lap_index(dist, survey.perimeter_m)
             # The block's closed-form distance or a surveyed polyline's (through a grid): exact.
+            from pipeline.core.sweep import sweep_lambda
+
             m = sweep_lambda(
                 t,
                 u,
