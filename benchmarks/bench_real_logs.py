@@ -17,6 +17,14 @@ its own window (the README's definition) and over ours (the same seconds as our 
 ratio naive / ours is over the same window. ``fused`` is the Basic path with the fused roll
 (``path_basic-fused.parquet``), scored the same way. Nothing here reads the config's answers: the score
 uses only the raw log and the path file.
+
+``ours@imu`` is the same path scored against the fixes on its own clock: the run's
+``reference.parquet``, the fixes shifted by the clock offset ingest measured between the IMU
+and the GNSS (the yaw gyro against the course rate). The path runs on the IMU clock, so scored
+against the fixes as logged it starts behind by speed × offset (on the development e-bike logs
+0.22-0.34 s, 0.4-0.7 m); a path that runs long makes that lag up by accident
+(``benchmarks/analyse_calibration_gap.py`` takes the two apart). The first column keeps the
+README's definition; this one is what the pipeline's own ``metrics.json`` scores.
 """
 
 from __future__ import annotations
@@ -76,6 +84,23 @@ def mean_error(t: np.ndarray, x: np.ndarray, y: np.ndarray, s: dict, t0: int, ma
     return float(e.mean()), float(e[-1]), (end - t0) * 1e-9
 
 
+def mean_error_on_imu_clock(c: dict, ref_path: Path, t0: int, end: int) -> float:
+    """Mean distance from ``t0`` to ``end`` (the raw score's window) to the run's reference on
+    the IMU clock (``reference.parquet``, local metres as the path's); NaN without one."""
+    if not ref_path.is_file():
+        return float("nan")
+    r, _ = read_table(ref_path, "reference")
+    if r["t_ns"].size < 2:
+        return float("nan")
+    t = c["t_ns"]
+    m = (t >= t0) & (t <= end) & (t >= r["t_ns"][0]) & (t <= r["t_ns"][-1])
+    if not m.any():
+        return float("nan")
+    gx = np.interp(t[m], r["t_ns"], r["x_m"])
+    gy = np.interp(t[m], r["t_ns"], r["y_m"])
+    return float(np.hypot(c["x_m"][m] - gx, c["y_m"][m] - gy).mean())
+
+
 def naive_bar(s: dict, t_start: int | None, max_s: float):
     """The README's naive Basic path; from its own start (``t_start`` None) or from ``t_start``."""
     t = s["t_imu"]
@@ -130,12 +155,13 @@ def main() -> int:
     print(f"\nsnakemake exit {run.returncode} in {work}\n")
     head = (
         f"{'log':<22} {'window':>7} {'ours':>7} {'final':>7} {'fused':>7} {'naive':>7} {'ratio':>6}"
-        f" {'naive(README window)':>22}"
+        f" {'naive(README window)':>22} {'ours@imu':>9}"
     )
     print(head)
     print("-" * len(head))
     wins = 0
     ours_all = []
+    imu_all = []
     for log in logs:
         rid = Path(log).stem
         s = raw_streams(log)
@@ -155,17 +181,21 @@ def main() -> int:
             cf, _ = read_table(pf, "path")
             if cf["t_ns"].size:
                 fused = mean_error(cf["t_ns"], cf["x_m"], cf["y_m"], s, t0, a.max_s)[0]
+        end = min(t0 + int(a.max_s * 1e9), int(s["t_fix"][-1]))
+        on_imu = mean_error_on_imu_clock(c, work / "results" / rid / "reference.parquet", t0, end)
+        imu_all.append(on_imu)
         nv_same, _, _ = naive_bar(s, t0, a.max_s)
         nv, _, nv_win = naive_bar(s, None, a.max_s)
         wins += ours < nv_same
         ours_all.append(ours)
         print(
             f"{rid:<22} {win:>6.1f}s {ours:>6.2f}m {fin:>6.2f}m {fused:>6.2f}m {nv_same:>6.2f}m"
-            f" {nv_same / ours:>5.1f}x {nv:>9.2f}m over {nv_win:5.1f}s"
+            f" {nv_same / ours:>5.1f}x {nv:>9.2f}m over {nv_win:5.1f}s {on_imu:>8.2f}m"
         )
     print(
         f"\nours below the naive bar (same window) on {wins} of {len(logs)} logs; "
-        f"median of our mean errors {np.median(ours_all):.2f} m"
+        f"median of our mean errors {np.median(ours_all):.2f} m "
+        f"(on the IMU clock, against reference.parquet: {np.nanmedian(imu_all):.2f} m)"
         if ours_all
         else "\nno path scored"
     )
