@@ -64,7 +64,9 @@ def shared_campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
             (wd / "tiny.yaml").write_text(yaml.safe_dump(SHARED_TINY))
             cmd = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile")]
             cmd += [*SHARED_TARGETS, "--directory", str(wd), "--cores", "2"]
-            res = subprocess.run([*cmd, "--configfile", "tiny.yaml"], capture_output=True, text=True, cwd=wd)
+            res = subprocess.run(
+                [*cmd, "--configfile", "tiny.yaml"], capture_output=True, text=True, cwd=wd
+            )
             if res.returncode:
                 failed.write_text(res.stderr[-3000:])
             else:

@@ -1,7 +1,8 @@
 """The simulator's compiled loops are the Python and numpy they replaced, bit for bit.
 
 The rider loop (pipeline.sim.rider_loop) against its own source run by CPython, and the engine
-harmonics (pipeline.sim.vibration_kernel) against the numpy expression.
+harmonics (pipeline.sim.vibration_kernel) against the numpy expression, the wheel ticks' Newton
+iteration (pipeline.sim.wheel_tick_kernel) against the array form on SciPy's PPoly.
 
 numba compiles the same source CPython runs (``py_func``); without fastmath LLVM keeps IEEE
 semantics (no FMA contraction, no reassociation), so both must agree exactly. A difference would
@@ -88,3 +89,54 @@ def test_compiled_engine_harmonics_equal_numpy(monkeypatch) -> None:
         out[numpy_form] = np.concatenate([gen.block(speed[:11_000]), gen.block(speed[11_000:])])
     assert np.array_equal(out[True], out[False])
     assert np.std(out[False][:, 5]) > 0.1  # the vertical accelerometer channel shakes
+
+
+def _ticks_array_form(t, th, om, target, x, lo, hi):
+    """The array form the compiled Newton loop replaced (pipeline.sim.wheel_sensor before #28)."""
+    for _ in range(60):
+        f = th(x) - target
+        lo = np.where(f < 0, x, lo)
+        hi = np.where(f >= 0, x, hi)
+        d = om(x)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xn = x - f / d
+        bad = ~np.isfinite(xn) | (xn <= lo) | (xn >= hi)
+        xn = np.where(bad, 0.5 * (lo + hi), xn)
+        step = np.abs(xn - x)
+        x = xn
+        if step.max() < 1e-12:
+            break
+    return x
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_compiled_wheel_tick_newton_equals_the_array_form(seed: int) -> None:
+    """Ticks of a ride with rests at both ends (the rate is zero there: Newton's division by
+    zero and its bisection fallback), on SciPy's PPoly and on the compiled evaluation."""
+    from pipeline.sim import wheel_sensor
+    from pipeline.sim.wheel_tick_kernel import newton_crossings
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 60.0, 0.001)
+    v = np.clip(
+        7 + 2 * np.sin(0.1 * t + seed) + 0.003 * rng.standard_normal(t.size).cumsum(), 0, None
+    )
+    v[:3000] = 0.0
+    v[-2000:] = 0.0
+    om = wheel_sensor._wheel_rate(t, v, 0.3 + 0.01 * np.cos(0.5 * t))
+    th = om.antiderivative()
+    knots = th(t)
+    knots[0] = 0.0
+    target = np.arange(1, int(knots[-1] / 0.13)) * 0.13
+    k = np.clip(np.searchsorted(knots, target) - 1, 0, t.size - 2)
+    lo, hi = t[k].copy(), t[k + 1].copy()
+    x0 = lo + (target - knots[k]) / (knots[k + 1] - knots[k]) * (hi - lo)
+    want = _ticks_array_form(t, th, om, target, x0.copy(), lo.copy(), hi.copy())
+    got = x0.copy()
+    newton_crossings(
+        t, np.ascontiguousarray(th.c), np.ascontiguousarray(om.c), target, got, lo, hi, 60
+    )
+    assert target.size > 1000
+    np.testing.assert_array_equal(got, want)
+    # and the crossings are the wheel angle's: |θ(t_i) − target| far below one tick
+    assert np.max(np.abs(th(got) - target)) < 1e-9

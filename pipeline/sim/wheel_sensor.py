@@ -97,19 +97,11 @@ def wheel_tick_times(
     dth = knots[k + 1] - knots[k]
     frac = np.where(dth > 0, (target - knots[k]) / np.where(dth > 0, dth, 1.0), 1.0)
     x = lo + frac * (hi - lo)
-    for _ in range(60):
-        f = th(x) - target
-        lo = np.where(f < 0, x, lo)
-        hi = np.where(f >= 0, x, hi)
-        d = om(x)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xn = x - f / d
-        bad = ~np.isfinite(xn) | (xn <= lo) | (xn >= hi)
-        xn = np.where(bad, 0.5 * (lo + hi), xn)
-        step = np.abs(xn - x)
-        x = xn
-        if step.max() < 1e-12:
-            break
+    from pipeline.sim.wheel_tick_kernel import newton_crossings
+
+    newton_crossings(
+        t, np.ascontiguousarray(th.c), np.ascontiguousarray(om.c), target, x, lo, hi, 60
+    )
     if jitter_s > 0:
         if rng is None:
             raise ValueError("jitter_s needs rng")
