@@ -177,3 +177,40 @@ def test_navigate_runs_the_fused_roll_at_the_calibrated_crossover(tmp_path):
         roll_rate=sig["gyro_x"],
     )
     np.testing.assert_allclose(path["x_m"][-1], want.x[-1], rtol=1e-9)
+
+
+def test_the_outage_table_runs_the_fused_roll_at_the_calibrated_crossover():
+    """outage_table with a calibration that fitted only the crossover: the calibrated fused rows
+    are the table of a config whose crossover is that value (no calibration), the uncalibrated
+    rows the configured crossover's, and the two differ (the roll-rate gyro disagrees with the
+    pendulum, so the crossover moves the path)."""
+    from pipeline.stages.outages import outage_table
+
+    sig, _ = _fused_run("fused", 0.04, 120.0)
+    t = sig["t_ns"]
+    # A reference moving along x at the logged speed (only its windows matter here).
+    x = np.cumsum(sig["speed_mps"]) / FS
+    ref = {"t_ns": t[::10], "x_m": x[::10], "y_m": np.zeros(t[::10].size)}
+    naive = (t, sig["speed_mps"], sig["gyro_z"], sig["gyro_x"])
+    params = {"lengths_s": [10.0, 30.0], "every_s": 10.0, "min_speed_mps": 1.5}
+    params["variants"] = ["basic-fused"]
+    cal = {"applied": True, "fused_crossover_hz": {"value": 0.3, "sigma": 0.01}}
+    cols, _ = outage_table(sig, ref, naive, cal, params, NAV)
+    nav_03 = {
+        **NAV,
+        "roll_params": {**NAV["roll_params"], "fused": {"base": "pendulum", "crossover_hz": 0.3}},
+    }
+    want, _ = outage_table(sig, ref, naive, None, params, nav_03)
+    plain, _ = outage_table(sig, ref, naive, None, params, NAV)
+    v = np.asarray(cols["variant"])
+    err = np.asarray(cols["error_m"])
+    assert (v == "basic-fused").sum() > 5
+    np.testing.assert_array_equal(
+        err[v == "basic-fused"],
+        np.asarray(want["error_m"])[np.asarray(want["variant"]) == "basic-fused"],
+    )
+    np.testing.assert_array_equal(
+        err[v == "basic-fused-uncalibrated"],
+        np.asarray(plain["error_m"])[np.asarray(plain["variant"]) == "basic-fused"],
+    )
+    assert not np.array_equal(err[v == "basic-fused"], err[v == "basic-fused-uncalibrated"])
