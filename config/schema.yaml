@@ -426,7 +426,7 @@ properties:
     description: "Issue #27: what to fit from the reference (rule calibrate, pipeline/stages/calibrate.py), and on what; a score never uses the samples its calibration used."
     properties:
       fit:
-        description: "What to fit: speed_scale (reference ground distance over the logged speed's), gyro_bias (residual yaw-gyro bias, eq. 1), gyro_scale (with the bias, a line), lambda (the Basic yaw rate against the course rate, eqs. 2, 3), fused_crossover (the crossover of each fused roll model in navigate.roll_models, on sweep.fused_crossover_hz when it has 3 or more values, by the same yaw-rate fit). Empty: no calibration (the rule is not run)."
+        description: "What to fit: speed_scale (reference ground distance over the logged speed's), gyro_bias (residual yaw-gyro bias, eq. 1), gyro_scale (with the bias, a line), lambda (the Basic yaw rate against the course rate, eqs. 2, 3), fused_crossover (the crossover of each fused roll model in navigate.roll_models, by the same yaw-rate fit, on a log grid over 0.01-2 Hz widened to sweep.fused_crossover_hz). Empty: no calibration (the rule is not run)."
         type: array
         items: {enum: [speed_scale, gyro_bias, gyro_scale, lambda, fused_crossover]}
         default: []

@@ -214,3 +214,19 @@ def test_the_outage_table_runs_the_fused_roll_at_the_calibrated_crossover():
         np.asarray(plain["error_m"])[np.asarray(plain["variant"]) == "basic-fused"],
     )
     assert not np.array_equal(err[v == "basic-fused"], err[v == "basic-fused-uncalibrated"])
+
+
+def test_a_fit_at_the_grid_edge_is_a_bound_recorded_not_applied():
+    """A cost still falling at the grid's last value: the fit says at_edge, has no ±, and the
+    stage records it unapplied with the reason, so navigate keeps the configured value."""
+    from pipeline.stages.calibrate import _fit_dict
+
+    grid = np.array([0.01, 0.02, 0.05, 0.1, 0.2])
+    cost = np.tile(np.array([5.0, 4.0, 3.0, 2.0, 1.0])[:, None], (1, 6))
+    fit = grid_fit(cost, grid, 100, log=True)
+    assert fit.at_edge and fit.value == 0.2 and fit.sigma is None
+    d = _fit_dict(fit, "window: r", "Hz")
+    assert d["applied"] is False and d["at_grid_edge"] and "edge" in d["reason"]
+    cal = {"applied": True, "fused_crossover_hz": d, "lambda": {**d, "value": 1.5}}
+    assert calibrated_navigate(NAV, cal)["roll_params"]["fused"]["crossover_hz"] == 0.1
+    assert calibrated_navigate(NAV, cal)["lambda"] == NAV["lambda"]

@@ -44,6 +44,9 @@ class Fit:
     sigma: float | None
     samples: int
     blocks: int
+    #: A grid fit whose least cost is at the grid's first or last value: the cost may still
+    #: fall outside the grid, so the value is a bound, not an estimate (and has no ±).
+    at_edge: bool = False
 
 
 def split_masks(
@@ -219,6 +222,9 @@ def grid_fit(cost: NDArray, grid: NDArray, samples: int, log: bool = False) -> F
     total = cost.sum(axis=1)
     full = best(total)
     k = cost.shape[1]
+    i = int(np.argmin(total))
+    if i in (0, x.size - 1):
+        return Fit(full, None, samples, int(k), at_edge=True)
     if k < MIN_BLOCKS:
         return Fit(full, None, samples, int(k))
     loo = np.array([best(total - cost[:, j]) for j in range(k)])
@@ -278,15 +284,17 @@ def apply_calibration(u: NDArray, omega: NDArray, cal: dict) -> tuple[NDArray, N
 
 def calibrated_navigate(navigate: dict[str, Any], cal: dict | None) -> dict[str, Any]:
     """The ``navigate`` section with an applied calibration's λ and fused crossovers
-    (``<model>_crossover_hz``) in place of the configured ones; unchanged without one."""
+    (``<model>_crossover_hz``; each only where marked applied) in place of the configured
+    ones; unchanged without one."""
     if not cal or not cal.get("applied"):
         return navigate
     out = dict(navigate)
-    if cal.get("lambda"):
-        out["lambda"] = cal["lambda"]["value"]
+    lam = cal.get("lambda")
+    if lam and lam.get("applied", True):
+        out["lambda"] = lam["value"]
     rp = dict(navigate.get("roll_params", {}))
     for key, fit in cal.items():
-        if key.endswith(CROSSOVER_SUFFIX) and isinstance(fit, dict):
+        if key.endswith(CROSSOVER_SUFFIX) and isinstance(fit, dict) and fit.get("applied", True):
             model = key.removesuffix(CROSSOVER_SUFFIX)
             rp[model] = {**rp.get(model, {}), "crossover_hz": fit["value"]}
     out["roll_params"] = rp

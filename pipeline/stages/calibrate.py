@@ -30,6 +30,7 @@ from pipeline.core.calibration import (
     Fit,
     apply_calibration,
     block_labels,
+    calibrated_navigate,
     fit_crossover,
     fit_lambda,
     fit_speed_scale,
@@ -92,7 +93,15 @@ def _fit_dict(f: Fit | None, source: str, unit: str, key: str = "") -> dict[str,
         "source": source,
         "applied": True,
     }
-    if key in NO_CORRECTION and not significant(d, NO_CORRECTION[key]):
+    if f.at_edge:
+        d["applied"] = False
+        d["at_grid_edge"] = True
+        d["reason"] = (
+            "the least cost is at the edge of the fitted grid: the best value may lie outside "
+            "it, so this is a bound, not an estimate (widen the grid: sweep.lambda, "
+            "sweep.fused_crossover_hz)"
+        )
+    elif key in NO_CORRECTION and not significant(d, NO_CORRECTION[key]):
         d["applied"] = False
         d["reason"] = (
             f"within {SIGNIFICANT_SIGMAS:g}σ of no correction ({NO_CORRECTION[key]:g}): "
@@ -148,22 +157,24 @@ def _calibration_samples(
     return stacked, sources, split, note
 
 
-#: The crossover fit's range [Hz] where ``sweep.fused_crossover_hz`` does not give one (fewer
-#: than two values): the band where a pendulum roll (good below the rider's weave, ~0.5 Hz) and
-#: an integrated roll-rate gyro (good above its bias's drift) meet.
-CROSSOVER_RANGE_HZ = (0.01, 0.5)
+#: The crossover fit's range [Hz], widened to hold ``sweep.fused_crossover_hz`` where that goes
+#: further: from where the roll-rate gyro's bias drift takes over (0.01 Hz) to above the
+#: rider's weave (2 Hz). On the development e-bike logs the fit lands at 0.46-0.69 Hz, beyond
+#: the sweep's default 0.2 Hz: a fit over the sweep's grid only would sit on its edge.
+CROSSOVER_RANGE_HZ = (0.01, 2.0)
 #: Ratio of neighbouring crossovers on the fit's grid: the yaw-rate cost is not a parabola in
 #: log f over a factor of 1.7 (0.03 to 0.05: a fit 15 % off on a noise-free case), over 1.1 it is.
 CROSSOVER_GRID_RATIO = 1.1
 
 
 def crossover_grid(sweep_fc: list[float] | None) -> np.ndarray:
-    """The crossovers the fit tries: log-spaced at :data:`CROSSOVER_GRID_RATIO` over the
-    sweep's range (its smallest to largest), or :data:`CROSSOVER_RANGE_HZ`."""
-    fc = sorted(set(sweep_fc or []))
-    lo, hi = (fc[0], fc[-1]) if len(fc) >= 2 else CROSSOVER_RANGE_HZ
+    """The crossovers the fit tries: log-spaced at :data:`CROSSOVER_GRID_RATIO` over
+    :data:`CROSSOVER_RANGE_HZ`, widened to the sweep's smallest and largest crossover."""
+    fc = [float(f) for f in (sweep_fc or [])]
+    lo = min([CROSSOVER_RANGE_HZ[0], *fc])
+    hi = max([CROSSOVER_RANGE_HZ[1], *fc])
     n = int(np.ceil(np.log(hi / lo) / np.log(CROSSOVER_GRID_RATIO))) + 1
-    return np.geomspace(lo, hi, max(n, 3))
+    return np.geomspace(lo, hi, n)
 
 
 def fused_models(navigate: dict[str, Any]) -> list[str]:
@@ -272,7 +283,7 @@ def calibrate(
         lam = fit_lambda(u, w, s["rate"], lab, lambda_grid, np.deg2rad(navigate["max_roll_deg"]))
         fits["lambda"] = _fit_dict(lam, src, "-")
     if "fused_crossover" in fit:
-        lam = fits["lambda"]["value"] if fits.get("lambda") else navigate["lambda"]
+        lam = calibrated_navigate(navigate, {"applied": True, **fits})["lambda"]
         for model in fused_models(navigate):
             f = _fit_crossover(s, fits, model, lam, navigate, crossover_grid(sweep_fc))
             fits[model + CROSSOVER_SUFFIX] = _fit_dict(f, src, "Hz")
