@@ -118,6 +118,11 @@ JobCompType=jobcomp/none
 MinJobAge=$MIN_JOB_AGE
 SlurmctldTimeout=30
 SlurmdTimeout=60
+# snakemake-executor-plugin-slurm runs `scontrol show config` when any Snakemake process starts
+# (plugin discovery). With this cluster stopped, as for the rest of the test suite, scontrol
+# waits MessageTimeout for the controller (10 s by default: 9 s more per snakemake call);
+# with 3 s it gives up after 2 s, still ample for messages on localhost.
+MessageTimeout=3
 InactiveLimit=0
 KillWait=10
 Waittime=0

@@ -1,7 +1,8 @@
 """Stage ``calibrate``: fit a run's speed scale, yaw gyro and λ on the reference, never on what is scored.
 
 Config section ``calibration`` (``config/schema.yaml``): ``fit`` lists what to fit
-(``speed_scale``, ``gyro_bias``, ``gyro_scale``, ``lambda``; empty: the stage is not run);
+(``speed_scale``, ``gyro_bias``, ``gyro_scale``, ``lambda``, ``fused_crossover``; empty: the
+stage is not run);
 ``split`` says on what:
 
 * ``window``: the run's first ``seconds`` of motion; its scores use only what follows;
@@ -195,6 +196,15 @@ def _fit_crossover(
     (eq. 3) averaged over the course rate's window, compared at the calibration samples."""
     max_roll = np.deg2rad(navigate["max_roll_deg"])
     base = navigate["roll_params"].get(model, {})
+    # Crossovers below every source's Nyquist frequency only (the filter refuses the others).
+    rates_hz = [
+        1e9 / float(np.median(np.diff(sig["t_ns"])))
+        for sig, _ in s["series"]
+        if sig["t_ns"].size >= 10
+    ]
+    grid = grid[grid < 0.45 * min(rates_hz, default=np.inf)]
+    if grid.size < 3:
+        return None
     rates = []
     for sig, both in s["series"]:
         t = sig["t_ns"]
@@ -206,10 +216,7 @@ def _fit_crossover(
         per = []
         for fc in grid:
             prm = {**base, "lam": lam, "crossover_hz": float(fc)}
-            try:
-                phi, _ = roll_fused(model, t, u, w, sig["gyro_x"], prm, max_roll=max_roll)
-            except ValueError:  # a crossover above the run's Nyquist frequency
-                return None
+            phi, _ = roll_fused(model, t, u, w, sig["gyro_x"], prm, max_roll=max_roll)
             per.append(_box(w / np.cos(phi), n)[both])
         rates.append(np.array(per))
     # ``both`` of each source is where its labels are set, in the stacked order.

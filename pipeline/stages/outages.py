@@ -8,7 +8,8 @@ the reference, split along and across the reference's track. The variants:
 
 * ``basic`` and the roll models of ``outages.variants`` (``basic-fused`` ...), from the
   conditioned signals, with the run's calibration applied when there is one (speed scale, yaw
-  gyro, λ, the fused roll's crossover), and each again as ``<variant>-uncalibrated`` on the same windows;
+  gyro, λ, the fused roll's crossover), and each again as ``<variant>-uncalibrated`` on the
+  same windows;
 * ``constant_velocity``: the reference's last velocity held (what a receiver reports);
 * ``naive``: the plain Basic Algorithm, no filtering, no bias removal, speed as logged, at
   ``navigate.lambda`` (the development logs' naive bar).
