@@ -133,9 +133,8 @@ def test_compiled_wheel_tick_newton_equals_the_array_form(seed: int) -> None:
     x0 = lo + (target - knots[k]) / (knots[k + 1] - knots[k]) * (hi - lo)
     want = _ticks_array_form(t, th, om, target, x0.copy(), lo.copy(), hi.copy())
     got = x0.copy()
-    newton_crossings(
-        t, np.ascontiguousarray(th.c), np.ascontiguousarray(om.c), target, got, lo, hi, 60
-    )
+    c_th, c_om = np.ascontiguousarray(th.c), np.ascontiguousarray(om.c)
+    newton_crossings(t, c_th, c_om, target, got, lo, hi, k.astype(np.int64), 60)
     assert target.size > 1000
     np.testing.assert_array_equal(got, want)
     # and the crossings are the wheel angle's: |θ(t_i) − target| far below one tick

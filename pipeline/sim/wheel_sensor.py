@@ -99,9 +99,8 @@ def wheel_tick_times(
     x = lo + frac * (hi - lo)
     from pipeline.sim.wheel_tick_kernel import newton_crossings
 
-    newton_crossings(
-        t, np.ascontiguousarray(th.c), np.ascontiguousarray(om.c), target, x, lo, hi, 60
-    )
+    c_th, c_om = np.ascontiguousarray(th.c), np.ascontiguousarray(om.c)
+    newton_crossings(t, c_th, c_om, target, x, lo, hi, k.astype(np.int64), 60)
     if jitter_s > 0:
         if rng is None:
             raise ValueError("jitter_s needs rng")
