@@ -250,12 +250,3 @@ def test_sweep_one_pass_equals_two_passes(polyline, monkeypatch):
         np.testing.assert_array_equal(one[key], two[key], err_msg=key)
         np.testing.assert_array_equal(one[key], shrunk[key], err_msg=key)
     assert np.unique(one["xte_p95_m"]).size == lambdas.size  # λ moves the percentile
-
-
-def test_the_stage_lists_the_compiled_pass_metrics_without_importing_it():
-    """The sweep stage names the compiled pass's metrics itself (so its start-up does not load
-    numba); the two lists must be the same."""
-    from pipeline.core.sweep import METRIC_KEYS as CORE
-    from pipeline.stages.sweep import METRIC_KEYS as STAGE
-
-    assert STAGE == CORE

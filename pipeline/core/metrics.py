@@ -24,6 +24,18 @@ from numpy.typing import ArrayLike, NDArray
 from pipeline.core.geometry import Polyline, as_xy
 from pipeline.core.trajectory_metrics import interpolate_reference
 
+#: The survey scores :func:`xte_scores` and the sweep's compiled pass
+#: (:func:`pipeline.core.sweep.sweep_lambda`) both give, by name. Here, not in that module, so
+#: the sweep stage can name them without importing numba at start-up.
+METRIC_KEYS = (
+    "xte_rms_m",
+    "xte_p95_m",
+    "xte_max_m",
+    "on_road_fraction",
+    "time_to_leave_road_s",
+    "distance_to_leave_road_m",
+)
+
 
 def distance_travelled(t_ns: NDArray[np.int64], u: NDArray) -> NDArray[np.float64]:
     """Cumulative ∫u dt [m] along the last axis (trapezoidal), starting at 0."""

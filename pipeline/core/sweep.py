@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pipeline.core.geometry import RoundedRectangle
+from pipeline.core.metrics import METRIC_KEYS
 from pipeline.core.navigate import Pose2D
 from pipeline.core.segment_grid import _REL, build_grid, nearest_batch, polyline_index
 from pipeline.frames import G
@@ -68,14 +69,6 @@ KEEP_BYTES = 256 << 20
 #: longer than two passes in blocks of 32; blocks of 16 as long.
 MIN_KEEP_BLOCK = 16
 CHUNK = 2048  # samples per inner block: |XTE| of CHUNK × λ-block stays in L2 between the passes
-METRIC_KEYS = (
-    "xte_rms_m",
-    "xte_p95_m",
-    "xte_max_m",
-    "on_road_fraction",
-    "time_to_leave_road_s",
-    "distance_to_leave_road_m",
-)
 
 
 @numba.njit(inline="always")

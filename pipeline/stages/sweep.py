@@ -22,7 +22,7 @@ from pipeline.core.calibration import (
     in_spans,
     overlaps_spans,
 )
-from pipeline.core.metrics import distance_travelled, first_lap_index, xte_scores
+from pipeline.core.metrics import METRIC_KEYS, distance_travelled, first_lap_index, xte_scores
 from pipeline.core.roll import FUSED_ROLL_MODELS
 from pipeline.io.tables import SCHEMAS, SWEEP_SCHEMA, read_columns, write_sweep_table
 from pipeline.progress import Progress
@@ -36,16 +36,6 @@ from pipeline.stages.navigate import (
 )
 from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 
-#: The compiled pass's metrics (:data:`pipeline.core.sweep.METRIC_KEYS`, checked equal in
-#: tests/test_sweep.py); that module is imported where it runs, not at start-up (numba, 0.3 s).
-METRIC_KEYS = (
-    "xte_rms_m",
-    "xte_p95_m",
-    "xte_max_m",
-    "on_road_fraction",
-    "time_to_leave_road_s",
-    "distance_to_leave_road_m",
-)
 METRICS = (*METRIC_KEYS, "on_road_first_lap")
 #: Scores against the reference trajectory (NaN where the run has none), per λ and variant.
 REFERENCE_METRICS = (
