@@ -81,7 +81,21 @@ def build(src: str, work: Path, out: Path, cores: int) -> str:
     if work.exists():
         shutil.rmtree(work)
     copy_source(src, work)
-    env = {**os.environ, "PYTHONPATH": str(work)}
+    # The jobs' `motonav` is the copy's entry point, whichever of the two the copy has (the
+    # installed script calls the installed version's one, which an older copy may lack).
+    bindir = out.with_suffix(".bin")
+    bindir.mkdir(parents=True, exist_ok=True)
+    wrapper = bindir / "motonav"
+    wrapper.write_text(
+        f"#!{sys.executable}\nimport sys\nimport pipeline.cli as c\n"
+        "sys.exit(getattr(c, 'console_main', c.main)())\n"
+    )
+    wrapper.chmod(0o755)
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(work),
+        "PATH": os.pathsep.join([str(bindir), os.environ.get("PATH", "")]),
+    }
     print(f"[{src}] snakemake --cores {cores} in {work}", file=sys.stderr, flush=True)
     log = out.with_suffix(".snakemake.log")
     with log.open("wb") as f:

@@ -7,6 +7,7 @@ passes; ``--config`` with a YAML file and a run id works by hand.
 from __future__ import annotations
 
 import argparse
+import importlib.abc
 import json
 import os
 import sys
@@ -182,5 +183,30 @@ def _dispatch(args: argparse.Namespace) -> int:
     return 0
 
 
+class _HidePandas(importlib.abc.MetaPathFinder):
+    """An import finder that says pandas is not installed."""
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> None:
+        if fullname == "pandas" or fullname.startswith("pandas."):
+            raise ModuleNotFoundError(
+                f"No module named {fullname!r} (hidden from motonav's process)", name=fullname
+            )
+
+
+def console_main() -> int:
+    """The ``motonav`` executable: :func:`main` in a process where pandas is not importable.
+
+    pyarrow probes for pandas objects whenever it converts arrays (``pa.array``, ``to_numpy``)
+    and imports pandas the first time it does, wherever pandas is installed (the ``slurm``
+    extra's executor plugin pulls it in): 0.2-0.35 s of every job's start-up, for objects this
+    package never hands it. Hidden, pyarrow takes the path it takes where pandas is absent, as
+    on a plain ``pip install -e .``. Only the executable does this: :func:`main`, called in a
+    Python process of one's own, leaves the process's imports alone.
+    """
+    if "pandas" not in sys.modules:
+        sys.meta_path.insert(0, _HidePandas())
+    return main()
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())

@@ -22,15 +22,14 @@ def butter_lowpass(x: NDArray, fs_hz: float, cutoff_hz: float, order: int = 4) -
         raise ValueError(f"cutoff_hz={cutoff_hz} must lie in (0, fs/2 = {fs_hz / 2})")
     if order < 1:
         raise ValueError(f"order={order} must be >= 1")
-    # Imported here, not at module level: scipy.signal (and the scipy.stats it pulls in) is
-    # about 0.8 s of a job's start-up, and navigate and the sweep use this module only for
-    # its rest-interval helpers (bench_campaign_scale.py: per-job overhead).
-    from scipy import signal
+    # pipeline.core.iir, not scipy.signal: the same doubles without scipy.signal's 0.5-0.8 s
+    # import in every job that filters (issue #28, per-job start-up).
+    from pipeline.core.iir import butter_lowpass_sos, sosfiltfilt
 
     x = np.asarray(x, dtype=np.float64)
-    sos = signal.butter(order, cutoff_hz, btype="low", output="sos", fs=fs_hz)
+    sos = butter_lowpass_sos(order, cutoff_hz, fs_hz)
     padlen = min(3 * (2 * len(sos) + 1), x.shape[0] - 1)
-    return signal.sosfiltfilt(sos, x, axis=0, padlen=padlen)
+    return sosfiltfilt(sos, x, axis=0, padlen=padlen)
 
 
 def sample_rate_hz(t_ns: NDArray[np.int64]) -> float:

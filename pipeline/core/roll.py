@@ -312,13 +312,13 @@ def roll_integrated(
 
 def _zero_phase_lowpass(x: NDArray, fs_hz: float, cutoff_hz: float) -> NDArray:
     """A 2nd-order Butterworth run forward and backward (zero phase, gain 1 at DC)."""
-    from scipy import signal
+    from pipeline.core.iir import butter_lowpass_sos, sosfiltfilt
 
     if not 0 < cutoff_hz < 0.5 * fs_hz:
         raise ValueError(f"crossover_hz={cutoff_hz} must lie in (0, fs/2 = {0.5 * fs_hz})")
-    sos = signal.butter(2, cutoff_hz, btype="low", output="sos", fs=fs_hz)
+    sos = butter_lowpass_sos(2, cutoff_hz, fs_hz)
     n = np.asarray(x).shape[-1]
-    return signal.sosfiltfilt(sos, x, axis=-1, padlen=min(3 * 5, n - 1))
+    return sosfiltfilt(sos, x, axis=-1, padlen=min(3 * 5, n - 1))
 
 
 def roll_fused_complementary(

@@ -259,12 +259,19 @@ def check_increasing(path: str | Path, name: str, t_ns: np.ndarray) -> None:
 def read_table(path: str | Path, name: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read a canonical table: (columns as numpy arrays, the ``motonav`` metadata); a
     time-series table's stamps are checked to increase (:func:`check_increasing`)."""
-    table = pq.read_table(path)
+    table = _read_whole(path)
     meta = _table_meta(path, name, table.schema)
     cols = {c: table.column(c).to_numpy() for c in table.schema.names}
     if "t_ns" in cols:
         check_increasing(path, name, cols["t_ns"])
     return cols, meta
+
+
+def _read_whole(path: str | Path) -> pa.Table:
+    """The whole file as one table. Through ``ParquetFile``, not ``pq.read_table``: that goes
+    through ``pyarrow.dataset``, whose import costs every job that reads a table 70 ms."""
+    with pq.ParquetFile(path) as pf:
+        return pf.read()
 
 
 def _table_meta(path: str | Path, name: str, schema: pa.Schema) -> dict[str, Any]:
@@ -367,7 +374,7 @@ def write_sweep_table(table: pa.Table | dict[str, list], path: str | Path, meta:
 
 def read_sweep_table(path: str | Path) -> pa.Table:
     """A sweep table, checked against :data:`SWEEP_SCHEMA` (its file metadata kept)."""
-    table = pq.read_table(path)
+    table = _read_whole(path)
     if table.schema.remove_metadata() != SWEEP_SCHEMA:
         raise TableError(
             f"{path}: not a sweep table (columns {table.schema.names})", file=str(path)

@@ -1,0 +1,26 @@
+"""The second-order-section recursion of :func:`pipeline.core.iir.sosfiltfilt`, compiled.
+
+A recursive filter cannot be vectorised over samples. The loop is scipy's ``_sosfilt`` kernel
+(direct form II transposed, section after section per sample) in its order of operations, so
+it gives the same doubles (``tests/test_iir.py``). Imported when a filter runs, so a job that
+does not filter never imports numba for it.
+"""
+
+from __future__ import annotations
+
+import numba
+
+
+@numba.njit(cache=True, nogil=True)
+def sosfilt_rows(sos, x, zi):  # pragma: no cover - compiled
+    """Filter each row of ``x`` (signals, samples) in place through the sections ``sos``
+    (n, 6), from and into the states ``zi`` (signals, n, 2)."""
+    for i in range(x.shape[0]):
+        for n in range(x.shape[1]):
+            x_cur = x[i, n]
+            for s in range(sos.shape[0]):
+                x_new = sos[s, 0] * x_cur + zi[i, s, 0]
+                zi[i, s, 0] = sos[s, 1] * x_cur - sos[s, 4] * x_new + zi[i, s, 1]
+                zi[i, s, 1] = sos[s, 2] * x_cur - sos[s, 5] * x_new
+                x_cur = x_new
+            x[i, n] = x_cur
