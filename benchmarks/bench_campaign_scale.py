@@ -54,7 +54,10 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from check_byte_identical import copy_source  # a sibling script: benchmarks/ is sys.path[0]
+from check_byte_identical import (  # a sibling script: benchmarks/ is sys.path[0]
+    copy_source,
+    motonav_bin,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SIZES = [6, 24]
@@ -271,6 +274,7 @@ def against(cwd: Path, rev: str, root: Path, run: str = "cw1", repeat: int = 3) 
     old = root / f"tree-{rev}"
     copy_source(rev, old)  # git archive of rev: a PYTHONPATH that runs that commit's stages
     trees = {"old": old, "new": REPO}
+    bindir = motonav_bin(root / "against-bin")
     best: dict[tuple[str, str], float] = {}
     cmds = run_commands(cwd, run)
     for _ in range(repeat):
@@ -278,6 +282,7 @@ def against(cwd: Path, rev: str, root: Path, run: str = "cw1", repeat: int = 3) 
             for name, tree in trees.items():
                 e = env()
                 e["PYTHONPATH"] = str(tree)
+                e["PATH"] = os.pathsep.join([str(bindir), e["PATH"]])
                 t = time.perf_counter()
                 subprocess.run(cmd, shell=True, cwd=cwd, env=e, check=True)
                 dt = time.perf_counter() - t

@@ -68,6 +68,20 @@ def copy_source(src: str, dest: Path) -> None:
     subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
 
 
+def motonav_bin(bindir: Path) -> Path:
+    """``bindir`` holding a ``motonav`` that runs the ``pipeline`` on ``PYTHONPATH``, through
+    its entry point whichever it is: the installed script calls the installed version's
+    (``console_main``), which an older commit's copy lacks (it had ``main``)."""
+    bindir.mkdir(parents=True, exist_ok=True)
+    wrapper = bindir / "motonav"
+    wrapper.write_text(
+        f"#!{sys.executable}\nimport sys\nimport pipeline.cli as c\n"
+        "sys.exit(getattr(c, 'console_main', c.main)())\n"
+    )
+    wrapper.chmod(0o755)
+    return bindir
+
+
 def _version(tree: Path) -> str:
     """``__version__`` of the copy's package, read without importing it."""
     for node in ast.parse((tree / "pipeline" / "__init__.py").read_text()).body:
@@ -81,20 +95,10 @@ def build(src: str, work: Path, out: Path, cores: int) -> str:
     if work.exists():
         shutil.rmtree(work)
     copy_source(src, work)
-    # The jobs' `motonav` is the copy's entry point, whichever of the two the copy has (the
-    # installed script calls the installed version's one, which an older copy may lack).
-    bindir = out.with_suffix(".bin")
-    bindir.mkdir(parents=True, exist_ok=True)
-    wrapper = bindir / "motonav"
-    wrapper.write_text(
-        f"#!{sys.executable}\nimport sys\nimport pipeline.cli as c\n"
-        "sys.exit(getattr(c, 'console_main', c.main)())\n"
-    )
-    wrapper.chmod(0o755)
     env = {
         **os.environ,
         "PYTHONPATH": str(work),
-        "PATH": os.pathsep.join([str(bindir), os.environ.get("PATH", "")]),
+        "PATH": os.pathsep.join([str(motonav_bin(out.with_suffix(".bin"))), os.environ["PATH"]]),
     }
     print(f"[{src}] snakemake --cores {cores} in {work}", file=sys.stderr, flush=True)
     log = out.with_suffix(".snakemake.log")
