@@ -28,33 +28,15 @@ the distance the logged speed integrates to against the fixes' over the window.
 from __future__ import annotations
 
 import argparse
-import glob
-import os
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_real_logs import raw_streams
+from bench_real_logs import mcap_logs, raw_streams, run_workflow
 
 from pipeline.io.tables import read_table
-
-
-def run_workflow(logs: list[str], work: Path, fit: list[str] | None, cores: int) -> None:
-    """``motonav init`` then Snakemake in ``work``; ``fit`` replaces ``calibration.fit``."""
-    work.mkdir(parents=True, exist_ok=True)
-    cfg = work / "campaign.yaml"
-    subprocess.run(["motonav", "init", *logs, "-o", "init.yaml"], cwd=work, check=True)
-    doc = yaml.safe_load((work / "init.yaml").read_text())
-    if fit is not None:
-        doc.setdefault("calibration", {})["fit"] = fit
-    cfg.write_text(yaml.safe_dump(doc, sort_keys=False))
-    snakefile = Path(__file__).resolve().parent.parent / "Snakefile"
-    cmd = ["snakemake", "-s", str(snakefile), "--cores", str(cores), "--configfile", str(cfg)]
-    subprocess.run([*cmd, "-k", "-q"], cwd=work, check=False)
 
 
 def track(t_fix: np.ndarray, n: np.ndarray, e: np.ndarray, t: np.ndarray, h_s: float = 0.5):
@@ -115,7 +97,7 @@ def main() -> int:
     ap.add_argument("--cores", type=int, default=1)
     ap.add_argument("--max-s", type=float, default=100.0)
     a = ap.parse_args()
-    logs = sorted(str(Path(p).resolve()) for p in glob.glob(os.path.join(a.folder, "*.mcap")))
+    logs = mcap_logs(a.folder)
     if not logs:
         print(f"{a.folder}: no .mcap files", file=sys.stderr)
         return 2
@@ -126,7 +108,7 @@ def main() -> int:
             (work / name / "results" / Path(p).stem / "metrics.json").is_file() for p in logs
         )
         if not done:
-            run_workflow(logs, work / name, fit, a.cores)
+            run_workflow(logs, work / name, a.cores, fit)
     head = (
         f"{'log':<16} {'var':<5} {'vs':<3} {'k_u':>6} {'win':>5} {'mean':>6} {'along':>6}"
         f" {'|xte|':>6} {'a@0':>6} {'a0-5s':>6} {'a@end':>6} {'tau':>6}"

@@ -38,6 +38,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from pipeline.core.navigate import Pose2D, navigate_basic
 from pipeline.io.geodesy import fixes_to_enu
@@ -123,6 +124,27 @@ def naive_bar(s: dict, t_start: int | None, max_s: float):
     return mean_error(nav.t_ns, nav.x, nav.y, s, int(t[i0]), max_s)
 
 
+def mcap_logs(folder: str) -> list[str]:
+    """The ``*.mcap`` files of ``folder``, as absolute paths, sorted."""
+    return sorted(str(Path(p).resolve()) for p in glob.glob(os.path.join(folder, "*.mcap")))
+
+
+def run_workflow(logs: list[str], work: Path, cores: int, fit: list[str] | None = None) -> int:
+    """``motonav init`` on ``logs`` then Snakemake in ``work`` (``-k``: the other logs' jobs go
+    on past a failed one); ``fit``, if given, replaces the config's ``calibration.fit``, which
+    is otherwise as ``init`` wrote it. Snakemake's exit status."""
+    work.mkdir(parents=True, exist_ok=True)
+    subprocess.run(["motonav", "init", *logs, "-o", "campaign.yaml"], cwd=work, check=True)
+    if fit is not None:
+        cfg = work / "campaign.yaml"
+        doc = yaml.safe_load(cfg.read_text())
+        doc.setdefault("calibration", {})["fit"] = fit
+        cfg.write_text(yaml.safe_dump(doc, sort_keys=False))
+    snakefile = Path(__file__).resolve().parent.parent / "Snakefile"
+    cmd = ["snakemake", "-s", str(snakefile), "--cores", str(cores), "--configfile"]
+    return subprocess.run([*cmd, "campaign.yaml", "-k", "-q"], cwd=work).returncode
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("folder")
@@ -130,29 +152,13 @@ def main() -> int:
     ap.add_argument("--max-s", type=float, default=100.0)
     ap.add_argument("--cores", type=int, default=2)
     a = ap.parse_args()
-    logs = sorted(str(Path(p).resolve()) for p in glob.glob(os.path.join(a.folder, "*.mcap")))
+    logs = mcap_logs(a.folder)
     if not logs:
         print(f"{a.folder}: no .mcap files", file=sys.stderr)
         return 2
-    snakefile = Path(__file__).resolve().parent.parent / "Snakefile"
     work = Path(a.workdir or tempfile.mkdtemp(prefix="motonav-real-"))
-    work.mkdir(parents=True, exist_ok=True)
-    subprocess.run(["motonav", "init", *logs, "-o", "campaign.yaml"], cwd=work, check=True)
-    run = subprocess.run(
-        [
-            "snakemake",
-            "-s",
-            str(snakefile),
-            "--cores",
-            str(a.cores),
-            "--configfile",
-            "campaign.yaml",
-            "-k",
-            "-q",
-        ],
-        cwd=work,
-    )
-    print(f"\nsnakemake exit {run.returncode} in {work}\n")
+    rc = run_workflow(logs, work, a.cores)
+    print(f"\nsnakemake exit {rc} in {work}\n")
     head = (
         f"{'log':<22} {'window':>7} {'ours':>7} {'final':>7} {'fused':>7} {'naive':>7} {'ratio':>6}"
         f" {'naive(README window)':>22} {'ours@imu':>9}"
@@ -199,7 +205,7 @@ def main() -> int:
         if ours_all
         else "\nno path scored"
     )
-    return 0 if run.returncode == 0 else 1
+    return 0 if rc == 0 else 1
 
 
 if __name__ == "__main__":

@@ -18,12 +18,9 @@ def butter_lowpass(x: NDArray, fs_hz: float, cutoff_hz: float, order: int = 4) -
     Designed as second-order sections and applied forward and backward (``sosfiltfilt``), so the
     result has no lag and a gain of exactly 1 at DC; the effective order is doubled.
     """
-    if not 0 < cutoff_hz < fs_hz / 2:
-        raise ValueError(f"cutoff_hz={cutoff_hz} must lie in (0, fs/2 = {fs_hz / 2})")
-    if order < 1:
-        raise ValueError(f"order={order} must be >= 1")
     # pipeline.core.iir, not scipy.signal: the same doubles without scipy.signal's 0.5-0.8 s
-    # import in every job that filters (issue #28, per-job start-up).
+    # import in every job that filters (issue #28). It refuses a cut-off outside (0, fs/2)
+    # and an order below 1.
     from pipeline.core.iir import butter_lowpass_sos, sosfiltfilt
 
     x = np.asarray(x, dtype=np.float64)

@@ -45,9 +45,8 @@ def _poly(roots: NDArray) -> NDArray:
 def _section(z: list, p: list) -> NDArray:
     """One second-order section [b0 b1 b2 1 a1 a2] with zeros ``z``, poles ``p``, gain 1."""
     sos = np.zeros(6)
-    b = np.multiply(np.asarray(1.0), _poly(np.asarray(z)))
+    b = np.atleast_1d(_poly(np.asarray(z)))  # scipy's 1.0 · poly(z): the same doubles
     a = np.atleast_1d(_poly(np.asarray(p)))
-    b = np.atleast_1d(b)
     sos[3 - len(b) : 3] = b
     sos[6 - len(a) : 6] = a
     return sos
@@ -63,7 +62,7 @@ def _conjugate_halves(z: NDArray) -> NDArray:
     real = abs(z.imag) <= _TOL * abs(z)
     zr = z[real].real
     if len(zr) == len(z):
-        return np.concatenate((np.array([]), zr))
+        return zr
     z = z[~real]
     zp = z[z.imag > 0]
     zn = z[z.imag < 0]

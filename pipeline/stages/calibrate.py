@@ -39,6 +39,7 @@ from pipeline.core.calibration import (
     significant,
     split_masks,
 )
+from pipeline.core.conditioning import sample_rate_hz
 from pipeline.core.motion import STRAIGHT_MAX_ACCEL_MPS2, reference_velocity, stretches_of
 from pipeline.core.roll import FUSED_ROLL_MODELS, roll_fused
 from pipeline.frames import G
@@ -49,6 +50,11 @@ from pipeline.stages.registry import RUN_PARAMS, Arg, Param, Stage
 #: (``reference_velocity``); the gyro and speed are averaged over the same window so the fits
 #: compare like with like (a 1 s box average of ω against the course's 1 s chord).
 WINDOW_S = 1.0
+
+
+def _window_samples(t_ns: np.ndarray) -> int:
+    """Samples in :data:`WINDOW_S` at the signals' rate (at least 1)."""
+    return max(round(WINDOW_S * sample_rate_hz(t_ns)), 1)
 
 
 def _box(x: np.ndarray, n: int) -> np.ndarray:
@@ -70,8 +76,7 @@ def reference_on_imu(sig: dict[str, np.ndarray], ref: dict[str, np.ndarray], min
         return z, z, z, z, np.zeros(t.size, bool)
     v, course, ok = reference_velocity(ref["t_ns"], ref["x_m"], ref["y_m"], t, WINDOW_S)
     rate = np.gradient(np.unwrap(course), t.astype(np.float64) * 1e-9)
-    fs = 1e9 / float(np.median(np.diff(t)))
-    n = max(round(WINDOW_S * fs), 1)
+    n = _window_samples(t)
     u, w = _box(sig["speed_mps"], n), _box(sig["gyro_z"], n)
     # Steady speed only: where the speed changes, a clock offset between the speed log and the
     # reference of a few tens of ms (or the reference's own lag) biases the ratio V/u by
@@ -197,11 +202,7 @@ def _fit_crossover(
     max_roll = np.deg2rad(navigate["max_roll_deg"])
     base = navigate["roll_params"].get(model, {})
     # Crossovers below every source's Nyquist frequency only (the filter refuses the others).
-    rates_hz = [
-        1e9 / float(np.median(np.diff(sig["t_ns"])))
-        for sig, _ in s["series"]
-        if sig["t_ns"].size >= 10
-    ]
+    rates_hz = [sample_rate_hz(sig["t_ns"]) for sig, _ in s["series"] if sig["t_ns"].size >= 10]
     grid = grid[grid < 0.45 * min(rates_hz, default=np.inf)]
     if grid.size < 3:
         return None
@@ -212,7 +213,7 @@ def _fit_crossover(
         if t.size < 10:
             rates.append(np.zeros((grid.size, int(both.sum()))))
             continue
-        n = max(round(WINDOW_S * 1e9 / float(np.median(np.diff(t)))), 1)
+        n = _window_samples(t)
         per = []
         for fc in grid:
             prm = {**base, "lam": lam, "crossover_hz": float(fc)}
