@@ -495,7 +495,8 @@ rule lambda_table:
 
 
 # The λ study's cases (each effect off, each parameter at one end, the seed runs) are
-# independent re-simulations: one job each, so they run side by side; rule lambda_study gathers.
+# independent re-simulations: lambda_study.cases_per_job of them per job, the jobs side by side;
+# rule lambda_study gathers.
 rule lambda_study_case:
     wildcard_constraints:
         case="|".join(map(re.escape, LAMBDA_CASES)) or "(?!)",

@@ -488,7 +488,7 @@ properties:
       max_laps: {type: number, exclusiveMinimum: 0, default: 2.0, description: "each re-simulated run is cut to at most this many laps (its memory and time are those of a run this long)"}
       seeds_per_direction: {type: integer, minimum: 0, default: 10, description: "seeds per direction for the cw/ccw comparison (0 or 1: skipped)"}
       seed_base: {type: integer, minimum: 0, default: 5000, description: "first seed of the cw runs (ccw: + 1000)"}
-      cases_per_job: {type: integer, minimum: 1, default: 1, description: "cases of the study per job (rule lambda_study_case): 1 runs every case as its own job, side by side; more batches that many, for a small campaign whose cases are shorter than a job's start-up"}
+      cases_per_job: {type: integer, minimum: 1, default: 5, description: "consecutive cases of the study per job (rule lambda_study_case): 5 (the default campaign's 30 cases in 6 jobs) pays a job's start-up (imports, compiled kernels, the survey grid: about 2 s) once per 5 cases of about 3 s; 1 runs every case as its own job, for a cluster with many more cores than cases"}
       seed_templates:
         type: object
         additionalProperties: false

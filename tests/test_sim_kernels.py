@@ -91,9 +91,9 @@ def test_compiled_engine_harmonics_equal_numpy(monkeypatch) -> None:
     assert np.std(out[False][:, 5]) > 0.1  # the vertical accelerometer channel shakes
 
 
-def _ticks_array_form(t, th, om, target, x, lo, hi):
+def _ticks_array_form(t, th, om, target, x, lo, hi, iterations=60):
     """The array form the compiled Newton loop replaced (pipeline.sim.wheel_sensor before #28)."""
-    for _ in range(60):
+    for _ in range(iterations):
         f = th(x) - target
         lo = np.where(f < 0, x, lo)
         hi = np.where(f >= 0, x, hi)
@@ -109,10 +109,14 @@ def _ticks_array_form(t, th, om, target, x, lo, hi):
     return x
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_compiled_wheel_tick_newton_equals_the_array_form(seed: int) -> None:
+@pytest.mark.parametrize(("seed", "iterations"), [(0, 60), (1, 60), (2, 7), (3, 29)])
+def test_compiled_wheel_tick_newton_equals_the_array_form(seed: int, iterations: int) -> None:
     """Ticks of a ride with rests at both ends (the rate is zero there: Newton's division by
-    zero and its bisection fallback), on SciPy's PPoly and on the compiled evaluation."""
+    zero and its bisection fallback), on SciPy's PPoly and on the compiled evaluation.
+
+    The compiled form steps each tick alone and works out the sweep count afterwards (the
+    array form stops after 30 sweeps here); 7 and 29 cap the sweeps before that, so the ticks
+    are taken mid-way down their brackets."""
     from pipeline.sim import wheel_sensor
     from pipeline.sim.wheel_tick_kernel import newton_crossings
 
@@ -131,11 +135,14 @@ def test_compiled_wheel_tick_newton_equals_the_array_form(seed: int) -> None:
     k = np.clip(np.searchsorted(knots, target) - 1, 0, t.size - 2)
     lo, hi = t[k].copy(), t[k + 1].copy()
     x0 = lo + (target - knots[k]) / (knots[k + 1] - knots[k]) * (hi - lo)
-    want = _ticks_array_form(t, th, om, target, x0.copy(), lo.copy(), hi.copy())
+    want = _ticks_array_form(t, th, om, target, x0.copy(), lo.copy(), hi.copy(), iterations)
     got = x0.copy()
     c_th, c_om = np.ascontiguousarray(th.c), np.ascontiguousarray(om.c)
-    newton_crossings(t, c_th, c_om, target, got, lo, hi, k.astype(np.int64), 60)
+    newton_crossings(t, c_th, c_om, target, got, lo, hi, k.astype(np.int64), iterations)
     assert target.size > 1000
     np.testing.assert_array_equal(got, want)
-    # and the crossings are the wheel angle's: |θ(t_i) − target| far below one tick
-    assert np.max(np.abs(th(got) - target)) < 1e-9
+    if iterations == 60:
+        # and the crossings are the wheel angle's: |θ(t_i) − target| far below one tick
+        assert np.max(np.abs(th(got) - target)) < 1e-9
+    with pytest.raises(ValueError, match="iterations"):
+        newton_crossings(t, c_th, c_om, target, got, lo, hi, k.astype(np.int64), 63)

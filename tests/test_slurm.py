@@ -35,8 +35,6 @@ pytestmark = pytest.mark.e2e
 # Two short simulated runs (half laps, as tests/test_archive.py's): what is compared is where
 # the jobs ran and that the bytes are the local run's, not what a longer run scores (#28).
 TINY = tiny_config("tiny-slurm", laps=0.5)
-# Each λ-study case its own job, as in the default campaign: the profile groups them for SLURM.
-TINY["lambda_study"] = {**TINY["lambda_study"], "cases_per_job": 1}
 
 SUBMITTED = re.compile(r"Job (\S+) has been submitted with SLURM jobid (\d+) \(log: (.+?)\)\.")
 RUN_ID = re.compile(r"SLURM run ID: (\S+)")
@@ -195,7 +193,7 @@ def test_every_job_ran_on_slurm(campaigns, capsys):
         info = _scontrol(slurm_id)
         comment = info.get("Comment", "")
         # a group job is commented rule_<group>_<its rules, shortened with ...>
-        m = re.fullmatch(r"rule_(run|lambda)_[\w.]+|rule_(\w+?)(?:_wildcards_(.*))?", comment)
+        m = re.fullmatch(r"rule_(run)_[\w.]+|rule_(\w+?)(?:_wildcards_(.*))?", comment)
         assert m, f"SLURM job {slurm_id}: unexpected comment {comment!r}"
         rows.append(
             {
@@ -226,9 +224,9 @@ def test_every_job_ran_on_slurm(campaigns, capsys):
     # batch log shows the inner Snakemake running.
     ran: Counter = Counter()
     groups = [r for r in rows if r["rule"] == "run"]
-    lambda_jobs = [r for r in rows if r["rule"] == "lambda"]
+    lambda_jobs = [r for r in rows if r["rule"] == "lambda_study_case"]
     for r in rows:
-        if r["rule"] in ("run", "lambda"):
+        if r["rule"] == "run":
             # the group's own Snakemake is told its jobs: --target-jobs rule:wildcards ...
             targets = re.search(r"--target-jobs (.+?) --allowed-rules", r["log"].read_text())
             assert targets, f"{r['log']}: no --target-jobs in the group job's log"
@@ -237,11 +235,10 @@ def test_every_job_ran_on_slurm(campaigns, capsys):
             ran[r["rule"]] += 1
     assert ran == expected, f"jobs per rule on SLURM {dict(ran)} != local run {dict(expected)}"
     assert len(groups) == len(TINY["runs"]), "one group job per run"
-    # The λ study's cases run as SLURM jobs of their own, side by side, at most six cases each
-    # (Snakemake groups the cases ready when it submits, so a group may hold fewer).
-    n_cases = expected["lambda_study_case"]
-    assert -(-n_cases // 6) <= len(lambda_jobs) < n_cases, (n_cases, len(lambda_jobs))
-    assert len(lambda_jobs) > 1
+    # The λ study's case jobs (lambda_study.cases_per_job cases each) run as SLURM jobs of their
+    # own, side by side: one submission each, ungrouped.
+    n_case_jobs = expected["lambda_study_case"]
+    assert len(lambda_jobs) == n_case_jobs > 1, (n_case_jobs, len(lambda_jobs))
     assert len(rows) < sum(expected.values()) / 2, "grouping should cut the SLURM jobs"
     assert all(ran[rule] >= 1 for rule in expected)
     # Status came from squeue (no slurmdbd here), not from a fallback to sacct.

@@ -6,7 +6,9 @@ rate polynomials as SciPy's ``PPoly`` does (the same interval, powers of the off
 summed from the constant term up, NaN outside the knots: the interpolants do not extrapolate),
 so the tick times are the same to the last bit. On 21 000 ticks of a 120 s ride at 1 kHz
 (every tick stepped 60 times: the safeguard lets converged ticks oscillate by an ulp, so the
-1e-12 s stop is rarely met) the array form took 0.11 s and this loop 0.07 s.
+1e-12 s stop is rarely met) the array form took 0.11 s and a loop of the same sweeps 0.07 s;
+iterating each tick until its state repeats (:func:`newton_crossings`) takes a few steps a
+tick instead of 60.
 """
 
 from __future__ import annotations
@@ -44,6 +46,59 @@ def _ppoly_at(c: np.ndarray, knots: np.ndarray, xv: float, hint: int) -> float:
     return res
 
 
+@numba.njit(inline="always")
+def _newton_step(knots, c_angle, c_rate, target, k, x, lo, hi):
+    """One safeguarded Newton step of one tick: the new (x, lo, hi)."""
+    f = _ppoly_at(c_angle, knots, x, k) - target
+    if f < 0:
+        lo = x
+    if f >= 0:
+        hi = x
+    d = _ppoly_at(c_rate, knots, x, k)
+    xn = x - f / d
+    if not math.isfinite(xn) or xn <= lo or xn >= hi:
+        xn = 0.5 * (lo + hi)
+    return xn, lo, hi
+
+
+@numba.njit(nogil=True, error_model="numpy")
+def _tick_steps(knots, c_angle, c_rate, target, k, x, lo, hi, sweeps, hist):
+    """Step one tick up to ``sweeps`` times: ``hist[s]`` = (x, lo, hi) after s steps. Returns
+    (s_last, period, mask): the last state written; ``period`` 1 or 2 where the state repeats
+    (hist[s_last] = hist[s_last - period]: the step is a function of (x, lo, hi) alone, so from
+    s_last - period on the states cycle), else 0; bit i of ``mask``: step i moved the tick by
+    1e-12 s or more, or by NaN (what keeps the sweep going), the cycle's steps included."""
+    mask = np.int64(0)
+    hist[0, 0], hist[0, 1], hist[0, 2] = x, lo, hi
+    for it in range(sweeps):
+        xn, lon, hin = _newton_step(knots, c_angle, c_rate, target, k, x, lo, hi)
+        step = abs(xn - x)
+        bad = math.isnan(step) or step >= 1e-12
+        if bad:
+            mask |= np.int64(1) << it
+        x, lo, hi = xn, lon, hin
+        s = it + 1
+        hist[s, 0], hist[s, 1], hist[s, 2] = x, lo, hi
+        for period in (1, 2):
+            if s >= period and x == hist[s - period, 0] and lo == hist[s - period, 1]:
+                if hi == hist[s - period, 2]:
+                    if bad:  # every later step of the cycle is as large
+                        mask |= ((np.int64(1) << sweeps) - 1) & ~((np.int64(1) << s) - 1)
+                    return s, period, mask
+    return sweeps, 0, mask
+
+
+@numba.njit(inline="always")
+def _row_at(s_last, period, s):
+    """The row of hist (:func:`_tick_steps`) holding the state after s steps, or -1."""
+    if s <= s_last:
+        return s
+    if period == 0:
+        return -1
+    start = s_last - period
+    return start + (s - start) % period
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def newton_crossings(
     knots: np.ndarray,
@@ -57,28 +112,46 @@ def newton_crossings(
     iterations: int,
 ) -> None:
     """θ(x) = target for every tick, in place in ``x`` (brackets ``lo``, ``hi`` in place too);
-    ``interval``: each tick's starting knot interval (where its bracket starts)."""
+    ``interval``: each tick's starting knot interval (where its bracket starts).
+
+    The result is that of sweeping every tick once per sweep until a sweep moves none by
+    1e-12 s or more (nor by NaN), at most ``iterations`` (<= 62) sweeps; on the campaign's
+    ticks that is 30 sweeps, the ticks' brackets halving round their ulp dance. Each tick is
+    stepped alone until its state repeats (:func:`_tick_steps`, about 40 steps) and its state
+    at the sweep count known so far is kept: that count (the first sweep no tick seen moves)
+    only grows, and the few ticks kept at an earlier count are stepped again at the end."""
     n = x.size
-    for _ in range(iterations):
-        step_max = 0.0
-        nan_step = False
-        for j in range(n):
-            xj = x[j]
-            k = interval[j]
-            f = _ppoly_at(c_angle, knots, xj, k) - target[j]
-            if f < 0:
-                lo[j] = xj
-            if f >= 0:
-                hi[j] = xj
-            d = _ppoly_at(c_rate, knots, xj, k)
-            xn = xj - f / d
-            if not math.isfinite(xn) or xn <= lo[j] or xn >= hi[j]:
-                xn = 0.5 * (lo[j] + hi[j])
-            step = abs(xn - xj)
-            if math.isnan(step):
-                nan_step = True
-            elif step > step_max:
-                step_max = step
-            x[j] = xn
-        if not nan_step and step_max < 1e-12:
-            break
+    if iterations < 1 or iterations > 62:
+        raise ValueError("newton_crossings: iterations must be in 1..62")
+    hist = np.empty((iterations + 1, 3))
+    kept_at = np.empty(n, np.int64)
+    settled = np.empty(n, np.int64)  # steps after which the state cycles (-1: never seen)
+    cycle = np.empty(n, np.int64)
+    xs = np.empty(n)
+    los = np.empty(n)
+    his = np.empty(n)
+    any_bad = np.int64(0)
+    sweeps = 1
+    for j in range(n):
+        s_last, period, m = _tick_steps(
+            knots, c_angle, c_rate, target[j], interval[j], x[j], lo[j], hi[j], iterations, hist
+        )
+        any_bad |= m
+        while sweeps < iterations and (any_bad >> (sweeps - 1)) & 1:
+            sweeps += 1  # sweep `sweeps` is the first that no tick so far moves
+        row = _row_at(s_last, period, sweeps)
+        xs[j], los[j], his[j] = hist[row, 0], hist[row, 1], hist[row, 2]
+        kept_at[j] = sweeps
+        settled[j] = s_last - period if period else -1
+        cycle[j] = period
+    for j in range(n):
+        same = kept_at[j] == sweeps
+        if not same and settled[j] >= 0 and min(kept_at[j], sweeps) >= settled[j]:
+            same = (kept_at[j] - sweeps) % cycle[j] == 0
+        if not same:
+            s_last, period, _ = _tick_steps(
+                knots, c_angle, c_rate, target[j], interval[j], x[j], lo[j], hi[j], sweeps, hist
+            )
+            row = _row_at(s_last, period, sweeps)
+            xs[j], los[j], his[j] = hist[row, 0], hist[row, 1], hist[row, 2]
+        x[j], lo[j], hi[j] = xs[j], los[j], his[j]

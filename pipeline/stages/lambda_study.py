@@ -438,12 +438,14 @@ def direction_seeds(c: Campaign, cases: dict[str, dict[str, Any]]) -> dict[str, 
 def case_jobs(p: dict[str, Any]) -> dict[str, list[str]]:
     """The case jobs (rule lambda_study_case): job id -> the cases it runs, in order.
 
-    ``lambda_study.cases_per_job`` 1 (the default) makes each case its own job, named by it, so
-    a campaign's cases run side by side; more puts that many consecutive cases in a job
-    (``cases-<k>``), for small campaigns whose cases take less than a job's start-up.
+    ``lambda_study.cases_per_job`` consecutive cases share a job (``cases-<k>``): a job's
+    start-up (imports, loading the compiled kernels, building the survey's grid) is about 2 s
+    against about 3 s of work per case, so the default, 5, runs the default campaign's 30 cases
+    in 6 jobs side by side. 1 makes each case its own job, named by it, for a cluster with more
+    free cores than the campaign has cases.
     """
     ids = case_ids(p)
-    per = int(p["lambda_study"].get("cases_per_job", 1))
+    per = int(p["lambda_study"]["cases_per_job"])
     if per < 1:
         raise ValueError(f"lambda_study.cases_per_job must be >= 1, got {per}")
     if per == 1:

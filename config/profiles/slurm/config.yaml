@@ -39,9 +39,9 @@ slurm-init-seconds-before-status-checks: 20
 
 # One group job per run (group "run", one connected component each): the campaign-level rules
 # (sweep_campaign, lambda_table, the montage and the campaign report) stay single jobs, and so
-# the λ study's cases (rule lambda_study_case, ~30 jobs of a few seconds each, 1500 MB) go in
-# group "lambda", six cases per SLURM job: five jobs that the cluster runs side by side, each
-# paying the queue and a Snakemake start once for six cases.
+# do the λ study's case jobs (rule lambda_study_case, 1500 MB): each already runs
+# lambda_study.cases_per_job cases (5 by default, about 15 s), so the cluster runs the default
+# campaign's six side by side, each paying the queue and a Snakemake start once for five cases.
 groups:
   simulate: run
   simulate_crossbow: run
@@ -59,10 +59,8 @@ groups:
   report_run: run
   report_signals: run
   report_algorithms: run
-  lambda_study_case: lambda
 group-components:
   run: 1
-  lambda: 6
 # A group job's layers that could run side by side are stacked in series within one core
 # (Snakemake's group resources honour --cores): each group asks SLURM for 1 CPU and the largest
 # mem_mb of its rules, not the sum of five parallel reports.
