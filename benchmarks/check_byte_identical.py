@@ -27,6 +27,16 @@ What is compared, and what is not (the honest part):
   bump ``__version__`` therefore must produce identical bytes *with no normalisation at all*; the
   script checks that both sides declare the same ``__version__`` and refuses to compare otherwise.
 
+- The λ study's case files (``results/lambda_study/*.json``, intermediate: rule
+  ``lambda_study`` gathers them) are named by job, and a job runs ``lambda_study.cases_per_job``
+  cases: when that grouping differs between the sides, the file names differ though the cases
+  do not. Those files are then compared as the case records they hold (parsed: the JSON floats
+  are repr()'s round trip, so equal records are equal doubles), every case on both sides, and
+  reported as regrouped, not as differing; every other file is still compared byte for byte.
+
+Each side's ``snakemake`` wall time is printed: both are cold (a fresh copy, so numba compiles
+every kernel on first use, as on a fresh clone) and measured in the same invocation.
+
 Exit status 0 when every compared file is identical, 1 otherwise (the differing files printed).
 """
 
@@ -34,17 +44,21 @@ from __future__ import annotations
 
 import argparse
 import ast
+import json
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 OUTPUT_DIRS = ("results", "reports")
 #: Not compared: machine measurements (Snakemake benchmark TSVs) and stderr logs with timings.
 SKIPPED = ("results/benchmarks/", "results/logs/")
+#: The λ study's case files: named by job (lambda_study.cases_per_job), compared as records.
+LAMBDA_CASES = "results/lambda_study/"
 
 
 def copy_source(src: str, dest: Path) -> None:
@@ -102,10 +116,13 @@ def build(src: str, work: Path, out: Path, cores: int) -> str:
     }
     print(f"[{src}] snakemake --cores {cores} in {work}", file=sys.stderr, flush=True)
     log = out.with_suffix(".snakemake.log")
+    t0 = time.perf_counter()
     with log.open("wb") as f:
         res = subprocess.run(
             ["snakemake", "--cores", str(cores)], cwd=work, env=env, stdout=f, stderr=f, check=False
         )
+    wall = time.perf_counter() - t0
+    print(f"[{src}] campaign: {wall:.1f} s wall (cold copy)", flush=True)
     if res.returncode != 0:
         raise SystemExit(f"[{src}] snakemake failed ({res.returncode}); see {log}")
     out.mkdir(parents=True)
@@ -138,13 +155,38 @@ def _same(a: Path, b: Path) -> bool:
                 return True
 
 
+def _case_records(files: dict[str, Path]) -> dict[str, object]:
+    """The λ study's case records of the case files among ``files``, by case."""
+    out: dict[str, object] = {}
+    for rel, p in files.items():
+        if rel.startswith(LAMBDA_CASES) and rel.endswith(".json"):
+            for rec in json.loads(p.read_text())["cases"]:
+                out[rec["case"]] = rec
+    return out
+
+
 def compare(a: Path, b: Path) -> tuple[list[str], list[str], int]:
     """(differing or one-sided files, skipped files, number compared)."""
     fa, fb = _files(a), _files(b)
     differ, skipped, n = [], [], 0
+    cases_a = {r for r in fa if r.startswith(LAMBDA_CASES)}
+    cases_b = {r for r in fb if r.startswith(LAMBDA_CASES)}
+    regrouped = cases_a != cases_b
+    if regrouped:
+        ra, rb = _case_records(fa), _case_records(fb)
+        if ra == rb:
+            print(
+                f"{LAMBDA_CASES}: regrouped ({len(cases_a)} files in A, {len(cases_b)} in B), "
+                f"the same {len(ra)} case records"
+            )
+        else:
+            bad = sorted(k for k in set(ra) | set(rb) if ra.get(k) != rb.get(k))
+            differ.append(f"{LAMBDA_CASES} case records differ: {', '.join(bad)}")
     for rel in sorted(set(fa) | set(fb)):
         if rel.startswith(SKIPPED):
             skipped.append(rel)
+            continue
+        if regrouped and rel.startswith(LAMBDA_CASES):
             continue
         if rel not in fa or rel not in fb:
             differ.append(f"{rel} (only in {'B' if rel not in fa else 'A'})")
