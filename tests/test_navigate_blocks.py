@@ -64,11 +64,12 @@ def test_roll_models_blockwise_equal_one_pass(monkeypatch, model, params):
     assert n_clipped == n_whole > 0
 
 
-def test_complete_blockwise_and_from_columns_equal_one_pass(monkeypatch):
+def test_complete_from_columns_equals_the_array_form():
+    """A long log's columns given separately (no (n, 3) copies) give the (n, 3) form's states,
+    and the path keeps the states it needs as they are."""
     r = _record(1001)
     pose0 = Pose2D(3.0, -1.0, 0.2)
     whole = strapdown.strapdown_complete(r["t_ns"], r["gyro"], r["accel"], pose0, phi0=0.01)
-    monkeypatch.setattr(strapdown, "_RK4_BLOCK", 7)
     gyro = tuple(r["gyro"][:, j].copy() for j in range(3))
     accel = tuple(r["accel"][:, j].copy() for j in range(3))
     st = strapdown.strapdown_complete(r["t_ns"], gyro, accel, pose0, phi0=0.01)

@@ -166,3 +166,33 @@ def test_simplified_with_speed_from_accelerometer(consistent_truth):
     pose0 = Pose2D(tr.x[0], tr.y[0], tr.psi[0])
     simp = navigate_simplified(tr.t_ns, tr.gyro, u, pose0, phi0=tr.phi[0])
     assert np.max(np.hypot(simp.x - tr.x, simp.y - tr.y)) < 1.0
+
+
+def test_compiled_rk4_is_its_source_run_by_cpython(monkeypatch):
+    """The compiled Complete Algorithm loop (pipeline.core.strapdown_kernel) gives the doubles
+    its own source gives under CPython (Python floats and libm's sin/cos): the compiled form
+    replaced a Python loop of the same arithmetic, and a difference would change every
+    Complete path. Strided (n, 3) columns and separate contiguous columns alike."""
+    from pipeline.core import strapdown_kernel as k
+
+    rng = np.random.default_rng(11)
+    n = 400
+    t_ns = np.cumsum(rng.integers(9_000_000, 11_000_000, n)).astype(np.int64)
+    gyro = rng.normal(0.0, 0.4, (n, 3))
+    accel = rng.normal(0.0, 1.5, (n, 3)) + np.array([0.0, 0.0, -G])
+    y0 = np.array([0.3, 0.1, 0.02, 7.0, 0.1, -0.05, 1.0, 2.0, 0.0])
+    keep = np.arange(9, dtype=np.int64)
+    for cols in ((*gyro.T, *accel.T), tuple(np.ascontiguousarray(c) for c in (*gyro.T, *accel.T))):
+        out_c = np.empty((9, n))
+        end_c = k.rk4_complete(t_ns, *cols, y0, G, keep, out_c)
+        with monkeypatch.context() as m:
+            m.setattr(k, "_complete_rhs", k._complete_rhs.py_func)
+            out_py = np.empty((9, n))
+            end_py = k.rk4_complete.py_func(t_ns, *cols, y0, G, keep, out_py)
+        np.testing.assert_array_equal(out_c, out_py)
+        np.testing.assert_array_equal(end_c, end_py)
+    assert np.ptp(out_c[0]) > 0.1 and np.ptp(out_c[6]) > 1.0  # it turned and moved
+    # The states kept are the rows asked for, in that order.
+    out2 = np.empty((2, n))
+    k.rk4_complete(t_ns, *cols, y0, G, np.array([7, 1], dtype=np.int64), out2)
+    np.testing.assert_array_equal(out2, out_c[[7, 1]])

@@ -15,7 +15,6 @@ s = g − ẍ = −f, so every use below starts from s = −f.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,33 +46,6 @@ class StrapdownStates:
     z: NDArray
 
 
-def _complete_rhs(
-    state: list[float], w: tuple[float, float, float], s: tuple[float, float, float], g: float
-) -> list[float]:
-    """Time derivative of (ψ, φ, θ, v₁, v₂, v₃, x, y, z) for body rates w and signal s = −f."""
-    psi, phi, theta, v1, v2, v3 = state[:6]
-    w1, w2, w3 = w
-    s1, s2, s3 = s
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    tf = sf / cf
-    # Euler angle rates, eq. D.7.
-    psi_d = (-st * w1 + ct * w3) / cf
-    phi_d = ct * w1 + st * w3
-    theta_d = tf * st * w1 + w2 - tf * ct * w3
-    # Accelerometer signal resolved on {a_i}, eq. D.11 (q_i = F_ij s_j).
-    q1 = ct * s1 + st * s3
-    q2 = sf * st * s1 + cf * s2 - sf * ct * s3
-    q3 = -cf * st * s1 + sf * s2 + cf * ct * s3
-    # Velocity along the yawing basis, eq. D.12 (ȧ₁ = ψ̇a₂, ȧ₂ = −ψ̇a₁, ȧ₃ = 0).
-    v1_d = -q1 + psi_d * v2
-    v2_d = -q2 - psi_d * v1
-    v3_d = -q3 + g
-    # Position: ẋ = v₁a₁ + v₂a₂ + v₃a₃ with a₁ = (cos ψ, sin ψ, 0), a₂ = (−sin ψ, cos ψ, 0) (D.1).
-    cp, sp = math.cos(psi), math.sin(psi)
-    return [psi_d, phi_d, theta_d, v1_d, v2_d, v3_d, v1 * cp - v2 * sp, v1 * sp + v2 * cp, v3]
-
-
 def strapdown_complete(
     t_ns: NDArray[np.int64],
     gyro: NDArray,
@@ -101,7 +73,8 @@ def strapdown_complete(
     return StrapdownStates(t_ns, *(cols[name] for name in _STATES))
 
 
-#: The Complete Algorithm's states, in the order of :func:`_complete_rhs`.
+#: The Complete Algorithm's states, in the order of
+#: :func:`pipeline.core.strapdown_kernel.rk4_complete`'s state vector.
 _STATES = ("psi", "phi", "theta", "v1", "v2", "v3", "x", "y", "z")
 
 
@@ -115,32 +88,23 @@ def _integrate_complete(
 ) -> tuple[dict[str, NDArray], list[float]]:
     """RK4 of :func:`strapdown_complete` from state ``y0``: the histories of the states named in
     ``keep`` (a path needs 5 of the 9; the others cost 8 B per sample each) and the final state."""
+    from pipeline.core.strapdown_kernel import rk4_complete
+
     n = t_ns.shape[0]
     gyro_cols = _three_columns(gyro, n, "gyro")
     accel_cols = _three_columns(accel, n, "accel")
-    kept = [(j, np.empty(n)) for j, name in enumerate(_STATES) if name in keep]
-    for j, col in kept:
-        col[0] = y0[j]
-    y = y0
-    # The loop runs on Python floats (fast scalar math), but a whole (n, 3) array as lists costs
-    # ~150 B per sample (and the (n, 9) states as many again): inputs are converted and states
-    # stored a block of steps at a time. Each step sees exactly the values it saw before, so the
-    # result is bit-identical to one pass over the whole record.
-    for a in range(0, n - 1, _RK4_BLOCK):
-        b = min(a + _RK4_BLOCK, n - 1)
-        rows = _rk4_steps(
-            y,
-            (np.diff(t_ns[a : b + 1]) * 1e-9).tolist(),
-            np.column_stack([c[a : b + 1] for c in gyro_cols]).tolist(),
-            # thesis s (D.10) = g − ẍ = −f
-            np.column_stack([-c[a : b + 1] for c in accel_cols]).tolist(),
-            g,
-        )
-        block = np.array(rows)
-        for j, col in kept:
-            col[a + 1 : b + 1] = block[:, j]
-        y = rows[-1]
-    return {_STATES[j]: col for j, col in kept}, y
+    idx = np.array([j for j, name in enumerate(_STATES) if name in keep], dtype=np.int64)
+    out = np.empty((idx.size, n))
+    y = rk4_complete(
+        t_ns,
+        *gyro_cols,
+        *accel_cols,
+        np.asarray(y0, dtype=np.float64),
+        float(g),
+        idx,
+        out,
+    )
+    return {_STATES[j]: out[i] for i, j in enumerate(idx)}, [float(v) for v in y]
 
 
 def _three_columns(x: NDArray | tuple[NDArray, ...], n: int, name: str) -> tuple[NDArray, ...]:
@@ -154,33 +118,6 @@ def _three_columns(x: NDArray | tuple[NDArray, ...], n: int, name: str) -> tuple
     if x.shape != (n, 3):
         raise ValueError(f"{name} {x.shape} must be ({n}, 3) to match t_ns")
     return x[:, 0], x[:, 1], x[:, 2]
-
-
-#: Steps of the Complete Algorithm's RK4 loop converted to Python floats at a time.
-_RK4_BLOCK = 4096
-
-
-def _rk4_steps(
-    y: list[float], dt: list[float], w_all: list[list[float]], s_all: list[list[float]], g: float
-) -> list[list[float]]:
-    """Classical RK4 steps from state ``y`` over ``dt`` (one per step), with the body rates and
-    signal s = −f at the ``len(dt) + 1`` samples that bound them; the states after each step."""
-    rows = []
-    for k, h in enumerate(dt):
-        wa, wb = w_all[k], w_all[k + 1]
-        sa, sb = s_all[k], s_all[k + 1]
-        wm = (0.5 * (wa[0] + wb[0]), 0.5 * (wa[1] + wb[1]), 0.5 * (wa[2] + wb[2]))
-        sm = (0.5 * (sa[0] + sb[0]), 0.5 * (sa[1] + sb[1]), 0.5 * (sa[2] + sb[2]))
-        k1 = _complete_rhs(y, wa, sa, g)
-        k2 = _complete_rhs([a + 0.5 * h * b for a, b in zip(y, k1, strict=True)], wm, sm, g)
-        k3 = _complete_rhs([a + 0.5 * h * b for a, b in zip(y, k2, strict=True)], wm, sm, g)
-        k4 = _complete_rhs([a + h * b for a, b in zip(y, k3, strict=True)], wb, sb, g)
-        y = [
-            a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-            for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)
-        ]
-        rows.append(y)
-    return rows
 
 
 def navigate_complete(
