@@ -163,6 +163,23 @@ def _prune(seg, subset, x0, y0, x1, y1, lb, out):
     return n
 
 
+@numba.njit(inline="always")
+def _stable_order(d, order):
+    """``order`` = np.argsort(d, kind="mergesort") (stable: equal values keep index order), by
+    insertion: a cell's list is short (22 on average on the block), and numba's mergesort
+    took 2.4 s to compile on a fresh clone, in every job that builds a grid first."""
+    for m in range(d.size):
+        order[m] = m
+    for m in range(1, d.size):
+        key = order[m]
+        dk = d[key]
+        j = m - 1
+        while j >= 0 and d[order[j]] > dk:
+            order[j + 1] = order[j]
+            j -= 1
+        order[j + 1] = key
+
+
 @numba.njit(cache=True, nogil=True)
 def _build(seg, x0, y0, cell, nx, ny):
     """CSR candidate lists (start, cand, cand_d) of the nx × ny grid, cell (i, j) = i·ny + j."""
@@ -185,7 +202,9 @@ def _build(seg, x0, y0, cell, nx, ny):
             bx0 = x0 + ci * cell - eps
             by0 = y0 + cj * cell - eps
             ns = _prune(seg, every, bx0, by0, bx0 + big + 2 * eps, by0 + big + 2 * eps, lb, sub)
-            coarse = sub[:ns].copy()
+            coarse = np.empty(ns, np.int64)
+            for m in range(ns):
+                coarse[m] = sub[m]
             for i in range(ci, min(ci + COARSE, nx)):
                 for j in range(cj, min(cj + COARSE, ny)):
                     fx0 = x0 + i * cell
@@ -197,17 +216,19 @@ def _build(seg, x0, y0, cell, nx, ny):
                     if total + n > cap:
                         cap = 2 * (total + n)
                         grown = np.empty(cap, np.int32)
-                        grown[:total] = cand[:total]
-                        cand = grown
                         grown_d = np.empty(cap)
-                        grown_d[:total] = cand_d[:total]
+                        for m in range(total):
+                            grown[m] = cand[m]
+                            grown_d[m] = cand_d[m]
+                        cand = grown
                         cand_d = grown_d
                     cx = fx0 + 0.5 * cell
                     cy = fy0 + 0.5 * cell
                     d = np.empty(n)
                     for m in range(n):
                         d[m] = math.sqrt(seg_d2(cx, cy, seg, buf[m]))
-                    order = np.argsort(d, kind="mergesort")  # stable: index order on ties
+                    order = np.empty(n, np.int64)
+                    _stable_order(d, order)  # index order on ties
                     for m in range(n):
                         cand[total + m] = buf[order[m]]
                         cand_d[total + m] = d[order[m]]
@@ -221,9 +242,10 @@ def _build(seg, x0, y0, cell, nx, ny):
     m = 0
     for c in range(nx * ny):
         start[c] = m
-        out[m : m + counts[c]] = cand[offs[c] : offs[c] + counts[c]]
-        out_d[m : m + counts[c]] = cand_d[offs[c] : offs[c] + counts[c]]
-        m += counts[c]
+        for r in range(offs[c], offs[c] + counts[c]):
+            out[m] = cand[r]
+            out_d[m] = cand_d[r]
+            m += 1
     start[nx * ny] = m
     return start, out, out_d
 

@@ -79,12 +79,15 @@ def _tick_steps(knots, c_angle, c_rate, target, k, x, lo, hi, sweeps, hist):
         x, lo, hi = xn, lon, hin
         s = it + 1
         hist[s, 0], hist[s, 1], hist[s, 2] = x, lo, hi
-        for period in (1, 2):
-            if s >= period and x == hist[s - period, 0] and lo == hist[s - period, 1]:
-                if hi == hist[s - period, 2]:
-                    if bad:  # every later step of the cycle is as large
-                        mask |= ((np.int64(1) << sweeps) - 1) & ~((np.int64(1) << s) - 1)
-                    return s, period, mask
+        period = 0
+        if x == hist[s - 1, 0] and lo == hist[s - 1, 1] and hi == hist[s - 1, 2]:
+            period = 1
+        elif s >= 2 and x == hist[s - 2, 0] and lo == hist[s - 2, 1] and hi == hist[s - 2, 2]:
+            period = 2
+        if period:
+            if bad:  # every later step of the cycle is as large
+                mask |= ((np.int64(1) << sweeps) - 1) & ~((np.int64(1) << s) - 1)
+            return s, period, mask
     return sweeps, 0, mask
 
 
