@@ -104,3 +104,29 @@ def test_cross_track_error_sign_and_ties_at_a_vertex():
     xte, along = line.cross_track_error(np.array([11.0, 5.0, 3.0]), np.array([-1.0, 1.0, -2.0]))
     np.testing.assert_allclose(xte, [-np.sqrt(2.0), 1.0, -2.0], atol=1e-12)
     np.testing.assert_allclose(along, [10.0, 5.0, 3.0], atol=1e-12)
+
+
+def test_grid_candidate_lists_are_stably_sorted_by_centre_distance():
+    """Each cell's candidates run nearest to the cell's centre first (the query stops at the
+    first one whose lower bound exceeds its best), equal distances in segment order: the order
+    np.argsort(kind="mergesort") gives, which the build's insertion sort replaces."""
+    from pipeline.core.segment_grid import build_grid, seg_d2
+
+    rng = np.random.default_rng(7)
+    pts = np.round(np.cumsum(rng.normal(0, 6, (60, 2)), axis=0))  # integer vertices: ties
+    seg, grid, start, cand, cand_d = build_grid(pts[:-1], pts[1:], margin_m=10.0, max_cells=4000)
+    x0, y0, cell, nx, ny = grid
+    checked = ties = 0
+    for c in range(int(nx * ny)):
+        lo, hi = start[c], start[c + 1]
+        i, j = divmod(int(c), int(ny))
+        cx, cy = (x0 + i * cell) + 0.5 * cell, (y0 + j * cell) + 0.5 * cell  # as the build
+        d = np.array([np.sqrt(seg_d2.py_func(cx, cy, seg, q)) for q in cand[lo:hi]])
+        np.testing.assert_array_equal(cand_d[lo:hi], d)
+        # the list is (distance, segment index) ascending: a stable sort by distance of the
+        # segments in index order
+        key = list(zip(d.tolist(), cand[lo:hi].tolist(), strict=True))
+        assert key == sorted(key)
+        checked += hi - lo
+        ties += int(np.sum(np.diff(d) == 0))
+    assert checked > 1000 and ties > 0
