@@ -4,11 +4,9 @@ The same safeguarded Newton steps as the array form it replaced (every tick step
 still moves by 1e-12 s or more, at most ``iterations`` times), evaluating the wheel angle and
 rate polynomials as SciPy's ``PPoly`` does (the same interval, powers of the offset
 summed from the constant term up, NaN outside the knots: the interpolants do not extrapolate),
-so the tick times are the same to the last bit. On 21 000 ticks of a 120 s ride at 1 kHz
-(every tick stepped 60 times: the safeguard lets converged ticks oscillate by an ulp, so the
-1e-12 s stop is rarely met) the array form took 0.11 s and a loop of the same sweeps 0.07 s;
-iterating each tick until its state repeats (:func:`newton_crossings`) takes a few steps a
-tick instead of 60.
+so the tick times are the same to the last bit. On 21 000 ticks of a 120 s ride at 1 kHz the
+array form took 0.11 s and a loop of the same sweeps 0.07 s; :func:`newton_crossings` steps
+each tick alone instead (3.5× faster on the default campaign's ticks).
 """
 
 from __future__ import annotations
