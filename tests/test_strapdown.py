@@ -196,3 +196,6 @@ def test_compiled_rk4_is_its_source_run_by_cpython(monkeypatch):
     out2 = np.empty((2, n))
     k.rk4_complete(t_ns, *cols, y0, G, np.array([7, 1], dtype=np.int64), out2)
     np.testing.assert_array_equal(out2, out_c[[7, 1]])
+    # No sample: refused with a message, not a write past an empty array.
+    with pytest.raises(ValueError, match="at least one sample"):
+        strapdown_complete(t_ns[:0], gyro[:0], accel[:0], Pose2D(0.0, 0.0, 0.0))

@@ -91,6 +91,8 @@ def _integrate_complete(
     from pipeline.core.strapdown_kernel import rk4_complete
 
     n = t_ns.shape[0]
+    if n == 0:
+        raise ValueError("the Complete Algorithm needs at least one sample (t_ns is empty)")
     gyro_cols = _three_columns(gyro, n, "gyro")
     accel_cols = _three_columns(accel, n, "accel")
     idx = np.array([j for j, name in enumerate(_STATES) if name in keep], dtype=np.int64)

@@ -56,6 +56,8 @@ def rk4_complete(t_ns, w1, w2, w3, f1, f2, f3, y0, g, keep, out):  # pragma: no 
     k3 = np.empty(9)
     k4 = np.empty(9)
     tmp = np.empty(9)
+    if n == 0:  # no sample to write (numba does not check bounds)
+        return y
     for i in range(keep.size):
         out[i, 0] = y[keep[i]]
     for k in range(n - 1):
