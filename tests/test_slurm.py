@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from _campaigns import tiny_config
+from _campaigns import SHARED_TINY, shared_campaign
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEFILE = str(ROOT / "Snakefile")
@@ -32,9 +32,10 @@ PROFILE_SLURM = ROOT / "config" / "profiles" / "slurm"
 
 pytestmark = pytest.mark.e2e
 
-# Two short simulated runs (half laps, as tests/test_archive.py's): what is compared is where
-# the jobs ran and that the bytes are the local run's, not what a longer run scores (#28).
-TINY = tiny_config("tiny-slurm", laps=0.5)
+# The session's shared campaign (two simulated half laps, tests/_campaigns.py): what is compared
+# is where the jobs ran and that the bytes are the local run's, not what a longer run scores. Its
+# local run is the one the archive and browser tests read, built once per session (#28).
+TINY = SHARED_TINY
 
 SUBMITTED = re.compile(r"Job (\S+) has been submitted with SLURM jobid (\d+) \(log: (.+?)\)\.")
 RUN_ID = re.compile(r"SLURM run ID: (\S+)")
@@ -146,16 +147,17 @@ def _result_files(wd: Path) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def campaigns(slurm_cluster, tmp_path_factory):
-    """The tiny 2-run campaign, once locally (local profile) and once through SLURM."""
+    """The tiny 2-run campaign: run locally (the session's shared build, `snakemake --cores 2`),
+    the jobs a local run of the default target has (a dry run in an empty folder), and the same
+    campaign run through SLURM."""
+    local = shared_campaign(tmp_path_factory)
     cfg = yaml.safe_dump(TINY)
-    local = tmp_path_factory.mktemp("local")
-    (local / "tiny.yaml").write_text(cfg)
-    t0 = time.monotonic()
-    res_local = _snakemake(
-        local, "--profile", str(PROFILE_LOCAL), "--configfile", "tiny.yaml", timeout=900
+    dry = tmp_path_factory.mktemp("dry")
+    (dry / "tiny.yaml").write_text(cfg)
+    res_dry = _snakemake(
+        dry, "--profile", str(PROFILE_LOCAL), "--configfile", "tiny.yaml", "-n", timeout=300
     )
-    t_local = time.monotonic() - t0
-    assert res_local.returncode == 0, res_local.stderr[-3000:]
+    assert res_dry.returncode == 0, res_dry.stderr[-3000:]
 
     slurm = tmp_path_factory.mktemp("slurm")
     (slurm / "tiny.yaml").write_text(cfg)
@@ -174,14 +176,11 @@ def campaigns(slurm_cluster, tmp_path_factory):
     )
     t_slurm = time.monotonic() - t0
     assert res_slurm.returncode == 0, res_slurm.stderr[-5000:]
-    return {
-        "local": (local, res_local, t_local),
-        "slurm": (slurm, res_slurm, t_slurm),
-    }
+    return {"local": local, "dry": res_dry, "slurm": (slurm, res_slurm, t_slurm)}
 
 
 def test_every_job_ran_on_slurm(campaigns, capsys):
-    _local, res_local, t_local = campaigns["local"]
+    res_dry = campaigns["dry"]
     _wd, res, t_slurm = campaigns["slurm"]
     log = res.stdout + res.stderr
     assert "Using profile" in log and "profiles/slurm" in log
@@ -207,10 +206,7 @@ def test_every_job_ran_on_slurm(campaigns, capsys):
             }
         )
     with capsys.disabled():
-        print(
-            f"\nSLURM run {run_ids[0]}: {len(rows)} jobs in {t_slurm:.0f} s "
-            f"(same campaign locally: {t_local:.0f} s)"
-        )
+        print(f"\nSLURM run {run_ids[0]}: {len(rows)} jobs in {t_slurm:.0f} s")
         for r in rows:
             print(
                 f"  SLURM job {r['id']:>5}  {r['rule']:<16} {r['wildcards']:<6} "
@@ -219,7 +215,7 @@ def test_every_job_ran_on_slurm(campaigns, capsys):
     assert rows, "no 'submitted with SLURM jobid' lines in the Snakemake log"
     assert all(r["state"] == "COMPLETED" for r in rows), rows
     assert {r["name"] for r in rows} == set(run_ids)  # the plugin names jobs by its run id
-    expected = _job_stats(res_local.stdout + res_local.stderr)
+    expected = _job_stats(res_dry.stdout + res_dry.stderr)
     # The profile groups each run's chain into one SLURM job ("run"): its rules are the ones its
     # batch log shows the inner Snakemake running.
     ran: Counter = Counter()
@@ -305,7 +301,7 @@ def test_jobs_inherit_the_submitting_environment(slurm_cluster, tmp_path: Path):
 
 
 def test_slurm_results_are_byte_identical_to_a_local_run(campaigns):
-    local = _result_files(campaigns["local"][0])
+    local = _result_files(campaigns["local"])
     slurm = _result_files(campaigns["slurm"][0])
     assert any(k.startswith("raw/simulated/") for k in local)
     assert "results/metrics.csv" in local and "results/sweep_lambda.parquet" in local
