@@ -109,7 +109,7 @@ def test_cross_track_error_sign_and_ties_at_a_vertex():
 def test_grid_candidate_lists_are_stably_sorted_by_centre_distance():
     """Each cell's candidates run nearest to the cell's centre first (the query stops at the
     first one whose lower bound exceeds its best), equal distances in segment order: the order
-    np.argsort(kind="mergesort") gives, which the build's insertion sort replaces."""
+    np.argsort(kind="mergesort") gives, which the build's own merge sort replaces."""
     from pipeline.core.segment_grid import build_grid, seg_d2
 
     rng = np.random.default_rng(7)
@@ -130,3 +130,16 @@ def test_grid_candidate_lists_are_stably_sorted_by_centre_distance():
         checked += hi - lo
         ties += int(np.sum(np.diff(d) == 0))
     assert checked > 1000 and ties > 0
+
+
+@pytest.mark.parametrize("n", [0, 1, 15, 16, 17, 33, 500, 1801])
+def test_grid_stable_order_is_numpys_stable_argsort(n):
+    """The build's merge sort of insertion-sorted runs against np.argsort(kind="stable"), on
+    lengths about its run of 16 and on the 1801 candidates of a cell inside a 0.05° fillet
+    (where insertion alone was quadratic), with many equal keys."""
+    from pipeline.core.segment_grid import _stable_order
+
+    d = np.random.default_rng(n).integers(0, max(n // 4, 1), n).astype(np.float64)
+    order, tmp = np.empty(n, np.int64), np.empty(n, np.int64)
+    _stable_order(d, order, tmp)
+    np.testing.assert_array_equal(order, np.argsort(d, kind="stable"))

@@ -163,21 +163,50 @@ def _prune(seg, subset, x0, y0, x1, y1, lb, out):
     return n
 
 
-@numba.njit(inline="always")
-def _stable_order(d, order):
-    """``order`` = np.argsort(d, kind="mergesort") (stable: equal values keep index order), by
-    insertion: a cell's list is short (22 on average on the block), and numba's mergesort
-    took 2.4 s to compile on a fresh clone, in every job that builds a grid first."""
-    for m in range(d.size):
+_RUN = 16  # insertion-sorted run length of _stable_order's merge sort
+
+
+@numba.njit
+def _stable_order(d, order, tmp):
+    """``order`` = np.argsort(d, kind="mergesort") (stable: equal values keep index order).
+
+    A bottom-up merge sort of insertion-sorted runs of :data:`_RUN`: most lists are short (22
+    candidates on average on the 364-vertex block), but a fine polyline's cells near a fillet's
+    centre list every segment of its arc (1800 on a 0.05° arc), where insertion alone is
+    quadratic. Written out because numba's own mergesort took 2.4 s to compile on a fresh clone,
+    in every job that builds a grid first. ``tmp`` is scratch of at least ``d.size``.
+    """
+    n = d.size
+    for m in range(n):
         order[m] = m
-    for m in range(1, d.size):
-        key = order[m]
-        dk = d[key]
-        j = m - 1
-        while j >= 0 and d[order[j]] > dk:
-            order[j + 1] = order[j]
-            j -= 1
-        order[j + 1] = key
+    for lo in range(0, n, _RUN):
+        hi = min(lo + _RUN, n)
+        for m in range(lo + 1, hi):
+            key = order[m]
+            dk = d[key]
+            j = m - 1
+            while j >= lo and d[order[j]] > dk:
+                order[j + 1] = order[j]
+                j -= 1
+            order[j + 1] = key
+    width = _RUN
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            i = lo
+            j = mid
+            for k in range(lo, hi):
+                # the left run's element first on a tie: stable
+                if i < mid and (j >= hi or d[order[i]] <= d[order[j]]):
+                    tmp[k] = order[i]
+                    i += 1
+                else:
+                    tmp[k] = order[j]
+                    j += 1
+        for m in range(n):
+            order[m] = tmp[m]
+        width *= 2
 
 
 @numba.njit(cache=True, nogil=True)
@@ -188,6 +217,7 @@ def _build(seg, x0, y0, cell, nx, ny):
     lb = np.empty(n_seg)
     buf = np.empty(n_seg, np.int64)
     sub = np.empty(n_seg, np.int64)
+    scratch = np.empty(n_seg, np.int64)
     every = np.arange(n_seg)
     start = np.zeros(nx * ny + 1, np.int64)
     cap = 4 * nx * ny + n_seg
@@ -228,7 +258,7 @@ def _build(seg, x0, y0, cell, nx, ny):
                     for m in range(n):
                         d[m] = math.sqrt(seg_d2(cx, cy, seg, buf[m]))
                     order = np.empty(n, np.int64)
-                    _stable_order(d, order)  # index order on ties
+                    _stable_order(d, order, scratch)  # index order on ties
                     for m in range(n):
                         cand[total + m] = buf[order[m]]
                         cand_d[total + m] = d[order[m]]
