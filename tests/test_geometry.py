@@ -143,3 +143,29 @@ def test_grid_stable_order_is_numpys_stable_argsort(n):
     order, tmp = np.empty(n, np.int64), np.empty(n, np.int64)
     _stable_order(d, order, tmp)
     np.testing.assert_array_equal(order, np.argsort(d, kind="stable"))
+
+
+def test_grid_over_its_candidate_budget_narrows_its_margin_not_its_answers():
+    """A finely drawn block (0.25° arcs) over a small budget: the margin shrinks until the lists
+    fit, and every point, on the grid or off it (measured against every segment), gets the
+    same nearest segment and squared distance as with the full 100 m margin."""
+    from pipeline.core.segment_grid import build_grid, nearest_batch
+
+    pts = RoundedRectangle(167, 124, 7.3, 10.0).centreline("cw", max_step_deg=0.25).points
+    a, b = pts, np.roll(pts, -1, axis=0)
+    full = build_grid(a, b)
+    small = build_grid(a, b, max_candidates=full[3].size // 8)
+    assert small[3].size <= full[3].size // 8
+    assert small[1][0] > full[1][0] and small[1][1] > full[1][1]  # a narrower margin
+    none = build_grid(a, b, max_candidates=0)  # nothing fits: no margin, whatever it holds
+    np.testing.assert_allclose(none[1][:2], pts.min(axis=0))
+    rng = np.random.default_rng(11)
+    x, y = rng.uniform(-150, 320, 20_000), rng.uniform(-150, 280, 20_000)
+    answers = []
+    for seg, grid, start, cand, cand_d in (full, small, none):
+        d2, q = np.empty(x.size), np.empty(x.size, np.int64)
+        nearest_batch(x, y, seg, grid, start, cand, cand_d, d2, q)
+        answers.append((d2, q))
+    for d2, q in answers[1:]:
+        np.testing.assert_array_equal(d2, answers[0][0])
+        np.testing.assert_array_equal(q, answers[0][1])

@@ -210,8 +210,10 @@ def _stable_order(d, order, tmp):
 
 
 @numba.njit(cache=True, nogil=True)
-def _build(seg, x0, y0, cell, nx, ny):
-    """CSR candidate lists (start, cand, cand_d) of the nx × ny grid, cell (i, j) = i·ny + j."""
+def _build(seg, x0, y0, cell, nx, ny, limit):
+    """CSR candidate lists (start, cand, cand_d, True) of the nx × ny grid, cell (i, j) =
+    i·ny + j; (empty arrays, False) as soon as the lists would hold more than ``limit``
+    candidates (``limit`` < 0: no limit)."""
     n_seg = seg.shape[0]
     eps = cell * _REL + _REL  # cells are tested slightly enlarged: a point's cell is rounded
     lb = np.empty(n_seg)
@@ -243,8 +245,12 @@ def _build(seg, x0, y0, cell, nx, ny):
                         seg, coarse, fx0 - eps, fy0 - eps, fx0 + cell + eps, fy0 + cell + eps,
                         lb, buf,
                     )  # fmt: skip
+                    if limit >= 0 and total + n > limit:
+                        return start, np.empty(0, np.int32), np.empty(0), False
                     if total + n > cap:
                         cap = 2 * (total + n)
+                        if limit >= 0:
+                            cap = min(cap, limit)
                         grown = np.empty(cap, np.int32)
                         grown_d = np.empty(cap)
                         for m in range(total):
@@ -277,7 +283,7 @@ def _build(seg, x0, y0, cell, nx, ny):
             out_d[m] = cand_d[r]
             m += 1
     start[nx * ny] = m
-    return start, out, out_d
+    return start, out, out_d, True
 
 
 def segment_table(a: NDArray, b: NDArray) -> NDArray[np.float64]:
@@ -288,29 +294,47 @@ def segment_table(a: NDArray, b: NDArray) -> NDArray[np.float64]:
     return np.ascontiguousarray(np.column_stack([a, d, inv_l2]))
 
 
+#: Candidates a grid may hold (about 12 B each, and up to three times that while it is built):
+#: 4 M ≈ 48 MB. The 364-vertex block holds 2.6 M with its 100 m margin.
+MAX_CANDIDATES = 4_000_000
+
+
 def build_grid(
     a: NDArray,
     b: NDArray,
     margin_m: float = 100.0,
     max_cells: int = 400_000,
     min_cell_m: float = 1.0,
+    max_candidates: int = MAX_CANDIDATES,
 ) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
-    """Segments a → b and their grid over the bounding box plus ``margin_m``:
+    """Segments a → b and their grid over the bounding box plus a margin:
     (seg, grid, start, cand, cand_d), grid = (x0, y0, cell, nx, ny).
 
     Cells are at least ``min_cell_m`` and as small as ``max_cells`` allows: on the 364-vertex
     block 1 m cells give 119 k cells and 22 candidates per cell on average (the long lists are
     far outside the corners, where the 1° arcs are nearly equidistant; paths rarely go there),
     about 30 MB, built in about 0.2 s (benchmarks/bench_sweep.py prints it).
+
+    The margin is ``margin_m`` unless the lists would then hold more than ``max_candidates``:
+    a finely drawn survey's arcs give far longer lists (the block drawn at 0.05°, 7204
+    vertices, holds 49 M candidates, 590 MB, with a 100 m margin; 6 M with 30 m). The margin is
+    then halved until they fit, down to none, and a grid with no margin is kept whatever it
+    holds. The answers do not change with the margin (a point outside the grid measures every
+    segment, by the same rule), only the time a query far from the line takes.
     """
     seg = segment_table(a, b)
     pts = np.vstack([seg[:, :2], seg[:, :2] + seg[:, 2:4]])
-    lo = pts.min(axis=0) - margin_m
-    hi = pts.max(axis=0) + margin_m
-    ext = hi - lo
-    cell = max(float(min_cell_m), float(np.sqrt(ext[0] * ext[1] / max_cells)))
-    nx, ny = (max(1, int(np.ceil(e / cell))) for e in ext)
-    start, cand, cand_d = _build(seg, float(lo[0]), float(lo[1]), cell, nx, ny)
+    margins = [margin_m / 2.0**k for k in range(5)] + [0.0]
+    for k, margin in enumerate(margins):
+        lo = pts.min(axis=0) - margin
+        hi = pts.max(axis=0) + margin
+        ext = hi - lo
+        cell = max(float(min_cell_m), float(np.sqrt(ext[0] * ext[1] / max_cells)))
+        nx, ny = (max(1, int(np.ceil(e / cell))) for e in ext)
+        limit = -1 if k == len(margins) - 1 else int(max_candidates)
+        start, cand, cand_d, fits = _build(seg, float(lo[0]), float(lo[1]), cell, nx, ny, limit)
+        if fits:
+            break
     return seg, np.array([lo[0], lo[1], cell, nx, ny], np.float64), start, cand, cand_d
 
 
