@@ -32,6 +32,23 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
     return (cores or 1) + (1 if shutil.which("sbatch") else 0)
 
 
+#: The modules that run whole campaigns, minutes each (``--durations``), collected first: xdist
+#: hands each worker a module at a time in collection order, and one of these picked up last
+#: would run on alone while the other workers sit idle (#28).
+FIRST_MODULES = (
+    "test_archive.py",
+    "test_workflow_e2e.py",
+    "test_slurm.py",
+    "test_lambda_study.py",
+    "test_coverage.py",
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(FIRST_MODULES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable within a module
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption(
         "--fuzz-examples",

@@ -187,6 +187,7 @@ def test_the_same_campaign_gives_the_same_archive_bytes(archived, tmp_path):
 
 
 @pytest.mark.e2e
+@pytest.mark.slow  # the whole campaign again, its kernels compiled afresh from the archive
 def test_rerun_from_the_unpacked_archive_gives_the_same_bytes(archived, tmp_path):
     archived_files = contents(archived.path)
     dest = tmp_path / "unpacked"

@@ -30,7 +30,7 @@ SCRIPT = ROOT / ".ci" / "install-slurm.sh"
 PROFILE_LOCAL = ROOT / "config" / "profiles" / "local"
 PROFILE_SLURM = ROOT / "config" / "profiles" / "slurm"
 
-pytestmark = pytest.mark.e2e
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 # The session's shared campaign (two simulated half laps, tests/_campaigns.py): what is compared
 # is where the jobs ran and that the bytes are the local run's, not what a longer run scores. Its

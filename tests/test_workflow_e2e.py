@@ -115,6 +115,7 @@ def test_sweep_table_is_tidy(tiny_campaign: Path):
         assert t["xte_rms_m"][i] == pytest.approx(basic["xte_rms_m"], rel=2e-5)
 
 
+@pytest.mark.slow  # a second campaign
 def test_results_are_byte_identical_on_a_second_run(tiny_campaign: Path, tmp_path: Path):
     (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(TINY))
     res = snakemake(
@@ -178,6 +179,7 @@ XBOW["runs"]["b"]["simulate"]["companion"] = "wheel_ticks"
 XBOW["report"] = {"simulation_sections": "off"}
 
 
+@pytest.mark.slow  # a second campaign, logged as serial captures
 def test_crossbow_campaign_runs_like_mcap(tmp_path: Path):
     (tmp_path / "xb.yaml").write_text(yaml.safe_dump(XBOW))
     res = snakemake(tmp_path, "--configfile", "xb.yaml")
