@@ -169,3 +169,35 @@ def test_grid_over_its_candidate_budget_narrows_its_margin_not_its_answers():
     for d2, q in answers[1:]:
         np.testing.assert_array_equal(d2, answers[0][0])
         np.testing.assert_array_equal(q, answers[0][1])
+
+
+def test_boxes_nearest_is_every_segment_measured():
+    """Outside the grid, the boxes of consecutive segments give what measuring every segment
+    gives: the least (squared distance, index), ties by the lower index (integer vertices and
+    integer points, many exact ties), and a lower bound of the second smallest distance."""
+    from pipeline.core.segment_grid import (
+        BOX_SEGMENTS,
+        boxes_nearest,
+        chunk_boxes,
+        seg_d2,
+        segment_table,
+    )
+
+    rng = np.random.default_rng(4)
+    pts = np.round(np.cumsum(rng.normal(0, 3, (1500, 2)), axis=0))
+    keep = np.any(np.diff(pts, axis=0) != 0, axis=1)
+    seg = segment_table(pts[:-1][keep], pts[1:][keep])
+    boxes = chunk_boxes(seg)
+    assert boxes.shape == (-(-seg.shape[0] // BOX_SEGMENTS), 4)
+    lb2 = np.empty(boxes.shape[0])
+    lo, hi = pts.min(axis=0) - 80, pts.max(axis=0) + 80
+    ties = 0
+    for x, y in np.round(rng.uniform(lo, hi, (400, 2))):
+        d2 = np.array([seg_d2.py_func(x, y, seg, q) for q in range(seg.shape[0])])
+        best, bq, sec = boxes_nearest(x, y, seg, boxes, lb2)
+        q_min = int(np.flatnonzero(d2 == d2.min())[0])
+        assert (best, bq) == (d2.min(), q_min)
+        second = np.partition(d2, 1)[1]
+        assert sec <= second * (1 + 1e-12) + 1e-12
+        ties += int(second == best)
+    assert ties > 0

@@ -77,6 +77,8 @@ def nearest_batch(px, py, seg, grid, start, cand, cand_d, d2_out, q_out):
     runs it only where its nearest-segment certificate runs out (:mod:`pipeline.core.sweep`)."""
     rho = grid[2] * (0.5 * math.sqrt(2.0)) * (1.0 + _REL) + _REL
     n_seg = seg.shape[0]
+    boxes = np.empty((0, 4))  # for points outside the grid, made on the first
+    lb2 = np.empty(0)
     for i in range(px.shape[0]):
         x = px[i]
         y = py[i]
@@ -94,11 +96,10 @@ def nearest_batch(px, py, seg, grid, start, cand, cand_d, d2_out, q_out):
                     best = d2
                     bq = q
         else:
-            for q in range(n_seg):
-                d2 = seg_d2(x, y, seg, q)
-                if d2 < best or (d2 == best and q < bq):
-                    best = d2
-                    bq = q
+            if boxes.shape[0] == 0:
+                boxes = chunk_boxes(seg)
+                lb2 = np.empty(boxes.shape[0])
+            best, bq, _ = boxes_nearest(x, y, seg, boxes, lb2)
         d2_out[i] = best
         q_out[i] = bq
 
@@ -108,6 +109,78 @@ def _point_box_d2(px, py, x0, y0, x1, y1):
     dx = max(x0 - px, 0.0, px - x1)
     dy = max(y0 - py, 0.0, py - y1)
     return dx * dx + dy * dy
+
+
+#: Consecutive segments per box of :func:`chunk_boxes`.
+BOX_SEGMENTS = 32
+#: Absolute slack [m²] of a box's lower bound against computed squared distances: their
+#: rounding is about 1e-16 of the squared coordinates' differences, far below 1 mm².
+_BOX_ABS2 = 1e-6
+
+
+@numba.njit(cache=True, nogil=True)
+def chunk_boxes(seg):
+    """Bounding boxes (x0, y0, x1, y1) of each run of :data:`BOX_SEGMENTS` consecutive segments:
+    a polyline's consecutive segments are neighbours, so the boxes are small."""
+    n = seg.shape[0]
+    nb = (n + BOX_SEGMENTS - 1) // BOX_SEGMENTS
+    boxes = np.empty((nb, 4))
+    for b in range(nb):
+        x0 = np.inf
+        y0 = np.inf
+        x1 = -np.inf
+        y1 = -np.inf
+        for q in range(b * BOX_SEGMENTS, min((b + 1) * BOX_SEGMENTS, n)):
+            ax, ay = seg[q, 0], seg[q, 1]
+            bx, by = ax + seg[q, 2], ay + seg[q, 3]
+            x0 = min(x0, ax, bx)
+            y0 = min(y0, ay, by)
+            x1 = max(x1, ax, bx)
+            y1 = max(y1, ay, by)
+        boxes[b, 0] = x0
+        boxes[b, 1] = y0
+        boxes[b, 2] = x1
+        boxes[b, 3] = y1
+    return boxes
+
+
+@numba.njit(inline="always")
+def boxes_nearest(px, py, seg, boxes, lb2):
+    """(squared distance, index) of the segment nearest to (px, py), and a lower bound of the
+    second smallest squared distance, by the boxes of :func:`chunk_boxes` (``lb2`` scratch of
+    their number): for a point outside the grid, instead of measuring every segment.
+
+    The box nearest to the point is measured first, then every box not farther than the best
+    so far (with slack); a box left out holds no segment as near, so the answer, ties by the
+    lower index included, is the one measuring every segment gives.
+    """
+    nb = boxes.shape[0]
+    n = seg.shape[0]
+    tie = 1.0 + 4.0 * _REL
+    first = 0
+    for b in range(nb):
+        lb2[b] = _point_box_d2(px, py, boxes[b, 0], boxes[b, 1], boxes[b, 2], boxes[b, 3])
+        if lb2[b] < lb2[first]:
+            first = b
+    best = np.inf
+    sec = np.inf
+    bq = n
+    for k in range(-1, nb):
+        b = first if k < 0 else k
+        if k >= 0 and b == first:
+            continue
+        if lb2[b] > best * tie + _BOX_ABS2:
+            sec = min(sec, (lb2[b] - _BOX_ABS2) / tie)
+            continue
+        for q in range(b * BOX_SEGMENTS, min((b + 1) * BOX_SEGMENTS, n)):
+            d2 = seg_d2(px, py, seg, q)
+            if d2 < best or (d2 == best and q < bq):
+                sec = min(sec, best)
+                best = d2
+                bq = q
+            else:
+                sec = min(sec, d2)
+    return best, bq, sec
 
 
 @numba.njit(inline="always")

@@ -51,7 +51,14 @@ from numpy.typing import NDArray
 from pipeline.core.geometry import RoundedRectangle
 from pipeline.core.metrics import METRIC_KEYS
 from pipeline.core.navigate import Pose2D
-from pipeline.core.segment_grid import _REL, build_grid, nearest_batch, polyline_index
+from pipeline.core.segment_grid import (
+    _REL,
+    boxes_nearest,
+    build_grid,
+    chunk_boxes,
+    nearest_batch,
+    polyline_index,
+)
 from pipeline.frames import G
 
 # Histogram keys: the top 16 bits of |XTE| as float32 (sign 0, 8 exponent bits, 7 mantissa
@@ -193,7 +200,7 @@ def _far(c, geo, seg, start, cand):
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _advance_polyline(
     st, n_off, first, lam2, c2, w, quarter_dt, step, cos2_min, geo, seg, start, cand, cand_d,
-    far, cs, cert, thr, budget, i0, i1, xs,
+    far, cs, cert, thr, budget, boxes, lb2, i0, i1, xs,
 ):  # fmt: skip
     """As :func:`_advance`, with |XTE| the distance to a polyline (``geo`` = grid of
     :func:`polyline_grid` and the road half width; positions x north, y east, ψ from north).
@@ -210,8 +217,8 @@ def _advance_polyline(
     computed distance can be the smaller one). Where that fails (or at a NaN), the grid search
     of nearest_batch, which also gives L: the second smallest distance measured, bounded by the
     early-exit bound of the candidates it skips and by :func:`_far` for the segments outside the
-    cell's list (filled in ``far`` on a cell's first visit); outside the grid every segment is
-    measured. Only distances are needed, so ties between segments need no rule here.
+    cell's list (filled in ``far`` on a cell's first visit); outside the grid the boxes of
+    consecutive segments (``boxes``, :func:`pipeline.core.segment_grid.boxes_nearest`). Only distances are needed, so ties between segments need no rule here.
 
     With ``thr`` empty every |XTE| is exact (the first or only pass). Otherwise (the second
     pass, which needs only the values in bin ``target[j]``, whose lower edge is ``thr[j]``),
@@ -291,14 +298,7 @@ def _advance_polyline(
                     else:
                         sec = min(sec, d2)
             else:
-                for q in range(n_seg):
-                    d2 = _d2(xa, xb, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], seg[q, 4])
-                    if d2 < best:
-                        sec = best
-                        best = d2
-                        bq = q
-                    else:
-                        sec = min(sec, d2)
+                best, bq, sec = boxes_nearest(xa, xb, seg, boxes, lb2)
             d2s[j] = best
             if bq < n_seg:
                 for r in range(5):
@@ -393,6 +393,9 @@ def _sweep_pass(
         for r in range(5):
             cs[r, j] = seg[0, r] if seg.shape[0] else 0.0
     cert = np.full(k, -1.0)
+    # for the points outside the grid (segment_grid.boxes_nearest)
+    boxes = chunk_boxes(seg)  # none for the block
+    lb2 = np.empty(boxes.shape[0])
     chunk = np.empty((CHUNK, k))
     keys = np.empty((CHUNK, k), np.int64)
     for i0 in range(0, n, CHUNK):
@@ -407,7 +410,7 @@ def _sweep_pass(
         else:
             _advance_polyline(
                 st, n_off, first, lam2, c2, w, quarter_dt, step, cos2_min, geo, seg, start,
-                cand_seg, cand_d, far, cs, cert, thr, budget, lo, i1, out,
+                cand_seg, cand_d, far, cs, cert, thr, budget, boxes, lb2, lo, i1, out,
             )  # fmt: skip
         _bin_keys(xs, keys[:m])
         if collect:
