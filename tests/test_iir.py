@@ -11,7 +11,15 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from pipeline.core.iir import butter_lowpass_sos, sosfilt_zi, sosfiltfilt
+from pipeline.core.iir import (
+    bilinear,
+    butter_bandpass_sos,
+    butter_lowpass_sos,
+    lfilter,
+    sosfilt,
+    sosfilt_zi,
+    sosfiltfilt,
+)
 
 
 @pytest.mark.parametrize("order", range(1, 11))
@@ -71,3 +79,78 @@ def test_bad_designs_and_inputs_are_refused():
         sosfiltfilt(butter_lowpass_sos(2, 3.0, 100.0), np.ones(10), padlen=10)
     with pytest.raises(ValueError, match="sos"):
         sosfiltfilt(np.ones((2, 5)), np.ones(100))
+
+
+# --------------------------------------------------------------- the simulator's filters
+@pytest.mark.parametrize("order", [1, 2, 3, 4])
+def test_band_pass_design_is_scipys_to_the_bit(order):
+    rng = np.random.default_rng(order)
+    for _ in range(60):
+        fs = rng.uniform(50.0, 5000.0)
+        lo = rng.uniform(0.005, 0.4) * fs / 2
+        hi = rng.uniform(lo / (fs / 2) + 0.01, 0.99) * fs / 2
+        want = signal.butter(order, [lo, hi], btype="bandpass", fs=fs, output="sos")
+        np.testing.assert_array_equal(butter_bandpass_sos(order, (lo, hi), fs), want)
+
+
+def test_band_pass_design_passes_its_band():
+    """Unit gain at the geometric centre of the band (pre-warped), -3 dB at both edges."""
+    fs, band = 4000.0, (2.0, 8.0)
+    sos = butter_bandpass_sos(2, band, fs)
+    _, h = signal.sosfreqz(sos, worN=[np.sqrt(band[0] * band[1]), *band], fs=fs)
+    np.testing.assert_allclose(np.abs(h), [1.0, 2**-0.5, 2**-0.5], rtol=1e-3)
+
+
+@pytest.mark.parametrize("shape, axis", [((3000,), -1), ((3000, 6), 0), ((4, 2500), 1)])
+def test_forward_pass_with_states_is_scipys_to_the_bit(shape, axis):
+    rng = np.random.default_rng(len(shape))
+    x = rng.standard_normal(shape)
+    sos = signal.butter(2, [2.0, 8.0], btype="bandpass", fs=400.0, output="sos")
+    np.testing.assert_array_equal(sosfilt(sos, x, axis=axis), signal.sosfilt(sos, x, axis=axis))
+    zi_shape = list(shape)
+    zi_shape[axis] = 2  # scipy's: x's shape with the filtered axis replaced by 2
+    zi = rng.standard_normal((sos.shape[0], *zi_shape))
+    zi_given = zi.copy()
+    y, zf = sosfilt(sos, x, axis=axis, zi=zi)
+    y_ref, zf_ref = signal.sosfilt(sos, x, axis=axis, zi=zi)
+    np.testing.assert_array_equal(y, y_ref)
+    np.testing.assert_array_equal(zf, zf_ref)
+    np.testing.assert_array_equal(zi, zi_given)  # the caller's states are not written
+    # in two blocks, the states carried over: the same doubles as in one
+    half = shape[axis] // 2
+    first, zm = sosfilt(sos, np.take(x, range(half), axis=axis), axis=axis, zi=zi)
+    second, _ = sosfilt(sos, np.take(x, range(half, shape[axis]), axis=axis), axis=axis, zi=zm)
+    np.testing.assert_array_equal(np.concatenate([first, second], axis=axis), y_ref)
+
+
+@pytest.mark.parametrize(
+    "b, a",
+    [
+        ([2 * 0.3 * 7.0, 49.0], [1.0, 2 * 0.3 * 7.0, 49.0]),  # road.py's suspension modes
+        ([9.0], [1.0, 2 * 0.7 * 3.0, 9.0]),  # vehicle.py's second-order lag
+        ([1.0], [2.0, 1.0]),
+        ([0.0, 1.0, 0.5], [1.0, 0.4, 3.0, 2.0]),
+    ],
+)
+@pytest.mark.parametrize("fs", [100.0, 333.3, 1000.0])
+def test_bilinear_and_lfilter_are_scipys_to_the_bit(b, a, fs):
+    bz, az = bilinear(b, a, fs)
+    bz_ref, az_ref = signal.bilinear(b, a, fs=fs)
+    np.testing.assert_array_equal(bz, bz_ref)
+    np.testing.assert_array_equal(az, az_ref)
+    rng = np.random.default_rng(int(fs))
+    x = rng.standard_normal((2000, 3))
+    np.testing.assert_array_equal(
+        lfilter(bz, az, x, axis=0), signal.lfilter(bz_ref, az_ref, x, axis=0)
+    )
+    np.testing.assert_array_equal(lfilter(b, a, x[:, 0]), signal.lfilter(b, a, x[:, 0]))
+
+
+def test_first_order_lag_is_scipys_and_settles_to_its_input():
+    a = float(np.exp(-1.0 / (100.0 * 0.05)))
+    x = np.ones(400)
+    y = lfilter([1 - a], [1.0, -a], x)
+    np.testing.assert_array_equal(y, signal.lfilter([1 - a], [1.0, -a], x))
+    assert y[0] == pytest.approx(1 - a) and y[-1] == pytest.approx(1.0, abs=1e-12)
+    with pytest.raises(ValueError, match="at least two terms"):
+        lfilter([1.0], [1.0], x)

@@ -1,4 +1,5 @@
-"""Zero-phase Butterworth low-pass filters as second-order sections, without ``scipy.signal``.
+"""Butterworth filters as second-order sections, and low-order recursive filters, without
+``scipy.signal``.
 
 The estimator filters with a Butterworth low-pass run forward and backward (thesis Figs. 9,
 10: the conditioning's low-pass, and the fused roll's complementary split). ``scipy.signal``
@@ -9,7 +10,14 @@ estimator needs, the design (:func:`butter_lowpass_sos`, ``scipy.signal.butter(N
 output="sos", fs=fs)``) and the forward-backward pass (:func:`sosfiltfilt`,
 ``scipy.signal.sosfiltfilt`` with odd padding), in the same floating-point operations in the
 same order as scipy 1.11-1.17 (BSD-3-Clause) does, so the results are the same doubles
-(``tests/test_iir.py`` compares them bit for bit). The simulator keeps ``scipy.signal``.
+(``tests/test_iir.py`` compares them bit for bit).
+
+The simulator's filters are here for the same reason (a ``simulate`` job and every λ-study case
+job imported ``scipy.signal`` for them, 0.7-1.3 s): the band-pass design of its road noise
+(:func:`butter_bandpass_sos`, ``lp2bp_zpk`` then the same steps), the forward pass with states
+carried from block to block (:func:`sosfilt`), the bilinear transform of its suspension and lag
+models (:func:`bilinear`, scipy's numpy polynomial arithmetic) and their direct-form II
+transposed recursion (:func:`lfilter`), again the same doubles as scipy's.
 
 The design follows scipy's path: the analog prototype's poles (``buttap``), the pre-warped
 cut-off (bilinear transform, ω = 2 fs tan(π f / fs)), ``lp2lp_zpk``, ``bilinear_zpk``, then
@@ -146,6 +154,42 @@ def _zpk2sos(z: NDArray, p: NDArray, k: float) -> NDArray:
     return sos
 
 
+def butter_bandpass_sos(order: int, band_hz: tuple[float, float], fs_hz: float) -> NDArray:
+    """Digital Butterworth band-pass of ``order`` between ``band_hz`` = (low, high) for sample
+    rate ``fs_hz``, as (order, 6) second-order sections (the same doubles as
+    ``scipy.signal.butter(order, band_hz, btype="bandpass", output="sos", fs=fs_hz)``)."""
+    if int(order) != order or order < 1:
+        raise ValueError(f"order={order} must be an integer >= 1")
+    wn = np.asarray(band_hz, dtype=np.float64) / (fs_hz / 2)
+    if wn.shape != (2,) or not (0 < wn[0] < wn[1] < 1):
+        raise ValueError(f"band_hz={band_hz} must be (low, high) in (0, fs/2 = {fs_hz / 2})")
+    n = int(order)
+    m = np.arange(-n + 1, n, 2, dtype=np.float64)
+    p = -np.exp(1j * np.pi * m / (2 * n))  # buttap
+    z = np.asarray([], dtype=np.float64)
+    k = 1.0
+    warped = 2 * 2.0 * np.tan(np.pi * wn / 2.0)  # pre-warped at scipy's normalised fs = 2
+    bw = warped[1] - warped[0]
+    wo = float(np.sqrt(warped[0] * warped[1]))
+    bw = float(bw)
+    # lp2bp_zpk: scale to the bandwidth, then shift each root to ±wo (complex square roots)
+    degree = p.shape[0] - z.shape[0]
+    z_lp = (z * bw / 2).astype(np.complex128)
+    p_lp = (p * bw / 2).astype(np.complex128)
+    z_bp = np.concatenate((z_lp + np.sqrt(z_lp**2 - wo**2), z_lp - np.sqrt(z_lp**2 - wo**2)))
+    p_bp = np.concatenate((p_lp + np.sqrt(p_lp**2 - wo**2), p_lp - np.sqrt(p_lp**2 - wo**2)))
+    z_bp = np.concatenate((z_bp, np.zeros(degree)))  # the degree zeros at the origin
+    k_bp = k * bw**degree
+    # bilinear_zpk at fs = 2: the zeros at the origin go to z = +1, those at infinity to -1
+    fs2 = 2.0 * 2.0
+    degree = p_bp.shape[0] - z_bp.shape[0]
+    z_z = (fs2 + z_bp) / (fs2 - z_bp)
+    p_z = (fs2 + p_bp) / (fs2 - p_bp)
+    z_z = np.concatenate((z_z, -np.ones(degree)))
+    k_z = k_bp * np.real(np.prod(fs2 - z_bp) / np.prod(fs2 - p_bp))
+    return _zpk2sos(z_z, p_z, float(k_z))
+
+
 def butter_lowpass_sos(order: int, cutoff_hz: float, fs_hz: float) -> NDArray[np.float64]:
     """Digital Butterworth low-pass of ``order`` at ``cutoff_hz`` for sample rate ``fs_hz``, as
     (⌈order/2⌉, 6) second-order sections [b0 b1 b2 1 a1 a2] (the same doubles as
@@ -231,3 +275,96 @@ def sosfiltfilt(sos: NDArray, x: NDArray, axis: int = -1, padlen: int | None = N
     if edge > 0:
         y = y[:, edge:-edge]
     return np.moveaxis(y.reshape((*shape[:-1], y.shape[-1])), -1, axis)
+
+
+def sosfilt(
+    sos: NDArray, x: NDArray, axis: int = -1, zi: NDArray | None = None
+) -> NDArray | tuple[NDArray, NDArray]:
+    """``x`` filtered along ``axis`` through the sections ``sos``, from the states ``zi``
+    (scipy's shape: (n_sections,) + the shape of ``x`` with ``x.shape[axis]`` replaced by 2;
+    none: from rest): ``y``, or ``(y, zf)`` with the final states, of ``zi``'s shape, when ``zi``
+    is given (``scipy.signal.sosfilt``, the same doubles)."""
+    from pipeline.core.iir_kernel import sosfilt_rows
+
+    sos = np.atleast_2d(np.asarray(sos, dtype=np.float64))
+    if sos.ndim != 2 or sos.shape[1] != 6 or not np.all(sos[:, 3] == 1):
+        raise ValueError("sos must be (n_sections, 6) with sos[:, 3] == 1")
+    x = np.asarray(x, dtype=np.float64)
+    axis = axis % x.ndim
+    rows = np.moveaxis(x, axis, -1)
+    shape = rows.shape
+    y = np.array(rows.reshape(-1, shape[-1]), order="C")
+    ns = sos.shape[0]
+    if zi is None:
+        state = np.zeros((y.shape[0], ns, 2))
+    else:
+        zi = np.asarray(zi, dtype=np.float64)
+        want = (ns, *x.shape[:axis], 2, *x.shape[axis + 1 :])
+        if zi.shape != want:
+            raise ValueError(f"zi has shape {zi.shape}, not {want}")
+        # (signals, sections, 2), a copy: the kernel writes the states in place
+        zs = np.moveaxis(zi, axis + 1, -1)
+        state = np.array(np.moveaxis(zs.reshape(ns, -1, 2), 1, 0), order="C")
+    sosfilt_rows(sos, y, state)
+    y = np.moveaxis(y.reshape(shape), -1, axis)
+    if zi is None:
+        return y
+    zf = np.moveaxis(np.moveaxis(state, 0, 1).reshape(zs.shape), -1, axis + 1)
+    return y, zf
+
+
+def bilinear(b: NDArray, a: NDArray, fs: float) -> tuple[NDArray, NDArray]:
+    """The digital (b, a) of the analog transfer function b(s)/a(s) by the bilinear transform
+    at sample rate ``fs`` (``scipy.signal.bilinear``: the same numpy polynomial arithmetic, so
+    the same doubles)."""
+    b = np.trim_zeros(np.atleast_1d(np.asarray(b, dtype=np.float64)), "f")
+    a = np.trim_zeros(np.atleast_1d(np.asarray(a, dtype=np.float64)), "f")
+    if a.size == 0:
+        raise ValueError("bilinear: the denominator is zero")
+    fac = np.sqrt(fs * 2)
+    zp1 = np.polynomial.Polynomial((+1, 1)) / fac  # (z + 1) / fac
+    zm1 = np.polynomial.Polynomial((-1, 1)) * fac  # (z - 1) · fac
+    n = max(len(a), len(b)) - 1
+    num = sum(b_ * zp1 ** (n - q) * zm1**q for q, b_ in enumerate(b[::-1]))
+    den = sum(a_ * zp1 ** (n - q) * zm1**q for q, a_ in enumerate(a[::-1]))
+    # scipy's normalize: the denominator's leading zeros trimmed, both over its first term, the
+    # numerator's leading (near-)zero terms trimmed, one kept
+    num = np.atleast_2d(num.coef[::-1].copy())
+    den = np.trim_zeros(den.coef[::-1].copy(), "f")
+    num, den = num / den[0], den / den[0]
+    lead = 0
+    for j in range(num.shape[-1]):
+        if np.all(np.abs(num[:, j]) <= 1e-14):
+            lead += 1
+        else:
+            break
+    if lead:
+        num = num[:, min(lead, num.shape[1] - 1) :]
+    return num[0, :], den
+
+
+def lfilter(b: NDArray, a: NDArray, x: NDArray, axis: int = -1) -> NDArray[np.float64]:
+    """``x`` through b/a along ``axis``, from rest (``scipy.signal.lfilter(b, a, x, axis)`` for
+    a recursive filter, ``len(a)`` ≥ 2: the same doubles)."""
+    from pipeline.core.iir_kernel import lfilter_row
+
+    b = np.atleast_1d(np.asarray(b, dtype=np.float64))
+    a = np.atleast_1d(np.asarray(a, dtype=np.float64))
+    x = np.asarray(x, dtype=np.float64)
+    if a.ndim != 1 or b.ndim != 1 or a.size < 2 or a[0] == 0:
+        raise ValueError("lfilter: a must be 1-D, with a[0] != 0 and at least two terms")
+    n = max(a.size, b.size)  # both padded to one length, then over a[0], as scipy's kernel
+    bb = np.zeros(n)
+    aa = np.zeros(n)
+    bb[: b.size] = b
+    aa[: a.size] = a
+    a0 = aa[0]
+    bb /= a0
+    aa /= a0
+    rows = np.moveaxis(x, axis, -1)
+    shape = rows.shape
+    rows = np.ascontiguousarray(rows.reshape(-1, shape[-1]))
+    y = np.empty_like(rows)
+    for i in range(rows.shape[0]):
+        lfilter_row(bb, aa, rows[i], y[i])
+    return np.moveaxis(y.reshape(shape), -1, axis)

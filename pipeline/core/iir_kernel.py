@@ -9,6 +9,7 @@ does not filter never imports numba for it.
 from __future__ import annotations
 
 import numba
+import numpy as np
 
 
 @numba.njit(cache=True, nogil=True)
@@ -24,3 +25,22 @@ def sosfilt_rows(sos, x, zi):  # pragma: no cover - compiled
                 zi[i, s, 1] = sos[s, 2] * x_cur - sos[s, 5] * x_new
                 x_cur = x_new
             x[i, n] = x_cur
+
+
+@numba.njit(cache=True, nogil=True)
+def lfilter_row(b, a, x, y):  # pragma: no cover - compiled
+    """``y`` = ``x`` through the transfer function b/a from rest (``b``, ``a`` of one length,
+    ``a[0]`` = 1): scipy's ``lfilter`` kernel (direct form II transposed) in its order of
+    operations."""
+    n = b.shape[0]
+    z = np.zeros(max(n - 1, 1))
+    for k in range(x.shape[0]):
+        xn = x[k]
+        if n > 1:
+            yn = z[0] + b[0] * xn
+            for m in range(n - 2):
+                z[m] = z[m + 1] + xn * b[m + 1] - yn * a[m + 1]
+            z[n - 2] = xn * b[n - 1] - yn * a[n - 1]
+        else:
+            yn = xn * b[0]
+        y[k] = yn

@@ -303,9 +303,9 @@ def gauss_markov(
     w = rng.standard_normal((n, *shape)) * q
     if n:
         w[0] = rng.standard_normal(shape) * sigma
-    from scipy import signal  # here, not at import: scipy.signal costs a job ~1 s to import
+    from pipeline.core import iir
 
-    return signal.lfilter([1.0], [1.0, -phi], w, axis=0)
+    return iir.lfilter([1.0], [1.0, -phi], w, axis=0)
 
 
 def random_walk(

@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
+from pipeline.core import iir
 from pipeline.core.geometry import RoundedRectangle
 from pipeline.sim.route import RoutePath
 
@@ -56,8 +56,8 @@ class RoadProfile:
 
         def mode(x: NDArray, f: float) -> NDArray:
             w, z = 2 * np.pi * f, self.damping_ratio
-            b, a = signal.bilinear([2 * z * w, w * w], [1.0, 2 * z * w, w * w], fs=fs_hz)
-            return signal.lfilter(b, a, x - x[0]) + x[0]
+            b, a = iir.bilinear([2 * z * w, w * w], [1.0, 2 * z * w, w * w], fs_hz)
+            return iir.lfilter(b, a, x - x[0]) + x[0]
 
         return mode(0.5 * (z_r + z_f), self.heave_hz), mode(
             (z_f - z_r) / wheelbase_m, self.pitch_hz

@@ -325,17 +325,17 @@ def speed_profile(route: RoutePath, rider: RiderParams) -> NDArray:
 
 def _second_order(x: NDArray, fs: float, wn: float, zeta: float) -> NDArray:
     """Causal second-order low-pass with unit DC gain, starting at rest."""
-    from scipy import signal  # here: ~1 s to import, and the Snakefile imports this module
+    from pipeline.core import iir
 
-    b, a = signal.bilinear([wn**2], [1.0, 2 * zeta * wn, wn**2], fs=fs)
-    return signal.lfilter(b, a, x)
+    b, a = iir.bilinear([wn**2], [1.0, 2 * zeta * wn, wn**2], fs)
+    return iir.lfilter(b, a, x)
 
 
 def _first_order(x: NDArray, fs: float, tau: float) -> NDArray:
     a = math.exp(-1.0 / (fs * tau))
-    from scipy import signal
+    from pipeline.core import iir
 
-    return signal.lfilter([1 - a], [1.0, -a], x)
+    return iir.lfilter([1 - a], [1.0, -a], x)
 
 
 def _schedule(route: RoutePath, rider: RiderParams, fs_hz: float):

@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
+
+from pipeline.core import iir
 
 GEAR_RATIOS = (11.0, 8.0, 6.4, 5.4, 4.8, 4.4)
 ENGINE_ORDERS = ((0.5, 0.3), (1.0, 1.0), (2.0, 0.5), (3.0, 0.25))  # (× firing freq, rel. amp)
@@ -75,7 +76,7 @@ def _road_noise_rms(sos: NDArray, fs: float) -> float:
     n = int(min(60.0, 200.0 / 8.0) * fs)
     imp = np.zeros(n)
     imp[0] = 1.0
-    return float(np.sqrt(np.sum(signal.sosfilt(sos, imp) ** 2)))
+    return float(np.sqrt(np.sum(iir.sosfilt(sos, imp) ** 2)))
 
 
 class VibrationStream:
@@ -92,7 +93,7 @@ class VibrationStream:
         self.amp6 = np.concatenate([p.engine_gyro_rad_s, p.engine_accel_mps2])
         self.rms6 = np.concatenate([p.road_gyro_rms_rad_s, p.road_accel_rms_mps2])
         self.ph0 = rng.uniform(0, 2 * np.pi, (len(ENGINE_ORDERS), 6))
-        self.sos = signal.butter(2, p.road_band_hz, btype="bandpass", fs=fs, output="sos")
+        self.sos = iir.butter_bandpass_sos(2, p.road_band_hz, fs)
         self.zi = np.zeros((self.sos.shape[0], 2, 6))
         self.norm = max(_road_noise_rms(self.sos, fs), 1e-12)
         self.cycles = 0.0  # firing cycles so far (the phase / 2π)
@@ -123,7 +124,7 @@ class VibrationStream:
             add_engine_harmonics(
                 out, phase, f_fire, amp, orders, rels, self.amp6, self.ph0, 0.45 * fs
             )
-        w, self.zi = signal.sosfilt(
+        w, self.zi = iir.sosfilt(
             self.sos, self.rng.standard_normal((speed.size, 6)), axis=0, zi=self.zi
         )
         out += w * (self.rms6 / self.norm) * (np.maximum(speed, 0.0) / 10.0)[:, None]
@@ -141,9 +142,9 @@ def vibration(
 
 def anti_alias(x: NDArray, fs_hz: float, p: VibrationParams) -> NDArray:
     """The IMU's analogue anti-alias low-pass applied along axis 0 (starting from x[0])."""
-    sos = signal.butter(p.anti_alias_order, p.anti_alias_hz, fs=fs_hz, output="sos")
-    zi = signal.sosfilt_zi(sos)[:, :, None] * x[0]
-    return signal.sosfilt(sos, x, axis=0, zi=zi)[0]
+    sos = iir.butter_lowpass_sos(p.anti_alias_order, p.anti_alias_hz, fs_hz)
+    zi = iir.sosfilt_zi(sos)[:, :, None] * x[0]
+    return iir.sosfilt(sos, x, axis=0, zi=zi)[0]
 
 
 def imu_input(
@@ -176,7 +177,7 @@ def imu_input(
     # Generated, filtered and sampled block by block (the filter states carried over), so the
     # high-rate signal is never held whole: at 1 kHz truth it would be 4 × 6 columns per sample.
     gen = VibrationStream(fs_hi, p, rng)
-    sos = signal.butter(p.anti_alias_order, p.anti_alias_hz, fs=fs_hi, output="sos")
+    sos = iir.butter_lowpass_sos(p.anti_alias_order, p.anti_alias_hz, fs_hi)
     zi = None
     n_hi = (t_truth_s.size - 1) * up + 1
     hi_idx = np.asarray(imu_idx, np.int64) * up
@@ -186,8 +187,8 @@ def imu_input(
         t_hi = t_truth_s[0] + np.arange(b0, b1) / fs_hi
         v = gen.block(np.interp(t_hi, t_truth_s, speed))
         if zi is None:  # as anti_alias: the filter starts settled on the first value
-            zi = signal.sosfilt_zi(sos)[:, :, None] * v[0]
-        v, zi = signal.sosfilt(sos, v, axis=0, zi=zi)
+            zi = iir.sosfilt_zi(sos)[:, :, None] * v[0]
+        v, zi = iir.sosfilt(sos, v, axis=0, zi=zi)
         lo, hi = np.searchsorted(hi_idx, [b0, b1])
         vib[lo:hi] = v[hi_idx[lo:hi] - b0]
     g += vib[:, :3]  # g, a are this function's own arrays

@@ -24,8 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
 from scipy.interpolate import PchipInterpolator
+
+from pipeline.core import iir
 
 __all__ = [
     "SPEED_CIRCUIT_DEFAULT",
@@ -141,7 +142,7 @@ def wheel_speed(
     scale = 1.0 + rng.standard_normal() * model.scale_error_sigma
     v = speed * nominal_radius / rolling_radius * scale
     a = np.exp(-1.0 / (fs_hz * model.lag_s))
-    v = signal.lfilter([1 - a], [1.0, -a], v)
+    v = iir.lfilter([1 - a], [1.0, -a], v)
     v = v + rng.standard_normal(v.size) * model.noise_sigma_mps
     v = np.round(v / model.resolution_mps) * model.resolution_mps
     v[speed <= 0.0] = 0.0
