@@ -130,3 +130,12 @@ def test_imports_alone(module: str) -> None:
         check=False,
     )
     assert res.returncode == 0, res.stderr
+
+
+@pytest.mark.parametrize("module", ["pipeline.campaign_sim", "pipeline.core.conditioning"])
+def test_simulator_and_conditioning_do_without_scipy_signal(module):
+    """scipy.signal costs a job 0.7-1.3 s to import (#28): the simulator's and the estimator's
+    filters are pipeline.core.iir's, so neither imports it."""
+    code = f"import sys, {module}; print('scipy.signal' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
