@@ -25,8 +25,10 @@ nearest segment is certified to stay the nearest (the λ sweep, :mod:`pipeline.c
 
 The nearest segment is the minimum of (computed squared distance, segment index) in
 lexicographic order: on an exact tie the lower index wins, wherever the search started. Outside
-the grid every segment is measured (the same rule). Bounds carry a relative slack of 1e-9 (plus
-1e-9 m), far above the rounding of the distances, so rounding never prunes the true minimum.
+the grid the segments are measured box by box (:func:`boxes_nearest`: boxes of 32 consecutive
+segments, the nearest box first, a box farther than the best so far skipped; the same rule).
+Bounds carry a relative slack of 1e-9 (plus 1e-9 m; a box's, 1 mm² more), far above the
+rounding of the distances, so rounding never prunes the true minimum.
 """
 
 from __future__ import annotations
@@ -392,8 +394,9 @@ def build_grid(
     a finely drawn survey's arcs give far longer lists (the block drawn at 0.05°, 7204
     vertices, holds 49 M candidates, 590 MB, with a 100 m margin; 6 M with 30 m). The margin is
     then halved until they fit, down to none, and a grid with no margin is kept whatever it
-    holds. The answers do not change with the margin (a point outside the grid measures every
-    segment, by the same rule), only the time a query far from the line takes.
+    holds. The answers do not change with the margin (a point outside the grid is measured by
+    :func:`boxes_nearest`, by the same rule), only the time a query far from the line takes
+    (``benchmarks/bench_dense_survey.py``).
     """
     seg = segment_table(a, b)
     pts = np.vstack([seg[:, :2], seg[:, :2] + seg[:, 2:4]])
