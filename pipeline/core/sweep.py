@@ -218,7 +218,8 @@ def _advance_polyline(
     of nearest_batch, which also gives L: the second smallest distance measured, bounded by the
     early-exit bound of the candidates it skips and by :func:`_far` for the segments outside the
     cell's list (filled in ``far`` on a cell's first visit); outside the grid the boxes of
-    consecutive segments (``boxes``, :func:`pipeline.core.segment_grid.boxes_nearest`). Only distances are needed, so ties between segments need no rule here.
+    consecutive segments (``boxes``, :func:`pipeline.core.segment_grid.boxes_nearest`). Only
+    distances are needed, so ties between segments need no rule here.
 
     With ``thr`` empty every |XTE| is exact (the first or only pass). Otherwise (the second
     pass, which needs only the values in bin ``target[j]``, whose lower edge is ``thr[j]``),
