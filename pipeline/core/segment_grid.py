@@ -146,7 +146,7 @@ def chunk_boxes(seg):
     return boxes
 
 
-@numba.njit(inline="always")
+@numba.njit(cache=True, nogil=True)
 def boxes_nearest(px, py, seg, boxes, lb2):
     """(squared distance, index) of the segment nearest to (px, py), and a lower bound of the
     second smallest squared distance, by the boxes of :func:`chunk_boxes` (``lb2`` scratch of
