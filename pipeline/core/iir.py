@@ -154,24 +154,38 @@ def _zpk2sos(z: NDArray, p: NDArray, k: float) -> NDArray:
     return sos
 
 
+def _butter_prototype(order: int) -> tuple[NDArray, NDArray, int]:
+    """``buttap``: no zeros and ``order`` poles on the unit circle's left half; and the order."""
+    if int(order) != order or order < 1:
+        raise ValueError(f"order={order} must be an integer >= 1")
+    n = int(order)
+    m = np.arange(-n + 1, n, 2, dtype=np.float64)
+    return np.asarray([], dtype=np.float64), -np.exp(1j * np.pi * m / (2 * n)), n
+
+
+def _bilinear_sos(z: NDArray, p: NDArray, k: float) -> NDArray[np.float64]:
+    """``bilinear_zpk`` at scipy's normalised fs = 2 (the zeros at infinity go to z = -1),
+    then ``zpk2sos``."""
+    degree = p.shape[0] - z.shape[0]
+    fs2 = 2.0 * 2.0
+    z_z = (fs2 + z) / (fs2 - z)
+    p_z = (fs2 + p) / (fs2 - p)
+    z_z = np.concatenate((z_z, -np.ones(degree)))
+    k_z = k * np.real(np.prod(fs2 - z) / np.prod(fs2 - p))
+    return _zpk2sos(z_z, p_z, float(k_z))
+
+
 def butter_bandpass_sos(order: int, band_hz: tuple[float, float], fs_hz: float) -> NDArray:
     """Digital Butterworth band-pass of ``order`` between ``band_hz`` = (low, high) for sample
     rate ``fs_hz``, as (order, 6) second-order sections (the same doubles as
     ``scipy.signal.butter(order, band_hz, btype="bandpass", output="sos", fs=fs_hz)``)."""
-    if int(order) != order or order < 1:
-        raise ValueError(f"order={order} must be an integer >= 1")
+    z, p, _ = _butter_prototype(order)
     wn = np.asarray(band_hz, dtype=np.float64) / (fs_hz / 2)
     if wn.shape != (2,) or not (0 < wn[0] < wn[1] < 1):
         raise ValueError(f"band_hz={band_hz} must be (low, high) in (0, fs/2 = {fs_hz / 2})")
-    n = int(order)
-    m = np.arange(-n + 1, n, 2, dtype=np.float64)
-    p = -np.exp(1j * np.pi * m / (2 * n))  # buttap
-    z = np.asarray([], dtype=np.float64)
-    k = 1.0
     warped = 2 * 2.0 * np.tan(np.pi * wn / 2.0)  # pre-warped at scipy's normalised fs = 2
-    bw = warped[1] - warped[0]
+    bw = float(warped[1] - warped[0])
     wo = float(np.sqrt(warped[0] * warped[1]))
-    bw = float(bw)
     # lp2bp_zpk: scale to the bandwidth, then shift each root to ±wo (complex square roots)
     degree = p.shape[0] - z.shape[0]
     z_lp = (z * bw / 2).astype(np.complex128)
@@ -179,43 +193,28 @@ def butter_bandpass_sos(order: int, band_hz: tuple[float, float], fs_hz: float) 
     z_bp = np.concatenate((z_lp + np.sqrt(z_lp**2 - wo**2), z_lp - np.sqrt(z_lp**2 - wo**2)))
     p_bp = np.concatenate((p_lp + np.sqrt(p_lp**2 - wo**2), p_lp - np.sqrt(p_lp**2 - wo**2)))
     z_bp = np.concatenate((z_bp, np.zeros(degree)))  # the degree zeros at the origin
-    k_bp = k * bw**degree
-    # bilinear_zpk at fs = 2: the zeros at the origin go to z = +1, those at infinity to -1
-    fs2 = 2.0 * 2.0
-    degree = p_bp.shape[0] - z_bp.shape[0]
-    z_z = (fs2 + z_bp) / (fs2 - z_bp)
-    p_z = (fs2 + p_bp) / (fs2 - p_bp)
-    z_z = np.concatenate((z_z, -np.ones(degree)))
-    k_z = k_bp * np.real(np.prod(fs2 - z_bp) / np.prod(fs2 - p_bp))
-    return _zpk2sos(z_z, p_z, float(k_z))
+    return _bilinear_sos(z_bp, p_bp, 1.0 * bw**degree)
 
 
 def butter_lowpass_sos(order: int, cutoff_hz: float, fs_hz: float) -> NDArray[np.float64]:
     """Digital Butterworth low-pass of ``order`` at ``cutoff_hz`` for sample rate ``fs_hz``, as
     (⌈order/2⌉, 6) second-order sections [b0 b1 b2 1 a1 a2] (the same doubles as
     ``scipy.signal.butter(order, cutoff_hz, output="sos", fs=fs_hz)``)."""
-    if int(order) != order or order < 1:
-        raise ValueError(f"order={order} must be an integer >= 1")
+    z, p, _ = _butter_prototype(order)
     wn = np.asarray(cutoff_hz, dtype=np.float64) / (fs_hz / 2)
     if not 0 < wn < 1:
         raise ValueError(f"cutoff_hz={cutoff_hz} must lie in (0, fs/2 = {fs_hz / 2})")
-    n = int(order)
-    # Analog prototype (buttap): N poles on the unit circle's left half, no zeros.
-    m = np.arange(-n + 1, n, 2, dtype=np.float64)
-    p = -np.exp(1j * np.pi * m / (2 * n))
-    z = np.asarray([], dtype=np.float64)
     # Pre-warp (scipy designs on the normalised frequency, fs = 2), then lp2lp_zpk.
-    warped = 2 * 2.0 * np.tan(np.pi * wn / 2.0)
-    wo = float(warped)
+    wo = float(2 * 2.0 * np.tan(np.pi * wn / 2.0))
     degree = p.shape[0] - z.shape[0]
-    z, p, k = wo * z, wo * p, 1.0 * wo**degree
-    # bilinear_zpk at fs = 2: the N zeros at infinity go to z = -1.
-    fs2 = 2.0 * 2.0
-    z_z = (fs2 + z) / (fs2 - z)
-    p_z = (fs2 + p) / (fs2 - p)
-    z_z = np.concatenate((z_z, -np.ones(degree)))
-    k_z = k * np.real(np.prod(fs2 - z) / np.prod(fs2 - p))
-    return _zpk2sos(z_z, p_z, float(k_z))
+    return _bilinear_sos(wo * z, wo * p, 1.0 * wo**degree)
+
+
+def _checked_sos(sos: NDArray) -> NDArray[np.float64]:
+    sos = np.atleast_2d(np.asarray(sos, dtype=np.float64))
+    if sos.ndim != 2 or sos.shape[1] != 6 or not np.all(sos[:, 3] == 1):
+        raise ValueError("sos must be (n_sections, 6) with sos[:, 3] == 1")
+    return sos
 
 
 def sosfilt_zi(sos: NDArray) -> NDArray[np.float64]:
@@ -242,9 +241,7 @@ def sosfiltfilt(sos: NDArray, x: NDArray, axis: int = -1, padlen: int | None = N
     samples (default 3 × the taps), each pass started at steady state on its first sample."""
     from pipeline.core.iir_kernel import sosfilt_rows
 
-    sos = np.atleast_2d(np.asarray(sos, dtype=np.float64))
-    if sos.ndim != 2 or sos.shape[1] != 6 or not np.all(sos[:, 3] == 1):
-        raise ValueError("sos must be (n_sections, 6) with sos[:, 3] == 1")
+    sos = _checked_sos(sos)
     x = np.asarray(x, dtype=np.float64)
     n_sections = sos.shape[0]
     ntaps = 2 * n_sections + 1
@@ -286,9 +283,7 @@ def sosfilt(
     is given (``scipy.signal.sosfilt``, the same doubles)."""
     from pipeline.core.iir_kernel import sosfilt_rows
 
-    sos = np.atleast_2d(np.asarray(sos, dtype=np.float64))
-    if sos.ndim != 2 or sos.shape[1] != 6 or not np.all(sos[:, 3] == 1):
-        raise ValueError("sos must be (n_sections, 6) with sos[:, 3] == 1")
+    sos = _checked_sos(sos)
     x = np.asarray(x, dtype=np.float64)
     axis = axis % x.ndim
     rows = np.moveaxis(x, axis, -1)
