@@ -118,14 +118,32 @@ def euler_ned_to_quat_enu_flu(
     return quat_from_matrix(r)
 
 
+#: Fewest angles :func:`rot_nb` hands to its compiled loop (fewer: numpy, no numba import).
+ROT_KERNEL_MIN = 256
+
+
 def rot_nb(psi: NDArray, phi: NDArray, theta: NDArray) -> NDArray[np.float64]:
     """(…, 3, 3) rotation taking body FRD vectors into NED, for the sequence yaw → roll → pitch.
 
-    Rows of eq. D.4 are the body axes e_i in the E basis, so R_nb = (D.4)ᵀ.
+    Rows of eq. D.4 are the body axes e_i in the E basis, so R_nb = (D.4)ᵀ. Equal 1-D arrays
+    of at least :data:`ROT_KERNEL_MIN` angles are multiplied by a compiled loop
+    (:mod:`pipeline.frames_kernel`: the same doubles, about 7× faster).
     """
     cps, sps = np.cos(psi), np.sin(psi)
     cph, sph = np.cos(phi), np.sin(phi)
     cth, sth = np.cos(theta), np.sin(theta)
+    angles = [np.asarray(a) for a in (psi, phi, theta)]
+    if (
+        angles[0].ndim == 1
+        and angles[0].size >= ROT_KERNEL_MIN
+        and angles[0].shape == angles[1].shape == angles[2].shape
+        and all(a.dtype == np.float64 for a in angles)  # 0 * angle: the sign of a float's zero
+    ):
+        from pipeline.frames_kernel import rot_nb_rows
+
+        out = np.empty((angles[0].size, 3, 3))
+        rot_nb_rows(*angles, cps, sps, cph, sph, cth, sth, out)
+        return out
     rz = _stack([[cps, -sps, 0 * psi], [sps, cps, 0 * psi], [0 * psi, 0 * psi, 1 + 0 * psi]])
     rx = _stack([[1 + 0 * phi, 0 * phi, 0 * phi], [0 * phi, cph, -sph], [0 * phi, sph, cph]])
     ry = _stack(

@@ -115,3 +115,93 @@ def test_columns_form_in_place_for_axis_permutations():
     r = _random_rotation(rng)
     cols = sensor_to_body_frd_columns(v, r, overwrite=True)
     assert np.array_equal(v, before) and not np.shares_memory(cols[0], v)
+
+
+def _rotation_angles(n: int, seed: int) -> np.ndarray:
+    """(3, n) angles over several scales, with exact zeros, negative zeros and right angles."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(0.0, 1.0, (3, n)) * rng.choice([1e-9, 1e-3, 0.3, 3.0, 1e4], (3, n))
+    x[rng.random((3, n)) < 0.08] = 0.0
+    x[rng.random((3, n)) < 0.05] = -0.0
+    x[rng.random((3, n)) < 0.05] = np.pi / 2
+    return x
+
+
+def _fused_chain_rotation(psi: float, phi: float, theta: float) -> np.ndarray:
+    """R_z R_x R_y with each element a fused multiply-add chain from +0, in exact arithmetic
+    (Fraction) and one rounding per term: the reference of pipeline.frames_kernel."""
+    from fractions import Fraction
+
+    def fma(a: float, b: float, c: float) -> float:
+        return float(Fraction(a) * Fraction(b) + Fraction(c))  # +0 for an exact zero: as IEEE
+
+    def mul(a: list, b: list) -> list:
+        out = [[0.0] * 3 for _ in range(3)]
+        for i in range(3):
+            for j in range(3):
+                s = 0.0
+                for q in range(3):
+                    s = fma(a[i][q], b[q][j], s)
+                out[i][j] = s
+        return out
+
+    c, s = float(np.cos(psi)), float(np.sin(psi))
+    z, one = 0 * psi, 1 + 0 * psi
+    rz = [[c, -s, z], [s, c, z], [z, z, one]]
+    c, s = float(np.cos(phi)), float(np.sin(phi))
+    z, one = 0 * phi, 1 + 0 * phi
+    rx = [[one, z, z], [z, c, -s], [z, s, c]]
+    c, s = float(np.cos(theta)), float(np.sin(theta))
+    z, one = 0 * theta, 1 + 0 * theta
+    ry = [[c, z, s], [z, one, z], [-s, z, c]]
+    return np.array(mul(mul(rz, rx), ry))
+
+
+def test_rot_nb_kernel_is_the_fused_chain_to_the_bit():
+    # The compiled loop against an independent exact evaluation of its rule, signed zeros too.
+    x = _rotation_angles(600, seed=11)
+    got = rot_nb(*x)
+    want = np.array([_fused_chain_rotation(*x[:, k]) for k in range(x.shape[1])])
+    assert np.array_equal(got.view(np.int64), want.view(np.int64))
+
+
+def test_rot_nb_kernel_against_numpy(monkeypatch):
+    import pipeline.frames as frames
+
+    x = _rotation_angles(5000, seed=12)
+    kernel = rot_nb(*x)
+    monkeypatch.setattr(frames, "ROT_KERNEL_MIN", 10**9)
+    numpy_path = rot_nb(*x)
+    # An orthonormal matrix with the stated rows either way; bit for bit where numpy's BLAS
+    # fuses its multiply-adds (the module's claim: this probe product tells which it does).
+    np.testing.assert_allclose(kernel, numpy_path, rtol=0, atol=4.5e-16)
+    np.testing.assert_allclose(
+        kernel @ np.swapaxes(kernel, 1, 2), np.broadcast_to(np.eye(3), kernel.shape), atol=4e-15
+    )
+    # The probe: 1 + (1 + 2^-30)·(-(1 - 2^-30)) is 2^-60 fused, 0 when the product is rounded.
+    a = np.array([[1.0, 0.0, 1.0 + 2**-30], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    b = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-(1.0 - 2**-30), 0.0, 1.0]])
+    probe = (np.stack([a, a]) @ np.stack([b, b]))[:, 0, 0]
+    assert probe[0] in (2.0**-60, 0.0)
+    if probe[0] == 2.0**-60:
+        assert np.array_equal(kernel.view(np.int64), numpy_path.view(np.int64))
+    else:
+        assert not np.array_equal(kernel.view(np.int64), numpy_path.view(np.int64))
+
+
+def test_rot_nb_kernel_small_and_nan_inputs():
+    import pipeline.frames as frames
+
+    n = frames.ROT_KERNEL_MIN
+    x = _rotation_angles(n, seed=13)
+    x[1, 5] = np.nan
+    r = rot_nb(*x)
+    assert r.shape == (n, 3, 3)
+    assert np.isnan(r[5]).all() and np.isfinite(np.delete(r, 5, axis=0)).all()
+    # Below the threshold, other shapes and integer angles go through numpy: same rotations.
+    short = rot_nb(*x[:, : n - 1])
+    np.testing.assert_allclose(short[:5], r[:5], rtol=0, atol=4.5e-16)
+    grid = rot_nb(x[0, :6].reshape(2, 3), x[2, :6].reshape(2, 3), x[2, 6:12].reshape(2, 3))
+    assert grid.shape == (2, 3, 3, 3)
+    ints = rot_nb(np.arange(n), np.zeros(n, int), np.zeros(n, int))
+    np.testing.assert_allclose(ints[:, 0, 0], np.cos(np.arange(n)), atol=1e-15)
