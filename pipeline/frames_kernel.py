@@ -21,11 +21,12 @@ a long signal never imports numba for it.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.core.extending import intrinsic
+
+from pipeline.jit import numba
 
 
 @intrinsic

@@ -8,8 +8,9 @@ does not filter never imports numba for it.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from pipeline.jit import numba
 
 
 @numba.njit(cache=True, nogil=True)

@@ -439,7 +439,7 @@ def _kalman_rts():
     """The compiled filter-smoother, built on first use: importing numba is about 0.2 s of a
     job's start-up, paid by stages that import this module but never fuse (the exports)."""
     try:
-        import numba
+        from pipeline.jit import numba
 
         return numba.njit(cache=True)(_kalman_rts_py)
     except ImportError:  # pragma: no cover - numba is a dependency

@@ -36,9 +36,10 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
+
+from pipeline.jit import numba
 
 _REL = 1e-9  # slack of the pruning bounds (relative, and the same in metres)
 COARSE = 16  # fine cells per coarse cell side in the build

@@ -44,7 +44,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -60,6 +59,7 @@ from pipeline.core.segment_grid import (
     polyline_index,
 )
 from pipeline.frames import G
+from pipeline.jit import numba
 
 # Histogram keys: the top 16 bits of |XTE| as float32 (sign 0, 8 exponent bits, 7 mantissa
 # bits), so each bin spans 1/128 of an octave. Keys are clipped to [1 µm, 131 km); values

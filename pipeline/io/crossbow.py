@@ -37,7 +37,6 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
 from pipeline.errors import LogError
@@ -49,6 +48,7 @@ from pipeline.io.crossbow_sync import (
     _select_packets,
     _valid_mask,
 )
+from pipeline.jit import numba
 
 __all__ = [
     "G0",

@@ -62,8 +62,9 @@ packet on a chain, a search over the few valid candidates only at discontinuitie
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from pipeline.jit import numba
 
 PACKET_LEN = 18
 HEADER = 0xFF

@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from pipeline.jit import numba
 
 #: The state carried from one block of steps to the next (see :func:`ride_block`).
 STATE = ("s", "ey", "ep", "phi", "phid", "kap", "x_cmd")

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-import numba
+from pipeline.jit import numba
 
 
 @numba.njit(cache=True, nogil=True)

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from pipeline.jit import numba
 
 
 @numba.njit(inline="always")
