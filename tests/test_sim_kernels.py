@@ -82,7 +82,7 @@ def test_compiled_engine_harmonics_equal_numpy(monkeypatch) -> None:
     p = vibration.VibrationParams()
     out = {}
     for numpy_form in (True, False):
-        monkeypatch.setattr(vibration, "_numpy_harmonics", numpy_form)
+        monkeypatch.setattr(vibration, "_numpy_form", numpy_form)
         gen = vibration.VibrationStream(800.0, p, np.random.default_rng(rng.integers(1 << 30)))
         gen.ph0 = np.random.default_rng(5).uniform(0, 2 * np.pi, gen.ph0.shape)
         gen.rng = np.random.default_rng(9)

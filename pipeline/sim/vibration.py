@@ -63,8 +63,9 @@ def engine_rpm(speed: NDArray, p: VibrationParams) -> NDArray:
     return rpm
 
 
-#: The engine harmonics in numpy instead of the compiled loop (the reference the tests compare).
-_numpy_harmonics = False
+#: The engine harmonics and the road noise's scaling in numpy instead of the compiled loops (the
+#: reference the tests compare).
+_numpy_form = False
 
 #: High-rate samples generated, filtered and sampled at a time (memory per block ~10 MB).
 BLOCK = 1 << 16
@@ -108,7 +109,7 @@ class VibrationStream:
         phase = 2 * np.pi * cyc  # instantaneous phase of the firing frequency
         amp = (rpm / 3000.0) ** 2
         out = np.zeros((speed.size, 6))
-        if _numpy_harmonics:
+        if _numpy_form:
             for j, (order, rel) in enumerate(ENGINE_ORDERS):
                 ok = order * f_fire < 0.45 * fs
                 out += (
@@ -127,7 +128,12 @@ class VibrationStream:
         w, self.zi = iir.sosfilt(
             self.sos, self.rng.standard_normal((speed.size, 6)), axis=0, zi=self.zi
         )
-        out += w * (self.rms6 / self.norm) * (np.maximum(speed, 0.0) / 10.0)[:, None]
+        if _numpy_form:
+            out += w * (self.rms6 / self.norm) * (np.maximum(speed, 0.0) / 10.0)[:, None]
+        else:
+            from pipeline.sim.vibration_kernel import add_road_noise
+
+            add_road_noise(out, w, self.rms6 / self.norm, np.maximum(speed, 0.0) / 10.0)
         return out
 
 

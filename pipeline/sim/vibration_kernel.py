@@ -34,3 +34,13 @@ def add_engine_harmonics(
             x = order * phase[i]
             for c in range(6):
                 out[i, c] += w * amp6[c] * math.sin(x + ph0[j, c])
+
+
+@numba.njit(cache=True, nogil=True)
+def add_road_noise(out, w, k6, s):  # pragma: no cover - compiled
+    """``out[i, c] += (w[i, c] · k6[c]) · s[i]``: numpy's ``out += w * k6 * s[:, None]`` in one
+    pass instead of two (m, 6) temporaries (the filtered road noise, its per-channel scale and
+    its speed factor)."""
+    for i in range(w.shape[0]):
+        for c in range(6):
+            out[i, c] += (w[i, c] * k6[c]) * s[i]
