@@ -2,7 +2,8 @@
 
 The rider loop (pipeline.sim.rider_loop) against its own source run by CPython, and the engine
 harmonics (pipeline.sim.vibration_kernel) against the numpy expression, the wheel ticks' Newton
-iteration (pipeline.sim.wheel_tick_kernel) against the array form on SciPy's PPoly.
+iteration (pipeline.sim.wheel_tick_kernel) against the array form on SciPy's PPoly, the speed
+profile's passes (rider_loop.speed_limit_passes) against the Python loops they replaced.
 
 numba compiles the same source CPython runs (``py_func``); without fastmath LLVM keeps IEEE
 semantics (no FMA contraction, no reassociation), so both must agree exactly. A difference would
@@ -146,3 +147,53 @@ def test_compiled_wheel_tick_newton_equals_the_array_form(seed: int, iterations:
         assert np.max(np.abs(th(got) - target)) < 1e-9
     with pytest.raises(ValueError, match="iterations"):
         newton_crossings(t, c_th, c_om, target, got, lo, hi, k.astype(np.int64), 63)
+
+
+def _speed_passes_python(v: np.ndarray, ds: np.ndarray, acc: float, brk: float) -> np.ndarray:
+    """The Python loops speed_profile ran before #28 (on lists of Python floats)."""
+    import math
+
+    ds_l, vl = ds.tolist(), v.tolist()
+    for i in range(1, len(vl)):
+        vl[i] = min(vl[i], math.sqrt(vl[i - 1] ** 2 + 2 * acc * ds_l[i - 1]))
+    for i in range(len(vl) - 2, -1, -1):
+        vl[i] = min(vl[i], math.sqrt(vl[i + 1] ** 2 + 2 * brk * ds_l[i]))
+    return np.array(vl)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_speed_passes_equal_python(seed: int) -> None:
+    # Cruise, curvature limits and stops on an uneven grid: the passes bind often both ways.
+    rng = np.random.default_rng(seed)
+    n = 40_000
+    ds = rng.uniform(0.005, 0.05, n - 1)
+    v = np.minimum(11.0, rng.uniform(2.0, 14.0, n))
+    v[rng.integers(0, n, 12)] = 0.0
+    v[0] = v[-1] = 0.0
+    acc, brk = 1.5 + seed * 0.3, 3.0 + seed * 0.5
+    want = _speed_passes_python(v, ds, acc, brk)
+    got = v.copy()
+    rider_loop.speed_limit_passes(got, ds, acc, brk, 2.0)
+    assert np.array_equal(got.view(np.int64), want.view(np.int64))
+    assert (got <= v).all() and (np.diff(got**2) <= 2 * acc * ds * (1 + 1e-12) + 1e-12).all()
+    # The literal exponent the kernel avoids: v * v is not always what CPython's v ** 2 gives.
+    assert any(x * x != x**2 for x in want.tolist())
+
+
+def test_speed_profile_is_the_python_passes() -> None:
+    from pipeline.sim import vehicle
+
+    route = _inputs(True)[2]
+    rider = RiderParams(stops_m=(30.0,))
+    k = np.abs(route.kappa)
+    got = vehicle.speed_profile(route, rider)
+    assert got[0] == 0.0 and got[-1] == 0.0 and got.max() <= rider.cruise_speed_mps
+    win = max(1, round(5.0 / np.median(np.diff(route.s))))
+    k_env = np.maximum.reduce([np.roll(k, j) for j in range(-win, win + 1, max(1, win // 10))])
+    v = np.minimum(
+        rider.cruise_speed_mps, np.sqrt(rider.max_lateral_accel_mps2 / np.maximum(k_env, 1e-9))
+    )
+    v[0] = v[-1] = 0.0
+    v[min(int(np.searchsorted(route.s, 30.0)), v.size - 1)] = 0.0
+    want = _speed_passes_python(v, np.diff(route.s), rider.accel_mps2, rider.brake_mps2)
+    assert np.array_equal(got, want)

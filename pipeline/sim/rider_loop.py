@@ -11,7 +11,8 @@ Imported only by :func:`pipeline.sim.vehicle._ride` when a run is simulated: imp
 about 0.2 s of a job's start-up that the stages which never simulate should not pay.
 
 The equations are those of :mod:`pipeline.sim.vehicle` (its module docstring: eqs. (1), (2) and
-the rider): this module holds the loop only.
+the rider): this module holds the loops only (also the speed schedule's two passes,
+:func:`speed_limit_passes`).
 """
 
 from __future__ import annotations
@@ -138,3 +139,26 @@ def loop_constants(**k: float) -> np.ndarray:
         "tau_s", "v_feet",
     )  # fmt: skip
     return np.array([float(k[n]) for n in names], dtype=np.float64)
+
+
+@numba.njit(cache=True, nogil=True)
+def speed_limit_passes(v, ds, acc, brk, two):  # pragma: no cover - compiled
+    """:func:`pipeline.sim.vehicle.speed_profile`'s two sequential passes over the arc-length
+    grid, in place: forward v_i ≤ √(v_{i−1}² + 2 a ds), then backward for braking.
+
+    ``two`` is 2.0, passed in rather than written: CPython's ``v ** 2`` is the C library's
+    ``pow(v, 2.0)``, which is not always the correctly rounded v·v (it differs in about 0.08 %
+    of speeds), and LLVM rewrites a literal ``pow(v, 2.0)`` into ``v * v``; a run-time exponent
+    keeps the library's call, so the profile is the same doubles as the Python loop it
+    replaced (``tests/test_sim_kernels.py``). ``min(v_i, s)`` of the Python keeps v_i unless
+    s is smaller, as here.
+    """
+    n = v.size
+    for i in range(1, n):
+        s = math.sqrt(math.pow(v[i - 1], two) + 2.0 * acc * ds[i - 1])
+        if s < v[i]:
+            v[i] = s
+    for i in range(n - 2, -1, -1):
+        s = math.sqrt(math.pow(v[i + 1], two) + 2.0 * brk * ds[i])
+        if s < v[i]:
+            v[i] = s

@@ -313,14 +313,12 @@ def speed_profile(route: RoutePath, rider: RiderParams) -> NDArray:
     v[-1] = 0.0
     for s_stop in rider.stops_m:
         v[min(int(np.searchsorted(route.s, s_stop)), v.size - 1)] = 0.0
-    ds = np.diff(route.s).tolist()
-    vl = v.tolist()  # Python floats: the passes are sequential, and 10× faster on lists
-    acc, brk = float(rider.accel_mps2), float(rider.brake_mps2)
-    for i in range(1, len(vl)):  # forward: v² ≤ v_prev² + 2 a ds
-        vl[i] = min(vl[i], math.sqrt(vl[i - 1] ** 2 + 2 * acc * ds[i - 1]))
-    for i in range(len(vl) - 2, -1, -1):  # backward: braking limit
-        vl[i] = min(vl[i], math.sqrt(vl[i + 1] ** 2 + 2 * brk * ds[i]))
-    return np.array(vl)
+    from pipeline.sim.rider_loop import speed_limit_passes
+
+    # forward v² ≤ v_prev² + 2 a ds, then backward for braking: sequential, so compiled
+    v = np.ascontiguousarray(v, dtype=np.float64)
+    speed_limit_passes(v, np.diff(route.s), float(rider.accel_mps2), float(rider.brake_mps2), 2.0)
+    return v
 
 
 def _second_order(x: NDArray, fs: float, wn: float, zeta: float) -> NDArray:
