@@ -125,8 +125,8 @@ ROT_KERNEL_MIN = 256
 def rot_nb(psi: NDArray, phi: NDArray, theta: NDArray) -> NDArray[np.float64]:
     """(…, 3, 3) rotation taking body FRD vectors into NED, for the sequence yaw → roll → pitch.
 
-    Rows of eq. D.4 are the body axes e_i in the E basis, so R_nb = (D.4)ᵀ. Equal 1-D arrays
-    of at least :data:`ROT_KERNEL_MIN` angles are multiplied by a compiled loop
+    Rows of eq. D.4 are the body axes e_i in the E basis, so R_nb = (D.4)ᵀ. Equal 1-D float64
+    arrays of at least :data:`ROT_KERNEL_MIN` angles are multiplied by a compiled loop
     (:mod:`pipeline.frames_kernel`: the same doubles, about 7× faster).
     """
     cps, sps = np.cos(psi), np.sin(psi)

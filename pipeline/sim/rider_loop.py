@@ -7,8 +7,9 @@ test suite's time. It is the same arithmetic as the Python it replaced, operatio
 truth is bit-identical; ``tests/test_sim_kernels.py`` runs the compiled kernel against its own
 ``py_func`` (the same source in CPython) and asserts equality.
 
-Imported only by :func:`pipeline.sim.vehicle._ride` when a run is simulated: importing numba is
-about 0.2 s of a job's start-up that the stages which never simulate should not pay.
+Imported only by :func:`pipeline.sim.vehicle._ride` and its speed schedule when a run is
+simulated: importing numba is about 0.2 s of a job's start-up that the stages which never
+simulate should not pay.
 
 The equations are those of :mod:`pipeline.sim.vehicle` (its module docstring: eqs. (1), (2) and
 the rider): this module holds the loops only (also the speed schedule's two passes,
