@@ -101,11 +101,15 @@ def test_band_pass_design_passes_its_band():
     np.testing.assert_allclose(np.abs(h), [1.0, 2**-0.5, 2**-0.5], rtol=1e-3)
 
 
-@pytest.mark.parametrize("shape, axis", [((3000,), -1), ((3000, 6), 0), ((4, 2500), 1)])
-def test_forward_pass_with_states_is_scipys_to_the_bit(shape, axis):
-    rng = np.random.default_rng(len(shape))
+@pytest.mark.parametrize(
+    "shape, axis, order",
+    [((3000,), -1, 2), ((3000, 6), 0, 2), ((3000, 6), 0, 4), ((2999, 1), 0, 1), ((4, 2500), 1, 2)],
+)
+def test_forward_pass_with_states_is_scipys_to_the_bit(shape, axis, order):
+    # (n, k) along axis 0 is the column kernel's path, the others the rows'
+    rng = np.random.default_rng(len(shape) + order)
     x = rng.standard_normal(shape)
-    sos = signal.butter(2, [2.0, 8.0], btype="bandpass", fs=400.0, output="sos")
+    sos = signal.butter(order, [2.0, 8.0], btype="bandpass", fs=400.0, output="sos")
     np.testing.assert_array_equal(sosfilt(sos, x, axis=axis), signal.sosfilt(sos, x, axis=axis))
     zi_shape = list(shape)
     zi_shape[axis] = 2  # scipy's: x's shape with the filtered axis replaced by 2

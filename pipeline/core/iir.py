@@ -286,6 +286,8 @@ def sosfilt(
     sos = _checked_sos(sos)
     x = np.asarray(x, dtype=np.float64)
     axis = axis % x.ndim
+    if x.ndim == 2 and axis == 0:  # (samples, signals): filtered side by side, no transpose
+        return _sosfilt_columns(sos, x, zi)
     rows = np.moveaxis(x, axis, -1)
     shape = rows.shape
     y = np.array(rows.reshape(-1, shape[-1]), order="C")
@@ -306,6 +308,24 @@ def sosfilt(
         return y
     zf = np.moveaxis(np.moveaxis(state, 0, 1).reshape(zs.shape), -1, axis + 1)
     return y, zf
+
+
+def _sosfilt_columns(
+    sos: NDArray, x: NDArray, zi: NDArray | None
+) -> NDArray | tuple[NDArray, NDArray]:
+    """:func:`sosfilt` of a 2-D ``x`` along axis 0 (``zi`` of shape (n_sections, 2, signals))."""
+    from pipeline.core.iir_kernel import sosfilt_columns
+
+    y = np.array(x, order="C")
+    want = (sos.shape[0], 2, x.shape[1])
+    if zi is None:
+        sosfilt_columns(sos, y, np.zeros(want))
+        return y
+    state = np.array(zi, dtype=np.float64, order="C")  # a copy: the kernel writes it
+    if state.shape != want:
+        raise ValueError(f"zi has shape {state.shape}, not {want}")
+    sosfilt_columns(sos, y, state)
+    return y, state
 
 
 def bilinear(b: NDArray, a: NDArray, fs: float) -> tuple[NDArray, NDArray]:

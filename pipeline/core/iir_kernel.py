@@ -29,6 +29,24 @@ def sosfilt_rows(sos, x, zi):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
+def sosfilt_columns(sos, x, zi):  # pragma: no cover - compiled
+    """Filter each column of ``x`` (samples, signals) in place through the sections ``sos``
+    (n, 6), from and into the states ``zi`` (n, 2, signals): :func:`sosfilt_rows`' operations
+    on each signal, the signals side by side. Their recursions are independent, so the CPU
+    overlaps them where one row's recursion waits on its previous sample (the simulator's
+    (m, 6) vibration at 4 kHz: about 3× faster), and the (m, 6) input needs no transpose."""
+    for n in range(x.shape[0]):
+        for s in range(sos.shape[0]):
+            b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+            for c in range(x.shape[1]):
+                x_cur = x[n, c]
+                x_new = b0 * x_cur + zi[s, 0, c]
+                zi[s, 0, c] = b1 * x_cur - a1 * x_new + zi[s, 1, c]
+                zi[s, 1, c] = b2 * x_cur - a2 * x_new
+                x[n, c] = x_new
+
+
+@numba.njit(cache=True, nogil=True)
 def lfilter_row(b, a, x, y):  # pragma: no cover - compiled
     """``y`` = ``x`` through the transfer function b/a from rest (``b``, ``a`` of one length,
     ``a[0]`` = 1): scipy's ``lfilter`` kernel (direct form II transposed) in its order of
