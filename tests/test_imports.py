@@ -24,8 +24,8 @@ PACKAGE = ROOT / "pipeline"
 LAYERS = {
     "": 0,  # pipeline/__init__.py: the conventions and __version__
     "frames": 0,
-    "frames_kernel": 0,
-    "jit": 0,  # numba without scipy.linalg  # rot_nb's compiled loop, imported by frames on demand
+    "frames_kernel": 0,  # rot_nb's compiled loop, imported by frames on demand
+    "jit": 0,  # numba without scipy.linalg
     "errors": 0,
     "progress": 0,
     "core": 1,
