@@ -158,3 +158,12 @@ def test_first_order_lag_is_scipys_and_settles_to_its_input():
     assert y[0] == pytest.approx(1 - a) and y[-1] == pytest.approx(1.0, abs=1e-12)
     with pytest.raises(ValueError, match="at least two terms"):
         lfilter([1.0], [1.0], x)
+
+
+@pytest.mark.parametrize("shape, axis", [((300, 6), 0), ((6, 300), 1), ((300,), 0)])
+def test_forward_pass_refuses_states_of_the_wrong_shape(shape, axis):
+    sos = butter_lowpass_sos(4, 3.0, 100.0)
+    zi_shape = list(shape)
+    zi_shape[axis] = 3  # not 2
+    with pytest.raises(ValueError, match="zi has shape"):
+        sosfilt(sos, np.ones(shape), axis=axis, zi=np.zeros((sos.shape[0], *zi_shape)))

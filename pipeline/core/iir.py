@@ -286,19 +286,20 @@ def sosfilt(
     sos = _checked_sos(sos)
     x = np.asarray(x, dtype=np.float64)
     axis = axis % x.ndim
+    ns = sos.shape[0]
+    if zi is not None:
+        zi = np.asarray(zi, dtype=np.float64)
+        want = (ns, *x.shape[:axis], 2, *x.shape[axis + 1 :])
+        if zi.shape != want:
+            raise ValueError(f"zi has shape {zi.shape}, not {want}")
     if x.ndim == 2 and axis == 0:  # (samples, signals): filtered side by side, no transpose
         return _sosfilt_columns(sos, x, zi)
     rows = np.moveaxis(x, axis, -1)
     shape = rows.shape
     y = np.array(rows.reshape(-1, shape[-1]), order="C")
-    ns = sos.shape[0]
     if zi is None:
         state = np.zeros((y.shape[0], ns, 2))
     else:
-        zi = np.asarray(zi, dtype=np.float64)
-        want = (ns, *x.shape[:axis], 2, *x.shape[axis + 1 :])
-        if zi.shape != want:
-            raise ValueError(f"zi has shape {zi.shape}, not {want}")
         # (signals, sections, 2), a copy: the kernel writes the states in place
         zs = np.moveaxis(zi, axis + 1, -1)
         state = np.array(np.moveaxis(zs.reshape(ns, -1, 2), 1, 0), order="C")
@@ -313,17 +314,14 @@ def sosfilt(
 def _sosfilt_columns(
     sos: NDArray, x: NDArray, zi: NDArray | None
 ) -> NDArray | tuple[NDArray, NDArray]:
-    """:func:`sosfilt` of a 2-D ``x`` along axis 0 (``zi`` of shape (n_sections, 2, signals))."""
+    """:func:`sosfilt` of a 2-D ``x`` along axis 0 (``zi`` checked: (n_sections, 2, signals))."""
     from pipeline.core.iir_kernel import sosfilt_columns
 
     y = np.array(x, order="C")
-    want = (sos.shape[0], 2, x.shape[1])
     if zi is None:
-        sosfilt_columns(sos, y, np.zeros(want))
+        sosfilt_columns(sos, y, np.zeros((sos.shape[0], 2, x.shape[1])))
         return y
-    state = np.array(zi, dtype=np.float64, order="C")  # a copy: the kernel writes it
-    if state.shape != want:
-        raise ValueError(f"zi has shape {state.shape}, not {want}")
+    state = np.array(zi, order="C")  # a copy: the kernel writes it
     sosfilt_columns(sos, y, state)
     return y, state
 
